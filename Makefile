@@ -1,0 +1,21 @@
+# Two commands on a fresh machine (each bootstraps .venv first):
+#   make run    the graph on config/default.yaml
+#   make test   the test suite
+.PHONY: run test bootstrap bench colcon clean
+CONFIG ?= config/default.yaml
+PYTEST_ARGS ?=
+
+bootstrap:
+	@bash tools/bootstrap.sh
+
+run: bootstrap
+	.venv/bin/bellshadow launch $(CONFIG)
+
+test: bootstrap
+	.venv/bin/python -m pytest test $(PYTEST_ARGS)
+
+bench: bootstrap
+	@for b in bench/bench_*.py; do echo "== $$b"; .venv/bin/python $$b || exit 1; done
+
+clean:
+	rm -rf build install log .venv

@@ -1,0 +1,74 @@
+"""The ``bellshadow`` command line.
+
+  bellshadow launch CONFIG.yaml [--nodes a,b]   start the node graph (separate processes)
+  bellshadow check CONFIG.yaml                  validate a configuration and summarise it
+  bellshadow bench NAME                         run a benchmark from bench/ (ephemeris, core, ...)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import runpy
+import sys
+
+from .core.config import ConfigError, load_config
+
+
+def _cmd_launch(args) -> int:
+    from .launcher import launch
+    nodes = args.nodes.split(",") if args.nodes else None
+    return launch(args.config, nodes)
+
+
+def _cmd_check(args) -> int:
+    from .core.ephemeris import EphemerisModel
+    cfg = load_config(args.config)
+    model = EphemerisModel.from_config(cfg)
+    print(f"{cfg['_path']}: ok")
+    print(f"  satellites: {len(model.constellation)} ({', '.join(model.constellation.ids[:8])}"
+          f"{', ...' if len(model.constellation) > 8 else ''})")
+    print(f"  stations:   {len(model.registry)} ({', '.join(model.registry.ids[:8])})")
+    print(f"  sim start:  {model.start_utc}, time scale {cfg['time']['time_scale']:g}, "
+          f"duration {cfg['time']['duration_s']:g} s")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, "bench", f"bench_{args.name}.py")
+    if not os.path.exists(path):
+        names = sorted(f[6:-3] for f in os.listdir(os.path.join(root, "bench"))
+                       if f.startswith("bench_") and f.endswith(".py"))
+        print(f"no benchmark {args.name!r}; known: {', '.join(names)}", file=sys.stderr)
+        return 2
+    sys.argv = [path] + args.rest
+    runpy.run_path(path, run_name="__main__")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="bellshadow", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("launch", help="start the node graph from a project YAML")
+    p.add_argument("config")
+    p.add_argument("--nodes", help="comma-separated node names (default: launch.nodes)")
+    p.set_defaults(func=_cmd_launch)
+    p = sub.add_parser("check", help="validate a project YAML")
+    p.add_argument("config")
+    p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("bench", help="run a benchmark script from bench/")
+    p.add_argument("name")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=_cmd_bench)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError) as e:
+        print(f"bellshadow: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,168 @@
+"""ephemeris: owns sim time, propagates the constellation, publishes link geometry and stations.
+
+Publishes
+  /clock                     rosgraph_msgs/Clock, sim time (time_scale sim seconds per wall second)
+  /constellation/ephemeris   bellshadow_msgs/Ephemeris, every 1/rate_hz sim seconds
+  /links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris
+  /ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
+  /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
+Serves
+  /ground_stations/register  bellshadow_msgs/srv/RegisterGroundStation
+"""
+
+from __future__ import annotations
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
+from bellshadow_msgs.srv import RegisterGroundStation
+
+from ..core.config import ConfigError, load_config
+from ..core.ephemeris import EphemerisModel
+from ..core.stations import StationError
+from . import common
+from .convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
+
+
+def _float_param(description: str, lo: float, hi: float) -> ParameterDescriptor:
+    return ParameterDescriptor(type=ParameterType.PARAMETER_DOUBLE, description=description,
+                               floating_point_range=[FloatingPointRange(from_value=lo,
+                                                                        to_value=hi)])
+
+
+class EphemerisNode(Node):
+
+    def __init__(self):
+        super().__init__("ephemeris")
+        self.declare_parameter("config_file", "", ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="project YAML (constellation, stations, hardware); see config/"))
+        path = self.get_parameter("config_file").value
+        if not path:
+            raise ConfigError("parameter config_file: not set (pass -p config_file:=FILE.yaml)")
+        cfg = load_config(path)
+        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], _float_param(
+            "ephemeris and link-geometry publications per sim second", 1e-3, 100.0))
+        self.declare_parameter("time_scale", cfg["time"]["time_scale"], _float_param(
+            "sim seconds per wall second (1: real time)", 1e-3, 1e5))
+        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], _float_param(
+            "/clock publications per wall second", 1.0, 1000.0))
+        self.declare_parameter("duration_s", cfg["time"]["duration_s"], _float_param(
+            "sim seconds to run before the node exits with code 0; 0: unbounded", 0.0, 1e9))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.model = EphemerisModel.from_config(cfg)
+        self.done = False
+        self.exit_code = 0
+        self._wall0 = time.monotonic()
+        self._sim0_ns = self.model.start_unix_ns
+        self._scale = float(self.get_parameter("time_scale").value)
+        self._next_ns = self._sim0_ns
+        self.counts = {"ephemerides": 0, "registrations_accepted": 0,
+                       "registrations_refused": 0, "skipped_publications": 0}
+        self.last_refusal = ""
+
+        self.clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK)
+        self.ephemeris_pub = self.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS,
+                                                   common.RELIABLE)
+        self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
+                                               common.RELIABLE)
+        self.stations_pub = self.create_publisher(GroundStationArray,
+                                                  common.TOPIC_GROUND_STATIONS, common.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_service(RegisterGroundStation, common.SERVICE_REGISTER, self._on_register)
+        self.create_timer(1.0 / self.get_parameter("clock_rate_hz").value, self._tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._publish_stations()
+        self.get_logger().info(
+            f"{len(self.model.constellation)} satellites, {len(self.model.registry)} stations, "
+            f"sim start {self.model.start_utc}, time scale {self._scale:g}")
+
+    # ------------------------------------------------------------------ sim time
+    def sim_now_ns(self) -> int:
+        return self._sim0_ns + int((time.monotonic() - self._wall0) * self._scale * 1e9)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "time_scale":
+                # Keep sim time continuous across a change of scale.
+                now = self.sim_now_ns()
+                self._wall0, self._sim0_ns, self._scale = time.monotonic(), now, float(p.value)
+        return SetParametersResult(successful=True)
+
+    def _tick(self) -> None:
+        now_ns = self.sim_now_ns()
+        self.clock_pub.publish(Clock(clock=time_msg(now_ns)))
+        step_ns = int(1e9 / self.get_parameter("rate_hz").value)
+        published = 0
+        while self._next_ns <= now_ns and published < 4:
+            self._publish_state(self._next_ns)
+            self._next_ns += step_ns
+            published += 1
+        if self._next_ns <= now_ns:  # cannot keep up: skip ahead, and say so
+            behind = (now_ns - self._next_ns) // step_ns + 1
+            self.counts["skipped_publications"] += int(behind)
+            self._next_ns += behind * step_ns
+        duration_s = self.get_parameter("duration_s").value
+        if duration_s > 0 and now_ns - self.model.start_unix_ns >= duration_s * 1e9:
+            self.get_logger().info(f"sim duration {duration_s:g} s reached; stopping")
+            self.done = True
+
+    def _publish_state(self, unix_ns: int) -> None:
+        state, links = self.model.at_unix_ns(unix_ns)
+        self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
+                                                 unix_ns))
+        self.links_pub.publish(links_msg(links, unix_ns))
+        self.counts["ephemerides"] += 1
+
+    # ------------------------------------------------------------------ stations
+    def _publish_stations(self) -> None:
+        self.stations_pub.publish(stations_msg(self.model.registry, self.sim_now_ns()))
+
+    def _on_register(self, request, response):
+        try:
+            if request.action == RegisterGroundStation.Request.JOIN:
+                self.model.registry.join(station_from_msg(request.station))
+            elif request.action == RegisterGroundStation.Request.LEAVE:
+                self.model.registry.leave(request.station.id)
+            else:
+                raise StationError("action", f"{request.action} is neither JOIN (0) nor LEAVE (1)")
+        except StationError as e:
+            response.accepted = False
+            response.reason = f"station.{e.field}: {e.reason}" if e.field != "action" else str(e)
+            self.counts["registrations_refused"] += 1
+            self.last_refusal = response.reason
+            self.get_logger().warning(f"registration refused: {response.reason}")
+            return response
+        response.accepted = True
+        response.reason = ""
+        self.counts["registrations_accepted"] += 1
+        verb = "joined" if request.action == RegisterGroundStation.Request.JOIN else "left"
+        self.get_logger().info(f"station {request.station.id!r} {verb}")
+        self._publish_stations()
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        values = dict(self.counts, stations=len(self.model.registry),
+                      satellites=len(self.model.constellation),
+                      sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}", time_scale=self._scale,
+                      last_refusal=self.last_refusal)
+        level = common.WARN if self.counts["skipped_publications"] else common.OK
+        message = ("falling behind: publications skipped" if level else "ok")
+        common.publish_diagnostics(self, self.diag_pub, [
+            common.diagnostic_status(self, "ephemeris", level, message, values)],
+            self.get_clock().now().to_msg())
+
+
+def main(args=None) -> int:
+    return common.run(EphemerisNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

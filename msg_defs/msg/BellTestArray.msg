@@ -1,0 +1,3 @@
+# Every link's latest Bell test.
+std_msgs/Header header
+BellTest[] tests
