@@ -1,0 +1,127 @@
+"""The ephemeris node in its own process, heard and driven from this one."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from bellshadow_msgs.msg import Ephemeris, GroundStation, GroundStationArray, LinkGeometryArray
+from bellshadow_msgs.srv import RegisterGroundStation
+from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.ephemeris import EphemerisModel
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.convert import time_ns
+
+from rosproc import NodeProcess, spin_until
+
+CONFIG = {
+    "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 20.0},
+    "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 2}]},
+    "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
+    "ephemeris": {"rate_hz": 1.0},
+}
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    path = tmp_path_factory.mktemp("eph") / "config.yaml"
+    path.write_text(yaml.safe_dump(CONFIG))
+    proc = NodeProcess("ephemeris", str(path))
+    rclpy.init()
+    node = Node("ephemeris_probe")
+    yield proc, node, str(path)
+    node.destroy_node()
+    rclpy.shutdown()
+    code = proc.stop()
+    assert code == 0, proc.output()
+
+
+class Inbox:
+    def __init__(self, node, msg_type, topic, qos):
+        self.msgs = []
+        node.create_subscription(msg_type, topic, self.msgs.append, qos)
+
+
+def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
+    proc, node, path = graph
+    clock = Inbox(node, Clock, "/clock", common.CLOCK)
+    eph = Inbox(node, Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
+    links = Inbox(node, LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    stations = Inbox(node, GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED)
+    diags = Inbox(node, DiagnosticArray, "/diagnostics", 10)
+    client = node.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
+
+    assert spin_until(node, lambda: len(clock.msgs) >= 3 and eph.msgs and links.msgs
+                      and stations.msgs, 30.0), proc.output()
+    stamps = [time_ns(m.clock) for m in clock.msgs]
+    assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
+    assert [s.id for s in stations.msgs[-1].stations] == ["nyc"]
+
+    # The ephemeris equals the library's for the same instant.
+    msg = eph.msgs[-1]
+    assert msg.header.frame_id == "earth" and [s.id for s in msg.satellites] == ["ring_00",
+                                                                                  "ring_01"]
+    model = EphemerisModel.from_config(load_config(path))
+    state, ref_links = model.at_unix_ns(time_ns(msg.header.stamp))
+    np.testing.assert_allclose([s.position_ecef_m for s in msg.satellites],
+                               state.position_ecef_m, atol=1e-6)
+    np.testing.assert_allclose([s.velocity_ecef_mps for s in msg.satellites],
+                               state.velocity_ecef_mps, atol=1e-9)
+    assert msg.satellites[0].altitude_m == pytest.approx(500e3, abs=30e3)
+    lmsg = links.msgs[-1]
+    assert [l.link_id for l in lmsg.links] == ["ring_00__nyc", "ring_01__nyc"]
+    for link in lmsg.links:
+        assert link.eta_total == pytest.approx(
+            link.eta_diffraction * link.eta_atmosphere * link.eta_detector)
+        assert link.light_time_s == pytest.approx(link.range_m / 299792458.0)
+        assert link.visible == (link.elevation_rad >= 0.0)
+
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(action, **fields):
+        req = RegisterGroundStation.Request(action=action, station=GroundStation(**fields))
+        future = client.call_async(req)
+        assert spin_until(node, future.done, 10.0)
+        return future.result()
+
+    good = dict(id="tokyo", latitude_deg=35.6762, longitude_deg=139.6503, height_m=40.0,
+                telescope_radius_m=0.6, detector_efficiency=0.5, background_rate_hz=1e3,
+                dark_count_rate_hz=100.0, setting_angles_deg=[-22.5, 22.5])
+    r = call(RegisterGroundStation.Request.JOIN, **good)
+    assert r.accepted and r.reason == ""
+    assert spin_until(node, lambda: any(
+        "ring_00__tokyo" in [l.link_id for l in m.links] for m in links.msgs[-3:]), 20.0)
+    assert spin_until(node, lambda: "tokyo" in [s.id for s in stations.msgs[-1].stations], 10.0)
+
+    bad = dict(good, id="paris", latitude_deg=math.nan)
+    r = call(RegisterGroundStation.Request.JOIN, **bad)
+    assert not r.accepted and "latitude_deg" in r.reason and "finite" in r.reason
+    r = call(RegisterGroundStation.Request.JOIN, **dict(good, id="oslo", longitude_deg=181.0))
+    assert not r.accepted and "longitude_deg" in r.reason
+    r = call(RegisterGroundStation.Request.JOIN, **good)
+    assert not r.accepted and "already registered" in r.reason
+    r = call(RegisterGroundStation.Request.JOIN, **dict(good, id="lima",
+                                                        setting_probabilities=[0.9, 0.3]))
+    assert not r.accepted and "setting_probabilities" in r.reason
+    assert proc.alive()
+
+    def refused_count():
+        for m in diags.msgs[::-1]:
+            for st in m.status:
+                if st.name == "ephemeris: ephemeris":
+                    return int({kv.key: kv.value for kv in st.values}["registrations_refused"])
+        return -1
+    assert spin_until(node, lambda: refused_count() == 4, 10.0)
+
+    r = call(RegisterGroundStation.Request.LEAVE, id="tokyo")
+    assert r.accepted
+    n_before = len(links.msgs)
+    assert spin_until(node, lambda: len(links.msgs) > n_before + 1, 20.0)
+    assert "ring_00__tokyo" not in [l.link_id for l in links.msgs[-1].links]
+    assert proc.alive()
