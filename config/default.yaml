@@ -5,7 +5,8 @@
 seed: 20261212
 
 time:
-  # Chosen so that the first pass over the US East Coast begins a few minutes after start.
+  # With the ring's raan_deg and phase_deg below, the satellite passes overhead New York
+  # City 450 s after start (the pass is visible from NYC for about 10 minutes around that).
   start_utc: "2026-06-21T00:00:00Z"
   time_scale: 10.0        # sim seconds per wall second
   duration_s: 900.0       # sim seconds, then the graph stops
@@ -17,8 +18,8 @@ constellation:
       n_satellites: 1
       altitude_m: 500000.0
       inclination_deg: 90.0
-      raan_deg: 0.0
-      phase_deg: 0.0
+      raan_deg: 197.0
+      phase_deg: 12.2
 
 hardware:                 # paper Table I
   wavelength_m: 810.0e-9

@@ -1,0 +1,35 @@
+"""ros2 launch bellshadow_ros bellshadow.launch.py config_file:=/path/to/config.yaml
+
+Starts the same nodes as ``bellshadow launch CONFIG.yaml`` (the config's launch.nodes), each
+in its own process, on a ROS 2 installation (Jazzy or Kilted). Not used by the PyPI set-up,
+which has no ``launch`` package.
+"""
+
+import os
+
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def _nodes(context):
+    config_file = LaunchConfiguration("config_file").perform(context)
+    with open(config_file, encoding="utf-8") as f:
+        names = ((yaml.safe_load(f) or {}).get("launch") or {}).get("nodes") or ["ephemeris"]
+    return [Node(package="bellshadow_ros", executable=name, name=name, output="screen",
+                 parameters=[{"config_file": config_file,
+                              "use_sim_time": name != "ephemeris"}])
+            for name in names]
+
+
+def generate_launch_description():
+    default = os.path.join(get_package_share_directory("bellshadow_ros"), "config",
+                           "default.yaml")
+    return LaunchDescription([
+        DeclareLaunchArgument("config_file", default_value=default,
+                              description="bellshadow project YAML"),
+        OpaqueFunction(function=_nodes),
+    ])
