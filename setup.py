@@ -25,6 +25,11 @@ setup(
         "console_scripts": [
             "bellshadow = bellshadow_ros.cli:main",
             "ephemeris = bellshadow_ros.nodes.ephemeris_node:main",
+            "link_emulator = bellshadow_ros.nodes.link_emulator_node:main",
+            "coincidence = bellshadow_ros.nodes.coincidence_node:main",
+            "bell_test = bellshadow_ros.nodes.bell_test_node:main",
+            "shadow = bellshadow_ros.nodes.shadow_node:main",
+            "rerun_recorder = bellshadow_ros.nodes.rerun_recorder_node:main",
         ],
     },
 )

@@ -114,6 +114,41 @@ SCHEMA = {
     "launch": {
         "nodes": _f("list[str]", ["ephemeris"], doc="nodes the launcher starts, in order"),
     },
+    # --- Bell tests (contract section 4); used by link_emulator, coincidence, bell_test, shadow.
+    "bell": {
+        "t_acq_s": _f("float", 1e-3, min=1e-6, max=10.0, doc="acquisition window of one run"),
+        "n_runs": _f("int", 30, min=2, max=100000, doc="runs per test"),
+        "n_sigma": _f("float", 1.0, min=0.0, max=100.0, doc="verdict: S_mean - n sigma >= 2"),
+        "coincidence_window_s": _f("float", 1e-9, min=1e-12, max=1e-3, doc="tau_c"),
+        "accidental_model": _f("str", "physical", choices=("physical", "paper")),
+        "key_settings": _f("bool", True, doc="QKD: key settings {0, 45} deg at both ends"),
+    },
+    # --- link_emulator node (issue: the live link graph). Keys owned by that node.
+    "link_emulator": {
+        "satellite_ids": _f("list[str]", [], doc="this emulator's share; empty: all"),
+        "click_links": _f("list[str]", [], doc="link ids simulated at click level"),
+        "scenario": _f("str", "single_downlink",
+                       choices=("single_downlink", "single_uplink", "double_downlink", "swap")),
+        "double_downlink_pairs": _f("list[str]", [], doc="station pairs 'a:b' for double downlinks"),
+        "swap_probability": _f("float", 0.9, min=0.0, max=1.0),
+    },
+    # --- shadow node (issue: Bell shadows). Keys owned by that node.
+    "shadow": {
+        "grid_step_deg": _f("float", 1.0, min=0.05, max=10.0),
+        "grid_kind": _f("str", "latlon", choices=("latlon", "equal_area")),
+        "period_s": _f("float", 10.0, min=0.01, max=1e6, doc="sim seconds between shadows"),
+        "scenarios": _f("list[str]", ["single_downlink"]),
+        "reference_station": _f("str", "subsatellite", doc="double downlink / swap reference"),
+    },
+    # --- rerun_recorder node (issue: live shadows in Rerun). Keys owned by that node.
+    "recorder": {
+        "mode": _f("str", "auto", choices=("auto", "spawn", "connect", "serve", "save")),
+        "rrd_path": _f("str", "out/bellshadow.rrd"),
+        "connect_url": _f("str", "rerun+http://127.0.0.1:9876/proxy"),
+        "grpc_port": _f("int", 9876, min=1, max=65535),
+        "web_port": _f("int", 9090, min=1, max=65535),
+        "mcap_path": _f("str", None, doc="also record the graph's topics to this MCAP file"),
+    },
 }
 
 
