@@ -187,11 +187,30 @@ def chsh(tables, settings):
     S: ``defined`` is False and ``S`` is NaN there (a marker, not a value;
     never average it away -- see :func:`bell_test`).
     """
-    e, d = correlators(tables, settings)
+    t = _check_tables(tables, settings)
+    lead = t.shape[:-4]
+    flat = t.reshape(-1, settings.n_a * settings.n_b * 4)
+    # one matrix product gives, per CHSH setting pair, (same - diff) and (same + diff)
+    x = flat.astype(float) @ _chsh_matrix(settings)
+    diff, n = x[:, :4], x[:, 4:]
+    defined = (n > 0).all(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = diff / n
+    s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
+    s = np.where(defined, s, np.nan)
+    return s.reshape(lead), defined.reshape(lead)
+
+
+def _chsh_matrix(settings):
+    """(nA*nB*4, 8) matrix: columns 0-3 give N_same - N_diff, 4-7 give N_same + N_diff
+    for the setting pairs (a1 b1), (a1 b2), (a2 b1), (a2 b2)."""
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
-    defined = d[..., a1, b1] & d[..., a1, b2] & d[..., a2, b1] & d[..., a2, b2]
-    s = np.where(defined, _combine(np.where(d, e, 0.0), settings), np.nan)
-    return s, defined
+    m = np.zeros((settings.n_a, settings.n_b, 2, 2, 8))
+    sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    for k, (i, j) in enumerate(((a1, b1), (a1, b2), (a2, b1), (a2, b2))):
+        m[i, j, :, :, k] = sign
+        m[i, j, :, :, 4 + k] = 1.0
+    return m.reshape(-1, 8)
 
 
 def qber(tables, settings):

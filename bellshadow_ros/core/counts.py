@@ -144,52 +144,103 @@ def cell_means(true_counts, acc_counts, settings, visibility=1.0, rotation_rad=0
     return out
 
 
-_SPLIT_MAX_MEAN = 10.0  # pair mean 2*lam <= 20: N <= 64 except with prob ~1e-12 (then exact fallback)
+_GROUP_MAX_MEAN = 40.0
+"""Largest mean of a group total drawn as one Poisson and split fairly (N <= 63 then
+except with probability ~1e-5, and larger N still split exactly by ``rng.binomial``)."""
 
 
 def _binomial_half(rng, n):
-    """Binomial(n, 1/2) for int64 array ``n``: popcount of n random bits if n <= 64."""
-    out = np.empty(n.shape, dtype=np.int64)
-    small = n <= 64
-    m = int(small.sum())
-    if m:
-        bits = np.frombuffer(rng.bytes(8 * m), dtype=np.uint64)
-        ns = n[small].astype(np.uint64)
-        mask = np.where(ns >= 64, np.uint64(0xFFFFFFFFFFFFFFFF),
-                        (np.uint64(1) << np.minimum(ns, np.uint64(63))) - np.uint64(1))
-        out[small] = np.bitwise_count(bits & mask)
-    if m < n.size:
-        big = ~small
-        out[big] = rng.binomial(n[big], 0.5)
-    return out
+    """Binomial(n, 1/2) for a uint64 array ``n``: popcount of n random bits (n <= 63).
 
-
-def _poisson_pairs(rng, lam):
-    """Two independent Poisson(lam) arrays (same shape as ``lam``), exactly.
-
-    For small means draw ``N ~ Poisson(2 lam)`` and split it fairly
-    (``Binomial(N, 1/2)`` by popcount; Poisson splitting makes both parts
-    independent Poisson(lam)): one Poisson draw instead of two.
+    Larger ``n`` (rare by construction) fall back to ``rng.binomial``.
     """
-    lam = np.ascontiguousarray(lam, dtype=float).ravel()
-    x1 = np.empty(lam.shape, dtype=np.int64)
-    x2 = np.empty(lam.shape, dtype=np.int64)
-    small = lam <= _SPLIT_MAX_MEAN
-    if small.all():
-        n = rng.poisson(2.0 * lam)
-        x1[:] = _binomial_half(rng, n)
-        x2[:] = n - x1
-        return x1, x2
-    ls = lam[small]
-    n = rng.poisson(2.0 * ls)
-    h = _binomial_half(rng, n)
-    x1[small] = h
-    x2[small] = n - h
-    big = ~small
-    lb = lam[big]
-    x1[big] = rng.poisson(lb)
-    x2[big] = rng.poisson(lb)
-    return x1, x2
+    if n.size and int(n.max()) > 63:
+        out = np.empty(n.shape, dtype=np.uint64)
+        small = n <= 63
+        out[small] = _binomial_half(rng, n[small])
+        out[~small] = rng.binomial(n[~small].astype(np.int64), 0.5)
+        return out
+    bits = rng.bit_generator.random_raw(n.shape)
+    mask = np.left_shift(np.uint64(1), n)
+    mask -= np.uint64(1)
+    bits &= mask
+    return np.bitwise_count(bits)  # uint8; promoted by the caller's arithmetic
+
+
+def equal_mean_groups(settings, rotation_rad=0.0):
+    """Partition the cells (flat index over nA*nB*2*2) into groups of equal mean.
+
+    Cells ``(i, j, oa, ob)`` have mean ``w_ij (T (1 + oa ob V e_ij) + A)`` with
+    ``w_ij = pa_i pb_j / 4`` and ``e_ij`` the unit-visibility correlator, so
+    cells with equal ``(w_ij, oa ob e_ij)`` have equal means for every T, A,
+    V.  Returns a list of ``(cells, w, ee)``; every group has a power-of-two
+    size (larger classes are cut into such chunks), so a group total can be
+    split into its cells by fair coin splits.  A scalar ``rotation_rad``
+    gives scalar ``ee``; an array rotation gives the always-equal pairs
+    ``{++, --}`` and ``{+-, -+}`` with ``ee`` arrays of the rotation's shape.
+    """
+    rot = np.asarray(rotation_rad, dtype=float)
+    na, nb = settings.n_a, settings.n_b
+    w = np.asarray(settings.probs_a)[:, None] * np.asarray(settings.probs_b)[None, :] / 4.0
+    if rot.size != 1:
+        e = correlation(settings, 1.0, rot)
+        groups = []
+        for i in range(na):
+            for j in range(nb):
+                base = (i * nb + j) * 4
+                groups.append((np.array([base, base + 3]), w[i, j], e[..., i, j]))
+                groups.append((np.array([base + 1, base + 2]), w[i, j], -e[..., i, j]))
+        return groups
+    e = correlation(settings, 1.0, float(rot.reshape(-1)[0]))
+    sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    ee = (e[..., None, None] * sign).ravel()
+    ww = np.broadcast_to(w[..., None, None], e.shape + (2, 2)).ravel()
+    classes = {}
+    for c, key in enumerate(zip(np.round(ww, 14) + 0.0, np.round(ee, 12) + 0.0)):
+        classes.setdefault(key, []).append(c)
+    groups = []
+    for (wk, ek), cells in classes.items():
+        while cells:
+            size = 1 << (len(cells).bit_length() - 1)
+            groups.append((np.array(cells[:size]), ww[cells[0]], ee[cells[0]]))
+            cells = cells[size:]
+    return groups
+
+
+def _sample_cells(rng, group_means, groups, n_cells):
+    """Independent Poisson draws for every cell, exactly in law; int64 (n_cells, M).
+
+    ``group_means[k]`` (M,) is the mean of each cell of group ``groups[k]``.
+    Where a group's total mean is small, draw the total ``N ~ Poisson(sum)``
+    and split it into its 2**L cells by L levels of ``Binomial(n, 1/2)``
+    (Poisson splitting: the parts are independent Poisson, exactly);
+    elsewhere draw each cell directly.
+    """
+    m = group_means[0].size
+    out = np.empty((n_cells, m), dtype=np.int64)
+    for g, lam_g in zip(groups, group_means):
+        size = g.size
+        small = (lam_g * size <= _GROUP_MAX_MEAN) if size > 1 else np.zeros(m, dtype=bool)
+        all_small = bool(small.all())
+        si = None if all_small else np.flatnonzero(small)
+        if all_small or si.size:
+            tot = lam_g * size if all_small else lam_g[si] * size
+            arr = rng.poisson(tot).view(np.uint64)[None, :]
+            while arr.shape[0] < size:
+                a = _binomial_half(rng, arr)
+                nxt = np.empty((2 * arr.shape[0], arr.shape[1]), dtype=np.uint64)
+                nxt[: arr.shape[0]] = a
+                np.subtract(arr, a, out=nxt[arr.shape[0]:])
+                arr = nxt
+            arr = arr.view(np.int64)
+            if all_small:
+                out[g, :] = arr
+                continue
+            out[g[:, None], si[None, :]] = arr
+        bi = np.flatnonzero(~small)
+        if bi.size:
+            out[g[:, None], bi[None, :]] = rng.poisson(lam_g[bi], size=(size, bi.size))
+    return out
 
 
 def _check_n_runs(n_runs):
@@ -245,20 +296,15 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
         t_true, t_acc = expand(rates.true_hz * t_acq), expand(rates.accidental_hz * t_acq)
         v, rot = expand(v), expand(rot)
     else:
-        t_true, t_acq_acc = rates.true_hz * t_acq, rates.accidental_hz * t_acq
-        t_acc = t_acq_acc
-    lam = half_cell_means(t_true, t_acc, settings, v, rot)
-    lam = np.broadcast_to(lam, shape + lam.shape[-3:])
-    x1, x2 = _poisson_pairs(rng, lam)
-    h = lam.shape
-    x1 = x1.reshape(h)
-    x2 = x2.reshape(h)
-    out = np.empty(h[:-1] + (2, 2), dtype=np.int64)
-    out[..., 0, 0] = x1[..., 0]
-    out[..., 1, 1] = x2[..., 0]
-    out[..., 0, 1] = x1[..., 1]
-    out[..., 1, 0] = x2[..., 1]
-    return out
+        t_true, t_acc = rates.true_hz * t_acq, rates.accidental_hz * t_acq
+    cells = (settings.n_a, settings.n_b, 2, 2)
+    groups = equal_mean_groups(settings, rot if rot.size != 1 else float(rot.reshape(-1)[0]))
+    means = []
+    for cells_g, w, ee in groups:
+        lam = w * (t_true * (1.0 + v * ee) + t_acc)
+        means.append(np.ascontiguousarray(np.broadcast_to(lam, shape)).reshape(-1))
+    out = _sample_cells(rng, means, [g for g, _, _ in groups], int(np.prod(cells)))
+    return np.ascontiguousarray(out.T).reshape(shape + cells)
 
 
 def sample_budget_tables(rng, budget, t_acq_s, n_runs, settings=None, source_rate_hz=1e7,

@@ -63,11 +63,24 @@ def background_from_sun_hz(sun_elevation_rad, night_hz=1e3, day_hz=1e5,
 
 
 @functools.lru_cache(maxsize=1)
-def _ephemeris():
+def _loader():
+    import warnings
     from skyfield.api import Loader
-    from skyfield_data import get_skyfield_data_path
-    load = Loader(get_skyfield_data_path())
-    return load("de421.bsp")
+    with warnings.catch_warnings():  # skyfield-data warns that its finals2000A.all is old; unused here
+        warnings.simplefilter("ignore", RuntimeWarning)
+        from skyfield_data import get_skyfield_data_path
+        path = get_skyfield_data_path()
+    return Loader(path, verbose=False)
+
+
+@functools.lru_cache(maxsize=1)
+def _ephemeris():
+    return _loader()("de421.bsp")
+
+
+def timescale():
+    """Skyfield timescale from built-in data (no download)."""
+    return _loader().timescale(builtin=True)
 
 
 def sun_direction_itrs(t):
