@@ -67,6 +67,7 @@ class EphemerisNode(Node):
         self.counts = {"ephemerides": 0, "registrations_accepted": 0,
                        "registrations_refused": 0, "skipped_publications": 0}
         self.last_refusal = ""
+        self._next_progress_s = 0.0
 
         self.clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK)
         self.ephemeris_pub = self.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS,
@@ -110,7 +111,14 @@ class EphemerisNode(Node):
             self.counts["skipped_publications"] += int(behind)
             self._next_ns += behind * step_ns
         duration_s = self.get_parameter("duration_s").value
-        if duration_s > 0 and now_ns - self.model.start_unix_ns >= duration_s * 1e9:
+        elapsed_s = (now_ns - self.model.start_unix_ns) / 1e9
+        progress_step_s = duration_s / 10 if duration_s > 0 else 60.0
+        if elapsed_s >= self._next_progress_s:
+            total = f" of {duration_s:g} s" if duration_s > 0 else ""
+            self.get_logger().info(f"sim time +{elapsed_s:.0f} s{total}, "
+                                   f"{self.counts['ephemerides']} ephemerides published")
+            self._next_progress_s += progress_step_s
+        if duration_s > 0 and elapsed_s >= duration_s:
             self.get_logger().info(f"sim duration {duration_s:g} s reached; stopping")
             self.done = True
 
