@@ -148,6 +148,9 @@ SCHEMA = {
         "grpc_port": _f("int", 9876, min=1, max=65535),
         "web_port": _f("int", 9090, min=1, max=65535),
         "mcap_path": _f("str", None, doc="also record the graph's topics to this MCAP file"),
+        "track_s": _f("float", 5700.0, min=0.0, max=1e6, doc="sim seconds of past orbit track"),
+        "track_step_s": _f("float", 30.0, min=0.1, max=1e5,
+                           doc="sim seconds between kept orbit-track points"),
     },
 }
 

@@ -1,0 +1,154 @@
+"""SceneRecorder: the state that spans messages (tracks, verdicts, positions) over the log
+functions. Every method takes the sim time of its data (integer ns since the Unix epoch) and
+plain arrays; the node converts messages into these calls."""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import rerun as rr
+
+from ..core.geometry import geodetic_to_ecef
+from . import plots, scene, shadows
+from .earth import log_earth
+
+#: The timeline everything is logged on: sim time (UTC) from the message header stamps.
+TIMELINE = "sim_time"
+
+
+class SceneRecorder:
+    """Log the graph's state to ``rec``.
+
+    ``track_s``: sim seconds of past track kept per satellite; ``track_step_s``: sim seconds
+    between kept track points.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, track_s: float = 5700.0,
+                 track_step_s: float = 30.0):
+        self.rec = rec
+        self.track_ns = int(track_s * 1e9)
+        self.track_step_ns = max(1, int(track_step_s * 1e9))
+        self._tracks: dict[str, collections.deque] = {}
+        self._sat_at: collections.OrderedDict = collections.OrderedDict()  # stamp -> {id: pos}
+        self._sat_latest: dict[str, np.ndarray] = {}
+        self._stations_m: dict[str, np.ndarray] = {}
+        self._verdicts: dict[str, bool] = {}
+        self._last_test_ns: dict[str, int] = {}
+        self._styled: set[str] = set()
+        self.counts = collections.Counter()
+
+    # ------------------------------------------------------------------ time
+    def set_time(self, unix_ns: int) -> None:
+        self.rec.set_time(TIMELINE, timestamp=np.datetime64(int(unix_ns), "ns"))
+
+    def start(self) -> None:
+        """Static content: the Earth and the plot styles of the reference lines."""
+        log_earth(self.rec)
+        plots.log_reference_styles(self.rec)
+
+    # ------------------------------------------------------------------ satellites
+    def ephemeris(self, unix_ns: int, ids, position_ecef_m, latitude_deg,
+                  longitude_deg) -> None:
+        """All satellites at one instant: points, tracks, sub-satellite points."""
+        ids = list(ids)
+        pos = np.asarray(position_ecef_m, float).reshape(-1, 3)
+        lat = np.asarray(latitude_deg, float)
+        lon = np.asarray(longitude_deg, float)
+        self.set_time(unix_ns)
+        scene.log_satellites(self.rec, ids, pos, lat, lon)
+        for k, sid in enumerate(ids):
+            track = self._tracks.setdefault(sid, collections.deque())
+            if not track or unix_ns - track[-1][0] >= self.track_step_ns or unix_ns < track[-1][0]:
+                track.append((unix_ns, pos[k], lat[k], lon[k]))
+            while track and unix_ns - track[0][0] > self.track_ns:
+                track.popleft()
+        live = [self._tracks[s] for s in ids]
+        scene.log_orbit_tracks(
+            self.rec,
+            [np.vstack([np.array([p for _, p, _, _ in t]), pos[k]]) for k, t in enumerate(live)],
+            [np.vstack([np.array([[la, lo] for _, _, la, lo in t]), [lat[k], lon[k]]])
+             for k, t in enumerate(live)])
+        snapshot = dict(zip(ids, pos))
+        self._sat_at[int(unix_ns)] = snapshot
+        while len(self._sat_at) > 16:
+            self._sat_at.popitem(last=False)
+        self._sat_latest.update(snapshot)
+        self.counts["ephemerides"] += 1
+
+    # ------------------------------------------------------------------ stations
+    def stations(self, unix_ns: int, ids, latitude_deg, longitude_deg, height_m) -> None:
+        """The station registry (replaces the previous one)."""
+        lat = np.asarray(latitude_deg, float)
+        lon = np.asarray(longitude_deg, float)
+        h = np.asarray(height_m, float)
+        self.set_time(unix_ns)
+        scene.log_stations(self.rec, list(ids), lat, lon, h)
+        ecef = geodetic_to_ecef(np.radians(lat), np.radians(lon), h).reshape(-1, 3)
+        self._stations_m = dict(zip(list(ids), ecef))
+        self.counts["station_updates"] += 1
+
+    # ------------------------------------------------------------------ links
+    def _end_position(self, end: str, sats: dict) -> np.ndarray | None:
+        if end in sats:
+            return sats[end]
+        if end in self._stations_m:
+            return self._stations_m[end]
+        return self._sat_latest.get(end)
+
+    def links(self, unix_ns: int, link_ids, end_a, end_b, visible) -> None:
+        """Link geometry at one instant: draws the visible links, coloured by verdict.
+
+        Links whose ends are not known yet (no ephemeris or station for them) are counted in
+        ``counts['links_unplaced']`` and not drawn.
+        """
+        sats = self._sat_at.get(int(unix_ns), self._sat_latest)
+        ids, a_pos, b_pos, verdicts = [], [], [], []
+        for lid, a, b, vis in zip(link_ids, end_a, end_b, visible):
+            if not vis:
+                continue
+            pa, pb = self._end_position(a, sats), self._end_position(b, sats)
+            if pa is None or pb is None:
+                self.counts["links_unplaced"] += 1
+                continue
+            ids.append(lid)
+            a_pos.append(pa)
+            b_pos.append(pb)
+            verdicts.append(self._verdicts.get(lid))
+        self.set_time(unix_ns)
+        scene.log_links(self.rec, ids, np.array(a_pos).reshape(-1, 3),
+                        np.array(b_pos).reshape(-1, 3), verdicts)
+        self.counts["link_updates"] += 1
+
+    # ------------------------------------------------------------------ Bell tests
+    def bell_test(self, unix_ns: int, link_id: str, s_mean: float, s_sigma: float,
+                  n_sigma: float, passed: bool, qber: float, coincidence_rate_hz: float) -> bool:
+        """One link's Bell test; returns False (and logs nothing) for a repeat of the test
+        already logged at the same sim time (the aggregate and per-link topics overlap)."""
+        if self._last_test_ns.get(link_id) == int(unix_ns):
+            self.counts["bell_tests_repeated"] += 1
+            return False
+        self._last_test_ns[link_id] = int(unix_ns)
+        self._verdicts[link_id] = bool(passed)
+        if link_id not in self._styled:
+            plots.log_plot_styles(self.rec, link_id, n_sigma)
+            self._styled.add(link_id)
+        self.set_time(unix_ns)
+        plots.log_bell_test(self.rec, link_id, s_mean, s_sigma, n_sigma, qber,
+                            coincidence_rate_hz)
+        plots.log_reference_lines(self.rec)
+        self.counts["bell_tests"] += 1
+        return True
+
+    def verdict(self, link_id: str) -> bool | None:
+        return self._verdicts.get(link_id)
+
+    # ------------------------------------------------------------------ shadows
+    def shadow(self, unix_ns: int, scenario: str, latitude_deg, longitude_deg, s_mean,
+               in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
+               visibility_area_m2: float) -> None:
+        """One Bell shadow (replaces the previous one of the same scenario)."""
+        self.set_time(unix_ns)
+        shadows.log_shadow(self.rec, scenario, latitude_deg, longitude_deg, s_mean, in_shadow,
+                           visible, grid_step_deg, shadow_area_m2, visibility_area_m2)
+        self.counts["shadows"] += 1

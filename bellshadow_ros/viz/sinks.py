@@ -1,0 +1,125 @@
+"""Where the recording goes: spawn a viewer, connect to one, serve on 127.0.0.1, save .rrd.
+
+``auto`` is ``spawn`` where there is a display ($DISPLAY or $WAYLAND_DISPLAY) and ``save`` +
+``serve`` where there is none. Serving binds the gRPC server (in this process) and the web
+viewer (a ``rerun --web-viewer`` child, which only hosts HTML/JS/Wasm) to 127.0.0.1 only; the
+child dies with this process (PR_SET_PDEATHSIG) and is stopped by :meth:`Sinks.close`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import urllib.parse
+from dataclasses import dataclass, field
+
+import rerun as rr
+import rerun_bindings
+
+LOOPBACK = "127.0.0.1"
+MODES = ("auto", "spawn", "connect", "serve", "save")
+
+
+def resolve_mode(mode: str, environ=None) -> list[str]:
+    """The concrete sinks of a mode: a list of ``spawn``, ``connect``, ``serve``, ``save``."""
+    if mode not in MODES:
+        raise ValueError(f"recorder.mode: {mode!r} is not one of {', '.join(MODES)}")
+    env = os.environ if environ is None else environ
+    if mode == "auto":
+        return ["spawn"] if (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")) else ["save",
+                                                                                    "serve"]
+    return [mode]
+
+
+def rerun_cli() -> str:
+    """Path of the ``rerun`` executable shipped with rerun-sdk (next to this Python)."""
+    here = os.path.join(os.path.dirname(sys.executable), "rerun")
+    return here if os.path.exists(here) else (shutil.which("rerun") or "rerun")
+
+
+def _die_with_parent() -> None:
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class Sinks:
+    """An open recording and what it streams to. ``close()`` flushes and finalises the .rrd."""
+
+    rec: rr.RecordingStream
+    kinds: list
+    rrd_path: str | None = None
+    grpc_url: str | None = None
+    web_url: str | None = None
+    children: list = field(default_factory=list)
+
+    def describe(self) -> str:
+        parts = []
+        if self.rrd_path:
+            parts.append(f"saving {self.rrd_path}")
+        if self.web_url:
+            parts.append(f"web viewer {self.web_url}")
+        if self.grpc_url:
+            parts.append(f"gRPC {self.grpc_url}")
+        return ", ".join(parts) or ", ".join(self.kinds)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Flush everything, write the .rrd footer, close servers, stop the web-viewer child."""
+        try:
+            self.rec.flush(timeout_sec=timeout_s)
+        finally:
+            rerun_bindings.finalize_deferred_sinks(recording=self.rec.to_native())
+            self.rec.disconnect()
+            for p in self.children:
+                if p.poll() is None:
+                    p.terminate()
+                    try:
+                        p.wait(timeout=5)
+                    except subprocess.TimeoutExpired:
+                        p.kill()
+                        p.wait(timeout=5)
+
+
+def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
+               blueprint=None, application_id: str = "bellshadow",
+               recording_id: str | None = None, batcher_config=None) -> Sinks:
+    """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`)."""
+    kinds = resolve_mode(mode)
+    rec = rr.RecordingStream(application_id, recording_id=recording_id,
+                             batcher_config=batcher_config)
+    out = Sinks(rec=rec, kinds=kinds)
+    sinks = []
+    if "save" in kinds:
+        os.makedirs(os.path.dirname(os.path.abspath(rrd_path)), exist_ok=True)
+        sinks.append(rr.FileSink(rrd_path))
+        out.rrd_path = os.path.abspath(rrd_path)
+    if "serve" in kinds:
+        server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=int(grpc_port))
+        sinks.append(server)
+        out.grpc_url = f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"
+    if "connect" in kinds:
+        sinks.append(rr.GrpcSink(connect_url))
+        out.grpc_url = connect_url
+    if "spawn" in kinds:
+        rec.spawn(port=int(grpc_port), connect=False, detach_process=True)
+        sinks.append(rr.GrpcSink(f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"))
+    rec.set_sinks(*sinks, default_blueprint=blueprint)
+    if blueprint is not None:
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+    if "serve" in kinds:
+        cmd = [rerun_cli(), "--web-viewer", "--bind", LOOPBACK, "--web-viewer-port",
+               str(int(web_port)), "--hide-welcome-screen", out.grpc_url]
+        env = dict(os.environ, BROWSER="true")  # nothing to open; never a real browser
+        out.children.append(subprocess.Popen(cmd, stdin=subprocess.DEVNULL,
+                                             stdout=subprocess.DEVNULL,
+                                             stderr=subprocess.DEVNULL, env=env,
+                                             preexec_fn=_die_with_parent))
+        out.web_url = (f"http://{LOOPBACK}:{int(web_port)}/?url="
+                       + urllib.parse.quote(out.grpc_url, safe=""))
+    return out

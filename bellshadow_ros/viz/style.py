@@ -1,0 +1,68 @@
+"""Colours and scales shared by the log functions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: 3D scene unit: kilometres (ECEF metres times this).
+SCENE_PER_M = 1e-3
+
+#: Link colours by the live verdict of the link's latest Bell test, RGBA.
+PASS = (40, 200, 80, 255)
+FAIL = (220, 50, 40, 255)
+NO_TEST = (150, 150, 150, 200)
+
+SATELLITE = (255, 210, 60, 255)
+STATION = (80, 200, 255, 255)
+CITY = (235, 235, 235, 255)
+GLOBE = (22, 46, 92, 255)
+GRATICULE = (90, 120, 170, 255)
+EQUATOR = (150, 180, 230, 255)
+OUTLINE = (255, 255, 255, 255)
+
+#: Shadow cells: visible but outside the shadow, and without a defined S.
+CELL_OUTSIDE = (120, 120, 140, 90)
+CELL_UNDEFINED = (60, 60, 60, 90)
+#: Inside the shadow: a ramp from S = 2 (amber) to S = 2 sqrt 2 (green), opaque-ish.
+CELL_RAMP_LO = np.array([250, 180, 30], float)
+CELL_RAMP_HI = np.array([30, 220, 90], float)
+CELL_ALPHA_IN = 200
+S_LOCAL = 2.0
+S_TSIRELSON = 2.0 * math.sqrt(2.0)
+
+
+def verdict_color(passed: bool | None) -> tuple:
+    """Colour of a link: ``True`` pass, ``False`` fail, ``None`` no test yet."""
+    return NO_TEST if passed is None else (PASS if passed else FAIL)
+
+
+def shadow_cell_colors(s_mean, in_shadow) -> np.ndarray:
+    """RGBA (n, 4) uint8 per shadow cell.
+
+    In the shadow: the ramp by S from 2 (amber) to 2 sqrt 2 (green); visible outside it:
+    translucent grey; S undefined (NaN) outside the shadow: darker grey.
+    """
+    s = np.asarray(s_mean, float)
+    inside = np.asarray(in_shadow, bool)
+    out = np.empty((s.size, 4), np.uint8)
+    out[:] = CELL_OUTSIDE
+    out[~np.isfinite(s) & ~inside] = CELL_UNDEFINED
+    f = np.clip((np.nan_to_num(s, nan=S_LOCAL) - S_LOCAL) / (S_TSIRELSON - S_LOCAL), 0.0, 1.0)
+    rgb = CELL_RAMP_LO + f[:, None] * (CELL_RAMP_HI - CELL_RAMP_LO)
+    out[inside, :3] = np.round(rgb[inside]).astype(np.uint8)
+    out[inside, 3] = CELL_ALPHA_IN
+    return out
+
+
+def series_color(key: str) -> tuple:
+    """A stable, distinct-enough colour for a series name (same name, same colour)."""
+    h = (sum((i + 1) * ord(c) for i, c in enumerate(key)) * 0.6180339887) % 1.0
+    # HSV with s = 0.7, v = 0.95 to RGB
+    i = int(h * 6)
+    f = h * 6 - i
+    v, s = 0.95, 0.7
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    r, g, b = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i % 6]
+    return (int(r * 255), int(g * 255), int(b * 255), 255)
