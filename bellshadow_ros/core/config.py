@@ -122,6 +122,10 @@ SCHEMA = {
         "coincidence_window_s": _f("float", 1e-9, min=1e-12, max=1e-3, doc="tau_c"),
         "accidental_model": _f("str", "physical", choices=("physical", "paper")),
         "key_settings": _f("bool", True, doc="QKD: key settings {0, 45} deg at both ends"),
+        "publish_stride_runs": _f("int", 0, min=0, max=100000,
+                                  doc="bell_test: publish a test every this many runs; 0: n_runs"),
+        "max_clicks_per_window": _f("int", 10_000_000, min=1, max=1_000_000_000,
+                                    doc="clicks or counts per window above this are refused"),
     },
     # --- link_emulator node (issue: the live link graph). Keys owned by that node.
     "link_emulator": {
@@ -131,6 +135,11 @@ SCHEMA = {
                        choices=("single_downlink", "single_uplink", "double_downlink", "swap")),
         "double_downlink_pairs": _f("list[str]", [], doc="station pairs 'a:b' for double downlinks"),
         "swap_probability": _f("float", 0.9, min=0.0, max=1.0),
+        "swap_pairs": _f("list[str]", [], doc="station pairs 'a:b' for swapped downlinks"),
+        "test_period_s": _f("float", 1.0, min=0.0, max=1e6,
+                            doc="sim s between Bell tests (n_runs windows each); 0: every window"),
+        "max_windows_per_tick": _f("int", 2000, min=1, max=10_000_000,
+                                   doc="windows emulated per processing step before yielding"),
     },
     # --- shadow node (issue: Bell shadows). Keys owned by that node.
     "shadow": {

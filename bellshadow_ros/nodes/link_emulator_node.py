@@ -1,0 +1,290 @@
+"""link_emulator: emulates the photon pairs of every visible link of its share of satellites.
+
+On sim time (use_sim_time; /clock from ephemeris). Window k of the schedule
+(:class:`core.emulation.WindowSchedule`) is emulated once sim time has passed its end and a
+geometry sample at or after its start has arrived; its link state is interpolated between the two
+geometry samples around its start, and its generator is derived from (seed, link id, k), so every
+window is reproducible by the library alone.
+
+Subscribes
+  /links/geometry              bellshadow_msgs/LinkGeometryArray
+  /ground_stations             bellshadow_msgs/GroundStationArray (transient local)
+Publishes
+  /links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
+  /links/<id>/clicks/<a|b>     bellshadow_msgs/DetectorClicks, click-mode links, per window and
+                               emulated end (ends at hardware-in-the-loop stations are not)
+  /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
+"""
+
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks, GroundStationArray, LinkGeometryArray
+
+from ..core import emulation as em
+from ..core.config import ConfigError, load_config
+from ..core.links import hardware_from_config
+from ..core.stations import StationError
+from . import common
+from .convert import station_from_msg
+from .convert_links import (Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
+                            topic_counts)
+
+HISTORY = 32  # geometry samples kept
+
+
+def _str_param(description: str, read_only=True) -> ParameterDescriptor:
+    return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description=description,
+                               read_only=read_only)
+
+
+def _list_param(value: str, fallback: list) -> list:
+    return [x.strip() for x in value.split(",") if x.strip()] if value else list(fallback)
+
+
+def load_link_config(node, name: str):
+    """Declare ``config_file`` and load it; ConfigError when unset or invalid."""
+    node.declare_parameter("config_file", "", _str_param(
+        "project YAML (sections bell, link_emulator, hardware, time); see config/"))
+    path = node.get_parameter("config_file").value
+    if not path:
+        raise ConfigError(f"{name}: parameter config_file: not set (pass -p config_file:=FILE.yaml)")
+    cfg = load_config(path)
+    try:
+        schedule = em.schedule_from_config(cfg)
+    except ValueError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    return cfg, schedule
+
+
+class StationBook:
+    """Stations from /ground_stations (bad entries refused one by one) and the link plan."""
+
+    def __init__(self, stats: Stats):
+        self.stats = stats
+        self.stations = {}
+        self.version = 0
+
+    def update(self, msg: GroundStationArray) -> None:
+        stations = {}
+        for s in msg.stations:
+            try:
+                st = station_from_msg(s)
+            except StationError as e:
+                self.stats.refuse("station", f"station {s.id!r}: {e}")
+                continue
+            stations[st.id] = st
+        self.stations = stations
+        self.version += 1
+
+
+class LinkEmulatorNode(Node):
+
+    def __init__(self):
+        super().__init__("link_emulator")
+        cfg, self.schedule = load_link_config(self, "link_emulator")
+        le = dict(cfg["link_emulator"])
+        self.declare_parameter("satellite_ids", "", _str_param(
+            "comma-separated satellite ids of this emulator's share (empty: config "
+            "link_emulator.satellite_ids; both empty: all)"))
+        self.declare_parameter("click_links", "", _str_param(
+            "comma-separated link ids emulated at click level (empty: config link_emulator.click_links)"))
+        le["satellite_ids"] = _list_param(self.get_parameter("satellite_ids").value,
+                                          le["satellite_ids"])
+        le["click_links"] = _list_param(self.get_parameter("click_links").value, le["click_links"])
+        try:
+            for key in ("double_downlink_pairs", "swap_pairs"):
+                em.parse_pairs(le[key], f"link_emulator.{key}")
+        except ValueError as e:
+            raise ConfigError(f"{cfg['_path']}: {e}") from None
+        self.le = le
+        self.cfg = cfg
+        self.seed = cfg["seed"]
+        self.hw = hardware_from_config(cfg)
+        self.sat_background_hz = cfg["hardware"]["sat_background_rate_hz"]
+        self.phys = em.PhysicsParams.from_config(cfg)
+        self.key_settings = cfg["bell"]["key_settings"]
+        self.max_windows = le["max_windows_per_tick"]
+
+        self.stats = Stats(self.get_logger())
+        self.book = StationBook(self.stats)
+        self.history = []            # [(stamp_ns, {ground link id: LinkSample})], sorted
+        self.satellites = []
+        self.plan = {}               # link id -> (LinkSpec, Settings)
+        self._plan_key = None
+        self.pubs = {}               # topic -> publisher
+        self.seq = {}                # (link id, end or "counts") -> next sequence number
+        self.last_k = None           # last window index processed
+        self.visible_links = 0
+
+        self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
+                                 common.RELIABLE)
+        self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
+                                 self._on_stations, common.LATCHED)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.02, self._step, clock=wall)
+        self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.get_logger().info(
+            f"share {le['satellite_ids'] or 'all satellites'}, scenario {le['scenario']}, "
+            f"t_acq {self.schedule.t_acq_s:g} s, n_runs {self.schedule.n_runs}, "
+            f"test period {le['test_period_s']:g} s")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_stations(self, msg) -> None:
+        self.book.update(msg)
+        self._replan()
+
+    def _on_geometry(self, msg) -> None:
+        stamp, samples = samples_from_msg(msg)
+        bad = [lid for lid, s in samples.items()
+               if not all(math.isfinite(x) for x in s[2:]) or not 0.0 <= s.eta_total <= 1.0]
+        for lid in bad:
+            self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
+            samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
+        if self.history and stamp <= self.history[-1][0]:
+            self.stats.refuse("geometry", f"stamp {stamp} ns is not after the last "
+                              f"{self.history[-1][0]} ns")
+            return
+        self.history.append((stamp, samples))
+        del self.history[:-HISTORY]
+        self.stats.add("geometry_samples")
+        sats = sorted({lid.split("__")[0] for lid in samples})
+        if sats != self.satellites:
+            self.satellites = sats
+            self._replan()
+        if self.last_k is None:
+            # first window that starts at or after the first sample
+            first = -(-(stamp - self.schedule.epoch_ns) // self.schedule.t_acq_ns)
+            self.last_k = max(first, 0) - 1
+
+    def _replan(self) -> None:
+        key = (tuple(self.satellites), self.book.version)
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        plan = {}
+        for spec in em.plan_links(self.le, self.satellites, list(self.book.stations.values())):
+            try:
+                settings = em.settings_for(spec, self.book.stations, self.key_settings)
+            except ValueError as e:
+                self.stats.refuse("link", f"{spec.link_id}: {e}")
+                continue
+            plan[spec.link_id] = (spec, settings)
+            if spec.mode == em.MODE_COUNT:
+                self._publisher(CoincidenceCounts, topic_counts(spec.link_id))
+            else:
+                for end in spec.emulated_ends:
+                    self._publisher(DetectorClicks, topic_clicks(spec.link_id, end))
+        self.plan = plan
+
+    def _publisher(self, msg_type, topic):
+        if topic not in self.pubs:
+            self.pubs[topic] = self.create_publisher(msg_type, topic, common.RELIABLE)
+        return self.pubs[topic]
+
+    # ------------------------------------------------------------------ windows
+    def _sim_now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _bracket(self, t_ns):
+        """The geometry samples (s0, s1) with s0.stamp <= t_ns <= s1.stamp, or None."""
+        h = self.history
+        for i in range(len(h) - 1, 0, -1):
+            if h[i - 1][0] <= t_ns <= h[i][0]:
+                return h[i - 1][1], h[i][1]
+            if h[i][0] < t_ns:
+                break
+        if h and h[-1][0] == t_ns:
+            return h[-1][1], h[-1][1]
+        return None
+
+    def _step(self) -> None:
+        if self.last_k is None or not self.history or not self.plan:
+            return
+        until = min(self._sim_now_ns(), self.history[-1][0])
+        due = self.schedule.due(self.last_k, until, self.max_windows)
+        for k in due:
+            self._emulate(k)
+            self.last_k = k
+
+    def _emulate(self, k: int) -> None:
+        t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
+        br = self._bracket(t0)
+        if br is None:
+            self.stats.add("windows_without_geometry")
+            return
+        s0, s1 = br
+        visible = 0
+        for lid, (spec, settings) in self.plan.items():
+            samples = {}
+            for g in spec.ground_links:
+                a, b = s0.get(g), s1.get(g)
+                samples[g] = em.interpolate_sample(a, b, t0) if a and b else None
+            wl = em.window_budget(spec, samples, self.book.stations, self.hw,
+                                  self.sat_background_hz, self.le["swap_probability"])
+            if wl is None:
+                continue
+            visible += 1
+            if spec.mode == em.MODE_COUNT:
+                cw = em.count_window(self.seed, lid, k, wl, settings, self.phys)
+                seq = self._next_seq(lid, "counts")
+                self.pubs[topic_counts(lid)].publish(counts_msg(
+                    lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
+                    cw.singles_a, cw.singles_b, cw.accidentals_expected, self.phys.tau_c_s))
+                self.stats.add("counts_published")
+            else:
+                win = em.click_window(self.seed, lid, k, wl, settings, self.phys)
+                ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
+                        "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
+                for end in spec.emulated_ends:
+                    clicks, angles, lt, lr = ends[end]
+                    seq = self._next_seq(lid, end)
+                    frame = spec.end_ids[0 if end == "a" else 1]
+                    self.pubs[topic_clicks(lid, end)].publish(clicks_msg(
+                        lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
+                        clicks.setting, clicks.outcome))
+                    self.stats.add("clicks_messages_published")
+                    self.stats.add("clicks_published", int(clicks.times_ps.size))
+        self.visible_links = visible
+        self.stats.add("windows_emulated")
+        self.stats.add("link_windows_emulated", visible)
+
+    def _next_seq(self, lid, end) -> int:
+        s = self.seq.get((lid, end), 0)
+        self.seq[(lid, end)] = s + 1
+        return s
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        now = self._sim_now_ns()
+        lag = (now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None else float("nan")
+        modes = [spec.mode for spec, _ in self.plan.values()]
+        values = dict(self.stats.values(), links_planned=len(self.plan),
+                      links_click_mode=modes.count(em.MODE_CLICK),
+                      links_visible=self.visible_links, satellites=len(self.satellites),
+                      stations=len(self.book.stations), last_window_index=self.last_k,
+                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}")
+        level = common.OK
+        message = "ok"
+        if self.stats.refused:
+            level, message = common.WARN, f"inputs refused: {self.stats.last_refusal}"
+        if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
+            level, message = common.WARN, f"falling behind sim time by {lag:.1f} s"
+        common.publish_diagnostics(self, self.diag_pub, [
+            common.diagnostic_status(self, "link_emulator", level, message, values)],
+            self.get_clock().now().to_msg())
+
+
+def main(args=None) -> int:
+    return common.run(LinkEmulatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

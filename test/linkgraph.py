@@ -1,0 +1,113 @@
+"""Shared set-up of the link-graph tests: a synthetic overhead pass, probes, library replay."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import yaml
+
+from bellshadow_ros.core import emulation as em
+from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.ephemeris import EphemerisModel
+from bellshadow_ros.core.links import hardware_from_config
+
+# The default ring passes overhead New York City about 480 s after 00:00 (86 deg elevation),
+# visible from about 140 s to 810 s.  Sim time starts at 00:02:20 so the pass starts at once.
+PASS_CONFIG = {
+    "seed": 4242,
+    "time": {"start_utc": "2026-06-21T00:02:20Z", "time_scale": 50.0},
+    "constellation": {"synthetic": [{
+        "kind": "polar_ring", "n_satellites": 1, "altitude_m": 500e3, "raan_deg": 197.0,
+        "phase_deg": 12.2, "epoch_utc": "2026-06-21T00:00:00Z"}]},
+    "station_defaults": {"background_rate_hz": 1e4, "dark_count_rate_hz": 100.0,
+                         "setting_angles_deg": [0.0, 45.0, -22.5, 22.5]},
+    "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
+    "ephemeris": {"rate_hz": 1.0},
+    "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
+    "link_emulator": {"test_period_s": 10.0},
+}
+PASS_END_S = 680.0   # sim seconds after start: the satellite has set at NYC
+
+
+def write_config(tmp_path, **overrides) -> str:
+    cfg = copy.deepcopy(PASS_CONFIG)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(cfg.get(key), dict):
+            cfg[key].update(value)
+        else:
+            cfg[key] = value
+    path = tmp_path / "link_graph.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return str(path)
+
+
+class Inbox:
+    def __init__(self, node, msg_type, topic, qos):
+        self.msgs = []
+        self.sub = node.create_subscription(msg_type, topic, self.msgs.append, qos)
+
+
+class Library:
+    """Replays any window of the graph with the library alone (no ROS)."""
+
+    def __init__(self, path: str):
+        self.cfg = load_config(path)
+        self.model = EphemerisModel.from_config(self.cfg)
+        self.schedule = em.schedule_from_config(self.cfg)
+        self.step_ns = int(1e9 / self.cfg["ephemeris"]["rate_hz"])
+        self.hw = hardware_from_config(self.cfg)
+        self.phys = em.PhysicsParams.from_config(self.cfg)
+        self.stations = {s.id: s for s in self.model.registry}
+        self._samples = {}
+
+    def add_station(self, st):
+        self.stations[st.id] = st
+        self.model.registry.join(st)
+        self._samples.clear()
+
+    def samples_at(self, stamp_ns):
+        if stamp_ns not in self._samples:
+            _, l = self.model.at_unix_ns(stamp_ns)
+            self._samples[stamp_ns] = {
+                lid: em.LinkSample(stamp_ns, bool(l.visible[i]), float(l.range_m[i]),
+                                   float(l.range_rate_mps[i]), float(l.elevation_rad[i]),
+                                   float(l.light_time_s[i]), float(l.eta_total[i]))
+                for i, lid in enumerate(l.link_ids)}
+        return self._samples[stamp_ns]
+
+    def spec(self, link_id):
+        sats = [s.id for s in self.model.constellation.satellites]
+        for spec in em.plan_links(dict(self.cfg["link_emulator"], satellite_ids=[]), sats,
+                                  list(self.stations.values())):
+            if spec.link_id == link_id:
+                return spec, em.settings_for(spec, self.stations, self.cfg["bell"]["key_settings"])
+        raise KeyError(link_id)
+
+    def window_link(self, spec, k):
+        t0 = self.schedule.start_ns(k)
+        s0 = self.model.start_unix_ns + (t0 - self.model.start_unix_ns) // self.step_ns * self.step_ns
+        a, b = self.samples_at(s0), self.samples_at(s0 + self.step_ns)
+        samples = {g: em.interpolate_sample(a[g], b[g], t0) for g in spec.ground_links}
+        return em.window_budget(spec, samples, self.stations, self.hw,
+                                self.cfg["hardware"]["sat_background_rate_hz"],
+                                self.cfg["link_emulator"]["swap_probability"])
+
+    def elevation_deg(self, link_id, t_ns):
+        s = self.samples_at(self.model.start_unix_ns
+                            + (t_ns - self.model.start_unix_ns) // self.step_ns * self.step_ns)
+        return float(np.degrees(s[link_id].elevation_rad))
+
+    def count_table(self, link_id, k):
+        spec, settings = self.spec(link_id)
+        return em.count_window(self.cfg["seed"], link_id, k, self.window_link(spec, k), settings,
+                               self.phys)
+
+    def click_table(self, link_id, k):
+        spec, settings = self.spec(link_id)
+        wl = self.window_link(spec, k)
+        w = em.click_window(self.cfg["seed"], link_id, k, wl, settings, self.phys)
+        return em.coincide_window(self.cfg["seed"], link_id, k,
+                                  (*w.a, wl.light_time_a_s, wl.light_time_rate_a),
+                                  (*w.b, wl.light_time_b_s, wl.light_time_rate_b),
+                                  settings, self.phys.tau_c_s)

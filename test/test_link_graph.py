@@ -1,0 +1,104 @@
+"""The live link graph as separate processes over a synthetic overhead pass of New York City.
+
+ephemeris, link_emulator, (coincidence) and bell_test each run in their own process; this
+process listens. Verdicts pass near zenith and fail near the horizon at the paper's noise
+levels, and every window the graph publishes equals the library's replay of that window
+(same seed, same (link id, window index))."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_ros.core.bell import bell_test
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.convert import time_ns
+from bellshadow_ros.nodes.convert_links import counts_table, topic_bell, topic_counts
+
+from linkgraph import PASS_END_S, Inbox, Library, write_config
+from rosproc import NodeProcess, spin_until
+
+LINK = "ring_00__nyc"
+
+
+@pytest.fixture
+def probe():
+    rclpy.init()
+    node = Node("link_graph_probe")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
+    """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes."""
+    procs = {n: NodeProcess(n, path) for n in nodes}
+    counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), common.RELIABLE)
+    tests = Inbox(probe, BellTest, topic_bell(LINK), common.RELIABLE)
+    clock = Inbox(probe, Clock, "/clock", common.CLOCK)
+    try:
+        for n, p in procs.items():
+            assert p.wait_for_output("t_acq" if n == "link_emulator" else "", 30.0), p.output()
+        spin_until(probe, lambda: False, 2.0)      # let the nodes come up before sim time starts
+        procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
+        lib = Library(path)
+        end_ns = lib.model.start_unix_ns + int(end_s * 1e9)
+        if during:
+            during(procs, probe, clock, lib)
+        ok = spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
+                        60.0)
+        assert ok, eph.output()[-3000:]
+        spin_until(probe, lambda: False, 1.0)
+        for n, p in procs.items():
+            assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
+        return counts, tests, lib, procs
+    finally:
+        for p in procs.values():
+            p.stop()
+
+
+def check_verdicts(tests, lib):
+    by_elev = [(lib.elevation_deg(LINK, t.window_start_ns), t) for t in tests.msgs]
+    high = [t for e, t in by_elev if e >= 60.0]
+    low = [t for e, t in by_elev if e <= 8.0]
+    assert high and low, [round(e, 1) for e, _ in by_elev]
+    assert all(t.passed for t in high), [(t.s_mean, t.s_sigma) for t in high]
+    assert not any(t.passed for t in low), [(t.s_mean, t.s_sigma) for t in low]
+    for t in high:
+        assert t.n_runs == 30 and t.n_undefined_runs == 0 and t.s_mean > 2.4
+        assert 0.0 <= t.qber < 0.11 and t.n_key > 0
+
+
+def check_tests_equal_library(tests, counts, lib):
+    by_index = {m.window_index: counts_table(m) for m in counts.msgs}
+    _, settings = lib.spec(LINK)
+    checked = 0
+    for t in tests.msgs:
+        idx = range(t.first_window_index, t.last_window_index + 1)
+        if not all(k in by_index for k in idx):
+            continue
+        res = bell_test(np.stack([by_index[k] for k in idx]), settings, 1.0, 1e-3)
+        np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s)
+        assert t.passed == bool(res.passed)
+        checked += 1
+    assert checked >= len(tests.msgs) - 1
+
+
+def test_count_mode_pass_matches_library(probe, tmp_path):
+    path = write_config(tmp_path)
+    counts, tests, lib, _ = run_pass(probe, path, ["link_emulator", "bell_test"])
+    assert len(counts.msgs) > 500 and len(tests.msgs) > 20
+    # per-window results equal the library's, window by window
+    seqs = [m.sequence for m in counts.msgs]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "lost or reordered windows"
+    for m in counts.msgs[:: max(1, len(counts.msgs) // 300)]:
+        ref = lib.count_table(LINK, m.window_index)
+        np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=f"window {m.window_index}")
+        assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
+        assert m.source == "count" and m.scenario == "single_downlink"
+    check_tests_equal_library(tests, counts, lib)
+    check_verdicts(tests, lib)
