@@ -82,17 +82,31 @@ def _draw_settings(rng, n, probs):
     if cum.size == 0:
         return np.zeros(n, dtype=np.uint8)
     u = rng.random(n)
-    return np.searchsorted(cum, u, side="right").astype(np.uint8)
+    out = (u >= cum[0]).view(np.uint8)
+    for c in cum[1:]:
+        out = out + (u >= c).view(np.uint8)
+    return out.astype(np.uint8, copy=False)
 
 
 def _random_outcomes(rng, n):
-    """Uniform +1/-1 as int8."""
-    bits = rng.integers(0, 2, size=n, dtype=np.int8)
-    return (1 - 2 * bits).astype(np.int8)
+    """Uniform +1/-1 as int8 (one random bit each)."""
+    words = rng.bit_generator.random_raw((n + 63) // 64)
+    bits = np.unpackbits(words.view(np.uint8))[:n].view(np.int8)
+    bits *= -2
+    bits += 1
+    return bits
 
 
-def _to_ps(t0_ps, rel_s):
-    return t0_ps + np.rint(rel_s * PS_PER_S).astype(np.int64)
+def _times_ps(t0_ps, light_time_s, t_rel_s, rate, jitter_s, rng):
+    """Detection times (int64 ps): ``t0 + light_time + t_rel (1 + rate) [+ jitter]``."""
+    x = t_rel_s * ((1.0 + rate) * PS_PER_S)
+    x += light_time_s * PS_PER_S
+    if jitter_s > 0:
+        x += rng.normal(0.0, jitter_s * PS_PER_S, x.size)
+    np.rint(x, out=x)
+    out = x.astype(np.int64)
+    out += t0_ps
+    return out
 
 
 def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e7,
@@ -166,16 +180,10 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
 
     # --- detection times in ps ---
     t0_ps = int(round(t_start_s * PS_PER_S))
-    rel_a = lta + t_a * (1.0 + ra)
-    rel_b = ltb + t_b * (1.0 + rb)
-    if ja > 0:
-        rel_a = rel_a + rng.normal(0.0, ja, n_a)
-    if jb > 0:
-        rel_b = rel_b + rng.normal(0.0, jb, t_b.size)
-    times_a = _to_ps(t0_ps, rel_a)
-    times_b = _to_ps(t0_ps, rel_b)
-    end_a = _sort_end(times_a, set_a, out_a)
-    end_b = _sort_end(times_b, set_b, out_b)
+    times_a = _times_ps(t0_ps, lta, t_a, ra, ja, rng)
+    times_b = _times_ps(t0_ps, ltb, t_b, rb, jb, rng)
+    end_a = _sort_end(times_a, set_a, out_a) if ja > 0 else EndClicks(times_a, set_a, out_a)
+    end_b = _sort_end(times_b, set_b, out_b) if jb > 0 else EndClicks(times_b, set_b, out_b)
     link = LinkState(ea, eb, lta, ltb, ra, rb, na, nb, v0)
     return Window(float(t_start_s), t_acq, end_a, end_b, link)
 

@@ -46,11 +46,11 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
         if np.isnan(t).any():
             raise ValueError(f"times_{name}_ps contains NaN")
         raise ValueError(f"times_{name}_ps must be integer picoseconds")
-    if t.size > 1 and (np.diff(t) < 0).any():
+    if t.size > 1 and (t[1:] < t[:-1]).any():
         raise ValueError(f"times_{name}_ps must be sorted (non-decreasing)")
     if not np.issubdtype(s.dtype, np.integer) or (s.size and (s.min() < 0 or s.max() >= n_settings)):
         raise ValueError(f"setting_{name} must be integers in [0, {n_settings})")
-    if o.size and not np.isin(o, (-1, 1)).all():
+    if o.size and not ((o == 1) | (o == -1)).all():
         raise ValueError(f"outcome_{name} must be +1 or -1")
     return t.astype(np.int64, copy=False), s, o
 
@@ -103,14 +103,17 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
     tau_ps = int(round(tau * PS_PER_S))
     ta, sa, oa = _check_end("a", times_a_ps, setting_a, outcome_a, n_settings_a)
     tb, sb, ob = _check_end("b", times_b_ps, setting_b, outcome_b, n_settings_b)
-    ta = _offset("a", ta, offset_a_ps)
-    tb = _offset("b", tb, offset_b_ps)
-    if ta.size > 1 and (np.diff(ta) < 0).any():
-        order = np.argsort(ta, kind="stable")
-        ta, sa, oa = ta[order], sa[order], oa[order]
-    if tb.size > 1 and (np.diff(tb) < 0).any():
-        order = np.argsort(tb, kind="stable")
-        tb, sb, ob = tb[order], sb[order], ob[order]
+    # a scalar offset keeps the order; per-click offsets may (rarely) reorder
+    if np.ndim(offset_a_ps) or offset_a_ps:
+        ta = _offset("a", ta, offset_a_ps)
+        if np.ndim(offset_a_ps) and ta.size > 1 and (ta[1:] < ta[:-1]).any():
+            order = np.argsort(ta, kind="stable")
+            ta, sa, oa = ta[order], sa[order], oa[order]
+    if np.ndim(offset_b_ps) or offset_b_ps:
+        tb = _offset("b", tb, offset_b_ps)
+        if np.ndim(offset_b_ps) and tb.size > 1 and (tb[1:] < tb[:-1]).any():
+            order = np.argsort(tb, kind="stable")
+            tb, sb, ob = tb[order], sb[order], ob[order]
     ta, sa, oa = merge_multi_clicks(rng, ta, sa, oa, tau_ps)
     tb, sb, ob = merge_multi_clicks(rng, tb, sb, ob, tau_ps)
 
@@ -141,9 +144,10 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
 def window_coincidences(rng, window: Window, settings, tau_c_s=1e-9):
     """:func:`find_coincidences` for a :class:`clicks.Window` (offsets from its link state)."""
     lk = window.link
-    off_a = light_time_offset_ps(window.a.times_ps, window.t_start_s, lk.light_time_a_s,
-                                 lk.light_time_rate_a)
-    off_b = light_time_offset_ps(window.b.times_ps, window.t_start_s, lk.light_time_b_s,
-                                 lk.light_time_rate_b)
+    off_a, off_b = (
+        light_time_offset_ps(end.times_ps, window.t_start_s, lt, rate) if rate
+        else int(round(lt * PS_PER_S))
+        for end, lt, rate in ((window.a, lk.light_time_a_s, lk.light_time_rate_a),
+                              (window.b, lk.light_time_b_s, lk.light_time_rate_b)))
     return find_coincidences(rng, *window.a, *window.b, tau_c_s, settings.n_a, settings.n_b,
                              off_a, off_b)

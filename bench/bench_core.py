@@ -1,0 +1,144 @@
+"""Benchmark of the physics core (not a test).  Run from the repo root:
+
+    .venv/bin/python bench/bench_core.py [--quick]
+
+Prints
+(a) click level, one single-downlink link at R = 1e7 pairs/s (satellite end
+    kappa_sat = 0.5 -> 5e6 clicks/s; ground end at 45 deg elevation),
+    emission through coincidence tables, as a real-time factor on one core;
+(b) count level in cell-runs per second (one cell-run = one grid point's
+    one-run table and its S), for a whole-Earth 1 deg snapshot and for
+    all-visible batches at fixed coincidences per run;
+(c) peak traced memory (tracemalloc) of a streamed pass at click level for
+    two pass lengths (1 min and 10 min by default, pair rate --pass-rate-hz,
+    default 1e6), showing it does not grow with the pass length.
+Single-threaded numpy; timings are best of a few repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import tracemalloc
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import numpy as np  # noqa: E402
+
+from bellshadow_ros.core import bell, clicks, coincidence, counts, scenarios  # noqa: E402
+from bellshadow_ros.core.channel import Hardware, light_time_s  # noqa: E402
+
+R_EARTH_M = 6371e3
+
+
+def slant_range_m(elevation_rad, altitude_m=500e3):
+    """Range to a satellite at ``altitude_m`` seen at ``elevation_rad`` (spherical Earth)."""
+    re = R_EARTH_M
+    return -re * np.sin(elevation_rad) + np.sqrt((re * np.sin(elevation_rad)) ** 2
+                                                 + altitude_m ** 2 + 2 * re * altitude_m)
+
+
+def bench_click(seconds, t_acq_s):
+    hw = Hardware()
+    st = bell.Settings.chsh()
+    el = np.radians(45.0)
+    b = scenarios.single_downlink(slant_range_m(el), np.pi / 2 - el, hw)
+    lt = float(light_time_s(slant_range_m(el)))
+    rng = np.random.default_rng(1)
+    n_win = int(round(seconds / t_acq_s))
+    link = clicks.LinkState(float(b.eta_a), float(b.eta_b), 0.0, lt, 0.0, 1.5e-5)
+    t0 = time.perf_counter()
+    n_clicks = n_coinc = 0
+    for w in clicks.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
+                                   float(b.noise_a_hz), float(b.noise_b_hz)):
+        c = coincidence.window_coincidences(rng, w, st, hw.tau_c_s)
+        n_clicks += w.a.times_ps.size + w.b.times_ps.size
+        n_coinc += int(c.table.sum())
+    dt = time.perf_counter() - t0
+    print(f"(a) click level, R = 1e7/s, eta_a = {float(b.eta_a):.2f}, eta_b = {float(b.eta_b):.4f}, "
+          f"t_acq = {t_acq_s * 1e3:g} ms: {seconds:g} s simulated in {dt:.3f} s -> "
+          f"real-time factor {seconds / dt:.1f}x  ({n_clicks / seconds / 1e6:.2f} M clicks/s, "
+          f"{n_coinc / seconds:.3g} coincidences/s)")
+
+
+def bench_counts(repeats=3):
+    rng = np.random.default_rng(2)
+    st = bell.Settings.chsh()
+    hw = Hardware()
+    # whole-Earth 1 deg grid, satellite at 500 km over (0, 0): elevation from the central angle
+    lat, lon = np.meshgrid(np.radians(np.arange(-89.5, 90, 1.0)), np.radians(np.arange(-179.5, 180, 1.0)),
+                           indexing="ij")
+    cosg = np.cos(lat) * np.cos(lon)
+    gamma = np.arccos(np.clip(cosg, -1, 1))
+    rs = R_EARTH_M + 500e3
+    rng_m = np.sqrt(R_EARTH_M ** 2 + rs ** 2 - 2 * R_EARTH_M * rs * cosg)
+    sin_el = (rs * cosg - R_EARTH_M) / rng_m
+    zen = np.pi / 2 - np.arcsin(np.clip(sin_el, -1, 1))
+    del gamma
+    n_runs = 30
+    cases = []
+    for t_acq in (0.5e-3, 5e-3):
+        b = scenarios.single_downlink(rng_m, zen, hw)
+        cases.append((f"whole-Earth 1 deg grid, single downlink, t_acq = {t_acq * 1e3:g} ms",
+                      b, t_acq, rng_m.size))
+    for n_coinc in (1.0, 30.0, 300.0, 3000.0):
+        g = 20000
+        eta_b = np.full(g, n_coinc / (1e7 * 0.5 * 1e-3))
+        b = counts.LinkBudget(np.full(g, 0.5), eta_b, np.full(g, 100.0), np.full(g, 1100.0), 1.0)
+        cases.append((f"all visible, ~{n_coinc:g} coincidences/run", b, 1e-3, g))
+    for label, b, t_acq, g in cases:
+        best = np.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            tab = counts.sample_budget_tables(rng, b, t_acq, n_runs, st)
+            s, d = bell.chsh(tab, st)
+            best = min(best, time.perf_counter() - t0)
+        print(f"(b) count level, {label}: {g * n_runs / best / 1e6:.2f} M cell-runs/s "
+              f"({g} points x {n_runs} runs in {best:.3f} s)")
+
+
+def bench_memory(minutes_list, t_acq_s, rate_hz):
+    hw = Hardware()
+    st = bell.Settings.chsh()
+
+    def link(t_s):  # a pass: elevation rises from 10 deg to 90 deg and sets again
+        frac = (t_s % 600.0) / 600.0
+        el = np.radians(10.0 + 80.0 * np.sin(np.pi * frac))
+        rng_m = slant_range_m(el)
+        b = scenarios.single_downlink(rng_m, np.pi / 2 - el, hw)
+        return clicks.LinkState(float(b.eta_a), float(b.eta_b), 0.0, float(light_time_s(rng_m)),
+                                0.0, 0.0, float(b.noise_a_hz), float(b.noise_b_hz))
+
+    for minutes in minutes_list:
+        rng = np.random.default_rng(3)
+        n_win = int(round(minutes * 60 / t_acq_s))
+        tracemalloc.start()
+        t0 = time.perf_counter()
+        total = np.zeros((st.n_a, st.n_b, 2, 2), dtype=np.int64)
+        for w in clicks.stream_windows(rng, link, t_acq_s, st, rate_hz, n_windows=n_win):
+            total += coincidence.window_coincidences(rng, w, st, hw.tau_c_s).table
+        dt = time.perf_counter() - t0
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        print(f"(c) streamed pass of {minutes:g} min at click level (R = {rate_hz:g}/s, "
+              f"t_acq = {t_acq_s * 1e3:g} ms, {n_win} windows, {total.sum()} coincidences): "
+              f"peak traced memory {peak / 1e6:.1f} MB, {dt:.1f} s")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short runs (pass lengths 0.1 and 1 min)")
+    ap.add_argument("--pass-rate-hz", type=float, default=1e6,
+                    help="pair rate of the streamed pass in (c) (default 1e6 so that the 10-min pass "
+                         "takes ~1 min; 1e7 works, ~10x longer)")
+    args = ap.parse_args()
+    bench_click(0.5 if args.quick else 2.0, 10e-3)
+    bench_click(0.2 if args.quick else 0.5, 1e-3)
+    bench_counts()
+    bench_memory((0.1, 1.0) if args.quick else (1.0, 10.0), 10e-3, args.pass_rate_hz)
+
+
+if __name__ == "__main__":
+    main()
