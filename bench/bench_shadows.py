@@ -1,0 +1,57 @@
+"""Benchmark: one whole-Earth single-downlink shadow snapshot of the paper's 10-satellite ring.
+
+    python bench/bench_shadows.py            # 1 deg and 0.25 deg
+    python bench/bench_shadows.py 1.0 0.5    # chosen grid steps
+
+Polar ring of 10 satellites at 500 km, Table I hardware, 1 kHz background, 100 Hz dark
+counts, t_acq = 1 ms, 30 runs, 1 sigma, physical accidentals, CHSH settings.  Prints the wall
+time of one snapshot (all 10 shadows) per grid step, the (satellite, cell) pairs visible and
+sampled, the peak resident memory, and the real-time factor when the ring's shadows are
+updated every sim second (sim seconds per wall second = 1 s / snapshot time).
+"""
+
+import os
+import resource
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from bellshadow_ros.core.grid import make_grid  # noqa: E402
+from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale  # noqa: E402
+from bellshadow_ros.core.shadows import ShadowParams, compute_shadows  # noqa: E402
+
+
+def main(steps):
+    c = Constellation(polar_ring(10, 500e3, "2026-06-21T00:00:00Z"))
+    ts = timescale()
+    params = ShadowParams()
+    rng = np.random.default_rng(20261212)
+    for step in steps:
+        t0 = time.perf_counter()
+        grid = make_grid(step)
+        t_grid = time.perf_counter() - t0
+        n_rep = 5 if step >= 1.0 else 2
+        times = []
+        for k in range(n_rep):
+            st = c.at(ts.utc(2026, 6, 21, 0, 0, 60.0 * k))
+            t0 = time.perf_counter()
+            out = compute_shadows(rng, "single_downlink", st.ids, st.position_ecef_m,
+                                  st.velocity_ecef_mps, 0, grid, params)
+            times.append(time.perf_counter() - t0)
+        wall = float(np.median(times))
+        visible = sum(s.cells.size for s in out)
+        sampled = sum(int(s.sampled.sum()) for s in out)
+        area = np.mean([s.fraction for s in out])
+        rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"{step:g} deg grid ({len(grid)} cells, built in {t_grid:.2f} s): "
+              f"{wall * 1e3:.0f} ms per 10-satellite snapshot (median of {n_rep}; "
+              f"{visible} visible pairs, {sampled} sampled x 30 runs; mean shadow fraction "
+              f"{area:.3f}); real-time factor at 1 update per sim second: {1.0 / wall:.2f}x; "
+              f"peak RSS {rss_mb:.0f} MB")
+
+
+if __name__ == "__main__":
+    main([float(a) for a in sys.argv[1:]] or [1.0, 0.25])

@@ -1,0 +1,276 @@
+"""Whole-Earth shadow engine: grids, visibility, scenarios, the trends of contract §8.
+
+Every Monte Carlo here has a fixed seed.  One satellite of a polar 500 km ring at its epoch
+(sub-satellite point near 0 N, 91 E) on a 1 deg grid (about 2000 visible cells) unless said.
+"""
+
+import numpy as np
+import pytest
+from dataclasses import replace
+
+from bellshadow_ros.core import shadows as sh
+from bellshadow_ros.core.geometry import enu_basis, geodetic_to_ecef, ground_links
+from bellshadow_ros.core.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
+from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.shadows import GroundEnd, ShadowParams, compute_shadow
+from bellshadow_ros.core.stations import GroundStation
+
+GRID = make_grid(1.0)
+
+
+@pytest.fixture(scope="module")
+def sat():
+    c = Constellation(polar_ring(1, 500e3, "2026-06-21T00:00:00Z"))
+    st = c.at(timescale().utc(2026, 6, 21, 0, 0))
+    return st.position_ecef_m[0], st.velocity_ecef_mps[0], \
+        float(np.degrees(st.latitude_rad[0])), float(np.degrees(st.longitude_rad[0]))
+
+
+def shadow(sat, scenario="single_downlink", reference=sh.SUBSATELLITE, seed=5, grid=GRID, **kw):
+    p = ShadowParams().with_(**kw)
+    return compute_shadow(np.random.default_rng(seed), scenario, "sat", sat[0], sat[1], 0, grid,
+                          p, reference)
+
+
+def frac(sat, scenario="single_downlink", **kw):
+    return shadow(sat, scenario, **kw).fraction
+
+
+# ------------------------------------------------------------------ grid and visibility
+
+@pytest.mark.parametrize("kind", ["latlon", "equal_area"])
+def test_grid_covers_the_earth(kind):
+    g = make_grid(2.0, kind)
+    assert g.total_area_m2 == pytest.approx(4 * np.pi * AUTHALIC_RADIUS_M ** 2, rel=1e-9)
+    if kind == "equal_area":
+        assert g.area_m2.max() / g.area_m2.min() < 1.1
+    nb = neighbours(g, np.arange(len(g)))
+    assert (nb[:, :2] >= 0).all()            # east/west always exist (longitude wraps)
+    assert (nb[g.band == 0, 2] == -1).all()  # nothing south of the southernmost band
+
+
+def test_bad_grid_and_inputs_are_refused(sat):
+    with pytest.raises(ValueError, match="whole number"):
+        make_grid(0.7)
+    with pytest.raises(ValueError, match="grid kind"):
+        make_grid(1.0, "hex")
+    with pytest.raises(ValueError, match="scenario must be one of"):
+        shadow(sat, "triple_downlink")
+    with pytest.raises(ValueError, match="t_acq_s"):
+        ShadowParams(t_acq_s=0.0)
+    with pytest.raises(ValueError, match="p_sw"):
+        ShadowParams(p_sw=1.5)
+    with pytest.raises(ValueError, match="non-finite"):
+        compute_shadow(np.random.default_rng(0), "single_downlink", "s", [np.nan, 0, 0],
+                       [0, 0, 0], 0, GRID)
+
+
+def test_visible_cells_match_brute_force_elevation(sat):
+    """The pre-selection by central angle never drops a visible cell."""
+    cells, _ = sh.visible_cells(GRID, sat[0])
+    enu = enu_basis(np.radians(GRID.latitude_deg), np.radians(GRID.longitude_deg))
+    g = ground_links(sat[0][None, :], sat[1][None, :], GRID.position_m, enu)
+    np.testing.assert_array_equal(cells, np.flatnonzero(g.elevation_rad >= 0))
+
+
+@pytest.mark.parametrize("scenario", ["single_downlink", "single_uplink", "double_downlink",
+                                      "swap", "qber", "qcs_precision", "qcs_secure"])
+def test_every_shadow_lies_inside_its_visibility_shadow(sat, scenario):
+    s = shadow(sat, scenario, t_acq_s=1e-2)
+    visible, _ = sh.visible_cells(GRID, sat[0])
+    assert set(s.cells[s.passed]) <= set(visible)
+    assert s.shadow_area_m2 <= s.visibility_area_m2
+    assert s.shadow_area_m2 > 0, scenario
+    assert 0 < s.fraction <= 1
+    if scenario == "qber":
+        assert (s.qber[s.passed] < 0.11).all()
+
+
+def test_same_seed_same_shadow(sat):
+    a, b = shadow(sat, seed=3), shadow(sat, seed=3)
+    np.testing.assert_array_equal(a.passed, b.passed)
+    np.testing.assert_array_equal(a.s_mean, b.s_mean)
+    assert (a.passed != shadow(sat, seed=4).passed).any()  # the edge is finite statistics
+
+
+def test_chunking_bounds_memory_and_skipped_cells_cannot_pass(sat):
+    """Small chunks give a valid shadow of the same size; cells skipped by the prescreen have
+    a vanishing pass bound and sampling them anyway never passes."""
+    small = shadow(sat, max_elements=2000)
+    big = shadow(sat)
+    assert small.fraction == pytest.approx(big.fraction, abs=0.02)
+    assert (~big.sampled).any() and not big.passed[~big.sampled].any()
+    everything = shadow(sat, skip_below=0.0)
+    assert everything.sampled.all()
+    assert not everything.passed[~big.sampled].any()
+
+
+# ------------------------------------------------------------------ trends (contract §8)
+
+def test_shadow_grows_with_t_acq(sat):
+    f = [frac(sat, t_acq_s=t, accidental_model="paper") for t in (1e-4, 1e-3, 1e-2)]
+    assert f[0] < f[1] < f[2]
+    assert f[2] > 1.5 * f[1]
+
+
+def test_shadow_shrinks_with_background_paper_model(sat):
+    f = [frac(sat, background_hz=b, accidental_model="paper") for b in (1e3, 1e4, 1e5)]
+    assert f[0] > f[1] > f[2] and f[2] < 0.5 * f[0]
+
+
+def test_shadow_shrinks_with_dark_counts_paper_model(sat):
+    f = [frac(sat, dark_count_hz=d, sat_dark_count_hz=d, accidental_model="paper")
+         for d in (1e2, 1e4)]
+    assert f[0] > 1.15 * f[1]
+
+
+def test_physical_model_background_matters_little(sat):
+    """Contract §3: with multi-pair accidentals the background hardly moves the shadow."""
+    f = [frac(sat, background_hz=b, accidental_model="physical") for b in (1e3, 1e5)]
+    assert f[1] == pytest.approx(f[0], abs=0.03)
+
+
+@pytest.mark.parametrize("model", ["paper", "physical"])
+def test_shadow_shrinks_with_n_sigma(sat, model):
+    f = [frac(sat, n_sigma=n, accidental_model=model) for n in (1.0, 2.0, 3.0)]
+    assert f[0] > f[1] > f[2] > 0
+
+
+@pytest.mark.parametrize("air_mass,lo", [("secz", 0.55), ("kasten_young", 0.55)])
+def test_no_noise_ample_statistics_fills_all_but_the_horizon(sat, air_mass, lo):
+    """No noise, 1 s runs: every cell above 10 deg elevation passes; the cells lost are near
+    the horizon, where the air mass kills the link (fraction about 0.62 secz, 0.65 K-Y)."""
+    p = ShadowParams(t_acq_s=1.0, ground=GroundEnd(background_hz=0.0, dark_count_hz=0.0),
+                     sat_dark_count_hz=0.0)
+    p = replace(p, hardware=replace(p.hardware, air_mass_model=air_mass))
+    s = compute_shadow(np.random.default_rng(1), "single_downlink", "s", sat[0], sat[1], 0,
+                       GRID, p)
+    _, el = sh.visible_cells(GRID, sat[0])
+    el_deg = np.degrees(el)
+    assert s.passed[el_deg >= 10.0].all()
+    assert not s.passed[el_deg < 2.0].any()
+    assert lo < s.fraction < 0.9
+
+
+def test_double_downlink_is_symmetric_only_about_the_subsatellite_point(sat):
+    s = shadow(sat, "double_downlink", t_acq_s=1e-2)
+    lat, lon = s.centroid_deg()
+    assert abs(lat - sat[2]) < 1.0 and abs(lon - sat[3]) < 1.0
+    off = GroundStation("off", sat[2] + 6.0, sat[3])
+    s = shadow(sat, "double_downlink", off, t_acq_s=1e-2)
+    lat_s = s.latitude_deg[s.passed]
+    assert lat_s.size > 20
+    north, south = (lat_s > off.latitude_deg).sum(), (lat_s < off.latitude_deg).sum()
+    assert south > 3 * max(north, 1)  # pulled towards the satellite, not centred on the station
+    assert s.centroid_deg()[0] < off.latitude_deg - 3.0
+
+
+def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
+    """Double downlink, paper model, 10 ms, reference under the satellite: (100 Hz at the
+    reference, 10 kHz at the other station) is close to (10 kHz, 10 kHz), not (1 kHz, 1 kHz)."""
+    def area(ref_bkg, cell_bkg):
+        ref = GroundStation("ref", sat[2], sat[3], background_rate_hz=ref_bkg)
+        return shadow(sat, "double_downlink", ref, background_hz=cell_bkg, t_acq_s=1e-2,
+                      accidental_model="paper").shadow_area_m2
+    asym, high, mid = area(100.0, 1e4), area(1e4, 1e4), area(1e3, 1e3)
+    assert abs(asym - high) < abs(asym - mid)
+    assert high < 0.85 * mid
+
+
+def test_swap_shrinks_with_p_sw_and_vanishes_below_threshold(sat):
+    """1 kHz background, 100 Hz dark counts, 10 ms: larger than the double downlink at 0.9,
+    smaller at 0.75, gone at 0.72 and below (threshold found: between 0.72 and 0.73)."""
+    kw = dict(background_hz=1e3, dark_count_hz=100.0, sat_dark_count_hz=100.0, t_acq_s=1e-2,
+              accidental_model="paper")
+    dd = frac(sat, "double_downlink", **kw)
+    f = {p: frac(sat, "swap", p_sw=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.7)}
+    assert f[0.9] > dd > f[0.75] > 0
+    assert f[0.9] > f[0.8] > f[0.75]
+    assert f[0.72] == 0 and f[0.7] == 0
+
+
+def test_qcs_secure_is_inside_precision_and_uplink_is_smaller(sat):
+    prec = shadow(sat, "qcs_precision", t_acq_s=1e-2)
+    sec = shadow(sat, "qcs_secure", t_acq_s=1e-2)
+    np.testing.assert_array_equal(prec.cells, sec.cells)
+    assert not (sec.passed & ~prec.passed).any()
+    assert np.isfinite(prec.t_bin_s[prec.passed]).all()
+    assert (prec.t_bin_s[prec.passed] <= 1e-9).all()
+    assert frac(sat, "single_uplink") < frac(sat, "single_downlink")
+
+
+# ------------------------------------------------------------------ constellation
+
+def test_constellation_connectivity_hand_checked():
+    """Three satellites on the equator at 0, 30, 60 deg E, 500 km: links 0-1 and 1-2 clear
+    the Earth + 100 km (closest approach 6637 km), 0-2 does not (5950 km)."""
+    r = 6378137.0 + 500e3
+    lons = np.radians([0.0, 30.0, 60.0])
+    pos = np.stack([r * np.cos(lons), r * np.sin(lons), np.zeros(3)], axis=-1)
+    adj = sh.space_link_graph(pos, 100e3)
+    np.testing.assert_array_equal(adj, [[0, 1, 0], [1, 0, 1], [0, 1, 0]])
+    hops = sh.hop_counts(adj)
+    np.testing.assert_array_equal(hops, [[0, 1, 2], [1, 0, 1], [2, 1, 0]])
+    # station A under satellite 0 only; points B under sat 0, 1, 2, under nobody
+    a = np.array([True, False, False])
+    b = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]], bool)
+    n_hops, sa, sb = sh.connect(a, b, hops)
+    np.testing.assert_array_equal(n_hops, [0, 1, 2, -1])
+    np.testing.assert_array_equal(sb, [0, 1, 2, -1])
+    # cut the 1-2 link: the third point is no longer connected
+    adj2 = adj.copy()
+    adj2[1, 2] = adj2[2, 1] = False
+    assert sh.connect(a, b, sh.hop_counts(adj2))[0].tolist() == [0, 1, -1, -1]
+
+
+def test_constellation_shadow_of_three_satellites():
+    """The same three satellites: stations under each; the reference under satellite 0.
+    Cells under satellite 2 connect over two links (three swaps, p_sw**3); with p_sw = 1
+    they pass, with p_sw = 0.9 (0.73) they cannot: S <= 2 sqrt 2 * 0.73 < 2."""
+    r = 6378137.0 + 500e3
+    lons = np.radians([0.0, 30.0, 60.0])
+    pos = np.stack([r * np.cos(lons), r * np.sin(lons), np.zeros(3)], axis=-1)
+    vel = np.stack([np.zeros(3), np.zeros(3), np.full(3, 7600.0)], axis=-1)
+    ref = GroundStation("ref", 0.0, 0.0, background_rate_hz=0.0, dark_count_rate_hz=0.0)
+    grid = make_grid(2.0)
+
+    def run(p_sw):
+        p = ShadowParams(t_acq_s=1e-2, p_sw=p_sw, ground=GroundEnd(background_hz=0.0,
+                         dark_count_hz=0.0), sat_dark_count_hz=0.0)
+        return sh.constellation_shadow(np.random.default_rng(2), ["s0", "s1", "s2"], pos, vel,
+                                       0, grid, p, ref)
+    s = run(1.0)
+    assert s.extra["reference_in_shadow_of"].tolist() == [True, False, False]
+    hops = s.extra["hops"]
+    lon = s.longitude_deg
+    near = lambda l0: (np.abs(lon - l0) < 2.0) & (np.abs(s.latitude_deg) < 2.0)
+    assert (hops[near(0.0)] == 0).all() and (hops[near(60.0)] == 2).all()
+    assert s.passed[near(0.0)].all() and s.passed[near(30.0)].all() and s.passed[near(60.0)].all()
+    s9 = run(0.9)
+    assert s9.passed[near(0.0)].all()                # one swap, 0.9: passes
+    assert not s9.passed[hops == 2].any()            # three swaps: 0.729 < 1/sqrt 2
+    assert s9.shadow_area_m2 < s.shadow_area_m2
+
+
+# ------------------------------------------------------------------ station time series
+
+def test_pair_series_over_a_pass():
+    """NYC - DC double downlink over the default config's pass (overhead NYC near 450 s)."""
+    c = Constellation(polar_ring(1, 500e3, "2026-06-21T00:00:00Z", raan_deg=197.0,
+                                 phase_deg=12.2))
+    t = timescale().utc(2026, 6, 21, 0, 0, np.arange(0.0, 901.0, 20.0))
+    st = c.at(t)
+    nyc = GroundStation("nyc", 40.7128, -74.0060)
+    dc = GroundStation("dc", 38.9072, -77.0369)
+    p = ShadowParams(t_acq_s=1e-2, settings=None)
+    res = sh.pair_series(np.random.default_rng(1), "double_downlink", st.position_ecef_m[0],
+                         st.velocity_ecef_mps[0], dc, p, station_a=nyc)
+    assert res["visible"].any() and not res["visible"].all()
+    assert res["passed"].any()
+    assert not res["passed"][~res["visible"]].any()
+    t_pass = 20.0 * np.flatnonzero(res["passed"])
+    assert abs(t_pass.mean() - 450) < 120
+    assert (res["margin"][res["passed"]] >= 2).all()
+    q = sh.pair_series(np.random.default_rng(1), "qber", st.position_ecef_m[0],
+                       st.velocity_ecef_mps[0], dc, p, station_a=nyc)
+    assert np.nanmin(q["qber"]) < 0.11
