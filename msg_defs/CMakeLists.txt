@@ -19,6 +19,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BellTestArray.msg"
   "msg/BellShadow.msg"
   "srv/RegisterGroundStation.srv"
+  "srv/ComputeShadow.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

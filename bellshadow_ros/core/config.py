@@ -146,8 +146,17 @@ SCHEMA = {
         "grid_step_deg": _f("float", 1.0, min=0.05, max=10.0),
         "grid_kind": _f("str", "latlon", choices=("latlon", "equal_area")),
         "period_s": _f("float", 10.0, min=0.01, max=1e6, doc="sim seconds between shadows"),
-        "scenarios": _f("list[str]", ["single_downlink"]),
+        "scenarios": _f("list[str]", ["single_downlink"],
+                        choices=("single_downlink", "single_uplink", "double_downlink", "swap",
+                                 "qber", "qcs_precision", "qcs_secure", "constellation")),
         "reference_station": _f("str", "subsatellite", doc="double downlink / swap reference"),
+        "swap_probability": _f("float", 0.9, min=0.0, max=1.0, doc="p_sw per swap"),
+        "qber_max": _f("float", 0.11, min=0.0, max=0.5, doc="QBER shadow: QBER below this"),
+        "qcs_n_min": _f("float", 30.0, min=1.0, max=1e9, doc="QCS: minimum mean pairs N_min"),
+        "qcs_target_s": _f("float", 1e-9, min=1e-15, max=1.0, doc="QCS: precision target t_bin"),
+        "max_elements": _f("int", 65536, min=1024, max=2**31, doc="table entries per chunk"),
+        "skip_below_probability": _f("float", 1e-12, min=0.0, max=1e-3,
+                                     doc="cells that provably pass with less are not sampled"),
     },
     # --- rerun_recorder node (issue: live shadows in Rerun). Keys owned by that node.
     "recorder": {

@@ -33,3 +33,24 @@ float64 t_acq_s
 # Totals, square metres.
 float64 visibility_area_m2
 float64 shadow_area_m2
+
+# --- added by the shadow node (issue: Bell shadows) ---
+# Sub-satellite point at the instant, degrees (NaN for a constellation shadow).
+float64 subsatellite_latitude_deg
+float64 subsatellite_longitude_deg
+# Per cell (same length as latitude_deg): pooled QBER over the key-basis coincidences of all
+# runs, fraction 0..1 (NaN where undefined: no key settings or no key-basis coincidence).
+float64[] qber
+# Per cell: runs without an S (strict rule: any makes the cell fail); -1 where the cell was not
+# sampled because it provably could not pass (pass probability below skip_below_probability).
+int32[] n_undefined_runs
+# Per cell, QCS scenarios only (else empty): sync precision t_bin, seconds (inf: no signal).
+float64[] t_bin_s
+# Shadow area / visibility-shadow area, 0..1 (NaN when nothing is visible).
+float64 shadow_fraction
+# Passing area fraction of the visible cells in the shadow's outer annulus (angular distance
+# from its centroid in 0.8..1.0 of the farthest shadow cell's), 0..1 (NaN if empty).
+float64 edge_density
+# Accidental model ("physical" or "paper") and swap success probability used (0..1).
+string accidental_model
+float64 swap_probability

@@ -1,0 +1,136 @@
+"""The shadow node in its own process, fed hand-made Ephemeris messages from this one."""
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from rclpy.node import Node
+
+from bellshadow_msgs.msg import BellShadow, Ephemeris
+from bellshadow_msgs.srv import ComputeShadow
+from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.convert import ephemeris_msg, time_msg, time_ns
+from bellshadow_ros.nodes.shadow_node import SERVICE_COMPUTE
+
+from rosproc import NodeProcess, spin_until
+
+START = "2026-06-21T00:00:00Z"
+START_NS = 1782000000 * 1_000_000_000  # 2026-06-21T00:00:00Z
+CONFIG = {
+    "seed": 7,
+    "time": {"start_utc": START},
+    "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1}]},
+    "hardware": {"sat_dark_count_rate_hz": 0.0},
+    "station_defaults": {"background_rate_hz": 0.0, "dark_count_rate_hz": 0.0},
+    "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
+    "bell": {"t_acq_s": 1e-3, "key_settings": False},
+    "shadow": {"grid_step_deg": 1.0, "period_s": 1.0,
+               "scenarios": ["single_downlink", "double_downlink"],
+               "reference_station": "subsatellite"},
+}
+INSTANTS_S = [0.0, 600.0, 1200.0, 2400.0]
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    path = tmp_path_factory.mktemp("shadow") / "config.yaml"
+    path.write_text(yaml.safe_dump(CONFIG))
+    proc = NodeProcess("shadow", str(path))
+    rclpy.init()
+    node = Node("shadow_probe")
+    yield proc, node
+    node.destroy_node()
+    rclpy.shutdown()
+    code = proc.stop()
+    assert code == 0, proc.output()
+
+
+def centroid(msg):
+    lat = np.radians(np.asarray(msg.latitude_deg))
+    lon = np.radians(np.asarray(msg.longitude_deg))
+    w = np.asarray(msg.cell_area_m2) * np.asarray(msg.in_shadow)
+    v = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
+    m = (v * w[:, None]).sum(axis=0)
+    m /= np.linalg.norm(m)
+    return m
+
+
+def unit(lat_deg, lon_deg):
+    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
+    return np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+
+
+def test_shadows_follow_the_satellite_and_service_computes_on_demand(graph):
+    proc, node = graph
+    assert proc.wait_for_output("shadows", 30.0), proc.output()
+    got = {"single_downlink": [], "double_downlink": []}
+    for sc in got:
+        node.create_subscription(BellShadow, f"/shadows/{sc}", got[sc].append, common.RELIABLE)
+    pub = node.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
+    assert spin_until(node, lambda: pub.get_subscription_count() > 0, 20.0), proc.output()
+    sats = polar_ring(1, 500e3, START)
+    c = Constellation(sats)
+    ts = timescale()
+    sent = {}
+    for t_s in INSTANTS_S:
+        st = c.at(ts.utc(2026, 6, 21, 0, 0, t_s))
+        ns = START_NS + int(t_s * 1e9)
+        sent[ns] = (float(np.degrees(st.latitude_rad[0])), float(np.degrees(st.longitude_rad[0])))
+        pub.publish(ephemeris_msg(st, sats, ns))
+        spin_until(node, lambda: False, 0.2)
+    assert spin_until(node, lambda: len(got["single_downlink"]) >= len(INSTANTS_S)
+                      and len(got["double_downlink"]) >= len(INSTANTS_S), 60.0), proc.output()
+
+    step_rad = np.radians(CONFIG["shadow"]["grid_step_deg"])
+    for msg in got["single_downlink"]:
+        ns = time_ns(msg.header.stamp)
+        assert ns in sent and msg.satellite_ids == ["ring_00"] and msg.header.frame_id == "earth"
+        n = len(msg.latitude_deg)
+        assert n > 1000 and len(msg.in_shadow) == len(msg.s_mean) == len(msg.qber) == n
+        assert all(msg.visible) and 0 < msg.shadow_area_m2 < msg.visibility_area_m2
+        assert 0 < msg.shadow_fraction < 1
+        sub = sent[ns]
+        assert msg.subsatellite_latitude_deg == pytest.approx(sub[0], abs=1e-6)
+        # at zero noise the shadow is centred under the satellite, within one grid step
+        ang = np.arccos(np.clip(centroid(msg) @ unit(*sub), -1, 1))
+        assert ang < step_rad, (ns, np.degrees(ang))
+    # and it moves with the satellite: the four centroids are far apart
+    cs = [centroid(m) for m in got["single_downlink"]]
+    assert min(np.arccos(np.clip(a @ b, -1, 1)) for i, a in enumerate(cs) for b in cs[i + 1:]) \
+        > np.radians(10)
+    for msg in got["double_downlink"]:
+        assert msg.reference_id == "subsatellite"
+        assert msg.shadow_area_m2 <= msg.visibility_area_m2
+
+    client = node.create_client(ComputeShadow, SERVICE_COMPUTE)
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(**kw):
+        fut = client.call_async(ComputeShadow.Request(**kw))
+        assert spin_until(node, fut.done, 60.0), proc.output()
+        return fut.result()
+
+    # the latest ephemeris, the same parameters: the same shadow as published
+    r = call(scenario="single_downlink")
+    assert r.success, r.reason
+    last = [m for m in got["single_downlink"] if time_ns(m.header.stamp) == max(sent)][0]
+    assert list(r.shadows[0].in_shadow) == list(last.in_shadow)
+    # an instant propagated by the node, longer runs: a larger shadow
+    t_ns = START_NS + 3000 * 10**9
+    r1 = call(scenario="single_downlink", stamp=time_msg(t_ns))
+    r10 = call(scenario="single_downlink", stamp=time_msg(t_ns), t_acq_s=1e-2, grid_step_deg=2.0)
+    assert r1.success and r10.success, (r1.reason, r10.reason)
+    assert time_ns(r10.shadows[0].header.stamp) == t_ns and r10.shadows[0].grid_step_deg == 2.0
+    assert r10.shadows[0].shadow_fraction > r1.shadows[0].shadow_fraction
+    r = call(scenario="double_downlink", reference_id="nyc", stamp=time_msg(t_ns))
+    assert r.success and r.shadows[0].reference_id == "nyc"
+    # refusals name the field
+    for kw, field in ((dict(scenario="triple"), "scenario"),
+                      (dict(scenario="swap", reference_id="atlantis"), "reference_id"),
+                      (dict(scenario="swap", swap_probability=1.5), "swap_probability"),
+                      (dict(scenario="single_downlink", satellite_ids=["nope"]), "satellite_ids"),
+                      (dict(scenario="single_downlink", grid_step_deg=0.7), "grid_step_deg")):
+        r = call(**kw)
+        assert not r.success and r.reason.startswith(field), (kw, r.reason)
+    assert proc.alive()
