@@ -62,6 +62,18 @@ def _qos_yaml(qos) -> str:
             "  avoid_ros_namespace_conventions: false\n")
 
 
+def _look_at(stations) -> tuple:
+    """Latitude and longitude, degrees, the 3D camera starts over: the configured stations'
+    mean direction (None, None without stations)."""
+    if not stations:
+        return None, None
+    lat = np.radians([s["latitude_deg"] for s in stations])
+    lon = np.radians([s["longitude_deg"] for s in stations])
+    v = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
+    x, y, z = v.mean(axis=0)
+    return float(np.degrees(np.arctan2(z, np.hypot(x, y)))), float(np.degrees(np.arctan2(y, x)))
+
+
 def _str_param(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, read_only=True,
                                description=description)
@@ -99,14 +111,16 @@ class RerunRecorderNode(Node):
         if mode not in MODES:
             raise ConfigError(f"parameter mode: {mode!r} is not one of {', '.join(MODES)}")
 
+        look_at = _look_at(cfg["ground_stations"])
         self.sinks = open_sinks(
             mode, rrd_path=self.get_parameter("rrd_path").value,
             connect_url=self.get_parameter("connect_url").value,
             grpc_port=self.get_parameter("grpc_port").value,
-            web_port=self.get_parameter("web_port").value, blueprint=default_blueprint())
+            web_port=self.get_parameter("web_port").value,
+            blueprint=default_blueprint(*look_at))
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
                                    track_step_s=rc["track_step_s"])
-        self.scene.start()
+        self.scene.start(look_at if look_at[0] is not None else None)
         self.mcap = None
         mcap_path = self.get_parameter("mcap_path").value
         if mcap_path:

@@ -2,14 +2,32 @@
 
 from __future__ import annotations
 
+import math
+
 import rerun.blueprint as rrb
 
+from ..core.geometry import WGS84_A_M
+from . import style
 
-def default_blueprint() -> rrb.Blueprint:
-    """3D globe (ECEF km) | map over [S per link; QBER; coincidence rate; shadow area]."""
+#: Camera distance from the Earth's centre, Earth radii.
+EYE_DISTANCE_RE = 3.2
+
+
+def default_blueprint(look_at_lat_deg: float | None = None,
+                      look_at_lon_deg: float | None = None) -> rrb.Blueprint:
+    """3D globe (ECEF km), camera over (look_at_lat_deg, look_at_lon_deg) if given, | the map
+    over tabs of time series: CHSH S +- n sigma per link, QBER, coincidence rate, shadow area."""
+    eye = None
+    if look_at_lat_deg is not None and look_at_lon_deg is not None:
+        la, lo = math.radians(look_at_lat_deg), math.radians(look_at_lon_deg)
+        r = EYE_DISTANCE_RE * WGS84_A_M * style.SCENE_PER_M
+        eye = rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital, look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0],
+            position=[r * math.cos(la) * math.cos(lo), r * math.cos(la) * math.sin(lo),
+                      r * math.sin(la)])
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world"),
+            rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world", eye_controls=eye),
             rrb.Vertical(
                 rrb.MapView(name="Map", origin="/map", zoom=2.0),
                 rrb.Tabs(
@@ -24,5 +42,6 @@ def default_blueprint() -> rrb.Blueprint:
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
         collapse_panels=False,
     )

@@ -11,24 +11,17 @@ from . import style
 #: Cities a viewer can orient by: name, latitude degrees north, longitude degrees east.
 CITIES = (
     ("New York", 40.7128, -74.0060), ("Boston", 42.3601, -71.0589),
-    ("Washington", 38.9072, -77.0369), ("Toronto", 43.6532, -79.3832),
-    ("Chicago", 41.8781, -87.6298), ("Los Angeles", 34.0522, -118.2437),
-    ("Mexico City", 19.4326, -99.1332), ("Vancouver", 49.2827, -123.1207),
-    ("Anchorage", 61.2181, -149.9003), ("Honolulu", 21.3069, -157.8583),
-    ("Bogota", 4.7110, -74.0721), ("Lima", -12.0464, -77.0428),
+    ("Washington", 38.9072, -77.0369), ("Los Angeles", 34.0522, -118.2437),
+    ("Mexico City", 19.4326, -99.1332), ("Anchorage", 61.2181, -149.9003),
+    ("Honolulu", 21.3069, -157.8583), ("Lima", -12.0464, -77.0428),
     ("Sao Paulo", -23.5505, -46.6333), ("Buenos Aires", -34.6037, -58.3816),
-    ("Reykjavik", 64.1466, -21.9426), ("London", 51.5074, -0.1278),
-    ("Paris", 48.8566, 2.3522), ("Madrid", 40.4168, -3.7038),
-    ("Berlin", 52.5200, 13.4050), ("Rome", 41.9028, 12.4964),
-    ("Moscow", 55.7558, 37.6173), ("Istanbul", 41.0082, 28.9784),
-    ("Cairo", 30.0444, 31.2357), ("Lagos", 6.5244, 3.3792),
-    ("Nairobi", -1.2921, 36.8219), ("Cape Town", -33.9249, 18.4241),
-    ("Dubai", 25.2048, 55.2708), ("Mumbai", 19.0760, 72.8777),
-    ("Delhi", 28.6139, 77.2090), ("Singapore", 1.3521, 103.8198),
-    ("Beijing", 39.9042, 116.4074), ("Shanghai", 31.2304, 121.4737),
-    ("Tokyo", 35.6762, 139.6503), ("Seoul", 37.5665, 126.9780),
-    ("Sydney", -33.8688, 151.2093), ("Perth", -31.9505, 115.8605),
-    ("Auckland", -36.8485, 174.7633), ("McMurdo", -77.8419, 166.6863),
+    ("Reykjavik", 64.1466, -21.9426), ("London", 51.5074, -0.1278), ("Paris", 48.8566, 2.3522),
+    ("Berlin", 52.5200, 13.4050), ("Moscow", 55.7558, 37.6173), ("Cairo", 30.0444, 31.2357),
+    ("Lagos", 6.5244, 3.3792), ("Nairobi", -1.2921, 36.8219), ("Cape Town", -33.9249, 18.4241),
+    ("Mumbai", 19.0760, 72.8777), ("Singapore", 1.3521, 103.8198),
+    ("Beijing", 39.9042, 116.4074), ("Tokyo", 35.6762, 139.6503),
+    ("Sydney", -33.8688, 151.2093), ("Auckland", -36.8485, 174.7633),
+    ("McMurdo", -77.8419, 166.6863),
 )
 
 #: Height of drawn surface features above the ellipsoid, metres (keeps them above the globe).
@@ -52,9 +45,16 @@ def graticule_lat_lon(step_deg: float = 15.0, sample_deg: float = 2.0):
     return parallels, meridians
 
 
-def log_earth(rec: rr.RecordingStream, graticule_step_deg: float = 15.0) -> None:
+def log_earth(rec: rr.RecordingStream, graticule_step_deg: float = 15.0,
+              label_near_deg: tuple | None = None, label_radius_deg: float = 75.0) -> None:
     """Log the static Earth: globe (WGS84 ellipsoid), graticule (equator and prime meridian
-    brighter), labelled cities; and the cities on the map."""
+    brighter), labelled cities; and the cities on the map.
+
+    Rerun draws labels through the globe, so with ``label_near_deg`` = (lat, lon) only the
+    cities within ``label_radius_deg`` of it (the hemisphere the camera starts over) carry a
+    visible label (``/world/earth/cities``); the others are points whose name shows on hover
+    (``/world/earth/cities_far``).
+    """
     a_km, b_km = WGS84_A_M * style.SCENE_PER_M, WGS84_B_M * style.SCENE_PER_M
     rec.log("/world/earth/globe", rr.Ellipsoids3D(
         half_sizes=[[a_km, a_km, b_km]], colors=[style.GLOBE], fill_mode="solid"), static=True)
@@ -70,9 +70,19 @@ def log_earth(rec: rr.RecordingStream, graticule_step_deg: float = 15.0) -> None
     names = [c[0] for c in CITIES]
     lat = np.array([c[1] for c in CITIES])
     lon = np.array([c[2] for c in CITIES])
-    rec.log("/world/earth/cities", rr.Points3D(
-        surface_points_km(lat, lon), labels=names, colors=style.CITY,
-        radii=rr.Radius.ui_points(2.5), show_labels=True), static=True)
+    near = np.ones(len(names), bool)
+    if label_near_deg is not None:
+        la0, lo0 = np.radians(label_near_deg)
+        cos_d = (np.sin(la0) * np.sin(np.radians(lat))
+                 + np.cos(la0) * np.cos(np.radians(lat)) * np.cos(np.radians(lon) - lo0))
+        near = cos_d >= np.cos(np.radians(label_radius_deg))
+    for entity, sel, show in (("/world/earth/cities", near, True),
+                              ("/world/earth/cities_far", ~near, False)):
+        if sel.any():
+            rec.log(entity, rr.Points3D(
+                surface_points_km(lat[sel], lon[sel]), labels=[n for n, k in zip(names, sel) if k],
+                colors=style.CITY, radii=rr.Radius.ui_points(2.5), show_labels=show),
+                static=True)
     rec.log("/map/cities", rr.GeoPoints(lat_lon=np.column_stack([lat, lon]),
                                         colors=style.CITY, radii=rr.Radius.ui_points(3.0)),
             static=True)

@@ -42,9 +42,10 @@ class SceneRecorder:
     def set_time(self, unix_ns: int) -> None:
         self.rec.set_time(TIMELINE, timestamp=np.datetime64(int(unix_ns), "ns"))
 
-    def start(self) -> None:
-        """Static content: the Earth and the plot styles of the reference lines."""
-        log_earth(self.rec)
+    def start(self, look_at_deg: tuple | None = None) -> None:
+        """Static content: the Earth (city labels near ``look_at_deg`` = (lat, lon) if given)
+        and the plot styles of the reference lines."""
+        log_earth(self.rec, label_near_deg=look_at_deg)
         plots.log_reference_styles(self.rec)
 
     # ------------------------------------------------------------------ satellites
