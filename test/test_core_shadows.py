@@ -274,3 +274,33 @@ def test_pair_series_over_a_pass():
     q = sh.pair_series(np.random.default_rng(1), "qber", st.position_ecef_m[0],
                        st.velocity_ecef_mps[0], dc, p, station_a=nyc)
     assert np.nanmin(q["qber"]) < 0.11
+
+
+def _intervals(mask, gap=30):
+    """Number of passing intervals, merging gaps shorter than ``gap`` samples."""
+    idx = np.flatnonzero(mask)
+    return 0 if idx.size == 0 else 1 + int((np.diff(idx) > gap).sum())
+
+
+def test_us_east_pairs_pass_in_two_to_three_peaks_a_day():
+    """Contract §8: a polar 500 km satellite (the default config's orbit), double downlink,
+    10 ms, 10 kHz background, paper model: S_mean - sigma >= 2 in 2-3 peaks a day for
+    NYC-DC, NYC-Boston, DC-Boston, and QBER < 11 % wherever the Bell test passes steadily."""
+    c = Constellation(polar_ring(1, 500e3, "2026-06-21T00:00:00Z", raan_deg=197.0,
+                                 phase_deg=12.2))
+    tt = np.arange(0.0, 86400.0, 10.0)
+    st = c.at(timescale().utc(2026, 6, 21, 0, 0, tt))
+    pos, vel = st.position_ecef_m[0], st.velocity_ecef_mps[0]
+    cities = {"nyc": (40.7128, -74.0060), "dc": (38.9072, -77.0369),
+              "boston": (42.3601, -71.0589)}
+    p = ShadowParams(t_acq_s=1e-2, accidental_model="paper")
+    for a, b in (("nyc", "dc"), ("nyc", "boston"), ("dc", "boston")):
+        sa = GroundStation(a, *cities[a], background_rate_hz=1e4)
+        sb = GroundStation(b, *cities[b], background_rate_hz=1e4)
+        r = sh.pair_series(np.random.default_rng(1), "double_downlink", pos, vel, sb, p,
+                           station_a=sa)
+        assert 2 <= _intervals(r["passed"]) <= 3, (a, b)
+        q = sh.pair_series(np.random.default_rng(2), "qber", pos, vel, sb, p, station_a=sa)
+        steady = r["passed"] & np.roll(r["passed"], 1) & np.roll(r["passed"], -1)
+        assert steady.sum() >= 10
+        assert (q["qber"][steady] < 0.11).mean() > 0.9, (a, b)

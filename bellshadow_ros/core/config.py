@@ -152,6 +152,8 @@ SCHEMA = {
         "reference_station": _f("str", "subsatellite", doc="double downlink / swap reference"),
         "swap_probability": _f("float", 0.9, min=0.0, max=1.0, doc="p_sw per swap"),
         "qber_max": _f("float", 0.11, min=0.0, max=0.5, doc="QBER shadow: QBER below this"),
+        "qber_min_key_coincidences": _f("int", 1, min=1, max=2**31,
+                                        doc="QBER shadow: key-basis coincidences it needs"),
         "qcs_n_min": _f("float", 30.0, min=1.0, max=1e9, doc="QCS: minimum mean pairs N_min"),
         "qcs_target_s": _f("float", 1e-9, min=1e-15, max=1.0, doc="QCS: precision target t_bin"),
         "max_elements": _f("int", 65536, min=1024, max=2**31, doc="table entries per chunk"),

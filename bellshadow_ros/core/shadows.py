@@ -23,7 +23,9 @@ Scenarios (:data:`SCENARIOS`), per-end transmittance and noise from :mod:`.chann
 ``swap``             two single downlinks (satellite-reference, satellite-cell) joined by an
                      entanglement swap of success probability ``p_sw`` (counts.SwapBudget).
 ``qber``             the double downlink against the reference with the QKD settings
-                     (:meth:`bell.Settings.qkd`): in the shadow where the pooled QBER < ``qber_max``.
+                     (:meth:`bell.Settings.qkd`): in the shadow where the QBER pooled over the
+                     runs is defined and < ``qber_max`` (and, optionally, rests on at least
+                     ``qber_min_key`` key-basis coincidences; default 1, the bare definition).
 ``qcs_precision``    clock-sync precision ``t_bin = N_min |v_rad| / (R eta_up c)`` <= target
                      (eta_up = uplink transmittance x kappa_gs, the paper's eta_up).
 ``qcs_secure``       ``qcs_precision`` intersected with the single-uplink Bell shadow at 1 sigma.
@@ -102,6 +104,7 @@ class ShadowParams:
     settings: Settings | None = None
     p_sw: float = 0.9
     qber_max: float = 0.11
+    qber_min_key: int = 1
     qcs_n_min: float = 30.0
     qcs_target_s: float = 1e-9
     atmosphere_margin_m: float = 100e3
@@ -158,6 +161,7 @@ class ShadowParams:
             tau_c_s=b["coincidence_window_s"], accidental_model=b["accidental_model"],
             settings=Settings.qkd() if b["key_settings"] else Settings.chsh(),
             p_sw=s.get("swap_probability", 0.9), qber_max=s.get("qber_max", 0.11),
+            qber_min_key=int(s.get("qber_min_key_coincidences", 1)),
             qcs_n_min=s.get("qcs_n_min", 30.0), qcs_target_s=s.get("qcs_target_s", 1e-9),
             atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
             max_elements=int(s.get("max_elements", 1 << 16)),
@@ -301,6 +305,7 @@ def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
     B = ends.eta_down.shape[0] if ends.eta_down is not None else ends.eta_up.shape[0]
     out = {k: np.full(B, np.nan) for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run")}
     out["n_undefined"] = np.full(B, -1, dtype=np.int64)
+    out["n_key"] = np.zeros(B, dtype=np.int64)
     out["passed_test"] = np.zeros(B, dtype=bool)
     settings = _settings_of(scenario, p)
     chunk = max(1, int(p.max_elements) // (int(p.n_runs) * settings.n_a * settings.n_b * 4))
@@ -317,6 +322,7 @@ def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
         out["s_mean"][sel], out["s_sigma"][sel] = t.s_mean, t.sigma_s
         out["n_undefined"][sel], out["qber"][sel] = t.n_undefined, t.qber
         out["coincidences_per_run"][sel] = t.coincidences_per_run
+        out["n_key"][sel] = t.n_key
         out["passed_test"][sel] = t.passed
     out["sampled"] = sampled
     out["pass_bound"] = bound
@@ -515,7 +521,8 @@ def _evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, 
     out["t_bin_s"] = np.full(B, np.nan)
     if scenario == "qber":
         with np.errstate(invalid="ignore"):
-            passed = np.isfinite(out["qber"]) & (out["qber"] < p.qber_max)
+            passed = np.isfinite(out["qber"]) & (out["qber"] < p.qber_max) \
+                & (out["n_key"] >= p.qber_min_key)
     if scenario in ("qcs_precision", "qcs_secure"):
         tb = qcs_precision_s(eta_up[:, 0] * p.ground.detector_efficiency, rr0, p)
         out["t_bin_s"] = tb
