@@ -13,10 +13,10 @@ from bellshadow_ros.core.ephemeris import EphemerisModel
 from bellshadow_ros.core.links import hardware_from_config
 
 # The default ring passes overhead New York City about 480 s after 00:00 (86 deg elevation),
-# visible from about 140 s to 810 s.  Sim time starts at 00:02:20 so the pass starts at once.
+# visible from about 140 s to 810 s.  Sim time starts at 00:01:00: 80 sim s for the nodes to discover each other first.
 PASS_CONFIG = {
     "seed": 4242,
-    "time": {"start_utc": "2026-06-21T00:02:20Z", "time_scale": 50.0},
+    "time": {"start_utc": "2026-06-21T00:01:00Z", "time_scale": 60.0},
     "constellation": {"synthetic": [{
         "kind": "polar_ring", "n_satellites": 1, "altitude_m": 500e3, "raan_deg": 197.0,
         "phase_deg": 12.2, "epoch_utc": "2026-06-21T00:00:00Z"}]},
@@ -27,7 +27,7 @@ PASS_CONFIG = {
     "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
     "link_emulator": {"test_period_s": 10.0},
 }
-PASS_END_S = 680.0   # sim seconds after start: the satellite has set at NYC
+PASS_END_S = 760.0   # sim seconds after start: the satellite has set at NYC
 
 
 def write_config(tmp_path, **overrides) -> str:

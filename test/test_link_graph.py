@@ -17,7 +17,7 @@ from bellshadow_msgs.msg import BellTest, CoincidenceCounts
 from bellshadow_ros.core.bell import bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.convert import time_ns
-from bellshadow_ros.nodes.convert_links import counts_table, topic_bell, topic_counts
+from bellshadow_ros.nodes.convert_links import STREAM, counts_table, topic_bell, topic_counts
 
 from linkgraph import PASS_END_S, Inbox, Library, write_config
 from rosproc import NodeProcess, spin_until
@@ -37,8 +37,8 @@ def probe():
 def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
     """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes."""
     procs = {n: NodeProcess(n, path) for n in nodes}
-    counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), common.RELIABLE)
-    tests = Inbox(probe, BellTest, topic_bell(LINK), common.RELIABLE)
+    counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
+    tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     try:
         for n, p in procs.items():
@@ -57,8 +57,10 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
             assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
         return counts, tests, lib, procs
     finally:
-        for p in procs.values():
+        for n, p in procs.items():
             p.stop()
+            warnings = [l for l in p.output().splitlines() if "WARN" in l or "ERROR" in l]
+            print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
 
 
 def check_verdicts(tests, lib):
@@ -94,11 +96,59 @@ def test_count_mode_pass_matches_library(probe, tmp_path):
     assert len(counts.msgs) > 500 and len(tests.msgs) > 20
     # per-window results equal the library's, window by window
     seqs = [m.sequence for m in counts.msgs]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "lost or reordered windows"
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
     for m in counts.msgs[:: max(1, len(counts.msgs) // 300)]:
         ref = lib.count_table(LINK, m.window_index)
         np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=f"window {m.window_index}")
         assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
         assert m.source == "count" and m.scenario == "single_downlink"
+    check_tests_equal_library(tests, counts, lib)
+    check_verdicts(tests, lib)
+
+
+def test_click_mode_pass_matches_library(probe, tmp_path):
+    path = write_config(tmp_path, link_emulator={"test_period_s": 10.0, "click_links": [LINK]})
+    counts, tests, lib, _ = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"])
+    assert len(counts.msgs) > 500 and len(tests.msgs) > 20
+    seqs = [m.sequence for m in counts.msgs]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    for m in counts.msgs[:: max(1, len(counts.msgs) // 150)]:
+        ref = lib.click_table(LINK, m.window_index)
+        np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=f"window {m.window_index}")
+        assert (m.singles_a, m.singles_b) == (int(ref.singles_a.sum()), int(ref.singles_b.sum()))
+        assert m.source == "click"
+    check_tests_equal_library(tests, counts, lib)
+    check_verdicts(tests, lib)
+
+
+def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
+    path = write_config(tmp_path, link_emulator={"test_period_s": 10.0, "click_links": [LINK]})
+    restarted = {}
+
+    def kill_and_restart(procs, node, clock, lib):
+        t_kill = lib.model.start_unix_ns + int(250e9)
+        assert spin_until(node, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= t_kill,
+                          30.0)
+        procs["coincidence"].kill9()
+        restarted["at_ns"] = time_ns(clock.msgs[-1].clock)
+        spin_until(node, lambda: False, 1.5)       # ~90 sim s: several tests' windows are lost
+        procs["coincidence"] = NodeProcess("coincidence", path)
+
+    counts, tests, lib, procs = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"],
+                                         during=kill_and_restart)
+    seqs = [m.sequence for m in counts.msgs]
+    gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    assert len(gaps) == 1 and gaps[0][1] - gaps[0][0] > 30, gaps
+    lost = gaps[0][1] - gaps[0][0] - 1
+    before = [t for t in tests.msgs if t.last_sequence <= gaps[0][0]]
+    after = [t for t in tests.msgs if t.first_sequence >= gaps[0][1]]
+    assert before and after
+    assert all(t.windows_lost == 0 for t in before)
+    assert all(t.windows_lost == lost for t in after), (lost, [t.windows_lost for t in after])
+    # no test spans the gap, and the windows after the restart are the library's
+    assert all(t.first_sequence >= gaps[0][1] or t.last_sequence <= gaps[0][0] for t in tests.msgs)
+    later = [m for m in counts.msgs if m.sequence >= gaps[0][1]]
+    for m in later[:: max(1, len(later) // 60)]:
+        np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
     check_tests_equal_library(tests, counts, lib)
     check_verdicts(tests, lib)

@@ -31,7 +31,7 @@ from ..core import emulation as em
 from ..core.bell import bell_test
 from . import common
 from .convert import time_msg
-from .convert_links import (TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
+from .convert_links import (STREAM, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
                             settings_of_counts, topic_bell, topic_counts)
 from .link_emulator_node import StationBook, load_link_config
 
@@ -118,9 +118,9 @@ class BellTestNode(Node):
     def _add_link(self, spec, settings):
         lid = spec.link_id
         self.links[lid] = LinkTests(self.n_runs)
-        self.bell_pubs[lid] = self.create_publisher(BellTest, topic_bell(lid), common.RELIABLE)
+        self.bell_pubs[lid] = self.create_publisher(BellTest, topic_bell(lid), STREAM)
         self.create_subscription(CoincidenceCounts, topic_counts(lid),
-                                 lambda m, lid=lid: self._on_counts(lid, m), common.RELIABLE)
+                                 lambda m, lid=lid: self._on_counts(lid, m), STREAM)
 
     def _on_counts(self, lid, m):
         why = check_counts(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,

@@ -15,8 +15,15 @@ import numpy as np
 from bellshadow_msgs.msg import BellTest as BellTestMsg
 from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks
 
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from ..core.emulation import LinkSample
 from .convert import time_msg, time_ns
+
+#: Clicks, counts and Bell tests: reliable and keep-all, so a slow reader slows the writer down
+#: instead of losing windows (a KEEP_LAST history drops bursts of windows under load).
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
 
 
 def topic_clicks(link_id: str, end: str) -> str:

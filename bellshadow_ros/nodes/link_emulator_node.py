@@ -33,7 +33,7 @@ from ..core.links import hardware_from_config
 from ..core.stations import StationError
 from . import common
 from .convert import station_from_msg
-from .convert_links import (Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
+from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
                             topic_counts)
 
 HISTORY = 32  # geometry samples kept
@@ -186,7 +186,7 @@ class LinkEmulatorNode(Node):
 
     def _publisher(self, msg_type, topic):
         if topic not in self.pubs:
-            self.pubs[topic] = self.create_publisher(msg_type, topic, common.RELIABLE)
+            self.pubs[topic] = self.create_publisher(msg_type, topic, STREAM)
         return self.pubs[topic]
 
     # ------------------------------------------------------------------ windows
