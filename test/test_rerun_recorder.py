@@ -154,7 +154,7 @@ def publish_everything(node, proc):
 @pytest.fixture(scope="module")
 def saved(ros, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
-    path = make_config(tmp)
+    path = make_config(tmp, mcap_path=str(tmp / "run.mcap"))
     proc = NodeProcess("rerun_recorder", path)
     try:
         sent = publish_everything(ros, proc)
@@ -163,7 +163,7 @@ def saved(ros, tmp_path_factory):
     assert code == 0, proc.output()
     from rerun.chunk import RrdReader
     store = RrdReader(str(tmp / "run.rrd")).store().stream().collect()
-    return sent, store, proc.output()
+    return sent, store, proc.output(), str(tmp / "run.mcap")
 
 
 def table(store, entity):
@@ -182,7 +182,7 @@ def col(t, name):
 
 
 def test_satellite_positions_equal_the_ephemeris_messages(saved):
-    sent, store, _ = saved
+    sent, store, _, _ = saved
     t = table(store, "/world/satellites")
     assert col(t, "sim_time") == [T0_NS + k * STEP_NS for k in range(N_STEPS)]
     positions = col(t, "/world/satellites:Points3D:positions")
@@ -199,7 +199,7 @@ def test_satellite_positions_equal_the_ephemeris_messages(saved):
 
 
 def test_link_s_series_equals_its_bell_tests(saved):
-    sent, store, _ = saved
+    sent, store, _, _ = saved
     for j, lid in enumerate(LINKS[:2]):
         t = table(store, f"/plots/s/{lid}/mean")
         assert col(t, "sim_time") == [T0_NS + k * STEP_NS for k in range(N_STEPS)]
@@ -221,7 +221,7 @@ def test_link_s_series_equals_its_bell_tests(saved):
 
 
 def test_links_are_coloured_by_their_verdict(saved):
-    _, store, _ = saved
+    _, store, _, _ = saved
     t = table(store, "/world/links")
     colors = col(t, "/world/links:LineStrips3D:colors")
     labels = col(t, "/world/links:LineStrips3D:labels")
@@ -234,11 +234,11 @@ def test_links_are_coloured_by_their_verdict(saved):
 
 
 def test_shadow_cells_count_and_colours(saved):
-    sent, store, _ = saved
+    sent, store, _, _ = saved
     sh = sent["shadow"]
     n = len(sh.latitude_deg)
-    for entity, comp in (("/world/shadows/single_downlink/cells", "Points3D:positions"),
-                         ("/map/shadows/single_downlink/cells", "GeoPoints:positions")):
+    for entity, comp in (("/world/shadows/single_downlink/ring_00/cells", "Points3D:positions"),
+                         ("/map/shadows/single_downlink/ring_00/cells", "GeoPoints:positions")):
         t = table(store, entity)
         assert col(t, "sim_time") == [T0_NS + 2 * STEP_NS]
         assert len(col(t, f"{entity}:{comp}")[0]) == n
@@ -253,11 +253,11 @@ def test_shadow_cells_count_and_colours(saved):
         assert ((rgba[inside, :3] >= lo - 0.5) & (rgba[inside, :3] <= hi + 0.5)).all()
         assert (rgba[~inside, 3] < style.CELL_ALPHA_IN).all()
         assert inside.sum() > 0 and (~inside).sum() > 0
-    geo = col(table(store, "/map/shadows/single_downlink/cells"),
-              "/map/shadows/single_downlink/cells:GeoPoints:positions")[0]
+    geo = col(table(store, "/map/shadows/single_downlink/ring_00/cells"),
+              "/map/shadows/single_downlink/ring_00/cells:GeoPoints:positions")[0]
     np.testing.assert_allclose(geo, np.column_stack([sh.latitude_deg, sh.longitude_deg]))
-    outline = col(table(store, "/map/shadows/single_downlink/visibility_outline"),
-                  "/map/shadows/single_downlink/visibility_outline:GeoLineStrings:line_strings")
+    entity = "/map/shadows/single_downlink/ring_00/visibility_outline"
+    outline = col(table(store, entity), f"{entity}:GeoLineStrings:line_strings")
     ring = np.array(outline[0][0])
     # The patch spans 30..54 N, 85..65 W: the outline is its boundary, half a cell outside.
     assert ring[:, 0].min() == pytest.approx(29.5) and ring[:, 0].max() == pytest.approx(54.5)
@@ -265,13 +265,38 @@ def test_shadow_cells_count_and_colours(saved):
 
 
 def test_stations_and_static_earth(saved):
-    _, store, out = saved
+    _, store, out, _ = saved
     t = table(store, "/world/stations")
     assert col(t, "/world/stations:Points3D:labels")[-1] == [s[0] for s in STATIONS]
     static = store.reader(index=None, contents="/world/earth/**").to_arrow_table()
     labels = static.column("/world/earth/cities:Points3D:labels").to_pylist()[0]
     assert "New York" in labels and "London" in labels
     assert "recorder stopped" in out
+
+
+def test_mcap_holds_the_topics_with_their_definitions(saved):
+    """The MCAP file decodes with its own embedded ros2msg schemas (as ros2 bag / Foxglove
+    would) and holds every message the recorder received."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    sent, _, _, mcap_path = saved
+    by_topic = {}
+    with open(mcap_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            by_topic.setdefault(channel.topic, []).append((schema.name, decoded))
+    assert {t: len(v) for t, v in by_topic.items()} == {
+        common.TOPIC_EPHEMERIS: N_STEPS, common.TOPIC_LINK_GEOMETRY: N_STEPS,
+        common.TOPIC_GROUND_STATIONS: 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1}
+    name, eph = by_topic[common.TOPIC_EPHEMERIS][-1]
+    assert name == "bellshadow_msgs/msg/Ephemeris"
+    assert [list(s.position_ecef_m) for s in eph.satellites] == \
+        [list(s.position_ecef_m) for s in sent["eph"][-1].satellites]
+    assert eph.header.stamp.sec == sent["eph"][-1].header.stamp.sec
+    _, shadow = by_topic["/shadows/single_downlink"][0]
+    assert list(shadow.in_shadow) == list(sent["shadow"].in_shadow)
 
 
 def test_serve_mode_listens_on_loopback_only(ros, tmp_path):

@@ -210,7 +210,7 @@ class RerunRecorderNode(Node):
 
     def _on_shadow(self, msg: BellShadow) -> None:
         self.scene.shadow(self._seen(msg.header.stamp), msg.scenario or "unnamed",
-                          np.asarray(msg.latitude_deg, float),
+                          list(msg.satellite_ids), np.asarray(msg.latitude_deg, float),
                           np.asarray(msg.longitude_deg, float), np.asarray(msg.s_mean, float),
                           np.asarray(msg.in_shadow, bool), np.asarray(msg.visible, bool),
                           msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2)

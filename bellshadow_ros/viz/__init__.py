@@ -13,14 +13,15 @@ Entity paths (3D in ECEF kilometres under ``/world``, the 2D map under ``/map``,
   /world/orbits                              LineStrips3D, one strip per satellite (past track)
   /world/stations                            Points3D, labelled
   /world/links                               LineStrips3D, visible links, coloured by verdict
-  /world/shadows/<scenario>/cells            Points3D, one per listed cell, coloured by S
-  /world/shadows/<scenario>/visibility_outline  LineStrips3D
+  /world/shadows/<scenario>/<sat>/cells      Points3D, one per listed cell, coloured by S
+  /world/shadows/<scenario>/<sat>/visibility_outline  LineStrips3D
+                                             (<sat>: the satellite id, or "constellation")
   /map/{cities,stations,satellites,ground_tracks}  GeoPoints / GeoLineStrings
-  /map/shadows/<scenario>/{cells,visibility_outline}
+  /map/shadows/<scenario>/<sat>/{cells,visibility_outline}
   /plots/s/<link_id>/{mean,lower,upper}, /plots/s/local_bound (S = 2)
   /plots/qber/<link_id>, /plots/qber/security_limit (0.11)
   /plots/rate/<link_id>                      coincidence rate, hertz
-  /plots/shadow_area/<scenario>/{visibility,shadow}   square kilometres
+  /plots/shadow_area/<scenario>/<sat>/{visibility,shadow}   square kilometres
 """
 
 from .recorder import SceneRecorder, TIMELINE

@@ -145,11 +145,12 @@ class SceneRecorder:
         return self._verdicts.get(link_id)
 
     # ------------------------------------------------------------------ shadows
-    def shadow(self, unix_ns: int, scenario: str, latitude_deg, longitude_deg, s_mean,
-               in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
+    def shadow(self, unix_ns: int, scenario: str, satellite_ids, latitude_deg, longitude_deg,
+               s_mean, in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
                visibility_area_m2: float) -> None:
-        """One Bell shadow (replaces the previous one of the same scenario)."""
+        """One Bell shadow (replaces the previous one of the same scenario and satellite)."""
         self.set_time(unix_ns)
-        shadows.log_shadow(self.rec, scenario, latitude_deg, longitude_deg, s_mean, in_shadow,
-                           visible, grid_step_deg, shadow_area_m2, visibility_area_m2)
+        shadows.log_shadow(self.rec, scenario, shadows.shadow_key(satellite_ids), latitude_deg,
+                           longitude_deg, s_mean, in_shadow, visible, grid_step_deg,
+                           shadow_area_m2, visibility_area_m2)
         self.counts["shadows"] += 1

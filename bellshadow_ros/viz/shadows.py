@@ -55,21 +55,29 @@ def visibility_outline(latitude_deg, longitude_deg, grid_step_deg: float) -> lis
     return [path]
 
 
-def log_shadow(rec: rr.RecordingStream, scenario: str, latitude_deg, longitude_deg, s_mean,
-               in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
+def shadow_key(satellite_ids) -> str:
+    """Entity-path part of a shadow's owner: the satellite id, or ``constellation`` for a
+    shadow of several satellites."""
+    ids = list(satellite_ids)
+    return ids[0] if len(ids) == 1 else ("constellation" if ids else "unnamed")
+
+
+def log_shadow(rec: rr.RecordingStream, scenario: str, key: str, latitude_deg, longitude_deg,
+               s_mean, in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
                visibility_area_m2: float) -> None:
-    """One Bell shadow: every listed cell as a point coloured by :func:`style.shadow_cell_colors`
-    (globe and map), the visibility-shadow outline, and the two areas (km^2) as plot scalars."""
+    """One Bell shadow of ``key`` (:func:`shadow_key`): every listed cell as a point coloured
+    by :func:`style.shadow_cell_colors` (globe and map), the visibility-shadow outline, and the
+    two areas (km^2) as plot scalars. Replaces the previous shadow of the same scenario and key."""
     lat = np.asarray(latitude_deg, float)
     lon = np.asarray(longitude_deg, float)
     colors = style.shadow_cell_colors(s_mean, in_shadow)
     step = float(grid_step_deg) if grid_step_deg > 0 else 1.0
     cell_radius_m = 0.5 * step * _M_PER_DEG
-    base = f"/world/shadows/{scenario}"
+    base = f"/world/shadows/{scenario}/{key}"
     rec.log(f"{base}/cells", rr.Points3D(
         surface_points_km(lat, lon, 15e3), colors=colors,
         radii=cell_radius_m * style.SCENE_PER_M))
-    rec.log(f"/map/shadows/{scenario}/cells", rr.GeoPoints(
+    rec.log(f"/map/shadows/{scenario}/{key}/cells", rr.GeoPoints(
         lat_lon=np.column_stack([lat, lon]).reshape(-1, 2), colors=colors,
         radii=cell_radius_m))
     vis = np.asarray(visible, bool)
@@ -79,7 +87,7 @@ def log_shadow(rec: rr.RecordingStream, scenario: str, latitude_deg, longitude_d
     rec.log(f"{base}/visibility_outline", rr.LineStrips3D(
         [surface_points_km(s[:, 0], s[:, 1], 20e3) for s in segments], colors=style.OUTLINE,
         radii=rr.Radius.ui_points(1.5)))
-    rec.log(f"/map/shadows/{scenario}/visibility_outline", rr.GeoLineStrings(
+    rec.log(f"/map/shadows/{scenario}/{key}/visibility_outline", rr.GeoLineStrings(
         lat_lon=segments, colors=style.OUTLINE, radii=rr.Radius.ui_points(2.0)))
-    rec.log(f"/plots/shadow_area/{scenario}/visibility", rr.Scalars(visibility_area_m2 / 1e6))
-    rec.log(f"/plots/shadow_area/{scenario}/shadow", rr.Scalars(shadow_area_m2 / 1e6))
+    rec.log(f"/plots/shadow_area/{scenario}/{key}/visibility", rr.Scalars(visibility_area_m2 / 1e6))
+    rec.log(f"/plots/shadow_area/{scenario}/{key}/shadow", rr.Scalars(shadow_area_m2 / 1e6))
