@@ -1,6 +1,6 @@
 """Benchmark: one whole-Earth single-downlink shadow snapshot of the paper's 10-satellite ring.
 
-    python bench/bench_shadows.py            # 1 deg and 0.25 deg
+    python bench/bench_shadows.py            # 1 deg and 0.25 deg, lat/lon and equal-area grids
     python bench/bench_shadows.py 1.0 0.5    # chosen grid steps
 
 Polar ring of 10 satellites at 500 km, Table I hardware, 1 kHz background, 100 Hz dark
@@ -24,16 +24,16 @@ from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale  # n
 from bellshadow_ros.core.shadows import ShadowParams, compute_shadows  # noqa: E402
 
 
-def main(steps):
+def main(steps, kinds=("latlon", "equal_area")):
     c = Constellation(polar_ring(10, 500e3, "2026-06-21T00:00:00Z"))
     ts = timescale()
     params = ShadowParams()
     rng = np.random.default_rng(20261212)
-    for step in steps:
+    for step, kind in [(s, k) for s in steps for k in kinds]:
         t0 = time.perf_counter()
-        grid = make_grid(step)
+        grid = make_grid(step, kind)
         t_grid = time.perf_counter() - t0
-        n_rep = 5 if step >= 1.0 else 2
+        n_rep = 5 if step >= 1.0 else 1
         times = []
         for k in range(n_rep):
             st = c.at(ts.utc(2026, 6, 21, 0, 0, 60.0 * k))
@@ -46,7 +46,7 @@ def main(steps):
         sampled = sum(int(s.sampled.sum()) for s in out)
         area = np.mean([s.fraction for s in out])
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(f"{step:g} deg grid ({len(grid)} cells, built in {t_grid:.2f} s): "
+        print(f"{step:g} deg {kind} grid ({len(grid)} cells, built in {t_grid:.2f} s): "
               f"{wall * 1e3:.0f} ms per 10-satellite snapshot (median of {n_rep}; "
               f"{visible} visible pairs, {sampled} sampled x 30 runs; mean shadow fraction "
               f"{area:.3f}); real-time factor at 1 update per sim second: {1.0 / wall:.2f}x; "

@@ -32,7 +32,7 @@ CONFIG = {
 INSTANTS_S = [0.0, 600.0, 1200.0, 2400.0]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def graph(tmp_path_factory):
     path = tmp_path_factory.mktemp("shadow") / "config.yaml"
     path.write_text(yaml.safe_dump(CONFIG))
@@ -134,3 +134,39 @@ def test_shadows_follow_the_satellite_and_service_computes_on_demand(graph):
         r = call(**kw)
         assert not r.success and r.reason.startswith(field), (kw, r.reason)
     assert proc.alive()
+
+
+def test_with_the_ephemeris_node_in_another_process(tmp_path):
+    """ephemeris (sim time 20x) and shadow in their own processes: shadows every 10 sim s,
+    each centred within one grid step of that instant's sub-satellite point."""
+    cfg = dict(CONFIG, time={"start_utc": START, "time_scale": 20.0},
+               shadow=dict(CONFIG["shadow"], period_s=10.0, scenarios=["single_downlink"]))
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    rclpy.init()
+    node = Node("shadow_probe2")
+    got, eph = [], {}
+    node.create_subscription(BellShadow, "/shadows/single_downlink", got.append, common.RELIABLE)
+    node.create_subscription(Ephemeris, common.TOPIC_EPHEMERIS,
+                             lambda m: eph.__setitem__(time_ns(m.header.stamp), m),
+                             common.RELIABLE)
+    shadow = NodeProcess("shadow", str(path))
+    ephem = NodeProcess("ephemeris", str(path))
+    try:
+        assert spin_until(node, lambda: len(got) >= 3, 60.0), shadow.output() + ephem.output()
+        stamps = [time_ns(m.header.stamp) for m in got]
+        assert all(b - a >= 10 * 10**9 for a, b in zip(stamps, stamps[1:]))
+        for msg in got:
+            e = eph.get(time_ns(msg.header.stamp))
+            if e is None:  # published before this probe heard it: use the shadow's own field
+                sub = (msg.subsatellite_latitude_deg, msg.subsatellite_longitude_deg)
+            else:
+                sub = (e.satellites[0].latitude_deg, e.satellites[0].longitude_deg)
+                assert msg.subsatellite_latitude_deg == pytest.approx(sub[0], abs=1e-6)
+            ang = np.arccos(np.clip(centroid(msg) @ unit(*sub), -1, 1))
+            assert ang < np.radians(CONFIG["shadow"]["grid_step_deg"])
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        assert ephem.stop() == 0, ephem.output()
+        assert shadow.stop() == 0, shadow.output()

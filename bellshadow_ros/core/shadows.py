@@ -108,7 +108,7 @@ class ShadowParams:
     qcs_n_min: float = 30.0
     qcs_target_s: float = 1e-9
     atmosphere_margin_m: float = 100e3
-    max_elements: int = 1 << 16
+    max_elements: int = 1 << 17
     skip_below: float = 1e-12
 
     def __post_init__(self):
@@ -164,7 +164,7 @@ class ShadowParams:
             qber_min_key=int(s.get("qber_min_key_coincidences", 1)),
             qcs_n_min=s.get("qcs_n_min", 30.0), qcs_target_s=s.get("qcs_target_s", 1e-9),
             atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
-            max_elements=int(s.get("max_elements", 1 << 16)),
+            max_elements=int(s.get("max_elements", 1 << 17)),
             skip_below=float(s.get("skip_below_probability", 1e-12)))
 
 
@@ -335,7 +335,7 @@ def qcs_precision_s(eta_up, range_rate_mps, p: ShadowParams):
     ``eta_up`` is the paper's eta_up (uplink transmittance x ground detector efficiency).
     """
     eta = np.asarray(eta_up, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = p.qcs_n_min * np.abs(range_rate_mps) / (p.hardware.source_rate_hz * eta * C_MPS)
     return np.where(eta > 0, t, np.inf)
 
