@@ -54,6 +54,7 @@ class LinkPlanner:
     calls ``on_link(spec, settings)`` once per new link."""
 
     def __init__(self, node, le_cfg, key_settings, stats, on_link):
+        self.logger = node.get_logger()
         self.le = dict(le_cfg, satellite_ids=[])
         self.key_settings = key_settings
         self.stats = stats
@@ -85,12 +86,14 @@ class LinkPlanner:
         for spec in em.plan_links(self.le, self.satellites, list(self.book.stations.values())):
             try:
                 settings = em.settings_for(spec, self.book.stations, self.key_settings)
-            except ValueError:
+            except ValueError as e:
+                self.stats.refuse("link", f"{spec.link_id}: {e}")
                 continue
             old = self.plan.get(spec.link_id)
             self.plan[spec.link_id] = (spec, settings)
             if old is None:
                 self.on_link(spec, settings)
+                self.logger.info(f"link {spec.link_id} ({spec.scenario}, {spec.mode} mode)")
 
 
 class BellTestNode(Node):

@@ -182,7 +182,11 @@ class LinkEmulatorNode(Node):
             else:
                 for end in spec.emulated_ends:
                     self._publisher(DetectorClicks, topic_clicks(spec.link_id, end))
+        new = sorted(set(plan) - set(self.plan))
         self.plan = plan
+        if new:
+            self.get_logger().info(f"{len(plan)} links planned, new: {', '.join(new[:20])}"
+                                   + (" ..." if len(new) > 20 else ""))
 
     def _publisher(self, msg_type, topic):
         if topic not in self.pubs:
