@@ -179,14 +179,15 @@ def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
 
 def test_swap_shrinks_with_p_sw_and_vanishes_below_threshold(sat):
     """1 kHz background, 100 Hz dark counts, 10 ms: larger than the double downlink at 0.9,
-    smaller at 0.75, gone at 0.72 and below (threshold found: between 0.72 and 0.73)."""
+    smaller at 0.75, all but gone at 0.72 (a few cells in 10^4 by fluctuation), gone at 0.71."""
     kw = dict(background_hz=1e3, dark_count_hz=100.0, sat_dark_count_hz=100.0, t_acq_s=1e-2,
               accidental_model="paper")
     dd = frac(sat, "double_downlink", **kw)
-    f = {p: frac(sat, "swap", p_sw=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.7)}
+    f = {p: frac(sat, "swap", p_sw=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.71, 0.7)}
     assert f[0.9] > dd > f[0.75] > 0
-    assert f[0.9] > f[0.8] > f[0.75]
-    assert f[0.72] == 0 and f[0.7] == 0
+    assert f[0.9] > f[0.8] > f[0.75] > f[0.72]
+    # S <= 2 sqrt 2 p_sw: at 0.72 (S <= 2.04) only rare fluctuations pass, below none
+    assert f[0.72] < 0.005 and f[0.71] == 0 and f[0.7] == 0
 
 
 def test_qcs_secure_is_inside_precision_and_uplink_is_smaller(sat):
