@@ -42,7 +42,7 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     try:
         for n, p in procs.items():
-            assert p.wait_for_output("t_acq" if n == "link_emulator" else "", 30.0), p.output()
+            assert p.wait_for_output("t_acq", 30.0), p.output()
         spin_until(probe, lambda: False, 2.0)      # let the nodes come up before sim time starts
         procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
         lib = Library(path)

@@ -433,3 +433,51 @@ def epoch_ns_from_config(cfg: dict) -> int:
 def schedule_from_config(cfg: dict) -> WindowSchedule:
     """:class:`WindowSchedule` of a loaded config (ValueError naming the key if inconsistent)."""
     return WindowSchedule.from_config(cfg, epoch_ns_from_config(cfg))
+
+
+class GeometryHistory:
+    """The last ``size`` geometry samples (stamp ns -> {ground link id: LinkSample}), in order.
+
+    :meth:`window_link` gives a link's :class:`WindowLink` at a window start from the two
+    samples around it, exactly as the emulator does (so a station client can do the same).
+    """
+
+    def __init__(self, size: int = 32):
+        self.size = size
+        self.samples = []
+
+    def add(self, stamp_ns: int, samples: dict) -> bool:
+        """Append a sample; False (and nothing stored) unless it is newer than the last one."""
+        if self.samples and stamp_ns <= self.samples[-1][0]:
+            return False
+        self.samples.append((int(stamp_ns), samples))
+        del self.samples[:-self.size]
+        return True
+
+    @property
+    def latest_ns(self):
+        return self.samples[-1][0] if self.samples else None
+
+    def bracket(self, t_ns: int):
+        """``(s0, s1)`` with ``s0.stamp <= t_ns <= s1.stamp`` (consecutive samples), or None."""
+        h = self.samples
+        for i in range(len(h) - 1, 0, -1):
+            if h[i - 1][0] <= t_ns <= h[i][0]:
+                return h[i - 1][1], h[i][1]
+            if h[i][0] < t_ns:
+                break
+        if h and h[-1][0] == t_ns:
+            return h[-1][1], h[-1][1]
+        return None
+
+    def link_samples(self, spec: LinkSpec, t_ns: int):
+        """``{ground link: LinkSample or None}`` of ``spec`` at ``t_ns``; None without a bracket."""
+        br = self.bracket(t_ns)
+        if br is None:
+            return None
+        s0, s1 = br
+        out = {}
+        for g in spec.ground_links:
+            a, b = s0.get(g), s1.get(g)
+            out[g] = interpolate_sample(a, b, t_ns) if a and b else None
+        return out

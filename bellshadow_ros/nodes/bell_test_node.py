@@ -117,6 +117,8 @@ class BellTestNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_array, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.get_logger().info(f"n_runs {self.n_runs}, t_acq {self.schedule.t_acq_s:g} s, "
+                               f"n_sigma {self.n_sigma:g}, a test every {self.stride} runs")
 
     def _add_link(self, spec, settings):
         lid = spec.link_id

@@ -114,7 +114,7 @@ class LinkEmulatorNode(Node):
 
         self.stats = Stats(self.get_logger())
         self.book = StationBook(self.stats)
-        self.history = []            # [(stamp_ns, {ground link id: LinkSample})], sorted
+        self.history = em.GeometryHistory(HISTORY)
         self.satellites = []
         self.plan = {}               # link id -> (LinkSpec, Settings)
         self._plan_key = None
@@ -148,12 +148,10 @@ class LinkEmulatorNode(Node):
         for lid in bad:
             self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
             samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
-        if self.history and stamp <= self.history[-1][0]:
+        if not self.history.add(stamp, samples):
             self.stats.refuse("geometry", f"stamp {stamp} ns is not after the last "
-                              f"{self.history[-1][0]} ns")
+                              f"{self.history.latest_ns} ns")
             return
-        self.history.append((stamp, samples))
-        del self.history[:-HISTORY]
         self.stats.add("geometry_samples")
         sats = sorted({lid.split("__")[0] for lid in samples})
         if sats != self.satellites:
@@ -197,22 +195,10 @@ class LinkEmulatorNode(Node):
     def _sim_now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _bracket(self, t_ns):
-        """The geometry samples (s0, s1) with s0.stamp <= t_ns <= s1.stamp, or None."""
-        h = self.history
-        for i in range(len(h) - 1, 0, -1):
-            if h[i - 1][0] <= t_ns <= h[i][0]:
-                return h[i - 1][1], h[i][1]
-            if h[i][0] < t_ns:
-                break
-        if h and h[-1][0] == t_ns:
-            return h[-1][1], h[-1][1]
-        return None
-
     def _step(self) -> None:
-        if self.last_k is None or not self.history or not self.plan:
+        if self.last_k is None or self.history.latest_ns is None or not self.plan:
             return
-        until = min(self._sim_now_ns(), self.history[-1][0])
+        until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
         for k in due:
             self._emulate(k)
@@ -220,17 +206,12 @@ class LinkEmulatorNode(Node):
 
     def _emulate(self, k: int) -> None:
         t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
-        br = self._bracket(t0)
-        if br is None:
+        if self.history.bracket(t0) is None:
             self.stats.add("windows_without_geometry")
             return
-        s0, s1 = br
         visible = 0
         for lid, (spec, settings) in self.plan.items():
-            samples = {}
-            for g in spec.ground_links:
-                a, b = s0.get(g), s1.get(g)
-                samples[g] = em.interpolate_sample(a, b, t0) if a and b else None
+            samples = self.history.link_samples(spec, t0)
             wl = em.window_budget(spec, samples, self.book.stations, self.hw,
                                   self.sat_background_hz, self.le["swap_probability"])
             if wl is None:

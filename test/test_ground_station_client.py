@@ -1,0 +1,98 @@
+"""The example ground-station client as an external process: it registers a hardware station,
+publishes its own clicks, and receives verdicts equal to the library's replay of its windows."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_ros.core.bell import bell_test
+from bellshadow_ros.core.stations import station_from_dict
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.convert import time_ns
+from bellshadow_ros.nodes.convert_links import STREAM, counts_table, topic_bell, topic_counts
+
+from conftest import REPO
+from linkgraph import PASS_END_S, Inbox, Library, write_config
+from rosproc import NodeProcess, spin_until
+
+STATION = dict(id="philly", latitude_deg=39.9526, longitude_deg=-75.1652)
+LINK = "ring_00__philly"
+
+
+def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
+    path = write_config(tmp_path)
+    procs = {n: NodeProcess(n, path) for n in ("link_emulator", "coincidence", "bell_test")}
+    rclpy.init()
+    probe = Node("client_probe")
+    counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
+    tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
+    clock = Inbox(probe, Clock, "/clock", common.CLOCK)
+    log = open(tmp_path / "client.log", "w+")
+    client = None
+    try:
+        for n, p in procs.items():
+            assert p.wait_for_output("t_acq", 30.0), p.output()
+        procs["ephemeris"] = NodeProcess("ephemeris", path)
+        client = subprocess.Popen(
+            [sys.executable, os.path.join(REPO, "examples", "ground_station_client.py"),
+             "--config", path, "--id", STATION["id"],
+             "--latitude-deg", str(STATION["latitude_deg"]),
+             "--longitude-deg", str(STATION["longitude_deg"]),
+             "--background-rate-hz", "1e4", "--duration-s", str(PASS_END_S)],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        lib = Library(path)
+        end_ns = lib.model.start_unix_ns + int(PASS_END_S * 1e9)
+        assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
+                          60.0)
+        client.wait(timeout=30)
+        log.seek(0)
+        out = log.read()
+        assert client.returncode == 0, out
+        for n, p in procs.items():
+            assert p.alive(), p.output()[-2000:]
+        assert "registered philly" in out and "left the registry: ok" in out
+        assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0)
+    finally:
+        if client is not None and client.poll() is None:
+            client.kill()
+            client.wait(timeout=5)
+        log.close()
+        probe.destroy_node()
+        rclpy.shutdown()
+        for p in procs.values():
+            p.stop()
+
+    # the client printed the graph's verdicts for its link
+    verdict_lines = [l for l in out.splitlines() if l.startswith(f"verdict {LINK}")]
+    heard = {f"windows {t.first_window_index}-{t.last_window_index}:": t.passed for t in tests.msgs}
+    printed = {l.split(": S")[0].split(f"{LINK} ")[1] + ":": "PASS" in l for l in verdict_lines}
+    assert len(heard) > 10 and sum(heard.values()) > 0
+    assert all(printed.get(w) == passed for w, passed in heard.items()), (printed, heard)
+
+    # its tables and verdicts are the library's: its clicks paired with the emulated satellite end
+    lib.add_station(station_from_dict(dict(STATION, background_rate_hz=1e4,
+                                           dark_count_rate_hz=100.0,
+                                           setting_angles_deg=[0.0, 45.0, -22.5, 22.5],
+                                           hardware_in_the_loop=True)))
+    assert all(m.source == "click" for m in counts.msgs)
+    for m in counts.msgs[:: max(1, len(counts.msgs) // 100)]:
+        np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
+    by_index = {m.window_index: counts_table(m) for m in counts.msgs}
+    _, settings = lib.spec(LINK)
+    for t in tests.msgs:
+        idx = range(t.first_window_index, t.last_window_index + 1)
+        if all(k in by_index for k in idx):
+            res = bell_test(np.stack([by_index[k] for k in idx]), settings, 1.0, 1e-3)
+            np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s)
+            assert t.passed == bool(res.passed)
+    high = [t for t in tests.msgs if lib.elevation_deg(LINK, t.window_start_ns) >= 60.0]
+    assert high and all(t.passed for t in high)
