@@ -27,7 +27,8 @@ Scenarios (:data:`SCENARIOS`), per-end transmittance and noise from :mod:`.chann
                      runs is defined and < ``qber_max`` (and, optionally, rests on at least
                      ``qber_min_key`` key-basis coincidences; default 1, the bare definition).
 ``qcs_precision``    clock-sync precision ``t_bin = N_min |v_rad| / (R eta_up c)`` <= target
-                     (eta_up = uplink transmittance x kappa_gs, the paper's eta_up).
+                     (:func:`scenarios.qcs_time_bin_s`, eta_up the product of the single
+                     uplink's two ends, the paper's eta_up), at ``t``.
 ``qcs_secure``       ``qcs_precision`` intersected with the single-uplink Bell shadow at 1 sigma.
 ``constellation``    see :func:`constellation_shadow`.
 
@@ -47,11 +48,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import channel
+from . import channel, scenarios
 from .bell import Settings, bell_test
-from .counts import (LinkBudget, SwapBudget, coincidence_rates, sample_swap_tables, sample_tables,
+from .counts import (SwapBudget, coincidence_rates, sample_swap_tables, sample_tables,
                      swap_pair_law)
-from .geometry import C_MPS, WGS84_B_M, ecef_to_geodetic, enu_basis, geodetic_to_ecef, \
+from .geometry import WGS84_B_M, ecef_to_geodetic, enu_basis, geodetic_to_ecef, \
     line_of_sight_clear
 from .grid import Grid, make_grid
 from .noise import noise_rate_hz
@@ -183,13 +184,17 @@ def _geometry(sat_pos, sat_vel, g_pos, g_enu, dt_s):
     return rng_m, el, rr
 
 
-def _ground_eta(kind, rng_m, el, end: GroundEnd, hw: channel.Hardware):
-    """Transmittance of the receiving end of a ground link (0 below the end's mask)."""
-    hw_g = replace(hw, r_gs_m=end.telescope_radius_m, kappa_gs=end.detector_efficiency)
+def _zenith(el, end: GroundEnd):
+    """Zenith angle (rad) of a ground end, 90 deg (no link) below the end's elevation mask."""
     z = np.clip(0.5 * np.pi - el, 0.0, 0.5 * np.pi)
-    f = channel.downlink_transmittance if kind == "down" else channel.uplink_transmittance
-    eta = f(rng_m, z, hw_g)
-    return np.where(el >= np.radians(end.elevation_mask_deg), eta, 0.0)
+    return np.where(el >= np.radians(end.elevation_mask_deg), z, 0.5 * np.pi)
+
+
+def _hw_of(hw: channel.Hardware, end: GroundEnd) -> channel.Hardware:
+    """The hardware of a link to ground end ``end`` (its telescope and detector efficiency)."""
+    if hw.r_gs_m == end.telescope_radius_m and hw.kappa_gs == end.detector_efficiency:
+        return hw
+    return replace(hw, r_gs_m=end.telescope_radius_m, kappa_gs=end.detector_efficiency)
 
 
 def _per_run(x, n_runs):
@@ -200,16 +205,21 @@ def _per_run(x, n_runs):
 
 @dataclass
 class _Ends:
-    """Per-pair transmittances at the first and last run (B, 2) and state at ``t``."""
-    eta_down: np.ndarray            # cell downlink ground end
-    eta_up: np.ndarray | None       # cell uplink satellite end
-    rr0: np.ndarray | None          # (B,) range rate at t, m/s
-    ref_down: np.ndarray | None     # reference downlink ground end
-    p_sw: np.ndarray | None = None  # (B,) swap probability (constellation routes)
+    """Per-pair geometry at the first and last run (B, 2) and the range rate at ``t``."""
+    cell_range_m: np.ndarray
+    cell_zenith_rad: np.ndarray
+    rr0: np.ndarray | None = None          # (B,) range rate at t, m/s
+    ref_range_m: np.ndarray | None = None
+    ref_zenith_rad: np.ndarray | None = None
+    p_sw: np.ndarray | None = None         # (B,) swap probability (constellation routes)
 
     def take(self, idx):
         return _Ends(*(None if x is None else x[idx] for x in
-                       (self.eta_down, self.eta_up, self.rr0, self.ref_down, self.p_sw)))
+                       (self.cell_range_m, self.cell_zenith_rad, self.rr0, self.ref_range_m,
+                        self.ref_zenith_rad, self.p_sw)))
+
+    def __len__(self):
+        return self.cell_range_m.shape[0]
 
 
 def _sat_local(p: ShadowParams):
@@ -221,34 +231,55 @@ def _sat_receive_noise(p: ShadowParams):
     return float(noise_rate_hz(p.sat_background_hz, p.sat_dark_count_hz, receives=True))
 
 
-def _ground_noise(end: GroundEnd, receives=True):
-    return float(noise_rate_hz(end.background_hz, end.dark_count_hz, receives=receives))
-
-
 def _settings_of(scenario, p):
     return Settings.qkd() if scenario == "qber" else p.bell_settings
 
 
 def _budget(scenario, p: ShadowParams, ends: _Ends, ref_end: GroundEnd | None):
-    """The scenario's per-end transmittance and noise (contract §2, §3), per run (B, n_runs)."""
-    n = int(p.n_runs)
+    """The scenario's per-end transmittance and noise at the first and last run (B, 2), from
+    :mod:`.scenarios`; the satellite's own noise (``sat_background_hz``,
+    ``sat_dark_count_hz``) replaces the ground values at the satellite end.
+    :func:`_budget_runs` spreads it over the runs."""
     g = p.ground
+    hw = _hw_of(p.hardware, g)
+    rc, zc = ends.cell_range_m, ends.cell_zenith_rad
+    _, sat_local = _sat_local(p)
     if scenario == "single_downlink":
-        k_sat, n_sat = _sat_local(p)
-        return LinkBudget(k_sat, _per_run(ends.eta_down, n), n_sat, _ground_noise(g))
+        b = scenarios.single_downlink(rc, zc, hw, g.background_hz, g.dark_count_hz)
+        return b._replace(noise_a_hz=sat_local)
     if scenario in ("single_uplink", "qcs_precision", "qcs_secure"):
-        return LinkBudget(g.detector_efficiency, _per_run(ends.eta_up, n),
-                          _ground_noise(g, receives=False), _sat_receive_noise(p))
+        b = scenarios.single_uplink(rc, zc, hw, p.sat_background_hz, g.dark_count_hz)
+        return b._replace(noise_b_hz=_sat_receive_noise(p))
+    rr, zr = ends.ref_range_m, ends.ref_zenith_rad
+    hw_ref = _hw_of(p.hardware, ref_end)
     if scenario in ("double_downlink", "qber"):
-        return LinkBudget(_per_run(ends.ref_down, n), _per_run(ends.eta_down, n),
-                          _ground_noise(ref_end), _ground_noise(g))
+        b = scenarios.double_downlink(rr, zr, rc, zc, hw, ref_end.background_hz, g.background_hz,
+                                      ref_end.dark_count_hz, g.dark_count_hz)
+        if hw_ref is not hw:
+            b = b._replace(eta_a=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
+        return b
     if scenario in ("swap", "constellation"):
-        k_sat, n_sat = _sat_local(p)
-        return SwapBudget(
-            a=LinkBudget(k_sat, _per_run(ends.ref_down, n), n_sat, _ground_noise(ref_end)),
-            b=LinkBudget(k_sat, _per_run(ends.eta_down, n), n_sat, _ground_noise(g)),
-            p_sw=(p.p_sw if ends.p_sw is None else np.asarray(ends.p_sw)[:, None]))
+        p_sw = p.p_sw if ends.p_sw is None else np.asarray(ends.p_sw, float)[:, None]
+        b = scenarios.swapped_downlinks(rr, zr, rc, zc, p_sw, hw, ref_end.background_hz,
+                                        g.background_hz, ref_end.dark_count_hz, g.dark_count_hz)
+        a = b.a._replace(noise_a_hz=sat_local)
+        if hw_ref is not hw:
+            a = a._replace(eta_b=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
+        return b._replace(a=a, b=b.b._replace(noise_a_hz=sat_local))
     raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+
+
+def _budget_runs(b, idx, n_runs):
+    """Rows ``idx`` of a (B, 2) budget, every (B, 2) array spread linearly over the runs."""
+    if isinstance(b, SwapBudget):
+        p_sw = np.asarray(b.p_sw)
+        return SwapBudget(_budget_runs(b.a, idx, n_runs), _budget_runs(b.b, idx, n_runs),
+                          p_sw[idx] if p_sw.ndim == 2 else p_sw)
+
+    def f(x):
+        x = np.asarray(x)
+        return _per_run(x[idx], n_runs) if x.ndim == 2 and x.shape[1] == 2 else x
+    return type(b)(*(f(x) for x in b))
 
 
 def pass_probability_bound(scenario, p: ShadowParams, budget):
@@ -283,11 +314,10 @@ def pass_probability_bound(scenario, p: ShadowParams, budget):
         return np.exp(np.log(per_run).sum(axis=-1))
 
 
-def _test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end: GroundEnd | None):
-    """Sample and test one chunk; returns the BellTest (fields (B,))."""
+def _test(rng, scenario, p: ShadowParams, budget):
+    """Sample and test one chunk of per-run budgets; returns the BellTest (fields (B,))."""
     n = int(p.n_runs)
     settings = _settings_of(scenario, p)
-    budget = _budget(scenario, p, ends, ref_end)
     kw = dict(source_rate_hz=p.hardware.source_rate_hz, tau_c_s=p.tau_c_s,
               model=p.accidental_model, per_run=True)
     if isinstance(budget, SwapBudget):
@@ -302,23 +332,24 @@ def _test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end: GroundEnd | None
 def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
     """Prescreen (:func:`pass_probability_bound` < ``p.skip_below``: not sampled), then the
     Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries."""
-    B = ends.eta_down.shape[0] if ends.eta_down is not None else ends.eta_up.shape[0]
+    B = len(ends)
     out = {k: np.full(B, np.nan) for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run")}
     out["n_undefined"] = np.full(B, -1, dtype=np.int64)
     out["n_key"] = np.zeros(B, dtype=np.int64)
     out["passed_test"] = np.zeros(B, dtype=bool)
     settings = _settings_of(scenario, p)
     chunk = max(1, int(p.max_elements) // (int(p.n_runs) * settings.n_a * settings.n_b * 4))
-    # bound in geometry-sized chunks too (per-run arrays of B x n_runs)
+    b2 = _budget(scenario, p, ends, ref_end)
+    n = int(p.n_runs)
     bound = np.empty(B)
     for lo in range(0, B, 8 * chunk):
         sl = np.arange(lo, min(B, lo + 8 * chunk))
-        bound[sl] = pass_probability_bound(scenario, p, _budget(scenario, p, ends.take(sl), ref_end))
+        bound[sl] = pass_probability_bound(scenario, p, _budget_runs(b2, sl, n))
     sampled = bound >= p.skip_below
     idx = np.flatnonzero(sampled)
     for lo in range(0, idx.size, chunk):
         sel = idx[lo:lo + chunk]
-        t = _test(rng, scenario, p, ends.take(sel), ref_end)
+        t = _test(rng, scenario, p, _budget_runs(b2, sel, n))
         out["s_mean"][sel], out["s_sigma"][sel] = t.s_mean, t.sigma_s
         out["n_undefined"][sel], out["qber"][sel] = t.n_undefined, t.qber
         out["coincidences_per_run"][sel] = t.coincidences_per_run
@@ -329,15 +360,13 @@ def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
     return out
 
 
-def qcs_precision_s(eta_up, range_rate_mps, p: ShadowParams):
-    """Clock-sync precision ``t_bin = N_min |v_rad| / (R eta c)`` in seconds (inf where eta = 0).
-
-    ``eta_up`` is the paper's eta_up (uplink transmittance x ground detector efficiency).
-    """
-    eta = np.asarray(eta_up, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        t = p.qcs_n_min * np.abs(range_rate_mps) / (p.hardware.source_rate_hz * eta * C_MPS)
-    return np.where(eta > 0, t, np.inf)
+def qcs_precision_s(budget_at_t, range_rate_mps, p: ShadowParams):
+    """Clock-sync precision ``t_bin`` (s) of single-uplink budgets: :func:`scenarios.qcs_time_bin_s`
+    with the paper's eta_up (the product of both ends' transmittances)."""
+    eta = np.asarray(budget_at_t.eta_a, float) * np.asarray(budget_at_t.eta_b, float)
+    with np.errstate(over="ignore"):  # eta ~ 1e-300 near the horizon: t_bin = inf
+        return scenarios.qcs_time_bin_s(range_rate_mps, eta, p.qcs_n_min,
+                                        p.hardware.source_rate_hz)
 
 
 # ------------------------------------------------------------------------ results
@@ -487,10 +516,10 @@ def _evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, 
     B = sat_pos.shape[0]
     dts = _run_offsets(p)
     needs_ref = scenario in REFERENCED
-    eta_down = np.zeros((B, 2))
-    eta_up = np.zeros((B, 2))
+    c_rng, c_zen = np.zeros((B, 2)), np.zeros((B, 2))
     rr0 = np.zeros(B)
-    ref_down = np.zeros((B, 2)) if needs_ref else None
+    r_rng = np.zeros((B, 2)) if needs_ref else None
+    r_zen = np.zeros((B, 2)) if needs_ref else None
     ref_end = None
     if needs_ref:
         if len({r[3] for r in ref}) > 1:
@@ -501,21 +530,19 @@ def _evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, 
         sl = slice(lo, min(B, lo + step))
         enu = enu_basis(np.radians(cell_lat_deg[sl]), np.radians(cell_lon_deg[sl]))
         rng_m, el, rr = _geometry(sat_pos[sl], sat_vel[sl], cell_pos[sl], enu, dts)
-        eta_down[sl] = _ground_eta("down", rng_m[:, 1:], el[:, 1:], p.ground, p.hardware)
-        eta_up[sl] = _ground_eta("up", rng_m[:, 1:], el[:, 1:], p.ground, p.hardware)
+        c_rng[sl], c_zen[sl] = rng_m[:, 1:], _zenith(el[:, 1:], p.ground)
         rr0[sl] = rr[:, 0]
         if needs_ref:
             ri = ref_index[sl]
-            sub = np.zeros((ri.size, 2))
             for k in np.unique(ri):
-                sel = ri == k
+                sel = np.flatnonzero(ri == k) + lo
                 _, rpos, renu, rend, _, _ = ref[k]
-                r_rng, r_el, _ = _geometry(sat_pos[sl][sel], sat_vel[sl][sel],
-                                           np.broadcast_to(rpos, (sel.sum(), 3)),
-                                           np.broadcast_to(renu, (sel.sum(), 3, 3)), dts[1:])
-                sub[sel] = _ground_eta("down", r_rng, r_el, rend, p.hardware)
-            ref_down[sl] = sub
-    ends = _Ends(eta_down, eta_up, rr0, ref_down)
+                m = sel.size
+                g_rng, g_el, _ = _geometry(sat_pos[sel], sat_vel[sel],
+                                           np.broadcast_to(rpos, (m, 3)),
+                                           np.broadcast_to(renu, (m, 3, 3)), dts[1:])
+                r_rng[sel], r_zen[sel] = g_rng, _zenith(g_el, rend)
+    ends = _Ends(c_rng, c_zen, rr0, r_rng, r_zen)
     out = _sample_and_test(rng, scenario, p, ends, ref_end)
     passed = out["passed_test"]
     out["t_bin_s"] = np.full(B, np.nan)
@@ -524,9 +551,10 @@ def _evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, 
             passed = np.isfinite(out["qber"]) & (out["qber"] < p.qber_max) \
                 & (out["n_key"] >= p.qber_min_key)
     if scenario in ("qcs_precision", "qcs_secure"):
-        tb = qcs_precision_s(eta_up[:, 0] * p.ground.detector_efficiency, rr0, p)
+        first = _Ends(c_rng[:, :1], c_zen[:, :1])
+        tb = qcs_precision_s(_budget("single_uplink", p, first, None), rr0[:, None], p)[:, 0]
         out["t_bin_s"] = tb
-        precise = tb <= p.qcs_target_s
+        precise = scenarios.qcs_precision_mask(tb, p.qcs_target_s)
         passed = precise if scenario == "qcs_precision" else precise & passed
     out["passed"] = passed
     return out
@@ -715,9 +743,8 @@ def _swap_routes(rng, p, sat_pos, sat_vel, sat_a, sat_b, cells, grid, refr, p_sw
                                np.broadcast_to(renu, (m, 3, 3)), dts)
     c_rng, c_el, _ = _geometry(sat_pos[sat_b], sat_vel[sat_b], grid.position_m[cells],
                                grid.enu(cells), dts)
-    ends = _Ends(eta_down=_ground_eta("down", c_rng, c_el, p.ground, p.hardware), eta_up=None,
-                 rr0=None, ref_down=_ground_eta("down", r_rng, r_el, rend, p.hardware),
-                 p_sw=np.asarray(p_sw, float))
+    ends = _Ends(c_rng, _zenith(c_el, p.ground), None, r_rng, _zenith(r_el, rend),
+                 np.asarray(p_sw, float))
     out = _sample_and_test(rng, "swap", p, ends, rend)
     out["passed"] = out["passed_test"]
     return out
