@@ -129,12 +129,15 @@ class RerunRecorderNode(Node):
         self.counts = {"messages": 0, "errors": 0}
         self.last_error = ""
         self.newest_ns = 0
+        self._lags_s = []
+        self._busy_s = 0.0
+        self._busy_t0 = time.monotonic()
         self._bell_topics: set[str] = set()
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
                         self._on_links)
         self._subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED,
-                        self._on_stations)
+                        self._on_stations, stream=False)
         self._subscribe(BellTestArray, TOPIC_BELL_TESTS, common.RELIABLE, self._on_bell_tests)
         self.scenarios = list(cfg["shadow"]["scenarios"])
         for scenario in self.scenarios:
@@ -148,13 +151,20 @@ class RerunRecorderNode(Node):
                                + (f"; MCAP {mcap_path}" if mcap_path else ""))
 
     # ------------------------------------------------------------------ wiring
-    def _subscribe(self, msg_type, topic, qos, handler) -> None:
+    def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
+        """``stream``: a timed data stream (its lag behind /clock is measured), not state."""
         def callback(msg, topic=topic, handler=handler):
             if self.mcap is not None:
                 self.mcap.write(topic, serialize_message(msg))
+            t0 = time.perf_counter()
             try:
                 handler(msg)
                 self.counts["messages"] += 1
+                # How far behind /clock the message's data was when handed to Rerun, sim s.
+                now_ns, ns = self.get_clock().now().nanoseconds, time_ns(msg.header.stamp)
+                if stream and now_ns and ns:
+                    self._lags_s.append(((now_ns - ns) / 1e9, topic))
+                self._busy_s += time.perf_counter() - t0
             except Exception as e:  # a bad message is reported, never stops the recording
                 self.counts["errors"] += 1
                 self.last_error = f"{topic}: {type(e).__name__}: {e}"
@@ -170,6 +180,7 @@ class RerunRecorderNode(Node):
                 self._subscribe(BellTest, name, common.RELIABLE, self._on_bell_test)
 
     def _seen(self, stamp) -> int:
+        """Note a message's sim time (the newest one seen)."""
         ns = time_ns(stamp)
         self.newest_ns = max(self.newest_ns, ns)
         return ns
@@ -219,8 +230,17 @@ class RerunRecorderNode(Node):
     def _publish_diagnostics(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
         lag_s = (now_ns - self.newest_ns) / 1e9 if self.newest_ns and now_ns else float("nan")
+        lags, self._lags_s = self._lags_s, []
+        t = time.monotonic()
+        busy = self._busy_s / max(t - self._busy_t0, 1e-9)
+        self._busy_s, self._busy_t0 = 0.0, t
         values = dict(self.counts, **{f"logged_{k}": v for k, v in self.scene.counts.items()},
                       sinks=self.sinks.describe(), lag_behind_sim_s=f"{lag_s:.3f}",
+                      logged_lag_mean_s=f"{np.mean([x for x, _ in lags]):.3f}"
+                      if lags else "nan",
+                      logged_lag_max_s=f"{max(lags)[0]:.3f}" if lags else "nan",
+                      logged_lag_max_topic=max(lags)[1] if lags else "",
+                      busy_fraction=f"{busy:.3f}",
                       last_error=self.last_error)
         if self.mcap is not None:
             values["mcap_messages"] = self.mcap.count
