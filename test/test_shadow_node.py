@@ -72,6 +72,11 @@ def test_shadows_follow_the_satellite_and_service_computes_on_demand(graph):
     sats = polar_ring(1, 500e3, START)
     c = Constellation(sats)
     ts = timescale()
+    # a broken state first: left out with a warning, the node keeps going
+    broken = ephemeris_msg(c.at(ts.utc(2026, 6, 21, 0, 0, 0.0)), sats, START_NS - 10**12)
+    broken.satellites[0].position_ecef_m[0] = float("nan")
+    pub.publish(broken)
+    assert proc.wait_for_output("non-finite state", 20.0), proc.output()
     sent = {}
     for t_s in INSTANTS_S:
         st = c.at(ts.utc(2026, 6, 21, 0, 0, t_s))

@@ -136,7 +136,8 @@ class ShadowNode(Node):
         self.latest = None          # (unix_ns, ids, pos, vel) of the newest ephemeris
         self._next_ns = None
         self.counts = {"ephemerides": 0, "snapshots": 0, "shadows_published": 0,
-                       "service_calls": 0, "service_refusals": 0, "skipped_referenced": 0}
+                       "service_calls": 0, "service_refusals": 0, "skipped_referenced": 0,
+                       "satellites_dropped": 0, "snapshot_errors": 0}
         self.last_wall_s = 0.0
         self.last_problem = ""
 
@@ -178,8 +179,16 @@ class ShadowNode(Node):
         ids = [s.id for s in msg.satellites]
         pos = np.array([s.position_ecef_m for s in msg.satellites], float).reshape(-1, 3)
         vel = np.array([s.velocity_ecef_mps for s in msg.satellites], float).reshape(-1, 3)
-        self.latest = (ns, ids, pos, vel)
         self.counts["ephemerides"] += 1
+        ok = np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+        if not ok.all():
+            bad = [i for i, k in zip(ids, ok) if not k]
+            self.counts["satellites_dropped"] += len(bad)
+            self.last_problem = f"ephemeris at {ns} ns: non-finite state of {bad}; left out"
+            self.get_logger().warning(self.last_problem)
+            ids = [i for i, k in zip(ids, ok) if k]
+            pos, vel = pos[ok], vel[ok]
+        self.latest = (ns, ids, pos, vel)
         if not ids:
             return
         if self._next_ns is not None and ns < self._next_ns - int(
@@ -216,7 +225,14 @@ class ShadowNode(Node):
                                          "registered; shadow skipped")
                     self.get_logger().warning(self.last_problem)
                     continue
-            for s in self._compute(scenario, ns, ids, pos, vel, self.params, self.grid, ref):
+            try:
+                shadows = self._compute(scenario, ns, ids, pos, vel, self.params, self.grid, ref)
+            except ValueError as e:  # bad input from the graph: say so, keep running
+                self.counts["snapshot_errors"] += 1
+                self.last_problem = f"{scenario} at {ns} ns: {e}"
+                self.get_logger().error(self.last_problem)
+                continue
+            for s in shadows:
                 self.pubs[scenario].publish(shadow_msg(s))
                 self.counts["shadows_published"] += 1
         self.counts["snapshots"] += 1
