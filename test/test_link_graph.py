@@ -144,7 +144,10 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
     after = [t for t in tests.msgs if t.first_sequence >= gaps[0][1]]
     assert before and after
     assert all(t.windows_lost == 0 for t in before)
-    assert all(t.windows_lost == lost for t in after), (lost, [t.windows_lost for t in after])
+    # bell_test reports the gap it saw (this probe, rediscovering the restarted node, may miss a
+    # few more windows than bell_test did)
+    reported = {t.windows_lost for t in after}
+    assert len(reported) == 1 and 30 < reported.pop() <= lost, (lost, reported)
     # no test spans the gap, and the windows after the restart are the library's
     assert all(t.first_sequence >= gaps[0][1] or t.last_sequence <= gaps[0][0] for t in tests.msgs)
     later = [m for m in counts.msgs if m.sequence >= gaps[0][1]]
