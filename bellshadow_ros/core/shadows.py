@@ -437,9 +437,11 @@ class Shadow:
 
     @property
     def edge_density(self) -> float:
-        """Passing area fraction of the visible cells in the shadow's outer annulus (module doc)."""
+        """Passing area fraction of the visible cells in the shadow's outer annulus (module doc);
+        NaN for a constellation shadow (several patches: see each of
+        ``extra['satellite_shadows']``)."""
         c = self.cells[self.passed]
-        if c.size == 0:
+        if c.size == 0 or self.scenario == "constellation":
             return float("nan")
         m = (self.grid.unit[c] * self.grid.area_m2[c, None]).sum(axis=0)
         m /= np.linalg.norm(m)
