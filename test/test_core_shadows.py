@@ -9,7 +9,7 @@ import pytest
 from dataclasses import replace
 
 from bellshadow_ros.core import shadows as sh
-from bellshadow_ros.core.geometry import enu_basis, geodetic_to_ecef, ground_links
+from bellshadow_ros.core.geometry import enu_basis, ground_links
 from bellshadow_ros.core.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
 from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
 from bellshadow_ros.core.shadows import GroundEnd, ShadowParams, compute_shadow
