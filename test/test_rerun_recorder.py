@@ -2,7 +2,6 @@
 .rrd is read back with Rerun's own reader (rerun.chunk.RrdReader + the dataframe API)."""
 
 import math
-import os
 import socket
 
 import numpy as np
@@ -324,3 +323,20 @@ def test_serve_mode_listens_on_loopback_only(ros, tmp_path):
     finally:
         code = proc.stop()
     assert code == 0, proc.output()
+
+
+def test_serve_mode_refuses_a_busy_port(tmp_path):
+    """Rerun only logs a failed bind and carries on; the node refuses to start instead."""
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        path = make_config(tmp_path, mode="serve", grpc_port=port, web_port=free_port())
+        proc = NodeProcess("rerun_recorder", path)
+        try:
+            proc.proc.wait(timeout=30)
+        finally:
+            code = proc.stop()
+    assert code == 2, proc.output()
+    assert f"recorder.grpc_port: cannot listen on 127.0.0.1:{port}" in proc.output()
+    assert "config.yaml" in proc.output()

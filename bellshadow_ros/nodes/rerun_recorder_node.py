@@ -112,12 +112,10 @@ class RerunRecorderNode(Node):
             raise ConfigError(f"parameter mode: {mode!r} is not one of {', '.join(MODES)}")
 
         look_at = _look_at(cfg["ground_stations"])
-        self.sinks = open_sinks(
-            mode, rrd_path=self.get_parameter("rrd_path").value,
-            connect_url=self.get_parameter("connect_url").value,
-            grpc_port=self.get_parameter("grpc_port").value,
-            web_port=self.get_parameter("web_port").value,
-            blueprint=default_blueprint(*look_at))
+        try:
+            self.sinks = self._open_sinks(mode, look_at)
+        except OSError as e:
+            raise ConfigError(f"{path}: {e}") from None
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
@@ -149,6 +147,14 @@ class RerunRecorderNode(Node):
         self._wall0 = time.monotonic()
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"
                                + (f"; MCAP {mcap_path}" if mcap_path else ""))
+
+    def _open_sinks(self, mode, look_at):
+        return open_sinks(
+            mode, rrd_path=self.get_parameter("rrd_path").value,
+            connect_url=self.get_parameter("connect_url").value,
+            grpc_port=self.get_parameter("grpc_port").value,
+            web_port=self.get_parameter("web_port").value,
+            blueprint=default_blueprint(*look_at))
 
     # ------------------------------------------------------------------ wiring
     def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
@@ -253,9 +259,11 @@ class RerunRecorderNode(Node):
     def destroy_node(self):
         """Flush and finalise the .rrd (and the MCAP file) before the node goes away."""
         try:
-            self.sinks.close()
+            problems = self.sinks.close()
             if self.mcap is not None:
                 self.mcap.close()
+            for p in problems:
+                self.get_logger().error(f"while closing the recording: {p}")
             self.get_logger().info(
                 f"recorder stopped: {self.counts['messages']} messages recorded, "
                 f"{self.counts['errors']} refused; {self.sinks.describe()}")

@@ -13,7 +13,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import urllib.parse
 from dataclasses import dataclass, field
 
@@ -36,16 +35,36 @@ def resolve_mode(mode: str, environ=None) -> list[str]:
 
 
 def rerun_cli() -> str:
-    """Path of the ``rerun`` executable shipped with rerun-sdk (next to this Python)."""
-    here = os.path.join(os.path.dirname(sys.executable), "rerun")
-    return here if os.path.exists(here) else (shutil.which("rerun") or "rerun")
+    """Path of the ``rerun`` binary shipped with rerun-sdk (the binary itself, not the Python
+    wrapper in bin/, so that stopping the child stops the server)."""
+    try:
+        import rerun_cli as pkg
+        exe = os.path.join(os.path.dirname(pkg.__file__), "rerun")
+        if os.access(exe, os.X_OK):
+            return exe
+    except ImportError:
+        pass
+    return shutil.which("rerun") or "rerun"
 
 
 def _die_with_parent() -> None:
+    # PR_SET_PDEATHSIG with SIGKILL: the rerun CLI does not exit on SIGTERM in this mode.
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)
     except OSError:
         pass
+
+
+def check_port_free(port: int, what: str) -> None:
+    """Raise ``OSError`` naming ``what`` if 127.0.0.1:``port`` cannot be bound (Rerun itself
+    would only log the failure and carry on without the server)."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((LOOPBACK, int(port)))
+        except OSError as e:
+            raise OSError(f"{what}: cannot listen on {LOOPBACK}:{port}: {e.strerror}") from None
 
 
 @dataclass
@@ -69,21 +88,29 @@ class Sinks:
             parts.append(f"gRPC {self.grpc_url}")
         return ", ".join(parts) or ", ".join(self.kinds)
 
-    def close(self, timeout_s: float = 10.0) -> None:
-        """Flush everything, write the .rrd footer, close servers, stop the web-viewer child."""
-        try:
-            self.rec.flush(timeout_sec=timeout_s)
-        finally:
-            rerun_bindings.finalize_deferred_sinks(recording=self.rec.to_native())
-            self.rec.disconnect()
-            for p in self.children:
-                if p.poll() is None:
-                    p.terminate()
-                    try:
-                        p.wait(timeout=5)
-                    except subprocess.TimeoutExpired:
-                        p.kill()
-                        p.wait(timeout=5)
+    def close(self, timeout_s: float = 10.0) -> list[str]:
+        """Flush everything, write the .rrd footer, close servers, stop the web-viewer child.
+
+        Every step runs even if an earlier one fails; the failures are returned as text.
+        """
+        problems = []
+        for step in (lambda: self.rec.flush(timeout_sec=timeout_s),
+                     lambda: rerun_bindings.finalize_deferred_sinks(
+                         recording=self.rec.to_native()),
+                     self.rec.disconnect):
+            try:
+                step()
+            except Exception as e:  # noqa: BLE001 - report, then go on closing
+                problems.append(f"{type(e).__name__}: {e}")
+        for p in self.children:
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(timeout=2)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(timeout=5)
+        return problems
 
 
 def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
@@ -91,6 +118,9 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
                recording_id: str | None = None, batcher_config=None) -> Sinks:
     """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`)."""
     kinds = resolve_mode(mode)
+    if "serve" in kinds:
+        check_port_free(grpc_port, "recorder.grpc_port")
+        check_port_free(web_port, "recorder.web_port")
     rec = rr.RecordingStream(application_id, recording_id=recording_id,
                              batcher_config=batcher_config)
     out = Sinks(rec=rec, kinds=kinds)

@@ -23,8 +23,8 @@ EQUATOR = (150, 180, 230, 255)
 OUTLINE = (255, 255, 255, 255)
 
 #: Shadow cells: visible but outside the shadow, and without a defined S.
-CELL_OUTSIDE = (120, 120, 140, 90)
-CELL_UNDEFINED = (60, 60, 60, 90)
+CELL_OUTSIDE = (170, 170, 190, 80)
+CELL_UNDEFINED = (120, 120, 130, 45)
 #: Inside the shadow: a ramp from S = 2 (amber) to S = 2 sqrt 2 (green), opaque-ish.
 CELL_RAMP_LO = np.array([250, 180, 30], float)
 CELL_RAMP_HI = np.array([30, 220, 90], float)
