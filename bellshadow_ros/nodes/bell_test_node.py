@@ -31,7 +31,7 @@ from ..core import emulation as em
 from ..core.bell import bell_test
 from . import common
 from .convert import time_msg
-from .convert_links import (STREAM, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
+from .convert_links import (STREAM, run_node, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
                             settings_of_counts, topic_bell, topic_counts)
 from .link_emulator_node import StationBook, load_link_config
 
@@ -199,7 +199,9 @@ class BellTestNode(Node):
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")
         lost = sum(st.windows_lost for st in self.links.values())
         values = dict(self.stats.values(), links=len(self.links), windows_lost_total=lost,
-                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}")
+                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
+                      last_window_end_s=(f"{self.last_end_ns / 1e9:.6f}"
+                                         if self.last_end_ns is not None else "nan"))
         for lid, st in self.links.items():
             if st.windows_lost:
                 values[f"windows_lost.{lid}"] = st.windows_lost
@@ -214,7 +216,7 @@ class BellTestNode(Node):
 
 
 def main(args=None) -> int:
-    return common.run(BellTestNode, args)
+    return run_node(BellTestNode, args)
 
 
 if __name__ == "__main__":

@@ -255,3 +255,42 @@ class Stats:
             out[f"refused_{k}"] = v
         out["last_refusal"] = self.last_refusal
         return out
+
+
+def run_node(node_class, args=None) -> int:
+    """:func:`common.run` with one executor kept across spins (the link nodes handle thousands of
+    messages a second; re-adding the node to the global executor per message costs more than
+    the messages). rclpy's EventsExecutor by default (measured: several times the message rate
+    of the SingleThreadedExecutor here); ``BELLSHADOW_EXECUTOR=single`` selects the latter."""
+    import os
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from ..core.config import ConfigError
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_class()
+        if os.environ.get("BELLSHADOW_EXECUTOR", "events") == "events":
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=0.1)
+        code = getattr(node, "exit_code", 0)
+    except ConfigError as e:
+        print(f"[{node_class.__name__}] configuration refused: {e}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -33,10 +33,10 @@ from ..core.links import hardware_from_config
 from ..core.stations import StationError
 from . import common
 from .convert import station_from_msg
-from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
+from .convert_links import (STREAM, run_node, Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
                             topic_counts)
 
-HISTORY = 32  # geometry samples kept
+HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 
 
 def _str_param(description: str, read_only=True) -> ParameterDescriptor:
@@ -268,7 +268,7 @@ class LinkEmulatorNode(Node):
 
 
 def main(args=None) -> int:
-    return common.run(LinkEmulatorNode, args)
+    return run_node(LinkEmulatorNode, args)
 
 
 if __name__ == "__main__":

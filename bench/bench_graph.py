@@ -1,0 +1,139 @@
+"""Benchmark: real-time factor of the live link graph, every node in its own process.
+
+    python bench/bench_graph.py [--wall-s 20]
+
+1. Click mode, one link (satellite overhead New York City, R = 1e7 pairs/s, paper hardware,
+   continuous acquisition: every window of sim time is emulated), through
+   link_emulator -> coincidence -> bell_test, for t_acq = 1 ms and 10 ms.
+2. Count mode, the paper's 10-satellite 500 km polar ring with 20 stations, one Bell test
+   (n_runs = 30 windows of 1 ms) per link every 10 sim s.
+
+The ephemeris runs faster than the graph can follow; the real-time factor is the sim time of
+the windows bell_test has received, per wall second, between two of its /diagnostics reports
+(taken after a warm-up). Prints numbers; never passes or fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+import yaml
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "test"))
+
+os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 60))
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+
+from rosproc import NodeProcess, spin_until  # noqa: E402
+
+HW_STATIONS = {"background_rate_hz": 1e4, "dark_count_rate_hz": 100.0,
+               "setting_angles_deg": [0.0, 45.0, -22.5, 22.5]}
+RING_STATIONS = [
+    ("nyc", 40.71, -74.01), ("washington_dc", 38.91, -77.04), ("boston", 42.36, -71.06),
+    ("london", 51.51, -0.13), ("paris", 48.86, 2.35), ("madrid", 40.42, -3.70),
+    ("rome", 41.90, 12.50), ("berlin", 52.52, 13.40), ("moscow", 55.76, 37.62),
+    ("cairo", 30.04, 31.24), ("nairobi", -1.29, 36.82), ("cape_town", -33.92, 18.42),
+    ("mumbai", 19.08, 72.88), ("singapore", 1.35, 103.82), ("beijing", 39.90, 116.41),
+    ("tokyo", 35.68, 139.65), ("sydney", -33.87, 151.21), ("santiago", -33.45, -70.67),
+    ("sao_paulo", -23.55, -46.63), ("mexico_city", 19.43, -99.13)]
+
+
+def click_config(t_acq_s, time_scale):
+    return {
+        "seed": 1,
+        # the ring passes overhead NYC ~480 s after 00:00; start before zenith
+        "time": {"start_utc": "2026-06-21T00:06:40Z", "time_scale": time_scale},
+        "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1,
+                                         "raan_deg": 197.0, "phase_deg": 12.2,
+                                         "epoch_utc": "2026-06-21T00:00:00Z"}]},
+        "hardware": {"source_rate_hz": 1e7},
+        "station_defaults": HW_STATIONS,
+        "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
+        "bell": {"t_acq_s": t_acq_s, "n_runs": 30},
+        "link_emulator": {"click_links": ["ring_00__nyc"], "test_period_s": 0.0},
+    }
+
+
+def ring_config(time_scale):
+    return {
+        "seed": 1,
+        "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": time_scale},
+        "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 10,
+                                         "altitude_m": 500e3}]},
+        "station_defaults": HW_STATIONS,
+        "ground_stations": [{"id": s, "latitude_deg": la, "longitude_deg": lo}
+                            for s, la, lo in RING_STATIONS],
+        "bell": {"t_acq_s": 1e-3, "n_runs": 30},
+        "link_emulator": {"test_period_s": 10.0},
+    }
+
+
+def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "bench.yaml")
+        with open(path, "w") as f:
+            yaml.safe_dump(cfg, f)
+        procs = {n: NodeProcess(n, path) for n in nodes}
+        node = Node("bench_probe")
+        diags = []
+
+        def on_diag(msg):
+            for st in msg.status:
+                if st.name == "bell_test: bell_test":
+                    diags.append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+        try:
+            for p in procs.values():
+                p.wait_for_output("t_acq", 30.0)
+            time.sleep(1.0)
+            procs["ephemeris"] = NodeProcess("ephemeris", path)
+            spin_until(node, lambda: False, warmup_s)
+            n0 = len(diags)
+            spin_until(node, lambda: False, wall_s)
+            sample = [(t, float(v["last_window_end_s"]), int(v.get("windows_received", 0)),
+                       int(v.get("windows_lost_total", 0)))
+                      for t, v in diags[n0:] if v.get("last_window_end_s", "nan") != "nan"]
+            emu = procs["link_emulator"].output()
+        finally:
+            node.destroy_node()
+            for p in procs.values():
+                p.stop()
+    if len(sample) < 2:
+        print(f"{name}: no windows reached bell_test (see node output)")
+        return None
+    (t0, s0, w0, _), (t1, s1, w1, lost) = sample[0], sample[-1]
+    rtf = (s1 - s0) / (t1 - t0)
+    print(f"{name}: real-time factor {rtf:.1f}x  ({w1 - w0} windows in {t1 - t0:.1f} wall s, "
+          f"{(w1 - w0) / (t1 - t0):.0f} windows/s, {lost} lost)", flush=True)
+    return rtf
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--wall-s", type=float, default=15.0)
+    args = ap.parse_args()
+    rclpy.init()
+    try:
+        nodes = ["link_emulator", "coincidence", "bell_test"]
+        for t_acq in (1e-3, 1e-2):
+            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms (target >= 2x)",
+                    click_config(t_acq, 6.0), nodes, args.wall_s)
+        measure("count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
+                "per 10 sim s (target >= 50x)", ring_config(200.0), ["link_emulator", "bell_test"],
+                args.wall_s)
+    finally:
+        rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
