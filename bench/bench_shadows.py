@@ -6,7 +6,8 @@
 Polar ring of 10 satellites at 500 km, Table I hardware, 1 kHz background, 100 Hz dark
 counts, t_acq = 1 ms, 30 runs, 1 sigma, physical accidentals, CHSH settings.  Prints the wall
 time of one snapshot (all 10 shadows) per grid step, the (satellite, cell) pairs visible and
-sampled, the peak resident memory, and the real-time factor when the ring's shadows are
+sampled, the peak resident memory, and the real-time factor (from the wall time; on a shared
+machine the CPU time printed beside it is the steadier number) when the ring's shadows are
 updated every sim second (sim seconds per wall second = 1 s / snapshot time).
 """
 
@@ -34,20 +35,22 @@ def main(steps, kinds=("latlon", "equal_area")):
         grid = make_grid(step, kind)
         t_grid = time.perf_counter() - t0
         n_rep = 5 if step >= 1.0 else 1
-        times = []
+        times, cpu = [], []
         for k in range(n_rep):
             st = c.at(ts.utc(2026, 6, 21, 0, 0, 60.0 * k))
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             out = compute_shadows(rng, "single_downlink", st.ids, st.position_ecef_m,
                                   st.velocity_ecef_mps, 0, grid, params)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         wall = float(np.median(times))
         visible = sum(s.cells.size for s in out)
         sampled = sum(int(s.sampled.sum()) for s in out)
         area = np.mean([s.fraction for s in out])
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(f"{step:g} deg {kind} grid ({len(grid)} cells, built in {t_grid:.2f} s): "
-              f"{wall * 1e3:.0f} ms per 10-satellite snapshot (median of {n_rep}; "
+              f"{wall * 1e3:.0f} ms wall, {np.median(cpu) * 1e3:.0f} ms CPU per 10-satellite "
+              f"snapshot (median of {n_rep}; "
               f"{visible} visible pairs, {sampled} sampled x 30 runs; mean shadow fraction "
               f"{area:.3f}); real-time factor at 1 update per sim second: {1.0 / wall:.2f}x; "
               f"peak RSS {rss_mb:.0f} MB")
