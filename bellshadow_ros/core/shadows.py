@@ -580,6 +580,8 @@ def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, gri
         raise ValueError("satellite_ids, sat_pos (n, 3) and sat_vel (n, 3) must agree")
     if not (np.isfinite(sat_pos).all() and np.isfinite(sat_vel).all()):
         raise ValueError("sat_pos / sat_vel contain non-finite values")
+    if not satellite_ids:
+        return []
     if scenario == "constellation":
         return [constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid,
                                      params, reference)]
