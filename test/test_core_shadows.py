@@ -167,7 +167,8 @@ def test_double_downlink_is_symmetric_only_about_the_subsatellite_point(sat):
 
 def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
     """Double downlink, paper model, 10 ms, reference under the satellite: (100 Hz at the
-    reference, 10 kHz at the other station) is close to (10 kHz, 10 kHz), not (1 kHz, 1 kHz)."""
+    reference, 10 kHz at the other station) is close to (10 kHz, 10 kHz), not (1 kHz, 1 kHz);
+    (10 kHz at the reference, 100 Hz elsewhere) is close to (100 Hz, 100 Hz)."""
     def area(ref_bkg, cell_bkg):
         ref = GroundStation("ref", sat[2], sat[3], background_rate_hz=ref_bkg)
         return shadow(sat, "double_downlink", ref, background_hz=cell_bkg, t_acq_s=1e-2,
@@ -175,6 +176,9 @@ def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
     asym, high, mid = area(100.0, 1e4), area(1e4, 1e4), area(1e3, 1e3)
     assert abs(asym - high) < abs(asym - mid)
     assert high < 0.85 * mid
+    # the other placement: the noisy reference under the satellite hardly matters
+    other, low = area(1e4, 100.0), area(100.0, 100.0)
+    assert abs(other - low) < abs(other - high)
 
 
 def test_swap_shrinks_with_p_sw_and_vanishes_below_threshold(sat):
