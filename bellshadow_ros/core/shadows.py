@@ -12,8 +12,9 @@ below 1e-6 relative for t_acq <= 10 ms).  All (satellite, cell) pairs of all sat
 one flat batch, processed in chunks of at most ``max_elements`` table entries, so memory
 stays bounded at any grid step.
 
-Scenarios (:data:`SCENARIOS`), per-end transmittance and noise from :mod:`.channel` /
-:mod:`.noise` (contract §2, §3):
+Scenarios (:data:`SCENARIOS`); per-end transmittance and noise come from :mod:`.scenarios`
+(contract §2, §3, §5), with the satellite end's noise from ``sat_background_hz`` /
+``sat_dark_count_hz``:
 
 ``single_downlink``  A = satellite (local: ``kappa_sat``, dark counts only);
                      B = the cell (``downlink_transmittance``, background + dark counts).
