@@ -213,12 +213,13 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                     pubs[topic].publish(msg)
                     sent += 1
             t_pub = time.monotonic() - t0
-            end = time.monotonic() + 120
-            while time.monotonic() < end and received() - base < sent:
-                if not paced:  # keep /clock at the newest stamp so the lag stays meaningful
-                    pubs["clock"].publish(Clock(clock=time_msg(ns)))
+            # Wait until everything is recorded, or nothing more arrives for 5 s (lost).
+            last, t_last = received(), time.monotonic()
+            while received() - base < sent and time.monotonic() - t_last < 5.0:
                 rclpy.spin_once(node, timeout_sec=0.1)
-            t_all = time.monotonic() - t0
+                if received() != last:
+                    last, t_last = received(), time.monotonic()
+            t_all = t_last - t0
             got = received() - base
             vals = [{kv.key: kv.value for kv in d.values} for d in diags[n_diag:]]
             mean = [float(v["logged_lag_mean_s"]) for v in vals]
@@ -232,11 +233,15 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                        f"{np.mean(mean):.2f}, max {np.max(mx):.2f} (on {worst}); recorder busy "
                        f"{100 * np.mean(busy):.0f} % of wall time in its callbacks"
                        if mean else "lag: no diagnostics")
+            lost = f" ({sent - got} lost in transport)" if got < sent else ""
             print(f"node, {label}: {sent} messages ({len(plan)} sim s) published in "
-                  f"{t_pub:.1f} wall s, {got} recorded after {t_all:.1f} wall s -> "
+                  f"{t_pub:.1f} wall s, {got} recorded{lost} after {t_all:.1f} wall s -> "
                   f"{got / t_all:,.1f} messages/s sustained, {len(plan) / t_all:.1f} sim s per "
                   f"wall s; {lag_txt}", flush=True)
             return got, sent
+        end = time.monotonic() + 10  # the stations message is counted before the runs
+        while time.monotonic() < end and received() < 1:
+            rclpy.spin_once(node, timeout_sec=0.1)
         run(True, f"paced at time_scale {time_scale:g}", model.start_unix_ns)
         global_scale[0] = time_scale * 5
         run(True, f"paced at time_scale {time_scale * 5:g}",

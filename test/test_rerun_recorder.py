@@ -340,3 +340,16 @@ def test_serve_mode_refuses_a_busy_port(tmp_path):
     assert code == 2, proc.output()
     assert f"recorder.grpc_port: cannot listen on 127.0.0.1:{port}" in proc.output()
     assert "config.yaml" in proc.output()
+
+
+def test_scene_refuses_mismatched_shadow_arrays():
+    """Bad input is refused naming the field (the node counts it and reports it in
+    /diagnostics last_error), never drawn half-right."""
+    import rerun as rr
+    from bellshadow_ros.viz import SceneRecorder
+    rec = rr.RecordingStream("bellshadow_test")
+    rec.memory_recording()
+    scene = SceneRecorder(rec)
+    with pytest.raises(ValueError, match="BellShadow.s_mean: 2 values for 3 cells"):
+        scene.shadow(T0_NS, "single_downlink", ["ring_00"], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0],
+                     [2.5, 2.5], [True] * 3, [True] * 3, 1.0, 0.0, 0.0)

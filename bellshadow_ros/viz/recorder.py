@@ -56,6 +56,9 @@ class SceneRecorder:
         pos = np.asarray(position_ecef_m, float).reshape(-1, 3)
         lat = np.asarray(latitude_deg, float)
         lon = np.asarray(longitude_deg, float)
+        if not (len(ids) == len(pos) == lat.size == lon.size):
+            raise ValueError(f"ephemeris: {len(ids)} ids, {len(pos)} positions, {lat.size} "
+                             f"latitudes, {lon.size} longitudes")
         self.set_time(unix_ns)
         scene.log_satellites(self.rec, ids, pos, lat, lon)
         for k, sid in enumerate(ids):
@@ -148,7 +151,15 @@ class SceneRecorder:
     def shadow(self, unix_ns: int, scenario: str, satellite_ids, latitude_deg, longitude_deg,
                s_mean, in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
                visibility_area_m2: float) -> None:
-        """One Bell shadow (replaces the previous one of the same scenario and satellite)."""
+        """One Bell shadow (replaces the previous one of the same scenario and satellite).
+
+        Raises ``ValueError`` naming the field when the per-cell arrays differ in length.
+        """
+        n = np.size(latitude_deg)
+        for name, arr in (("longitude_deg", longitude_deg), ("s_mean", s_mean),
+                          ("in_shadow", in_shadow), ("visible", visible)):
+            if np.size(arr) != n:
+                raise ValueError(f"BellShadow.{name}: {np.size(arr)} values for {n} cells")
         self.set_time(unix_ns)
         shadows.log_shadow(self.rec, scenario, shadows.shadow_key(satellite_ids), latitude_deg,
                            longitude_deg, s_mean, in_shadow, visible, grid_step_deg,
