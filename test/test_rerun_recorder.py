@@ -2,6 +2,7 @@
 .rrd is read back with Rerun's own reader (rerun.chunk.RrdReader + the dataframe API)."""
 
 import math
+import os
 import socket
 
 import numpy as np
@@ -353,3 +354,62 @@ def test_scene_refuses_mismatched_shadow_arrays():
     with pytest.raises(ValueError, match="BellShadow.s_mean: 2 values for 3 cells"):
         scene.shadow(T0_NS, "single_downlink", ["ring_00"], [1.0, 2.0, 3.0], [0.0, 0.0, 0.0],
                      [2.5, 2.5], [True] * 3, [True] * 3, 1.0, 0.0, 0.0)
+
+
+def test_repeated_and_late_bell_tests():
+    """/bell_tests repeats each link's latest test: logged once; a late older test is logged
+    at its own time but does not change the link's verdict."""
+    import rerun as rr
+    from bellshadow_ros.viz import SceneRecorder
+    rec = rr.RecordingStream("bellshadow_test")
+    rec.memory_recording()
+    scene = SceneRecorder(rec)
+    args = (2.5, 0.05, 3.0)
+    assert scene.bell_test(T0_NS + 2, "a__b", *args, True, 0.03, 1e3)
+    assert not scene.bell_test(T0_NS + 2, "a__b", *args, True, 0.03, 1e3)
+    assert scene.bell_test(T0_NS + 1, "a__b", *args, False, 0.03, 1e3)
+    assert scene.verdict("a__b") is True and scene.counts["bell_tests"] == 2
+    assert scene.verdict("c__d") is None
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the CLI is killed mid-stream
+def test_connect_mode_streams_to_a_running_viewer(ros, tmp_path):
+    """connect: the node streams to a Rerun gRPC server given by URL (here the rerun CLI
+    saving what it receives, in its own process), and the data arrives."""
+    import signal
+    import subprocess
+    from rerun.chunk import RrdReader
+    from bellshadow_ros.viz.sinks import rerun_cli
+    port = free_port()
+    received = tmp_path / "received.rrd"
+    viewer = subprocess.Popen([rerun_cli(), "--bind", "127.0.0.1", "--port", str(port),
+                               "--save", str(received)], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        path = make_config(tmp_path, mode="connect",
+                           connect_url=f"rerun+http://127.0.0.1:{port}/proxy")
+        proc = NodeProcess("rerun_recorder", path)
+        try:
+            sent = publish_everything(ros, proc)
+        finally:
+            code = proc.stop()
+        assert code == 0, proc.output()
+
+        def satellites_rows():
+            if not received.exists():
+                return 0
+            try:
+                store = RrdReader(str(received)).stream().collect()
+                t = store.reader(index="sim_time", contents="/world/satellites").to_arrow_table()
+                return t.num_rows
+            except Exception:  # noqa: BLE001 - partially written file: try again
+                return 0
+        assert spin_until(ros, lambda: satellites_rows() == N_STEPS, 20.0)
+    finally:
+        os.kill(viewer.pid, signal.SIGKILL)  # the CLI ignores SIGINT/SIGTERM while saving
+        viewer.wait(timeout=5)
+    store = RrdReader(str(received)).stream().collect()
+    t = table(store, "/world/satellites")
+    want = np.array([s.position_ecef_m for s in sent["eph"][-1].satellites]) * style.SCENE_PER_M
+    np.testing.assert_array_equal(np.array(col(t, "/world/satellites:Points3D:positions")[-1],
+                                           np.float32), want.astype(np.float32))

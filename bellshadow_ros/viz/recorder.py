@@ -34,7 +34,8 @@ class SceneRecorder:
         self._sat_latest: dict[str, np.ndarray] = {}
         self._stations_m: dict[str, np.ndarray] = {}
         self._verdicts: dict[str, bool] = {}
-        self._last_test_ns: dict[str, int] = {}
+        self._last_test_ns: dict[str, int] = {}  # newest test per link, ns
+        self._tests_seen: dict[str, collections.OrderedDict] = {}
         self._styled: set[str] = set()
         self.counts = collections.Counter()
 
@@ -127,13 +128,20 @@ class SceneRecorder:
     # ------------------------------------------------------------------ Bell tests
     def bell_test(self, unix_ns: int, link_id: str, s_mean: float, s_sigma: float,
                   n_sigma: float, passed: bool, qber: float, coincidence_rate_hz: float) -> bool:
-        """One link's Bell test; returns False (and logs nothing) for a repeat of the test
-        already logged at the same sim time (the aggregate and per-link topics overlap)."""
-        if self._last_test_ns.get(link_id) == int(unix_ns):
+        """One link's Bell test; returns False (and logs nothing) for a repeat of a test already
+        logged at the same sim time (``/bell_tests`` repeats every link's latest test, and the
+        per-link topics overlap it). The link's verdict follows its newest test."""
+        ns = int(unix_ns)
+        seen = self._tests_seen.setdefault(link_id, collections.OrderedDict())
+        if ns in seen:
             self.counts["bell_tests_repeated"] += 1
             return False
-        self._last_test_ns[link_id] = int(unix_ns)
-        self._verdicts[link_id] = bool(passed)
+        seen[ns] = None
+        while len(seen) > 512:
+            seen.popitem(last=False)
+        if ns >= self._last_test_ns.get(link_id, ns):
+            self._last_test_ns[link_id] = ns
+            self._verdicts[link_id] = bool(passed)
         if link_id not in self._styled:
             plots.log_plot_styles(self.rec, link_id, n_sigma)
             self._styled.add(link_id)
