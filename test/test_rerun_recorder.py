@@ -246,12 +246,16 @@ def test_shadow_cells_count_and_colours(saved):
         rgba = np.stack([(colors >> s) & 0xFF for s in (24, 16, 8, 0)], axis=1)
         inside = np.array(sh.in_shadow)
         np.testing.assert_array_equal(rgba, style.shadow_cell_colors(sh.s_mean, sh.in_shadow))
-        # In the shadow: opaque ramp between amber (S = 2) and green (2 sqrt 2); outside: grey.
-        assert (rgba[inside, 3] == style.CELL_ALPHA_IN).all()
+        # In the shadow: the ramp between amber (S = 2) and green (2 sqrt 2), greener with S;
+        # outside: the two slate greys (undefined where S is NaN).
         lo = np.minimum(style.CELL_RAMP_LO, style.CELL_RAMP_HI)
         hi = np.maximum(style.CELL_RAMP_LO, style.CELL_RAMP_HI)
         assert ((rgba[inside, :3] >= lo - 0.5) & (rgba[inside, :3] <= hi + 0.5)).all()
-        assert (rgba[~inside, 3] < style.CELL_ALPHA_IN).all()
+        s_in = np.array(sh.s_mean)[inside]
+        assert np.corrcoef(s_in, rgba[inside, 1])[0, 1] > 0.9  # green channel rises with S
+        nan = ~np.isfinite(np.array(sh.s_mean))
+        assert (rgba[~inside & nan] == style.CELL_UNDEFINED).all()
+        assert (rgba[~inside & ~nan] == style.CELL_OUTSIDE).all()
         assert inside.sum() > 0 and (~inside).sum() > 0
     geo = col(table(store, "/map/shadows/single_downlink/ring_00/cells"),
               "/map/shadows/single_downlink/ring_00/cells:GeoPoints:positions")[0]

@@ -22,13 +22,14 @@ GRATICULE = (90, 120, 170, 255)
 EQUATOR = (150, 180, 230, 255)
 OUTLINE = (255, 255, 255, 255)
 
-#: Shadow cells: visible but outside the shadow, and without a defined S.
-CELL_OUTSIDE = (170, 170, 190, 80)
-CELL_UNDEFINED = (120, 120, 130, 45)
-#: Inside the shadow: a ramp from S = 2 (amber) to S = 2 sqrt 2 (green), opaque-ish.
+#: Shadow cells, all opaque (Rerun draws translucent points nearly black): visible but outside
+#: the shadow (light slate), and without a defined S, e.g. not sampled (dark slate).
+CELL_OUTSIDE = (150, 155, 175, 255)
+CELL_UNDEFINED = (90, 95, 115, 255)
+#: Inside the shadow: a ramp from S = 2 (amber) to S = 2 sqrt 2 (green).
 CELL_RAMP_LO = np.array([250, 180, 30], float)
 CELL_RAMP_HI = np.array([30, 220, 90], float)
-CELL_ALPHA_IN = 200
+CELL_ALPHA_IN = 255
 S_LOCAL = 2.0
 S_TSIRELSON = 2.0 * math.sqrt(2.0)
 
@@ -42,7 +43,7 @@ def shadow_cell_colors(s_mean, in_shadow) -> np.ndarray:
     """RGBA (n, 4) uint8 per shadow cell.
 
     In the shadow: the ramp by S from 2 (amber) to 2 sqrt 2 (green); visible outside it:
-    translucent grey; S undefined (NaN) outside the shadow: darker grey.
+    light slate; S undefined (NaN) outside the shadow: dark slate.
     """
     s = np.asarray(s_mean, float)
     inside = np.asarray(in_shadow, bool)
