@@ -50,7 +50,7 @@ def main(steps, kinds=("latlon", "equal_area")):
         rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         print(f"{step:g} deg {kind} grid ({len(grid)} cells, built in {t_grid:.2f} s): "
               f"{wall * 1e3:.0f} ms wall, {np.median(cpu) * 1e3:.0f} ms CPU per 10-satellite "
-              f"snapshot (median of {n_rep}; "
+              f"snapshot (median of {n_rep}, best {min(times) * 1e3:.0f} ms wall; "
               f"{visible} visible pairs, {sampled} sampled x 30 runs; mean shadow fraction "
               f"{area:.3f}); real-time factor at 1 update per sim second: {1.0 / wall:.2f}x; "
               f"peak RSS {rss_mb:.0f} MB")
