@@ -417,3 +417,13 @@ def test_connect_mode_streams_to_a_running_viewer(ros, tmp_path):
     want = np.array([s.position_ecef_m for s in sent["eph"][-1].satellites]) * style.SCENE_PER_M
     np.testing.assert_array_equal(np.array(col(t, "/world/satellites:Points3D:positions")[-1],
                                            np.float32), want.astype(np.float32))
+
+
+def test_auto_mode_is_spawn_with_a_display_else_save_and_serve():
+    from bellshadow_ros.viz.sinks import resolve_mode
+    assert resolve_mode("auto", {}) == ["save", "serve"]
+    assert resolve_mode("auto", {"DISPLAY": ":0"}) == ["spawn"]
+    assert resolve_mode("auto", {"WAYLAND_DISPLAY": "wayland-0"}) == ["spawn"]
+    assert resolve_mode("save", {"DISPLAY": ":0"}) == ["save"]
+    with pytest.raises(ValueError, match="recorder.mode: 'web' is not one of"):
+        resolve_mode("web", {})
