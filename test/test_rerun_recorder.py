@@ -347,6 +347,25 @@ def test_serve_mode_refuses_a_busy_port(tmp_path):
     assert "config.yaml" in proc.output()
 
 
+def test_auto_mode_takes_a_free_port_when_the_configured_one_is_busy(tmp_path, monkeypatch):
+    from bellshadow_ros.viz.sinks import open_sinks
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        sinks = open_sinks("auto", rrd_path=str(tmp_path / "a.rrd"), connect_url="",
+                           grpc_port=port, web_port=free_port())
+        try:
+            assert sinks.rrd_path and sinks.web_url
+            assert f":{port}/" not in sinks.grpc_url
+            assert any(f"cannot listen on 127.0.0.1:{port}" in n for n in sinks.notes)
+        finally:
+            sinks.close()
+    assert (tmp_path / "a.rrd").exists()
+
+
 def test_scene_refuses_mismatched_shadow_arrays():
     """Bad input is refused naming the field (the node counts it and reports it in
     /diagnostics last_error), never drawn half-right."""

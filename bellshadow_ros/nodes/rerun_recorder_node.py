@@ -145,6 +145,8 @@ class RerunRecorderNode(Node):
         self.create_timer(2.0, self._scan_bell_topics, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self._wall0 = time.monotonic()
+        for note in self.sinks.notes:
+            self.get_logger().warning(note)
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"
                                + (f"; MCAP {mcap_path}" if mcap_path else ""))
 

@@ -55,6 +55,14 @@ def _die_with_parent() -> None:
         pass
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((LOOPBACK, 0))
+        return s.getsockname()[1]
+
+
 def check_port_free(port: int, what: str) -> None:
     """Raise ``OSError`` naming ``what`` if 127.0.0.1:``port`` cannot be bound (Rerun itself
     would only log the failure and carry on without the server)."""
@@ -77,6 +85,7 @@ class Sinks:
     grpc_url: str | None = None
     web_url: str | None = None
     children: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
     def describe(self) -> str:
         parts = []
@@ -116,14 +125,29 @@ class Sinks:
 def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
                blueprint=None, application_id: str = "bellshadow",
                recording_id: str | None = None, batcher_config=None) -> Sinks:
-    """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`)."""
+    """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`).
+
+    ``serve`` refuses busy ports (``OSError`` naming the key); ``auto`` takes free ones instead
+    and says so in ``Sinks.notes`` (a leftover viewer must not stop ``make run``).
+    """
     kinds = resolve_mode(mode)
+    notes = []
     if "serve" in kinds:
-        check_port_free(grpc_port, "recorder.grpc_port")
-        check_port_free(web_port, "recorder.web_port")
+        for key, port in (("recorder.grpc_port", grpc_port), ("recorder.web_port", web_port)):
+            try:
+                check_port_free(port, key)
+            except OSError as e:
+                if mode != "auto":
+                    raise
+                free = free_port()
+                notes.append(f"{e}; using {free} instead")
+                if key == "recorder.grpc_port":
+                    grpc_port = free
+                else:
+                    web_port = free
     rec = rr.RecordingStream(application_id, recording_id=recording_id,
                              batcher_config=batcher_config)
-    out = Sinks(rec=rec, kinds=kinds)
+    out = Sinks(rec=rec, kinds=kinds, notes=notes)
     sinks = []
     if "save" in kinds:
         os.makedirs(os.path.dirname(os.path.abspath(rrd_path)), exist_ok=True)
