@@ -42,6 +42,15 @@ def node_command(name: str, config_path: str, extra_params: dict | None = None) 
     return cmd
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _forward(name: str, stream, out) -> None:
     for line in iter(stream.readline, ""):
         out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
@@ -95,7 +104,8 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
         for n in names:
             p = subprocess.Popen(node_command(n, config_path, (extra_params or {}).get(n)),
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                 bufsize=1, start_new_session=True)
+                                 bufsize=1, start_new_session=True,
+                                 preexec_fn=_die_with_parent)
             procs[n] = p
             t = threading.Thread(target=_forward, args=(n, p.stdout, out), daemon=True)
             t.start()

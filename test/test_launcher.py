@@ -9,6 +9,7 @@ import threading
 import time
 
 import psutil
+import pytest
 import yaml
 
 CONFIG = {
@@ -16,6 +17,21 @@ CONFIG = {
     "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1}]},
     "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
 }
+
+
+@pytest.fixture
+def launched():
+    """Make launchers; whatever a test leaves running is stopped by pid afterwards."""
+    made = []
+
+    def make(tmp_path, config):
+        made.append(Launcher(tmp_path, config))
+        return made[-1]
+    yield make
+    for launcher in made:
+        if launcher.proc.poll() is None:
+            launcher.proc.send_signal(signal.SIGINT)
+            launcher.finish()
 
 
 class Launcher:
@@ -57,8 +73,8 @@ class Launcher:
         return self.proc.returncode
 
 
-def test_ctrl_c_stops_every_node(tmp_path):
-    launcher = Launcher(tmp_path, CONFIG)
+def test_ctrl_c_stops_every_node(tmp_path, launched):
+    launcher = launched(tmp_path, CONFIG)
     started = launcher.read_until(r"\[launch\] started ephemeris \(pid (\d+)\)", 30)
     assert started, launcher.lines
     pid = int(started.group(1))
@@ -69,8 +85,8 @@ def test_ctrl_c_stops_every_node(tmp_path):
     assert not psutil.pid_exists(pid) or psutil.Process(pid).status() == psutil.STATUS_ZOMBIE
 
 
-def test_a_dying_node_is_reported_and_stops_the_graph(tmp_path):
-    launcher = Launcher(tmp_path, CONFIG)
+def test_a_dying_node_is_reported_and_stops_the_graph(tmp_path, launched):
+    launcher = launched(tmp_path, CONFIG)
     started = launcher.read_until(r"\[launch\] started ephemeris \(pid (\d+)\)", 30)
     assert started, launcher.lines
     assert launcher.read_until(r"^\[ephemeris\] .*satellites", 30), launcher.lines
@@ -81,9 +97,22 @@ def test_a_dying_node_is_reported_and_stops_the_graph(tmp_path):
                for line in launcher.lines), launcher.lines
 
 
-def test_sim_duration_ends_the_graph_with_code_zero(tmp_path):
+def test_sim_duration_ends_the_graph_with_code_zero(tmp_path, launched):
     config = dict(CONFIG, time=dict(CONFIG["time"], time_scale=100.0, duration_s=60.0))
-    launcher = Launcher(tmp_path, config)
+    launcher = launched(tmp_path, config)
     assert launcher.finish(timeout_s=60) == 0, launcher.lines
     assert any("ephemeris finished its sim duration" in line for line in launcher.lines)
     assert any("sim duration 60 s reached" in line for line in launcher.lines)
+
+
+def test_nodes_stop_when_the_launcher_is_killed(tmp_path, launched):
+    launcher = launched(tmp_path, CONFIG)
+    started = launcher.read_until(r"\[launch\] started ephemeris \(pid (\d+)\)", 30)
+    assert started, launcher.lines
+    assert launcher.read_until(r"^\[ephemeris\] .*satellites", 30), launcher.lines
+    node = psutil.Process(int(started.group(1)))
+    launcher.proc.kill()
+    launcher.finish()
+    # The node was asked to stop by the kernel (parent-death signal); a bounded wait.
+    gone, alive = psutil.wait_procs([node], timeout=15)
+    assert not alive
