@@ -29,7 +29,9 @@ def default_blueprint(look_at_lat_deg: float | None = None,
         rrb.Horizontal(
             rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world", eye_controls=eye),
             rrb.Vertical(
-                rrb.MapView(name="Map", origin="/map", zoom=2.0),
+                # Cities stay off the map (it centres on what it shows; the tiles name places).
+                rrb.MapView(name="Map", origin="/map", contents=["$origin/**", "- /map/cities"],
+                            zoom=3.0),
                 rrb.Tabs(
                     rrb.TimeSeriesView(name="CHSH S ± nσ", origin="/plots/s"),
                     rrb.TimeSeriesView(name="QBER", origin="/plots/qber"),

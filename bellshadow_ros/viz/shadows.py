@@ -88,6 +88,6 @@ def log_shadow(rec: rr.RecordingStream, scenario: str, key: str, latitude_deg, l
         [surface_points_km(s[:, 0], s[:, 1], 20e3) for s in segments], colors=style.OUTLINE,
         radii=rr.Radius.ui_points(1.5)))
     rec.log(f"/map/shadows/{scenario}/{key}/visibility_outline", rr.GeoLineStrings(
-        lat_lon=segments, colors=style.OUTLINE, radii=rr.Radius.ui_points(2.0)))
+        lat_lon=segments, colors=style.OUTLINE_MAP, radii=rr.Radius.ui_points(2.0)))
     rec.log(f"/plots/shadow_area/{scenario}/{key}/visibility", rr.Scalars(visibility_area_m2 / 1e6))
     rec.log(f"/plots/shadow_area/{scenario}/{key}/shadow", rr.Scalars(shadow_area_m2 / 1e6))

@@ -20,7 +20,8 @@ CITY = (235, 235, 235, 255)
 GLOBE = (22, 46, 92, 255)
 GRATICULE = (90, 120, 170, 255)
 EQUATOR = (150, 180, 230, 255)
-OUTLINE = (255, 255, 255, 255)
+OUTLINE = (255, 255, 255, 255)      # on the globe
+OUTLINE_MAP = (30, 30, 60, 255)      # on the (light) map
 
 #: Shadow cells, all opaque (Rerun draws translucent points nearly black): visible but outside
 #: the shadow (light slate), and without a defined S, e.g. not sampled (dark slate).
