@@ -29,8 +29,9 @@ import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-os.environ.setdefault("ROS_DOMAIN_ID", str(random.SystemRandom().randint(102, 200)))
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# Its own DDS domain on localhost, so a running graph neither hears nor disturbs the benchmark.
+os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(102, 200))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from bellshadow_ros.core.config import load_config  # noqa: E402
 from bellshadow_ros.core.ephemeris import EphemerisModel  # noqa: E402
