@@ -144,7 +144,6 @@ class RerunRecorderNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         self.create_timer(2.0, self._scan_bell_topics, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
-        self._wall0 = time.monotonic()
         for note in self.sinks.notes:
             self.get_logger().warning(note)
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"

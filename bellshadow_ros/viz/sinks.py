@@ -3,7 +3,8 @@
 ``auto`` is ``spawn`` where there is a display ($DISPLAY or $WAYLAND_DISPLAY) and ``save`` +
 ``serve`` where there is none. Serving binds the gRPC server (in this process) and the web
 viewer (a ``rerun --web-viewer`` child, which only hosts HTML/JS/Wasm) to 127.0.0.1 only; the
-child dies with this process (PR_SET_PDEATHSIG) and is stopped by :meth:`Sinks.close`.
+child dies with this process (PR_SET_PDEATHSIG) and is stopped by :meth:`Sinks.close`. A
+spawned native viewer also listens on 127.0.0.1 only, and outlives the node.
 """
 
 from __future__ import annotations
@@ -161,8 +162,23 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
         sinks.append(rr.GrpcSink(connect_url))
         out.grpc_url = connect_url
     if "spawn" in kinds:
-        rec.spawn(port=int(grpc_port), connect=False, detach_process=True)
-        sinks.append(rr.GrpcSink(f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"))
+        # A native viewer listening on 127.0.0.1 only (rr.spawn's binds 0.0.0.0), detached so
+        # it stays open after the node stops; a viewer already on the port is reused.
+        url = f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            notes.append("spawn: no $DISPLAY or $WAYLAND_DISPLAY, a native viewer cannot open "
+                         "here (use mode auto, serve or save)")
+        try:
+            check_port_free(grpc_port, "recorder.grpc_port")
+            subprocess.Popen([rerun_cli(), "--bind", LOOPBACK, "--port", str(int(grpc_port)),
+                              "--expect-data-soon", "--hide-welcome-screen"],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+            notes.append(f"spawned a Rerun viewer on {url}")
+        except OSError:
+            notes.append(f"a viewer (or something) is already on {url}: connecting to it")
+        sinks.append(rr.GrpcSink(url))
+        out.grpc_url = url
     rec.set_sinks(*sinks, default_blueprint=blueprint)
     if blueprint is not None:
         rec.send_blueprint(blueprint, make_active=True, make_default=True)
