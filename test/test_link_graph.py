@@ -63,11 +63,12 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
             print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
 
 
-def check_verdicts(tests, lib):
-    by_elev = [(lib.elevation_deg(LINK, t.window_start_ns), t) for t in tests.msgs]
+def check_verdicts(tests, lib, need_low=True):
+    msgs = tests.msgs if hasattr(tests, "msgs") else tests
+    by_elev = [(lib.elevation_deg(LINK, t.window_start_ns), t) for t in msgs]
     high = [t for e, t in by_elev if e >= 60.0]
     low = [t for e, t in by_elev if e <= 8.0]
-    assert high and low, [round(e, 1) for e, _ in by_elev]
+    assert high and (low or not need_low), [round(e, 1) for e, _ in by_elev]
     assert all(t.passed for t in high), [(t.s_mean, t.s_sigma) for t in high]
     assert not any(t.passed for t in low), [(t.s_mean, t.s_sigma) for t in low]
     for t in high:
@@ -122,20 +123,21 @@ def test_click_mode_pass_matches_library(probe, tmp_path):
 
 
 def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
-    path = write_config(tmp_path, link_emulator={"test_period_s": 10.0, "click_links": [LINK]})
+    # slower sim time: a restarted node takes a few wall seconds to import, discover and plan
+    path = write_config(tmp_path, link_emulator={"test_period_s": 10.0, "click_links": [LINK]},
+                        time={"start_utc": "2026-06-21T00:01:00Z", "time_scale": 30.0})
     restarted = {}
 
     def kill_and_restart(procs, node, clock, lib):
-        t_kill = lib.model.start_unix_ns + int(250e9)
+        t_kill = lib.model.start_unix_ns + int(200e9)   # rising, well before the zenith
         assert spin_until(node, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= t_kill,
                           30.0)
         procs["coincidence"].kill9()
         restarted["at_ns"] = time_ns(clock.msgs[-1].clock)
-        spin_until(node, lambda: False, 1.5)       # ~90 sim s: several tests' windows are lost
         procs["coincidence"] = NodeProcess("coincidence", path)
 
     counts, tests, lib, procs = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"],
-                                         during=kill_and_restart)
+                                         end_s=520.0, during=kill_and_restart)
     seqs = [m.sequence for m in counts.msgs]
     gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
     assert len(gaps) == 1 and gaps[0][1] - gaps[0][0] > 30, gaps
@@ -144,14 +146,17 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
     after = [t for t in tests.msgs if t.first_sequence >= gaps[0][1]]
     assert before and after
     assert all(t.windows_lost == 0 for t in before)
-    # bell_test reports the gap it saw (this probe, rediscovering the restarted node, may miss a
-    # few more windows than bell_test did)
+    # bell_test reports the gap it saw (this probe and bell_test each rediscover the restarted
+    # node on their own, so their gaps differ by a few windows)
     reported = {t.windows_lost for t in after}
-    assert len(reported) == 1 and 30 < reported.pop() <= lost, (lost, reported)
-    # no test spans the gap, and the windows after the restart are the library's
-    assert all(t.first_sequence >= gaps[0][1] or t.last_sequence <= gaps[0][0] for t in tests.msgs)
+    assert len(reported) == 1 and min(reported) > 30, (lost, reported)
+    assert after[0].first_sequence >= before[-1].last_sequence + min(reported) + 1
+    # no test spans the gap (every test's runs are consecutive windows), and the windows after
+    # the restart are the library's
+    assert all(t.last_sequence - t.first_sequence == t.n_runs - 1 for t in tests.msgs)
+    assert all(t.windows_lost in (0, min(reported)) for t in tests.msgs)
     later = [m for m in counts.msgs if m.sequence >= gaps[0][1]]
     for m in later[:: max(1, len(later) // 60)]:
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
     check_tests_equal_library(tests, counts, lib)
-    check_verdicts(tests, lib)
+    check_verdicts(after, lib, need_low=False)

@@ -31,8 +31,8 @@ from . import channel, noise
 from .bell import Settings
 from .clicks import PS_PER_S, simulate_window, light_time_offset_ps
 from .coincidence import find_coincidences
-from .counts import (LinkBudget, SwapBudget, coincidence_rates, sample_swap_tables,
-                     sample_tables)
+from .counts import (LinkBudget, SwapBudget, cell_means, coincidence_rates,
+                     sample_swap_tables)
 
 #: RNG streams of one window: emission (emulator), coincidence search (multi-click outcomes).
 STREAM_EMIT = 0
@@ -366,7 +366,10 @@ def expected_accidentals(singles_a, singles_b, tau_c_s, t_acq_s) -> float:
 
 
 def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: PhysicsParams):
-    """One window at count level (:func:`counts.sample_tables`); a :class:`CountWindow`.
+    """One window at count level; a :class:`CountWindow`.
+
+    Single links: each cell ``Poisson(counts.cell_means)`` (the law of
+    :func:`counts.sample_tables`); swap links: :func:`counts.sample_swap_tables`.
 
     Singles are drawn after the table, from the same window generator (Poisson of the rates).
     """
@@ -381,11 +384,13 @@ def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: Physic
                                     p.source_rate_hz, p.tau_c_s, p.model)
         sa, sb = float(rates_a.singles_b_hz), float(rates_b.singles_b_hz)
     else:
-        table = sample_tables(rng, b.eta_a, b.eta_b, b.noise_a_hz, b.noise_b_hz, p.t_acq_s, 1,
-                              settings, p.source_rate_hz, p.tau_c_s, p.model,
-                              visibility=b.visibility)[0]
+        # one window: every cell Poisson with its mean (counts.cell_means), drawn at once --
+        # the law of counts.sample_tables, without its batching machinery
         r = coincidence_rates(b.eta_a, b.eta_b, b.noise_a_hz, b.noise_b_hz, p.source_rate_hz,
                               p.tau_c_s, p.model)
+        means = cell_means(float(r.true_hz) * p.t_acq_s, float(r.accidental_hz) * p.t_acq_s,
+                           settings, b.visibility)
+        table = rng.poisson(means).astype(np.int64)
         sa, sb = float(r.singles_a_hz), float(r.singles_b_hz)
     n_a = int(rng.poisson(sa * p.t_acq_s))
     n_b = int(rng.poisson(sb * p.t_acq_s))
@@ -458,17 +463,38 @@ class GeometryHistory:
     def latest_ns(self):
         return self.samples[-1][0] if self.samples else None
 
-    def bracket(self, t_ns: int):
-        """``(s0, s1)`` with ``s0.stamp <= t_ns <= s1.stamp`` (consecutive samples), or None."""
+    def _stamps(self, t_ns: int):
+        """Stamps ``(t0, t1)`` of consecutive samples with ``t0 <= t_ns <= t1``, or None."""
         h = self.samples
         for i in range(len(h) - 1, 0, -1):
             if h[i - 1][0] <= t_ns <= h[i][0]:
-                return h[i - 1][1], h[i][1]
+                return i - 1, i
             if h[i][0] < t_ns:
                 break
         if h and h[-1][0] == t_ns:
-            return h[-1][1], h[-1][1]
+            return len(h) - 1, len(h) - 1
         return None
+
+    def bracket(self, t_ns: int):
+        """``(s0, s1)`` with ``s0.stamp <= t_ns <= s1.stamp`` (consecutive samples), or None."""
+        ij = self._stamps(t_ns)
+        return None if ij is None else (self.samples[ij[0]][1], self.samples[ij[1]][1])
+
+    def visible_links(self, t_ns: int, plan: dict, plan_version: int = 0):
+        """``(bracket, [link ids of plan visible at both samples])`` for a window at ``t_ns``.
+
+        ``plan`` maps link id -> (LinkSpec, ...); cached per bracket and ``plan_version`` (bump
+        it when the plan changes), so a window costs only its visible links."""
+        ij = self._stamps(t_ns)
+        if ij is None:
+            return None, []
+        s0, s1 = self.samples[ij[0]][1], self.samples[ij[1]][1]
+        key = (self.samples[ij[0]][0], self.samples[ij[1]][0], plan_version)
+        if getattr(self, "_vis_key", None) != key:
+            ok = lambda g: g in s0 and g in s1 and s0[g].visible and s1[g].visible
+            self._vis = [lid for lid, v in plan.items() if all(ok(g) for g in v[0].ground_links)]
+            self._vis_key = key
+        return (s0, s1), self._vis
 
     def link_samples(self, spec: LinkSpec, t_ns: int):
         """``{ground link: LinkSample or None}`` of ``spec`` at ``t_ns``; None without a bracket."""

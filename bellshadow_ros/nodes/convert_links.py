@@ -128,7 +128,7 @@ def check_clicks(m: DetectorClicks, link_id: str, end: str, n_settings: int, t_a
             return f"time_tags_ps not sorted at index {i + 1} ({int(t[i])} > {int(t[i + 1])})"
         if int(s.max()) >= n_settings:
             return f"setting_index {int(s.max())} out of range for {n_settings} settings"
-        if not np.isin(o, (-1, 1)).all():
+        if not (np.abs(o.astype(np.int16)) == 1).all():
             return "outcome must be +1 or -1"
     return ""
 

@@ -117,6 +117,7 @@ class LinkEmulatorNode(Node):
         self.history = em.GeometryHistory(HISTORY)
         self.satellites = []
         self.plan = {}               # link id -> (LinkSpec, Settings)
+        self.plan_version = 0
         self._plan_key = None
         self.pubs = {}               # topic -> publisher
         self.seq = {}                # (link id, end or "counts") -> next sequence number
@@ -182,6 +183,7 @@ class LinkEmulatorNode(Node):
                     self._publisher(DetectorClicks, topic_clicks(spec.link_id, end))
         new = sorted(set(plan) - set(self.plan))
         self.plan = plan
+        self.plan_version += 1
         if new:
             self.get_logger().info(f"{len(plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
@@ -206,11 +208,13 @@ class LinkEmulatorNode(Node):
 
     def _emulate(self, k: int) -> None:
         t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
-        if self.history.bracket(t0) is None:
+        br, visible_ids = self.history.visible_links(t0, self.plan, self.plan_version)
+        if br is None:
             self.stats.add("windows_without_geometry")
             return
         visible = 0
-        for lid, (spec, settings) in self.plan.items():
+        for lid in visible_ids:
+            spec, settings = self.plan[lid]
             samples = self.history.link_samples(spec, t0)
             wl = em.window_budget(spec, samples, self.book.stations, self.hw,
                                   self.sat_background_hz, self.le["swap_probability"])
