@@ -160,3 +160,42 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
     check_tests_equal_library(tests, counts, lib)
     check_verdicts(after, lib, need_low=False)
+
+
+def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path):
+    """Single downlink, single uplink, double downlink and two downlinks + swap, each set per
+    link group in the config, run side by side; every window equals the library's."""
+    stations = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
+                {"id": "boston", "latitude_deg": 42.3601, "longitude_deg": -71.0589},
+                {"id": "washington_dc", "latitude_deg": 38.9072, "longitude_deg": -77.0369}]
+    links = {"ring_00__nyc": "single_downlink", "ring_00__boston": "single_uplink",
+             "ring_00__nyc__boston": "double_downlink", "ring_00__nyc__washington_dc": "swap"}
+    path = write_config(tmp_path, ground_stations=stations, link_emulator={
+        "test_period_s": 10.0, "uplink_stations": ["boston"],
+        "double_downlink_pairs": ["nyc:boston"], "swap_pairs": ["nyc:washington_dc"],
+        "swap_probability": 0.9})
+    inboxes = {lid: (Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM),
+                     Inbox(probe, BellTest, topic_bell(lid), STREAM)) for lid in links}
+    run_pass(probe, path, ["link_emulator", "bell_test"], end_s=520.0)
+    lib = Library(path)
+    for lid, scenario in links.items():
+        counts, tests = inboxes[lid]
+        assert len(counts.msgs) > 100 and tests.msgs, lid
+        assert {m.scenario for m in counts.msgs} == {scenario}
+        for m in counts.msgs[:: max(1, len(counts.msgs) // 40)]:
+            ref = lib.count_table(lid, m.window_index)
+            np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=lid)
+            assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
+        by_index = {m.window_index: counts_table(m) for m in counts.msgs}
+        _, settings = lib.spec(lid)
+        for t in tests.msgs:
+            idx = range(t.first_window_index, t.last_window_index + 1)
+            if all(k in by_index for k in idx):
+                res = bell_test(np.stack([by_index[k] for k in idx]), settings, 1.0, 1e-3)
+                np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s)
+    # near the zenith the single downlink passes (the double downlink's stations pick from four
+    # angles each, so its CHSH pairs get 1/16 of ~50 coincidences a run: too few to pass at 1 ms)
+    for lid in ("ring_00__nyc",):
+        near = [t for t in inboxes[lid][1].msgs
+                if abs(t.window_start_ns - lib.model.start_unix_ns - 420e9) < 30e9]
+        assert near and all(t.passed for t in near), lid

@@ -136,6 +136,7 @@ SCHEMA = {
         "double_downlink_pairs": _f("list[str]", [], doc="station pairs 'a:b' for double downlinks"),
         "swap_probability": _f("float", 0.9, min=0.0, max=1.0),
         "swap_pairs": _f("list[str]", [], doc="station pairs 'a:b' for swapped downlinks"),
+        "uplink_stations": _f("list[str]", [], doc="stations whose single links are uplinks"),
         "test_period_s": _f("float", 1.0, min=0.0, max=1e6,
                             doc="sim s between Bell tests (n_runs windows each); 0: every window"),
         "max_windows_per_tick": _f("int", 2000, min=1, max=10_000_000,

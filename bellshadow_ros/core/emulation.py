@@ -180,7 +180,8 @@ def plan_links(le_cfg: dict, satellites, stations) -> list:
 
     ``satellites``: satellite ids seen in the geometry; ``stations``: :class:`GroundStation` s.
     Single links (``scenario`` single_downlink / single_uplink) join every satellite of the
-    share to every station; ``double_downlink_pairs`` and ``swap_pairs`` add the two-station
+    share to every station (stations in ``uplink_stations``: single_uplink whatever
+    ``scenario`` says); ``double_downlink_pairs`` and ``swap_pairs`` add the two-station
     links (scenario double_downlink / swap: only the pairs).  A link runs in click mode when
     its id is in ``click_links`` or one of its stations is hardware-in-the-loop; swap links
     always run in count mode (the swap is a count-level model).
@@ -191,13 +192,16 @@ def plan_links(le_cfg: dict, satellites, stations) -> list:
     click = set(le_cfg["click_links"])
     out = []
     scen = le_cfg["scenario"]
+    uplink = set(le_cfg.get("uplink_stations", ()))
     for sat in sats:
-        if scen in ("single_downlink", "single_uplink"):
-            for st in stations:
-                lid = f"{sat}__{st.id}"
-                hw = ("b",) if st.hardware_in_the_loop else ()
-                mode = MODE_CLICK if (hw or lid in click) else MODE_COUNT
-                out.append(LinkSpec(lid, scen, sat, (st.id,), mode, hw))
+        for st in stations:
+            if scen not in ("single_downlink", "single_uplink") and st.id not in uplink:
+                continue
+            lid = f"{sat}__{st.id}"
+            hw = ("b",) if st.hardware_in_the_loop else ()
+            mode = MODE_CLICK if (hw or lid in click) else MODE_COUNT
+            out.append(LinkSpec(lid, "single_uplink" if st.id in uplink else scen, sat,
+                                (st.id,), mode, hw))
         for group, key in (("double_downlink", "double_downlink_pairs"), ("swap", "swap_pairs")):
             for a, b in parse_pairs(le_cfg[key], f"link_emulator.{key}"):
                 if a not in by_id or b not in by_id:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
@@ -203,7 +204,14 @@ class LinkEmulatorNode(Node):
         until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
         for k in due:
-            self._emulate(k)
+            if not rclpy.ok():          # shutting down (Ctrl-C) between two windows
+                return
+            try:
+                self._emulate(k)
+            except Exception:
+                if not rclpy.ok():
+                    return
+                raise
             self.last_k = k
 
     def _emulate(self, k: int) -> None:
