@@ -145,6 +145,15 @@ def publish_everything(node, proc):
     expected = 1 + 3 * N_STEPS + 1
     assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1)) >= expected,
                       30.0), (recorder_values(diags), proc.output())
+    # Topics are not ordered among themselves: one more geometry, published after every
+    # Bell test is known to be recorded, is drawn with the verdicts.
+    la = LinkGeometryArray(links=[LinkGeometry(link_id=lid, end_a=lid.split("__")[0],
+                                               end_b=lid.split("__")[1], visible=True)
+                                  for lid in LINKS])
+    la.header.stamp = time_msg(T0_NS + N_STEPS * STEP_NS)
+    pubs["links"].publish(la)
+    assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1))
+                      >= expected + 1, 30.0), (recorder_values(diags), proc.output())
     assert recorder_values(diags)["errors"] == "0"
     for p in pubs.values():
         node.destroy_publisher(p)
@@ -229,7 +238,7 @@ def test_links_are_coloured_by_their_verdict(saved):
 
     def rgba(u32):
         return tuple((u32 >> s) & 0xFF for s in (24, 16, 8, 0))
-    # The last geometry was logged after the first tests had arrived: pass, fail, no test.
+    # The last geometry was logged after the tests had been recorded: pass, fail, no test.
     assert [rgba(c) for c in colors[-1]] == [style.PASS, style.FAIL, style.NO_TEST]
 
 
@@ -292,7 +301,7 @@ def test_mcap_holds_the_topics_with_their_definitions(saved):
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
             by_topic.setdefault(channel.topic, []).append((schema.name, decoded))
     assert {t: len(v) for t, v in by_topic.items()} == {
-        common.TOPIC_EPHEMERIS: N_STEPS, common.TOPIC_LINK_GEOMETRY: N_STEPS,
+        common.TOPIC_EPHEMERIS: N_STEPS, common.TOPIC_LINK_GEOMETRY: N_STEPS + 1,
         common.TOPIC_GROUND_STATIONS: 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1}
     name, eph = by_topic[common.TOPIC_EPHEMERIS][-1]
     assert name == "bellshadow_msgs/msg/Ephemeris"
