@@ -28,6 +28,7 @@ N_STEPS = 4
 SATS = ("ring_00", "ring_01")
 STATIONS = (("nyc", 40.7128, -74.006, 10.0), ("boston", 42.3601, -71.0589, 40.0))
 LINKS = ("ring_00__nyc", "ring_00__boston", "ring_01__nyc")
+PER_LINK = "ring_01__boston"
 
 
 def sat_position(k: int, step: int) -> list[float]:
@@ -142,7 +143,17 @@ def publish_everything(node, proc):
     sh.header.stamp = time_msg(T0_NS + 2 * STEP_NS)
     pubs["shadow"].publish(sh)
     sent["shadow"] = sh
-    expected = 1 + 3 * N_STEPS + 1
+    # A per-link topic, found by the recorder's topic scan (every 2 s), for a link that is not
+    # in the geometry (so the verdict colours above stay as they are).
+    per_link = node.create_publisher(BellTest, f"/links/{PER_LINK}/bell", common.RELIABLE)
+    assert spin_until(node, lambda: per_link.get_subscription_count() >= 1, 30.0), proc.output()
+    bt = BellTest(link_id=PER_LINK, scenario="single_downlink", n_runs=30, s_mean=2.61,
+                  s_sigma=0.04, n_sigma=3.0, passed=True, qber=0.02, coincidence_rate_hz=321.0)
+    bt.header.stamp = time_msg(T0_NS + STEP_NS)
+    per_link.publish(bt)
+    sent["per_link"] = bt
+    pubs["per_link"] = per_link
+    expected = 1 + 3 * N_STEPS + 1 + 1
     assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1)) >= expected,
                       30.0), (recorder_values(diags), proc.output())
     # Topics are not ordered among themselves: one more geometry, published after every
@@ -222,6 +233,9 @@ def test_link_s_series_equals_its_bell_tests(saved):
         q = [v[0] for v in col(table(store, f"/plots/qber/{lid}"),
                                f"/plots/qber/{lid}:Scalars:scalars")]
         assert q == [[x for x in m.tests if x.link_id == lid][0].qber for m in sent["bell"]]
+    t = table(store, f"/plots/s/{PER_LINK}/mean")  # from its own /links/<id>/bell topic
+    assert col(t, "sim_time") == [T0_NS + STEP_NS]
+    assert col(t, f"/plots/s/{PER_LINK}/mean:Scalars:scalars") == [[sent["per_link"].s_mean]]
     bound = col(table(store, "/plots/s/local_bound"), "/plots/s/local_bound:Scalars:scalars")
     assert {v[0] for v in bound} == {2.0}
     limit = col(table(store, "/plots/qber/security_limit"),
@@ -302,7 +316,8 @@ def test_mcap_holds_the_topics_with_their_definitions(saved):
             by_topic.setdefault(channel.topic, []).append((schema.name, decoded))
     assert {t: len(v) for t, v in by_topic.items()} == {
         common.TOPIC_EPHEMERIS: N_STEPS, common.TOPIC_LINK_GEOMETRY: N_STEPS + 1,
-        common.TOPIC_GROUND_STATIONS: 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1}
+        common.TOPIC_GROUND_STATIONS: 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1,
+        f"/links/{PER_LINK}/bell": 1}
     name, eph = by_topic[common.TOPIC_EPHEMERIS][-1]
     assert name == "bellshadow_msgs/msg/Ephemeris"
     assert [list(s.position_ecef_m) for s in eph.satellites] == \
