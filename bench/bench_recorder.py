@@ -198,6 +198,7 @@ def bench_node(cfg_path, model, wall_s, time_scale):
             sent = 0
             t0 = time.monotonic()
             pubs["clock"].publish(Clock(clock=time_msg(start_ns)))
+            late_s = 0.0  # how late this process itself published a batch, wall s
             for k, batch in enumerate(plan):
                 ns = start_ns + k * 1_000_000_000
                 scale = global_scale[0]
@@ -209,6 +210,8 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                 else:
                     pubs["clock"].publish(Clock(clock=time_msg(ns)))
                     rclpy.spin_once(node, timeout_sec=0.0)
+                if paced:
+                    late_s = max(late_s, time.monotonic() - (t0 + k / scale))
                 for topic, msg in batch:
                     restamp(msg, ns)
                     pubs[topic].publish(msg)
@@ -232,7 +235,8 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                         if v["logged_lag_max_s"] != "nan" else -1.0)["logged_lag_max_topic"]
             lag_txt = (f"lag behind sim time when handed to Rerun (/clock - stamp, sim s): mean "
                        f"{np.mean(mean):.2f}, max {np.max(mx):.2f} (on {worst}); recorder busy "
-                       f"{100 * np.mean(busy):.0f} % of wall time in its callbacks"
+                       f"{100 * np.mean(busy):.0f} % of wall time in its callbacks; this publisher was at "
+                       f"most {late_s * scale:.2f} sim s late itself"
                        if mean else "lag: no diagnostics")
             lost = f" ({sent - got} lost in transport)" if got < sent else ""
             print(f"node, {label}: {sent} messages ({len(plan)} sim s) published in "

@@ -26,7 +26,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 
 from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris,
                                  GroundStationArray, LinkGeometryArray)
@@ -161,8 +160,6 @@ class RerunRecorderNode(Node):
     def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
         """``stream``: a timed data stream (its lag behind /clock is measured), not state."""
         def callback(msg, topic=topic, handler=handler):
-            if self.mcap is not None:
-                self.mcap.write(topic, serialize_message(msg))
             t0 = time.perf_counter()
             try:
                 handler(msg)
@@ -177,7 +174,11 @@ class RerunRecorderNode(Node):
                 self.last_error = f"{topic}: {type(e).__name__}: {e}"
                 self.get_logger().error(f"could not record a message: {self.last_error}")
         if self.mcap is not None:
+            # A second, raw subscription: the CDR bytes as they came (no re-serialising).
             self.mcap.add_topic(topic, _type_name(msg_type), _qos_yaml(qos))
+            self.create_subscription(msg_type, topic,
+                                     lambda data, topic=topic: self.mcap.write(topic, data),
+                                     qos, raw=True)
         self.create_subscription(msg_type, topic, callback, qos)
 
     def _scan_bell_topics(self) -> None:
