@@ -84,10 +84,21 @@ class Library:
                 return spec, em.settings_for(spec, self.stations, self.cfg["bell"]["key_settings"])
         raise KeyError(link_id)
 
+    #: geometry stamps the graph published (set by the test): a loaded ephemeris may skip some
+    stamps = None
+
+    def bracket_stamps(self, t0):
+        if self.stamps and self.stamps[0] <= t0 < self.stamps[-1]:
+            import bisect
+            i = bisect.bisect_right(self.stamps, t0)
+            return self.stamps[i - 1], self.stamps[i]
+        s0 = self.model.start_unix_ns + (t0 - self.model.start_unix_ns) // self.step_ns * self.step_ns
+        return s0, s0 + self.step_ns
+
     def window_link(self, spec, k):
         t0 = self.schedule.start_ns(k)
-        s0 = self.model.start_unix_ns + (t0 - self.model.start_unix_ns) // self.step_ns * self.step_ns
-        a, b = self.samples_at(s0), self.samples_at(s0 + self.step_ns)
+        s0, s1 = self.bracket_stamps(t0)
+        a, b = self.samples_at(s0), self.samples_at(s1)
         samples = {g: em.interpolate_sample(a[g], b[g], t0) for g in spec.ground_links}
         return em.window_budget(spec, samples, self.stations, self.hw,
                                 self.cfg["hardware"]["sat_background_rate_hz"],

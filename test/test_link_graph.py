@@ -13,7 +13,7 @@ import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts, LinkGeometryArray
 from bellshadow_ros.core.bell import bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.convert import time_ns
@@ -40,6 +40,7 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
+    geometry = Inbox(probe, LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
     try:
         for n, p in procs.items():
             assert p.wait_for_output("t_acq", 30.0), p.output()
@@ -55,6 +56,7 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
         spin_until(probe, lambda: False, 1.0)
         for n, p in procs.items():
             assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
+        lib.stamps = sorted({time_ns(m.header.stamp) for m in geometry.msgs})
         return counts, tests, lib, procs
     finally:
         for n, p in procs.items():
@@ -92,7 +94,7 @@ def check_tests_equal_library(tests, counts, lib):
 
 
 def test_count_mode_pass_matches_library(probe, tmp_path):
-    path = write_config(tmp_path)
+    path = write_config(tmp_path, time={"time_scale": 100.0})
     counts, tests, lib, _ = run_pass(probe, path, ["link_emulator", "bell_test"])
     assert len(counts.msgs) > 500 and len(tests.msgs) > 20
     # per-window results equal the library's, window by window
@@ -170,14 +172,14 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
                 {"id": "washington_dc", "latitude_deg": 38.9072, "longitude_deg": -77.0369}]
     links = {"ring_00__nyc": "single_downlink", "ring_00__boston": "single_uplink",
              "ring_00__nyc__boston": "double_downlink", "ring_00__nyc__washington_dc": "swap"}
-    path = write_config(tmp_path, ground_stations=stations, link_emulator={
+    path = write_config(tmp_path, ground_stations=stations, time={"time_scale": 100.0},
+                        link_emulator={
         "test_period_s": 10.0, "uplink_stations": ["boston"],
         "double_downlink_pairs": ["nyc:boston"], "swap_pairs": ["nyc:washington_dc"],
         "swap_probability": 0.9})
     inboxes = {lid: (Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM),
                      Inbox(probe, BellTest, topic_bell(lid), STREAM)) for lid in links}
-    run_pass(probe, path, ["link_emulator", "bell_test"], end_s=520.0)
-    lib = Library(path)
+    _, _, lib, _ = run_pass(probe, path, ["link_emulator", "bell_test"], end_s=520.0)
     for lid, scenario in links.items():
         counts, tests = inboxes[lid]
         assert len(counts.msgs) > 100 and tests.msgs, lid

@@ -31,8 +31,8 @@ from ..core import emulation as em
 from ..core.bell import bell_test
 from . import common
 from .convert import time_msg
-from .convert_links import (STREAM, run_node, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
-                            settings_of_counts, topic_bell, topic_counts)
+from .convert_links import (STREAM, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
+                            run_node, settings_of_counts, shutdown_safe, topic_bell, topic_counts)
 from .link_emulator_node import StationBook, load_link_config
 
 
@@ -127,6 +127,7 @@ class BellTestNode(Node):
         self.create_subscription(CoincidenceCounts, topic_counts(lid),
                                  lambda m, lid=lid: self._on_counts(lid, m), STREAM)
 
+    @shutdown_safe
     def _on_counts(self, lid, m):
         why = check_counts(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
                            self.max_entries)
@@ -185,6 +186,7 @@ class BellTestNode(Node):
         self.stats.add("tests_published")
         self.stats.add("tests_passed", int(msg.passed))
 
+    @shutdown_safe
     def _publish_array(self):
         tests = [st.latest for st in self.links.values() if st.latest is not None]
         if not tests:
@@ -194,6 +196,7 @@ class BellTestNode(Node):
                                         for t in tests))
         self.array_pub.publish(msg)
 
+    @shutdown_safe
     def _publish_diagnostics(self):
         now = self.get_clock().now().nanoseconds
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")

@@ -25,8 +25,8 @@ from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks
 from ..core import emulation as em
 from . import common
 from .bell_test_node import LinkPlanner
-from .convert_links import (STREAM, run_node, Stats, check_clicks, clicks_arrays, counts_msg, topic_clicks,
-                            topic_counts)
+from .convert_links import (STREAM, Stats, check_clicks, clicks_arrays, counts_msg, run_node,
+                            shutdown_safe, topic_clicks, topic_counts)
 from .link_emulator_node import load_link_config
 
 MAX_PENDING = 2048   # windows waiting for their other end, per link
@@ -74,6 +74,7 @@ class CoincidenceNode(Node):
                                      lambda m, lid=lid, end=end: self._on_clicks(lid, end, m),
                                      STREAM)
 
+    @shutdown_safe
     def _on_clicks(self, lid, end, m):
         lk = self.links[lid]
         n_set = lk.settings.n_a if end == "a" else lk.settings.n_b
@@ -137,6 +138,7 @@ class CoincidenceNode(Node):
         self.stats.add("windows_paired")
         self.last_end_ns = ma.window_end_ns
 
+    @shutdown_safe
     def _publish_diagnostics(self):
         now = self.get_clock().now().nanoseconds
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")

@@ -26,6 +26,24 @@ STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolic
                     durability=DurabilityPolicy.VOLATILE)
 
 
+def shutdown_safe(fn):
+    """Wrap a callback: an exception raised because the context is shutting down (Ctrl-C while
+    it publishes) is dropped; any other is raised as usual."""
+    import functools
+
+    import rclpy
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception:
+            if not rclpy.ok():
+                return None
+            raise
+    return wrapper
+
+
 def topic_clicks(link_id: str, end: str) -> str:
     return f"/links/{link_id}/clicks/{end}"
 

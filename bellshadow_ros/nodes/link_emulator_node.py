@@ -34,8 +34,8 @@ from ..core.links import hardware_from_config
 from ..core.stations import StationError
 from . import common
 from .convert import station_from_msg
-from .convert_links import (STREAM, run_node, Stats, clicks_msg, counts_msg, samples_from_msg, topic_clicks,
-                            topic_counts)
+from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, run_node, samples_from_msg,
+                            shutdown_safe, topic_clicks, topic_counts)
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 
@@ -139,10 +139,12 @@ class LinkEmulatorNode(Node):
             f"test period {le['test_period_s']:g} s")
 
     # ------------------------------------------------------------------ inputs
+    @shutdown_safe
     def _on_stations(self, msg) -> None:
         self.book.update(msg)
         self._replan()
 
+    @shutdown_safe
     def _on_geometry(self, msg) -> None:
         stamp, samples = samples_from_msg(msg)
         bad = [lid for lid, s in samples.items()
@@ -198,6 +200,7 @@ class LinkEmulatorNode(Node):
     def _sim_now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    @shutdown_safe
     def _step(self) -> None:
         if self.last_k is None or self.history.latest_ns is None or not self.plan:
             return
@@ -259,6 +262,7 @@ class LinkEmulatorNode(Node):
         return s
 
     # ------------------------------------------------------------------ diagnostics
+    @shutdown_safe
     def _publish_diagnostics(self) -> None:
         now = self._sim_now_ns()
         lag = (now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None else float("nan")
