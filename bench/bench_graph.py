@@ -79,18 +79,21 @@ def ring_config(time_scale):
 
 
 def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
+    """Run the graph for ``wall_s`` after a warm-up; print and return the real-time factor."""
+    t_acq = cfg["bell"]["t_acq_s"]
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "bench.yaml")
         with open(path, "w") as f:
             yaml.safe_dump(cfg, f)
         procs = {n: NodeProcess(n, path) for n in nodes}
         node = Node("bench_probe")
-        diags = []
+        diags = {"bell_test": [], "link_emulator": []}
 
         def on_diag(msg):
             for st in msg.status:
-                if st.name == "bell_test: bell_test":
-                    diags.append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
+                who = st.name.split(":")[0]
+                if who in diags:
+                    diags[who].append((time.monotonic(), {kv.key: kv.value for kv in st.values}))
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
         try:
             for p in procs.values():
@@ -98,23 +101,29 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
             time.sleep(1.0)
             procs["ephemeris"] = NodeProcess("ephemeris", path)
             spin_until(node, lambda: False, warmup_s)
-            n0 = len(diags)
+            n0 = len(diags["bell_test"])
             spin_until(node, lambda: False, wall_s)
-            sample = [(t, float(v["last_window_end_s"]), int(v.get("windows_received", 0)),
-                       int(v.get("windows_lost_total", 0)))
-                      for t, v in diags[n0:] if v.get("last_window_end_s", "nan") != "nan"]
-            emu = procs["link_emulator"].output()
         finally:
             node.destroy_node()
             for p in procs.values():
                 p.stop()
-    if len(sample) < 2:
-        print(f"{name}: no windows reached bell_test (see node output)")
+    bt = [(t, v) for t, v in diags["bell_test"][n0:] if v.get("last_window_end_s", "nan") != "nan"]
+    if len(bt) < 2 or not diags["link_emulator"]:
+        print(f"{name}: no windows reached bell_test")
         return None
-    (t0, s0, w0, _), (t1, s1, w1, lost) = sample[0], sample[-1]
-    rtf = (s1 - s0) / (t1 - t0)
-    print(f"{name}: real-time factor {rtf:.1f}x  ({w1 - w0} windows in {t1 - t0:.1f} wall s, "
-          f"{(w1 - w0) / (t1 - t0):.0f} windows/s, {lost} lost)", flush=True)
+    (t0, v0), (t1, v1) = bt[0], bt[-1]
+    dt = t1 - t0
+    windows = int(v1.get("windows_received", 0)) - int(v0.get("windows_received", 0))
+    progress = (float(v1["last_window_end_s"]) - float(v0["last_window_end_s"])) / dt
+    emu = diags["link_emulator"][-1][1]
+    skipped = int(emu.get("windows_without_geometry", 0))
+    continuous = cfg["link_emulator"]["test_period_s"] == 0
+    # continuous acquisition: every window of sim time is a run, so windows * t_acq is sim time
+    rtf = windows * t_acq / dt if continuous else progress
+    print(f"{name}: real-time factor {rtf:.1f}x  [{windows} link-windows in {dt:.1f} wall s = "
+          f"{windows / dt:.0f}/s; bell_test lag {float(v1['lag_behind_sim_time_s']):.1f} sim s; "
+          f"windows lost {v1.get('windows_lost_total')}, skipped {skipped}; ephemeris at "
+          f"{cfg['time']['time_scale']:g}x caps it]", flush=True)
     return rtf
 
 
