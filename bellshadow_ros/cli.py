@@ -11,14 +11,27 @@ import argparse
 import os
 import runpy
 import sys
+import time
 
 from .core.config import ConfigError, load_config
 
 
 def _cmd_launch(args) -> int:
     from .launcher import launch
-    nodes = args.nodes.split(",") if args.nodes else None
-    return launch(args.config, nodes)
+    cfg = load_config(args.config)
+    nodes = args.nodes.split(",") if args.nodes else cfg["launch"]["nodes"]
+    started = time.time()
+    code = launch(args.config, nodes)
+    rrd = os.path.abspath(cfg["recorder"]["rrd_path"])
+    if "rerun_recorder" in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
+        if os.path.exists(rrd) and os.path.getsize(rrd) > 0 and os.path.getmtime(rrd) >= started:
+            viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
+            print(f"\nRecording: {rrd} ({os.path.getsize(rrd) / 1e6:.1f} MB)\n"
+                  f"Open it with: {viewer} {rrd}", flush=True)
+        else:
+            print(f"\nNo recording at {rrd}: see the rerun_recorder lines above", flush=True)
+            code = code or 1
+    return code
 
 
 def _cmd_check(args) -> int:

@@ -1,5 +1,8 @@
-# Default scenario: the paper's double-downlink QKD setting. One satellite in a polar 500 km
-# circular orbit passes over New York City, Boston and Washington DC (paper Sec. V A).
+# Default scenario (`make run`): the paper's double-downlink QKD setting. One satellite in a
+# polar 500 km circular orbit passes over New York City, Boston and Washington DC (paper
+# Sec. V A). The whole graph runs for one pass (900 sim s at 10x: about 90 s of wall time):
+# ephemeris -> link_emulator (count level) -> bell_test, the shadow node, and the Rerun
+# recorder, which saves out/bellshadow.rrd and serves a web viewer on 127.0.0.1.
 # Every key, its unit and its range: bellshadow_ros/core/config.py (SCHEMA); `bellshadow config
 # --defaults` prints them all.
 seed: 20261212
@@ -43,5 +46,29 @@ ground_stations_file: us_east_stations.yaml
 ephemeris:
   rate_hz: 1.0
 
+bell:
+  t_acq_s: 10.0e-3          # one run = one 10 ms acquisition window (memory coherence time)
+  n_runs: 30                # runs per Bell test
+  n_sigma: 1.0              # verdict: S_mean - 1 sigma_S >= 2, no undefined run
+  coincidence_window_s: 1.0e-9
+  accidental_model: physical
+  key_settings: true        # QKD: key settings {0, 45} deg at both ends; QBER per test
+
+link_emulator:
+  scenario: single_downlink                 # satellite-station links: one photon kept on board
+  double_downlink_pairs: ["nyc:boston", "nyc:washington_dc"]   # the QKD city pairs
+  click_links: []                           # all count level (click level: see link_graph.yaml)
+  test_period_s: 10.0                       # a Bell test every 10 sim s per link
+
+shadow:
+  grid_step_deg: 1.0
+  period_s: 10.0            # a shadow snapshot every 10 sim s
+  scenarios: [double_downlink, single_downlink]
+  reference_station: nyc    # double-downlink shadow: the points that pass a test with NYC
+
+recorder:
+  mode: auto                # no display: save out/bellshadow.rrd and serve on 127.0.0.1
+  rrd_path: out/bellshadow.rrd
+
 launch:
-  nodes: [ephemeris]
+  nodes: [ephemeris, link_emulator, bell_test, shadow, rerun_recorder]
