@@ -63,7 +63,8 @@ class StationClient(Node):
                  dark_count_rate_hz=args.dark_count_rate_hz,
                  setting_angles_deg=args.setting_angles_deg, hardware_in_the_loop=True)
         self.station = station_from_dict(d)          # refuses bad values before asking the graph
-        self.history = em.GeometryHistory()
+        self.history = em.GeometryHistory(
+            600, max_span_ns=int(1e9 / cfg["ephemeris"]["rate_hz"]))   # as the emulator does
         self.links = {}        # link id -> (LinkSpec, Settings)
         self.pubs = {}
         self.seq = {}

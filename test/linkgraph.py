@@ -84,14 +84,8 @@ class Library:
                 return spec, em.settings_for(spec, self.stations, self.cfg["bell"]["key_settings"])
         raise KeyError(link_id)
 
-    #: geometry stamps the graph published (set by the test): a loaded ephemeris may skip some
-    stamps = None
-
     def bracket_stamps(self, t0):
-        if self.stamps and self.stamps[0] <= t0 < self.stamps[-1]:
-            import bisect
-            i = bisect.bisect_right(self.stamps, t0)
-            return self.stamps[i - 1], self.stamps[i]
+        """The ephemeris' regular samples around ``t0`` (the emulator uses no other bracket)."""
         s0 = self.model.start_unix_ns + (t0 - self.model.start_unix_ns) // self.step_ns * self.step_ns
         return s0, s0 + self.step_ns
 

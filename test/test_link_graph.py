@@ -13,7 +13,7 @@ import rclpy
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from bellshadow_msgs.msg import BellTest, CoincidenceCounts, LinkGeometryArray
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts
 from bellshadow_ros.core.bell import bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.convert import time_ns
@@ -40,7 +40,6 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
-    geometry = Inbox(probe, LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
     try:
         for n, p in procs.items():
             assert p.wait_for_output("t_acq", 30.0), p.output()
@@ -56,13 +55,16 @@ def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
         spin_until(probe, lambda: False, 1.0)
         for n, p in procs.items():
             assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
-        lib.stamps = sorted({time_ns(m.header.stamp) for m in geometry.msgs})
         return counts, tests, lib, procs
     finally:
         for n, p in procs.items():
             p.stop()
             warnings = [l for l in p.output().splitlines() if "WARN" in l or "ERROR" in l]
             print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
+            out = p.output()
+            if "Error occurred" in out:
+                i = out.index("Error occurred")
+                print(out[max(0, i - 500): i + 2500])
 
 
 def check_verdicts(tests, lib, need_low=True):
@@ -187,7 +189,9 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
         for m in counts.msgs[:: max(1, len(counts.msgs) // 40)]:
             ref = lib.count_table(lid, m.window_index)
             np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=lid)
-            assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
+            assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b), (
+                lid, m.window_index, lib.window_link(lib.spec(lid)[0], m.window_index),
+                lib.bracket_stamps(m.window_start_ns))
         by_index = {m.window_index: counts_table(m) for m in counts.msgs}
         _, settings = lib.spec(lid)
         for t in tests.msgs:

@@ -273,7 +273,7 @@ class LinkSample(NamedTuple):
 
 
 def interpolate_sample(s0: LinkSample, s1: LinkSample, t_ns: int) -> LinkSample | None:
-    """The link at ``t_ns`` in ``[s0.stamp_ns, s1.stamp_ns]``, linear in time; None if not
+    """The link at ``t_ns`` in ``[s0.stamp_ns, s1.stamp_ns)``, linear in time; None if not
     visible at both samples."""
     if not (s0.visible and s1.visible):
         return None
@@ -447,12 +447,16 @@ def schedule_from_config(cfg: dict) -> WindowSchedule:
 class GeometryHistory:
     """The last ``size`` geometry samples (stamp ns -> {ground link id: LinkSample}), in order.
 
-    :meth:`window_link` gives a link's :class:`WindowLink` at a window start from the two
-    samples around it, exactly as the emulator does (so a station client can do the same).
+    :meth:`link_samples` gives a link's samples at a window start from the two samples around
+    it, exactly as the emulator does (so a station client can do the same).  With
+    ``max_span_ns`` (the ephemeris' publication step), two samples further apart -- a lost or
+    skipped publication -- bracket nothing: such windows are not emulated (and are counted by
+    the caller), so every emulated window is reproducible from the regular sample grid.
     """
 
-    def __init__(self, size: int = 32):
+    def __init__(self, size: int = 32, max_span_ns: int | None = None):
         self.size = size
+        self.max_span_ns = max_span_ns
         self.samples = []
 
     def add(self, stamp_ns: int, samples: dict) -> bool:
@@ -468,19 +472,20 @@ class GeometryHistory:
         return self.samples[-1][0] if self.samples else None
 
     def _stamps(self, t_ns: int):
-        """Stamps ``(t0, t1)`` of consecutive samples with ``t0 <= t_ns <= t1``, or None."""
+        """Indices of consecutive samples with ``t0 <= t_ns < t1`` (strict on the right, so the
+        bracket of an instant never depends on whether a later sample has arrived), or None."""
         h = self.samples
         for i in range(len(h) - 1, 0, -1):
-            if h[i - 1][0] <= t_ns <= h[i][0]:
+            if h[i - 1][0] <= t_ns < h[i][0]:
+                if self.max_span_ns is not None and h[i][0] - h[i - 1][0] > self.max_span_ns:
+                    return None
                 return i - 1, i
             if h[i][0] < t_ns:
                 break
-        if h and h[-1][0] == t_ns:
-            return len(h) - 1, len(h) - 1
         return None
 
     def bracket(self, t_ns: int):
-        """``(s0, s1)`` with ``s0.stamp <= t_ns <= s1.stamp`` (consecutive samples), or None."""
+        """``(s0, s1)`` with ``s0.stamp <= t_ns < s1.stamp`` (consecutive samples), or None."""
         ij = self._stamps(t_ns)
         return None if ij is None else (self.samples[ij[0]][1], self.samples[ij[1]][1])
 

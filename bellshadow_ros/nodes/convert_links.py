@@ -37,8 +37,8 @@ def shutdown_safe(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except Exception:
-            if not rclpy.ok():
+        except Exception as e:
+            if not rclpy.ok() or "context is invalid" in str(e):
                 return None
             raise
     return wrapper

@@ -115,7 +115,8 @@ class LinkEmulatorNode(Node):
 
         self.stats = Stats(self.get_logger())
         self.book = StationBook(self.stats)
-        self.history = em.GeometryHistory(HISTORY)
+        self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
+        self.history = em.GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.satellites = []
         self.plan = {}               # link id -> (LinkSpec, Settings)
         self.plan_version = 0
@@ -152,10 +153,15 @@ class LinkEmulatorNode(Node):
         for lid in bad:
             self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
             samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
+        last = self.history.latest_ns
         if not self.history.add(stamp, samples):
-            self.stats.refuse("geometry", f"stamp {stamp} ns is not after the last "
-                              f"{self.history.latest_ns} ns")
+            self.stats.refuse("geometry", f"stamp {stamp} ns is not after the last {last} ns")
             return
+        if last is not None and stamp - last > self.step_ns:
+            self.stats.add("geometry_gaps")
+            self.get_logger().warning(
+                f"geometry gap: {(stamp - last) / 1e9:g} s between samples (step "
+                f"{self.step_ns / 1e9:g} s); windows in it are not emulated")
         self.stats.add("geometry_samples")
         sats = sorted({lid.split("__")[0] for lid in samples})
         if sats != self.satellites:
@@ -220,7 +226,7 @@ class LinkEmulatorNode(Node):
     def _emulate(self, k: int) -> None:
         t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
         br, visible_ids = self.history.visible_links(t0, self.plan, self.plan_version)
-        if br is None:
+        if br is None:                  # before the first sample, or across a geometry gap
             self.stats.add("windows_without_geometry")
             return
         visible = 0
