@@ -67,7 +67,9 @@ def click_config(t_acq_s, time_scale):
 def ring_config(time_scale):
     return {
         "seed": 1,
-        "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": time_scale},
+        # clock_rate_hz 100: the ephemeris may publish 4 samples a tick, 400 a wall second
+        "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": time_scale,
+                 "clock_rate_hz": 100.0},
         "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 10,
                                          "altitude_m": 500e3}]},
         "station_defaults": HW_STATIONS,
@@ -87,7 +89,7 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
             yaml.safe_dump(cfg, f)
         procs = {n: NodeProcess(n, path) for n in nodes}
         node = Node("bench_probe")
-        diags = {"bell_test": [], "link_emulator": []}
+        diags = {"bell_test": [], "link_emulator": [], "ephemeris": []}
 
         def on_diag(msg):
             for st in msg.status:
@@ -116,13 +118,16 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
     windows = int(v1.get("windows_received", 0)) - int(v0.get("windows_received", 0))
     progress = (float(v1["last_window_end_s"]) - float(v0["last_window_end_s"])) / dt
     emu = diags["link_emulator"][-1][1]
+    eph = diags["ephemeris"][-1][1] if diags["ephemeris"] else {}
     skipped = int(emu.get("windows_without_geometry", 0))
     continuous = cfg["link_emulator"]["test_period_s"] == 0
     # continuous acquisition: every window of sim time is a run, so windows * t_acq is sim time
     rtf = windows * t_acq / dt if continuous else progress
     print(f"{name}: real-time factor {rtf:.1f}x  [{windows} link-windows in {dt:.1f} wall s = "
           f"{windows / dt:.0f}/s; bell_test lag {float(v1['lag_behind_sim_time_s']):.1f} sim s; "
-          f"windows lost {v1.get('windows_lost_total')}, skipped {skipped}; ephemeris at "
+          f"windows lost {v1.get('windows_lost_total')}, not emulated for lack of geometry "
+          f"{skipped} (geometry gaps {emu.get('geometry_gaps', 0)}, ephemeris skipped "
+          f"{eph.get('skipped_publications', '?')} publications); the ephemeris at "
           f"{cfg['time']['time_scale']:g}x caps it]", flush=True)
     return rtf
 
@@ -137,9 +142,10 @@ def main():
         for t_acq in (1e-3, 1e-2):
             measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms (target >= 2x)",
                     click_config(t_acq, 6.0), nodes, args.wall_s)
-        measure("count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
-                "per 10 sim s (target >= 50x)", ring_config(200.0), ["link_emulator", "bell_test"],
-                args.wall_s)
+        for scale in (60.0, 100.0):
+            measure(f"count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
+                    f"per 10 sim s, ephemeris at {scale:g}x (target >= 50x)", ring_config(scale),
+                    ["link_emulator", "bell_test"], args.wall_s)
     finally:
         rclpy.shutdown()
 

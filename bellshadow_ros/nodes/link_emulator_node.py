@@ -19,6 +19,7 @@ Publishes
 from __future__ import annotations
 
 import math
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,6 +39,7 @@ from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, run_node, sam
                             shutdown_safe, topic_clicks, topic_counts)
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
+STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 
 
 def _str_param(description: str, read_only=True) -> ParameterDescriptor:
@@ -126,8 +128,9 @@ class LinkEmulatorNode(Node):
         self.last_k = None           # last window index processed
         self.visible_links = 0
 
+        # keep-all on the reader side: a busy step must not make the reader drop samples
         self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
-                                 common.RELIABLE)
+                                 STREAM)
         self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
                                  self._on_stations, common.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -212,7 +215,10 @@ class LinkEmulatorNode(Node):
             return
         until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
+        deadline = time.monotonic() + STEP_BUDGET_S
         for k in due:
+            if time.monotonic() > deadline:     # yield: geometry and stations keep flowing
+                return
             if not rclpy.ok():          # shutting down (Ctrl-C) between two windows
                 return
             try:
