@@ -174,19 +174,26 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
                 {"id": "washington_dc", "latitude_deg": 38.9072, "longitude_deg": -77.0369}]
     links = {"ring_00__nyc": "single_downlink", "ring_00__boston": "single_uplink",
              "ring_00__nyc__boston": "double_downlink", "ring_00__nyc__washington_dc": "swap"}
-    path = write_config(tmp_path, ground_stations=stations, time={"time_scale": 100.0},
+    path = write_config(tmp_path, ground_stations=stations, time={"time_scale": 60.0},
                         link_emulator={
         "test_period_s": 10.0, "uplink_stations": ["boston"],
         "double_downlink_pairs": ["nyc:boston"], "swap_pairs": ["nyc:washington_dc"],
-        "swap_probability": 0.9})
+        "swap_probability": 0.9, "click_links": ["ring_00__nyc__boston"]})
+    click = {"ring_00__nyc__boston"}      # the double downlink at click level, the rest counts
     inboxes = {lid: (Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM),
                      Inbox(probe, BellTest, topic_bell(lid), STREAM)) for lid in links}
-    _, _, lib, _ = run_pass(probe, path, ["link_emulator", "bell_test"], end_s=520.0)
+    _, _, lib, _ = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"],
+                            end_s=520.0)
     for lid, scenario in links.items():
         counts, tests = inboxes[lid]
         assert len(counts.msgs) > 100 and tests.msgs, lid
         assert {m.scenario for m in counts.msgs} == {scenario}
+        assert {m.source for m in counts.msgs} == {"click" if lid in click else "count"}
         for m in counts.msgs[:: max(1, len(counts.msgs) // 40)]:
+            if lid in click:
+                ref = lib.click_table(lid, m.window_index)
+                np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=lid)
+                continue
             ref = lib.count_table(lid, m.window_index)
             np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=lid)
             assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b), (
@@ -203,5 +210,5 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
     # angles each, so its CHSH pairs get 1/16 of ~50 coincidences a run: too few to pass at 1 ms)
     for lid in ("ring_00__nyc",):
         near = [t for t in inboxes[lid][1].msgs
-                if abs(t.window_start_ns - lib.model.start_unix_ns - 420e9) < 30e9]
+                if abs(t.window_start_ns - lib.model.start_unix_ns - 420e9) < 40e9]
         assert near and all(t.passed for t in near), lid
