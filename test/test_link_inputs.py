@@ -207,8 +207,16 @@ def test_bad_clicks_are_refused_and_other_links_unaffected(graph):
     np.testing.assert_array_equal(counts_table(g.counts[NYC][-1]), ref.table)
     old, _ = g.clicks(NYC, 9, 51)
     g.expect_refusal("coincidence", lambda: ta.publish(old["a"]), "window from the past")
-    dup, _ = g.clicks(NYC, 11, 50)
+    dup, _ = g.clicks(NYC, 10, 52)
     g.expect_refusal("coincidence", lambda: ta.publish(dup["a"]), "window from the past")
+    # a later window with an old sequence number: the publisher restarted (reported, accepted)
+    again, ref = g.clicks(NYC, 12, 0)
+    n_before = len(g.counts[NYC])
+    ta.publish(again["a"])
+    tb.publish(again["b"])
+    assert g.procs["coincidence"].wait_for_output("sequence restarted", 20.0)
+    assert spin_until(g.node, lambda: len(g.counts[NYC]) > n_before, 20.0)
+    np.testing.assert_array_equal(counts_table(g.counts[NYC][-1]), ref.table)
 
     # boston, another link, is unaffected: its windows pair as the library says
     pa, pb = g.pub(DetectorClicks, topic_clicks(BOS, "a")), g.pub(DetectorClicks, topic_clicks(BOS, "b"))
@@ -222,6 +230,7 @@ def test_bad_clicks_are_refused_and_other_links_unaffected(graph):
     for m, ref in zip(g.counts[BOS], refs):
         np.testing.assert_array_equal(counts_table(m), ref.table)
     assert spin_until(g.node, lambda: g.refused("coincidence") == 10, 10.0), g.diags
+    assert int(g.diags["coincidence: coincidence"]["sequence_restarts"]) == 2   # both ends
     assert all(p.alive() for p in g.procs.values())
 
 
@@ -257,8 +266,10 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
     np.testing.assert_allclose(t.s_per_run, ref.s)
     assert t.passed == bool(ref.passed) and t.first_window_index == 40
 
-    # a window from the past (sequence already seen) is refused
-    m, _, _ = g.counts_window(43, 11, rng)
+    # a window from the past (at or before one already seen) is refused
+    m, _, _ = g.counts_window(41, 13, rng)
+    g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
+    m, _, _ = g.counts_window(42, 12, rng)
     g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
     # a gap in sequence numbers is reported as lost windows, never merged
     m, _, _ = g.counts_window(50, 20, rng)

@@ -137,10 +137,19 @@ class BellTestNode(Node):
             self.stats.refuse("counts", f"{lid}: {why}")
             return
         st = self.links[lid]
-        if st.last_seq is not None and m.sequence <= st.last_seq:
-            self.stats.refuse("counts", f"{lid}: window from the past: sequence {m.sequence} "
-                              f"after {st.last_seq} (window {m.window_index})")
+        if st.last_index is not None and m.window_index <= st.last_index:
+            self.stats.refuse("counts", f"{lid}: window from the past: window {m.window_index} "
+                              f"(sequence {m.sequence}) after window {st.last_index}")
             return
+        if st.last_seq is not None and m.sequence <= st.last_seq:
+            # a later window with a smaller sequence number: its publisher restarted
+            self.stats.add("sequence_restarts")
+            self.get_logger().warning(
+                f"{lid}: sequence restarted ({st.last_seq} -> {m.sequence}) at window "
+                f"{m.window_index}: its publisher restarted; the current test restarts")
+            st.last_seq = None
+            st.runs.clear()
+            st.since_publish = 0
         try:
             settings = settings_of_counts(m)
         except ValueError as e:

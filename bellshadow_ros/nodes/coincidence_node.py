@@ -84,13 +84,20 @@ class CoincidenceNode(Node):
             want = lk.settings.angles_a_deg if end == "a" else lk.settings.angles_b_deg
             if tuple(m.setting_angles_deg) != tuple(want):
                 why = f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's {want}"
-        if not why and lk.last_seq[end] is not None and m.sequence <= lk.last_seq[end]:
-            why = f"window from the past: sequence {m.sequence} after {lk.last_seq[end]}"
         if not why and lk.last_done is not None and m.window_index <= lk.last_done:
             why = f"window from the past: window {m.window_index} already closed"
+        if not why and lk.last_index[end] is not None and m.window_index <= lk.last_index[end]:
+            why = (f"window from the past: window {m.window_index} after window "
+                   f"{lk.last_index[end]} of this end")
         if why:
             self.stats.refuse("clicks", f"{lid}/{end}: {why}")
             return
+        if lk.last_seq[end] is not None and m.sequence <= lk.last_seq[end]:
+            # a later window with a smaller sequence number: its publisher restarted
+            self.stats.add("sequence_restarts")
+            self.get_logger().warning(f"{lid}/{end}: sequence restarted ({lk.last_seq[end]} -> "
+                                      f"{m.sequence}) at window {m.window_index}")
+            lk.last_seq[end] = None
         if lk.last_seq[end] is not None and m.sequence > lk.last_seq[end] + 1:
             lost = int(m.sequence - lk.last_seq[end] - 1)
             lk.lost[end] += lost
