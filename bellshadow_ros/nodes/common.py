@@ -8,11 +8,12 @@ import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.config import ConfigError
+from ..core.config import ConfigError, load_config
 
 #: Data that must not be lost (ephemerides, clicks, counts, tests, shadows): reliable, volatile.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
@@ -31,6 +32,35 @@ TOPIC_EPHEMERIS = "/constellation/ephemeris"
 TOPIC_LINK_GEOMETRY = "/links/geometry"
 TOPIC_GROUND_STATIONS = "/ground_stations"
 SERVICE_REGISTER = "/ground_stations/register"
+
+
+def float_param(description: str, lo: float, hi: float, read_only: bool = False) \
+        -> ParameterDescriptor:
+    """Descriptor of a double parameter with its range."""
+    return ParameterDescriptor(type=ParameterType.PARAMETER_DOUBLE, description=description,
+                               read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=lo,
+                                                                        to_value=hi)])
+
+
+def string_param(description: str, read_only: bool = True) -> ParameterDescriptor:
+    """Descriptor of a string parameter."""
+    return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description=description,
+                               read_only=read_only)
+
+
+def load_node_config(node, sections: str) -> dict:
+    """Declare the read-only ``config_file`` parameter and load that project YAML.
+
+    ``sections`` names what the node reads from it (for the parameter's description).
+    Raises :class:`ConfigError` when the parameter is unset or the file is refused.
+    """
+    node.declare_parameter("config_file", "", string_param(
+        f"project YAML ({sections}); see config/"))
+    path = node.get_parameter("config_file").value
+    if not path:
+        raise ConfigError("parameter config_file: not set (pass -p config_file:=FILE.yaml)")
+    return load_config(path)
 
 
 def diagnostic_status(node, name: str, level: int, message: str, values: dict) -> DiagnosticStatus:

@@ -15,45 +15,31 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 
-from ..core.config import ConfigError, load_config
 from ..core.ephemeris import EphemerisModel
 from ..core.stations import StationError
 from . import common
 from .convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
 
 
-def _float_param(description: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(type=ParameterType.PARAMETER_DOUBLE, description=description,
-                               floating_point_range=[FloatingPointRange(from_value=lo,
-                                                                        to_value=hi)])
-
-
 class EphemerisNode(Node):
 
     def __init__(self):
         super().__init__("ephemeris")
-        self.declare_parameter("config_file", "", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="project YAML (constellation, stations, hardware); see config/"))
-        path = self.get_parameter("config_file").value
-        if not path:
-            raise ConfigError("parameter config_file: not set (pass -p config_file:=FILE.yaml)")
-        cfg = load_config(path)
-        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], _float_param(
+        cfg = common.load_node_config(self, "constellation, stations, hardware, time")
+        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], common.float_param(
             "ephemeris and link-geometry publications per sim second", 1e-3, 100.0))
-        self.declare_parameter("time_scale", cfg["time"]["time_scale"], _float_param(
+        self.declare_parameter("time_scale", cfg["time"]["time_scale"], common.float_param(
             "sim seconds per wall second (1: real time)", 1e-3, 1e5))
-        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], _float_param(
+        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], common.float_param(
             "/clock publications per wall second", 1.0, 1000.0))
-        self.declare_parameter("duration_s", cfg["time"]["duration_s"], _float_param(
+        self.declare_parameter("duration_s", cfg["time"]["duration_s"], common.float_param(
             "sim seconds to run before the node exits with code 0; 0: unbounded", 0.0, 1e9))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 

@@ -21,8 +21,7 @@ from __future__ import annotations
 import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import (FloatingPointRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -30,7 +29,7 @@ from bellshadow_msgs.msg import BellShadow, Ephemeris, GroundStationArray
 from bellshadow_msgs.srv import ComputeShadow
 
 from ..core import shadows as sh
-from ..core.config import ConfigError, load_config
+from ..core.config import ConfigError
 from ..core.ephemeris import EphemerisModel
 from ..core.grid import GRID_KINDS, make_grid
 from ..core.stations import StationError, StationRegistry, station_from_dict
@@ -82,29 +81,17 @@ def shadow_msg(s: sh.Shadow) -> BellShadow:
     return msg
 
 
-def _float_param(description, lo, hi, read_only=False):
-    return ParameterDescriptor(type=ParameterType.PARAMETER_DOUBLE, description=description,
-                               read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=lo,
-                                                                        to_value=hi)])
-
-
 class ShadowNode(Node):
 
     def __init__(self):
         super().__init__("shadow")
-        self.declare_parameter("config_file", "", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="project YAML (constellation, hardware, bell, shadow); see config/"))
-        path = self.get_parameter("config_file").value
-        if not path:
-            raise ConfigError("parameter config_file: not set (pass -p config_file:=FILE.yaml)")
-        cfg = load_config(path)
+        cfg = common.load_node_config(self, "constellation, hardware, bell, shadow")
+        path = cfg["_path"]
         self.cfg = cfg
         s = cfg["shadow"]
-        self.declare_parameter("period_s", s["period_s"], _float_param(
+        self.declare_parameter("period_s", s["period_s"], common.float_param(
             "sim seconds between published shadows", 0.01, 1e6))
-        self.declare_parameter("grid_step_deg", s["grid_step_deg"], _float_param(
+        self.declare_parameter("grid_step_deg", s["grid_step_deg"], common.float_param(
             "grid step, degrees (180 / step a whole number)", 0.05, 10.0, read_only=True))
         self.declare_parameter("grid_kind", s["grid_kind"], ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,
