@@ -19,7 +19,7 @@ from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.convert import time_ns
 from bellshadow_ros.nodes.convert_links import STREAM, counts_table, topic_bell, topic_counts
 
-from linkgraph import PASS_END_S, Inbox, Library, write_config
+from linkgraph import Inbox, Library, write_config
 from rosproc import NodeProcess, spin_until
 
 LINK = "ring_00__nyc"
@@ -34,8 +34,10 @@ def probe():
     rclpy.shutdown()
 
 
-def run_pass(probe, path, nodes, end_s=PASS_END_S, during=None):
-    """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes."""
+def run_pass(probe, path, nodes, end_s=470.0, during=None):
+    """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes.
+
+    The default 470 s covers the rise (horizon) and the zenith (about 420 s after start)."""
     procs = {n: NodeProcess(n, path) for n in nodes}
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
@@ -141,7 +143,7 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
         procs["coincidence"] = NodeProcess("coincidence", path)
 
     counts, tests, lib, procs = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"],
-                                         end_s=520.0, during=kill_and_restart)
+                                         during=kill_and_restart)
     seqs = [m.sequence for m in counts.msgs]
     gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
     assert len(gaps) == 1 and gaps[0][1] - gaps[0][0] > 1, gaps
@@ -183,8 +185,7 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
     click = {"ring_00__nyc__boston"}      # the double downlink at click level, the rest counts
     inboxes = {lid: (Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM),
                      Inbox(probe, BellTest, topic_bell(lid), STREAM)) for lid in links}
-    _, _, lib, _ = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"],
-                            end_s=520.0)
+    _, _, lib, _ = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"])
     for lid, scenario in links.items():
         counts, tests = inboxes[lid]
         assert len(counts.msgs) > 100 and tests.msgs, lid
