@@ -32,7 +32,7 @@ from ..core.bell import bell_test
 from . import common
 from .convert import time_msg
 from .convert_links import (STREAM, TOPIC_BELL_TESTS, Stats, bell_msg, check_counts, counts_table,
-                            run_node, settings_of_counts, shutdown_safe, topic_bell, topic_counts)
+                            settings_of_counts, shutdown_safe, topic_bell, topic_counts)
 from .link_emulator_node import StationBook, load_link_config
 
 
@@ -228,7 +228,7 @@ class BellTestNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(BellTestNode, args)
+    return common.run(BellTestNode, args, executor="events")
 
 
 if __name__ == "__main__":

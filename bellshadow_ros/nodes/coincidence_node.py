@@ -25,7 +25,7 @@ from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks
 from ..core import emulation as em
 from . import common
 from .bell_test_node import LinkPlanner
-from .convert_links import (STREAM, Stats, check_clicks, clicks_arrays, counts_msg, run_node,
+from .convert_links import (STREAM, Stats, check_clicks, clicks_arrays, counts_msg,
                             shutdown_safe, topic_clicks, topic_counts)
 from .link_emulator_node import load_link_config
 
@@ -163,7 +163,7 @@ class CoincidenceNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(CoincidenceNode, args)
+    return common.run(CoincidenceNode, args, executor="events")
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ from ..core.links import hardware_from_config
 from ..core.stations import StationError
 from . import common
 from .convert import station_from_msg
-from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, run_node, samples_from_msg,
+from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, samples_from_msg,
                             shutdown_safe, topic_clicks, topic_counts)
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
@@ -296,7 +296,7 @@ class LinkEmulatorNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(LinkEmulatorNode, args)
+    return common.run(LinkEmulatorNode, args, executor="events")
 
 
 if __name__ == "__main__":
