@@ -9,7 +9,7 @@ bootstrap:
 	@bash tools/bootstrap.sh
 
 run: bootstrap
-	.venv/bin/bellshadow launch $(CONFIG)
+	.venv/bin/python -m bellshadow_ros.cli launch $(CONFIG)
 
 test: bootstrap
 	.venv/bin/python -m pytest test $(PYTEST_ARGS)

@@ -67,3 +67,8 @@ if [ "$(cat "$stamp_dir/package" 2>/dev/null)" != "$pkg_hash" ]; then
   "$VENV/bin/python" -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
   echo "$pkg_hash" > "$stamp_dir/package"
 fi
+# setup.cfg puts the executables in lib/bellshadow_ros, where `ros2 run` looks for them; the
+# CLI also goes on the venv's PATH.
+if [ -x "$VENV/lib/bellshadow_ros/bellshadow" ] && [ ! -e "$VENV/bin/bellshadow" ]; then
+  ln -s ../lib/bellshadow_ros/bellshadow "$VENV/bin/bellshadow"
+fi
