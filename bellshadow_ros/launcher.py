@@ -42,6 +42,15 @@ def node_command(name: str, config_path: str, extra_params: dict | None = None) 
     return cmd
 
 
+def node_env(environ=None) -> dict:
+    """The environment of a node process: this one's, with one BLAS thread per process unless
+    set otherwise (the graph's parallelism is its processes; BLAS threads in each of them only
+    oversubscribe the cores: a shadow snapshot measured 0.39 s with them, 0.30 s without)."""
+    env = dict(os.environ if environ is None else environ)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    return env
+
+
 def _die_with_parent() -> None:
     """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
     try:
@@ -104,7 +113,7 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
         for n in names:
             p = subprocess.Popen(node_command(n, config_path, (extra_params or {}).get(n)),
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                 bufsize=1, start_new_session=True,
+                                 bufsize=1, start_new_session=True, env=node_env(),
                                  preexec_fn=_die_with_parent)
             procs[n] = p
             t = threading.Thread(target=_forward, args=(n, p.stdout, out), daemon=True)

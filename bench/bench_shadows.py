@@ -16,7 +16,10 @@ import resource
 import sys
 import time
 
-import numpy as np
+# As in the shadow node's process (bellshadow_ros.launcher.node_env): one BLAS thread.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

@@ -9,7 +9,7 @@ import sys
 import tempfile
 import time
 
-from bellshadow_ros.launcher import node_command
+from bellshadow_ros.launcher import node_command, node_env
 
 
 class NodeProcess:
@@ -19,7 +19,8 @@ class NodeProcess:
         self.name = name
         self.log = tempfile.NamedTemporaryFile(prefix=f"{name}-", suffix=".log", delete=False)
         self.proc = subprocess.Popen(node_command(name, config_path, params), stdout=self.log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+                                     stderr=subprocess.STDOUT, start_new_session=True,
+                                     env=node_env())
 
     @property
     def pid(self) -> int:
