@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SPEED_OF_LIGHT_M_S = 299_792_458.0
+from .geometry import C_MPS as SPEED_OF_LIGHT_M_S  # one constant for the whole core
 
 AIR_MASS_MODELS = ("secz", "kasten_young")
 
