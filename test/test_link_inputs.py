@@ -229,7 +229,10 @@ def test_bad_clicks_are_refused_and_other_links_unaffected(graph):
     assert spin_until(g.node, lambda: len(g.counts[BOS]) == 3 and g.tests[BOS], 20.0)
     for m, ref in zip(g.counts[BOS], refs):
         np.testing.assert_array_equal(counts_table(m), ref.table)
-    assert spin_until(g.node, lambda: g.refused("coincidence") == 10, 10.0), g.diags
+    # Diagnostics come once a wall second: wait for a report that already counts the restarts.
+    assert spin_until(g.node, lambda: g.refused("coincidence") == 10 and int(
+        g.diags.get("coincidence: coincidence", {}).get("sequence_restarts", 0)) >= 2,
+        10.0), g.diags
     assert int(g.diags["coincidence: coincidence"]["sequence_restarts"]) == 2   # both ends
     assert all(p.alive() for p in g.procs.values())
 
