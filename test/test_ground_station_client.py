@@ -73,10 +73,21 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
 
     # the client printed the graph's verdicts for its link
     verdict_lines = [l for l in out.splitlines() if l.startswith(f"verdict {LINK}")]
-    heard = {f"windows {t.first_window_index}-{t.last_window_index}:": t.passed for t in tests.msgs}
-    printed = {l.split(": S")[0].split(f"{LINK} ")[1] + ":": "PASS" in l for l in verdict_lines}
+    heard = {(t.first_window_index, t.last_window_index): t.passed for t in tests.msgs}
+    printed = {}
+    for line in verdict_lines:
+        first, last = line.split(": S")[0].split("windows ")[1].split("-")
+        printed[(int(first), int(last))] = "PASS" in line
     assert len(heard) > 10 and sum(heard.values()) > 0
-    assert all(printed.get(w) == passed for w, passed in heard.items()), (printed, heard)
+    # the client subscribes to its verdicts when it discovers its link and both listeners stop
+    # when the sim clock ends, so a verdict in flight at either edge may reach only one of them;
+    # over the span both were listening every verdict must agree
+    lo = max(min(first for first, _ in printed), min(first for first, _ in heard))
+    hi = min(max(last for _, last in printed), max(last for _, last in heard))
+    both = {w for w in set(heard) | set(printed) if lo <= w[0] and w[1] <= hi}
+    assert len(both) >= len(heard) - 3, (sorted(printed), sorted(heard))
+    mismatch = {w: (printed.get(w), heard.get(w)) for w in both if printed.get(w) != heard.get(w)}
+    assert not mismatch, mismatch
 
     # its tables and verdicts are the library's: its clicks paired with the emulated satellite end
     lib.add_station(station_from_dict(dict(STATION, background_rate_hz=1e4,
