@@ -159,7 +159,7 @@ def _check_tables(tables, settings):
     if not np.issubdtype(t.dtype, np.integer):
         if np.isnan(t).any():
             raise ValueError("tables contain NaN")
-    if (t < 0).any():
+    if t.size and t.min() < 0:
         raise ValueError("tables must be non-negative counts")
     return t
 
@@ -190,14 +190,17 @@ def chsh(tables, settings):
     t = _check_tables(tables, settings)
     lead = t.shape[:-4]
     flat = t.reshape(-1, settings.n_a * settings.n_b * 4)
-    # one matrix product gives, per CHSH setting pair, (same - diff) and (same + diff)
-    x = flat.astype(float) @ _chsh_matrix(settings)
-    diff, n = x[:, :4], x[:, 4:]
-    defined = (n > 0).all(axis=1)
+    # one matrix product gives, per CHSH setting pair, (same - diff) and (same + diff);
+    # in float32 while every sum of four counts is exact there (< 2**24)
+    m = _chsh_matrix(settings)
+    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 22):
+        x = (flat.astype(np.float32) @ m.astype(np.float32)).astype(float)
+    else:
+        x = flat.astype(float) @ m
     with np.errstate(invalid="ignore", divide="ignore"):
-        e = diff / n
+        e = x[:, :4] / x[:, 4:]  # 0 / 0 = NaN where a setting pair is empty
     s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
-    s = np.where(defined, s, np.nan)
+    defined = ~np.isnan(s)
     return s.reshape(lead), defined.reshape(lead)
 
 

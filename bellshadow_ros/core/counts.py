@@ -144,27 +144,95 @@ def cell_means(true_counts, acc_counts, settings, visibility=1.0, rotation_rad=0
     return out
 
 
-_GROUP_MAX_MEAN = 40.0
-"""Largest mean of a group total drawn as one Poisson and split fairly (N <= 63 then
-except with probability ~1e-5, and larger N still split exactly by ``rng.binomial``)."""
+_POPCOUNT_MAX_N = 512
+"""Largest ``n`` split by popcount of random words (8 words); larger ``n`` use ``rng.binomial``."""
 
 
 def _binomial_half(rng, n):
-    """Binomial(n, 1/2) for a uint64 array ``n``: popcount of n random bits (n <= 63).
+    """Binomial(n, 1/2) for a uint64 array ``n``: the popcount of ``n`` random bits, exactly.
 
-    Larger ``n`` (rare by construction) fall back to ``rng.binomial``.
+    Word ``k`` of 64 raw bits is masked to ``min(n - 64 k, 64)`` bits; ``n`` above
+    :data:`_POPCOUNT_MAX_N` (rare by construction) is drawn by ``rng.binomial``.
+    Returns uint64 of ``n``'s shape.
     """
-    if n.size and int(n.max()) > 63:
-        out = np.empty(n.shape, dtype=np.uint64)
-        small = n <= 63
-        out[small] = _binomial_half(rng, n[small])
-        out[~small] = rng.binomial(n[~small].astype(np.int64), 0.5)
-        return out
-    bits = rng.bit_generator.random_raw(n.shape)
-    mask = np.left_shift(np.uint64(1), n)
-    mask -= np.uint64(1)
-    bits &= mask
-    return np.bitwise_count(bits)  # uint8; promoted by the caller's arithmetic
+    flat = n.reshape(-1)
+    one = np.uint64(1)
+    bits = rng.bit_generator.random_raw(flat.size)
+    bits &= np.left_shift(one, np.minimum(flat, np.uint64(64))) - one  # 1 << 64 == 0: all ones
+    out = np.bitwise_count(bits).astype(np.uint64)
+    idx = np.flatnonzero(flat > 64)
+    if idx.size:
+        huge = flat[idx] > _POPCOUNT_MAX_N
+        if huge.any():
+            hi = idx[huge]
+            out[hi] = rng.binomial(flat[hi].astype(np.int64), 0.5)
+            idx = idx[~huge]
+        rem = flat[idx] - np.uint64(64)
+        while idx.size:
+            bits = rng.bit_generator.random_raw(idx.size)
+            bits &= np.left_shift(one, np.minimum(rem, np.uint64(64))) - one
+            out[idx] += np.bitwise_count(bits)
+            more = rem > 64
+            idx, rem = idx[more], rem[more] - np.uint64(64)
+    return out.reshape(n.shape)
+
+
+def _bitslice_split(rng, n, depth):
+    """Split ``n`` (P,) uint64 items, all ``<= 64``, into ``2**depth`` parts uniformly: int64
+    (2**depth, P).  Item ``i`` of a point is bit ``i`` of a mask; each level draws one random
+    word per point and sends every item left or right by its bit (disjoint bits, independent)."""
+    p_n = n.size
+    one = np.uint64(1)
+    buf = np.empty((2 << depth, p_n), dtype=np.uint64)
+    cur = buf[:1]
+    np.subtract(np.left_shift(one, n), one, out=cur[0])  # n == 64: 1 << 64 == 0, all ones
+    free = buf[1:]
+    for level in range(depth):
+        k = 1 << level
+        nxt, free = free[: 2 * k], free[2 * k:]
+        np.bitwise_and(cur, rng.bit_generator.random_raw(p_n), out=nxt[:k])
+        np.bitwise_xor(cur, nxt[:k], out=nxt[k:])
+        cur = nxt
+    return np.bitwise_count(cur).astype(np.int64)
+
+
+def _split_equal(rng, total, depth):
+    """Split counts ``total`` (P,) uint64 into ``2**depth`` equal-mean parts: int64 (2**depth, P).
+
+    The parts of a Poisson total so split are independent Poisson, each of a ``2**-depth``
+    share of its mean (Poisson splitting).  Parts are halved (:func:`_binomial_half`) while
+    some exceed 64, then split bit-sliced (:func:`_bitslice_split`).
+    """
+    arr = total[None, :]
+    while depth and int(arr.max(initial=0)) > 64:
+        left = _binomial_half(rng, arr)
+        arr = np.concatenate((left, arr - left), axis=0)
+        depth -= 1
+    if not depth:
+        return arr.view(np.int64)
+    k = arr.shape[0]
+    return _bitslice_split(rng, arr.reshape(-1), depth).reshape((1 << depth) * k, -1)
+
+
+def _run_blocks(n_runs):
+    """Consecutive run blocks of power-of-two length covering ``n_runs``: [(start, log2 len)]."""
+    out, r0 = [], 0
+    for b in range(int(n_runs).bit_length() - 1, -1, -1):
+        if n_runs >> b & 1:
+            out.append((r0, b))
+            r0 += 1 << b
+    return out
+
+
+_CELL_RUNS_PER_CHUNK = 1 << 15
+"""Point-runs drawn at once: bounds the work arrays (cells x runs x points) to a few MB."""
+
+_DIRECT_MIN_MEAN = 64.0
+"""Cells whose common block mean exceeds this are drawn one Poisson each, not split."""
+
+_SPREAD_MAX_EVENTS = 4.0
+"""Largest mean number of run-to-run excess events of a group block placed one by one;
+points above it draw each run's group total on its own."""
 
 
 def equal_mean_groups(settings, rotation_rad=0.0):
@@ -208,39 +276,74 @@ def equal_mean_groups(settings, rotation_rad=0.0):
 
 
 def _sample_cells(rng, group_means, groups, n_cells):
-    """Independent Poisson draws for every cell, exactly in law; int64 (n_cells, M).
+    """Independent Poisson draws for every cell and run, exactly in law: int64 (P, R, n_cells).
 
-    ``group_means[k]`` (M,) is the mean of each cell of group ``groups[k]``.
-    Where a group's total mean is small, draw the total ``N ~ Poisson(sum)``
-    and split it into its 2**L cells by L levels of ``Binomial(n, 1/2)``
-    (Poisson splitting: the parts are independent Poisson, exactly);
-    elsewhere draw each cell directly.
+    ``group_means[k]`` (P, R) is the mean of each cell of group ``groups[k]`` (a power-of-two
+    set of cells of equal mean) in each of R runs of P points.  Runs are taken in
+    power-of-two blocks (:func:`_run_blocks`).  In a block, the smallest mean over its runs
+    is common to all its ``cells x runs`` leaves: one Poisson total per point, split into
+    the leaves (:func:`_split_equal`).  What the runs have above it (the geometry moving over
+    a block) is a sparse Poisson excess: its events are drawn in total and placed on runs
+    with probabilities proportional to each run's excess, and on the group's cells
+    uniformly; where that excess is large, each run's group total is drawn and split on its
+    own instead.  Every part is independent Poisson, so each cell is Poisson with its mean,
+    independently of the others.
     """
-    m = group_means[0].size
-    out = np.empty((n_cells, m), dtype=np.int64)
-    for g, lam_g in zip(groups, group_means):
-        size = g.size
-        small = (lam_g * size <= _GROUP_MAX_MEAN) if size > 1 else np.zeros(m, dtype=bool)
-        all_small = bool(small.all())
-        si = None if all_small else np.flatnonzero(small)
-        if all_small or si.size:
-            tot = lam_g * size if all_small else lam_g[si] * size
-            arr = rng.poisson(tot).view(np.uint64)[None, :]
-            while arr.shape[0] < size:
-                a = _binomial_half(rng, arr)
-                nxt = np.empty((2 * arr.shape[0], arr.shape[1]), dtype=np.uint64)
-                nxt[: arr.shape[0]] = a
-                np.subtract(arr, a, out=nxt[arr.shape[0]:])
-                arr = nxt
-            arr = arr.view(np.int64)
-            if all_small:
-                out[g, :] = arr
-                continue
-            out[g[:, None], si[None, :]] = arr
-        bi = np.flatnonzero(~small)
-        if bi.size:
-            out[g[:, None], bi[None, :]] = rng.poisson(lam_g[bi], size=(size, bi.size))
+    p_n, r_n = group_means[0].shape
+    out = np.empty((p_n, r_n, n_cells), dtype=np.int64)
+    blocks = _run_blocks(r_n)
+    step = max(1, _CELL_RUNS_PER_CHUNK // r_n)
+    for p0 in range(0, p_n, step):
+        p1 = min(p_n, p0 + step)
+        tmp = np.zeros((n_cells, r_n, p1 - p0), dtype=np.int64)  # cell-major: leaves are rows
+        for cells, lam in zip(groups, group_means):
+            a = int(cells.size).bit_length() - 1
+            for r0, b in blocks:
+                nb = 1 << b
+                lam_b = lam[p0:p1, r0:r0 + nb]
+                base = lam_b.min(axis=1)
+                excess = lam_b - base[:, None]
+                spread = excess.sum(axis=1) * cells.size
+                direct = spread > _SPREAD_MAX_EVENTS
+                if direct.any():  # geometry changing fast over the block: each run on its own
+                    di = np.flatnonzero(direct)
+                    per_run = np.ascontiguousarray(lam_b[di].T).reshape(-1) * cells.size
+                    leaves = _split_equal(rng, rng.poisson(per_run).view(np.uint64), a)
+                    tmp[cells[:, None, None], np.arange(r0, r0 + nb)[None, :, None],
+                        di[None, None, :]] += leaves.reshape(1 << a, nb, di.size)
+                    base = np.where(direct, 0.0, base)
+                    spread = np.where(direct, 0.0, spread)
+                big = base > _DIRECT_MIN_MEAN
+                if big.all():  # large means: a Poisson draw per cell beats splitting
+                    tmp[cells, r0:r0 + nb] += rng.poisson(base, size=(1 << a, nb, p1 - p0))
+                elif big.any():
+                    bi = np.flatnonzero(big)
+                    tmp[cells[:, None, None], np.arange(r0, r0 + nb)[None, :, None],
+                        bi[None, None, :]] += rng.poisson(base[bi], size=(1 << a, nb, bi.size))
+                    base = np.where(big, 0.0, base)
+                if not big.all():
+                    tot = rng.poisson(base * (1 << (a + b))).view(np.uint64)
+                    tmp[cells, r0:r0 + nb] += _split_equal(rng, tot, a + b).reshape(
+                        1 << a, nb, p1 - p0)
+                if spread.any():
+                    _place_excess(rng, tmp, excess, spread, cells, r0)
+        out[p0:p1] = tmp.transpose(2, 1, 0)
     return out
+
+
+def _place_excess(rng, out, excess, spread, cells, r0):
+    """Add a Poisson excess to ``out[cells, r0 + r, :]``: per point ``Poisson(spread)``
+    events, each on run ``r`` with probability ``excess[:, r] / excess.sum(1)`` and on one
+    of ``cells`` uniformly (Poisson thinning)."""
+    n_ev = rng.poisson(spread)
+    pts = np.repeat(np.arange(n_ev.size), n_ev)
+    if not pts.size:
+        return
+    cum = np.cumsum(excess[pts], axis=1)
+    u = rng.random(pts.size) * cum[:, -1]
+    run = np.minimum((cum <= u[:, None]).sum(axis=1), excess.shape[1] - 1)
+    cell = cells[rng.integers(0, cells.size, pts.size)]
+    np.add.at(out, (cell, r0 + run, pts), 1)
 
 
 def _check_n_runs(n_runs):
@@ -302,9 +405,9 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
     means = []
     for cells_g, w, ee in groups:
         lam = w * (t_true * (1.0 + v * ee) + t_acc)
-        means.append(np.ascontiguousarray(np.broadcast_to(lam, shape)).reshape(-1))
+        means.append(np.broadcast_to(lam, shape).reshape(-1, n_runs))
     out = _sample_cells(rng, means, [g for g, _, _ in groups], int(np.prod(cells)))
-    return np.ascontiguousarray(out.T).reshape(shape + cells)
+    return out.reshape(shape + cells)
 
 
 def sample_budget_tables(rng, budget, t_acq_s, n_runs, settings=None, source_rate_hz=1e7,

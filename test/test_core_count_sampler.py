@@ -1,0 +1,161 @@
+"""The count-level sampler draws every cell of every run independently Poisson with its mean.
+
+counts._sample_cells takes shortcuts (one Poisson total per run block split into its cells
+by coin flips and bit-sliced random words, a sparse excess where the means move over the
+runs, direct draws for large means); each regime is checked here against the plain law:
+per-cell means and variances, no correlation between cells or runs, and the distribution of
+single cells and of group totals against the Poisson pmf (chi-square).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from bellshadow_ros.core import counts
+from bellshadow_ros.core.bell import Settings
+
+GROUPS = [np.array([0, 3, 4, 7, 8, 11, 13, 14]), np.array([1, 2, 5, 6, 9, 10, 12, 15])]
+
+
+def _chi2_pvalue(x, mean):
+    """Chi-square p-value of integer samples ``x`` against Poisson(mean), tails pooled."""
+    k_lo, k_hi = int(stats.poisson.ppf(1e-3, mean)), int(stats.poisson.ppf(1 - 1e-3, mean))
+    edges = np.arange(k_lo, k_hi + 2)
+    obs = np.histogram(np.clip(x, k_lo, k_hi), bins=edges - 0.5)[0]
+    p = stats.poisson.pmf(edges[:-1], mean)
+    p[0], p[-1] = stats.poisson.cdf(k_lo, mean), stats.poisson.sf(k_hi - 1, mean)
+    exp = p * x.size
+    keep = exp >= 5  # pool sparse bins into their neighbours
+    obs_k = np.add.reduceat(obs, np.flatnonzero(keep)) if keep.any() else obs
+    exp_k = np.add.reduceat(exp, np.flatnonzero(keep)) if keep.any() else exp
+    if obs_k.size < 2:
+        return 1.0
+    return stats.chisquare(obs_k, exp_k * obs_k.sum() / exp_k.sum()).pvalue
+
+
+def _check_law(x, lam):
+    """x: int (N, R, cells) draws, lam: (N, R, cells) means (N points x R runs)."""
+    flat_x = x.reshape(-1, x.shape[-1]).astype(float)
+    flat_l = lam.reshape(-1, lam.shape[-1])
+    n = flat_x.shape[0]
+    # standardised residuals: mean 0, variance 1 for every cell if each is Poisson(lam)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.where(flat_l > 0, (flat_x - flat_l) / np.sqrt(flat_l), 0.0)
+    assert (flat_x[flat_l == 0] == 0).all()
+    live = (flat_l > 0).all(axis=0)
+    zl = z[:, live]
+    assert np.abs(zl.mean(axis=0)).max() < 5.0 / np.sqrt(n)
+    # variance of a standardised Poisson: 1; its sample variance has SE ~ sqrt((2 + 1/lam) / n)
+    se = np.sqrt((2.0 + 1.0 / flat_l[:, live].min()) / n)
+    assert np.abs(zl.var(axis=0) - 1.0).max() < 6.0 * se
+    c = np.corrcoef(zl.T)
+    off = c[~np.eye(c.shape[0], dtype=bool)]
+    assert np.abs(off).max() < 5.0 / np.sqrt(n)
+    # neighbouring runs of one cell are uncorrelated too
+    zr = np.where(lam > 0, (x - lam) / np.sqrt(np.where(lam > 0, lam, 1.0)), 0.0)
+    if x.shape[1] > 1:
+        r = np.mean(zr[:, 1:, :] * zr[:, :-1, :], axis=(0, 1))
+        assert np.abs(r[live]).max() < 5.0 / np.sqrt(x.shape[0] * (x.shape[1] - 1))
+
+
+@pytest.mark.parametrize("lam_lo, lam_hi", [
+    (0.003, 0.02),   # almost always empty: the whole-Earth night side
+    (0.4, 1.5),      # bit-sliced split of small totals
+    (3.0, 9.0),      # totals above 64: coin-flip halving (multi-word popcount) first
+    (20.0, 40.0),    # totals above 512 at the top levels: rng.binomial halving
+    (70.0, 300.0),   # above _DIRECT_MIN_MEAN: one Poisson per cell
+])
+def test_constant_means_each_cell_poisson(lam_lo, lam_hi):
+    rng = np.random.default_rng(11)
+    n_points, n_runs = 400, 30
+    lam = np.stack([np.full((n_points, n_runs), lam_hi), np.full((n_points, n_runs), lam_lo)])
+    x = counts._sample_cells(rng, list(lam), GROUPS, 16)
+    assert x.shape == (n_points, n_runs, 16) and x.dtype == np.int64
+    full = np.empty((n_points, n_runs, 16))
+    for g, m in zip(GROUPS, lam):
+        full[..., g] = m[..., None]
+    _check_law(x, full)
+    for g, m in zip(GROUPS, (lam_hi, lam_lo)):
+        assert _chi2_pvalue(x[..., g[0]].ravel(), m) > 1e-4
+        assert _chi2_pvalue(x[..., g].sum(axis=-1).ravel(), 8 * m) > 1e-4
+
+
+@pytest.mark.parametrize("offset, slope", [(1.0, 1e-4), (1.0, 0.05), (0.0, 0.05), (1.0, 3.0)])
+def test_means_moving_over_the_runs(offset, slope):
+    """Means changing over the runs (the geometry of a pass): a sparse excess above each run
+    block's smallest mean (small slopes, and a ramp from zero where the excess is all there
+    is) and, where the excess is large, each run on its own (slope 3)."""
+    rng = np.random.default_rng(12)
+    n_points, n_runs = 600, 30
+    scale = np.linspace(0.2, 6.0, n_points)[:, None] if offset else np.full((n_points, 1), 0.05)
+    ramp = offset + slope * (np.arange(n_runs)[None, :] + 0.5) / n_runs
+    if not offset:
+        ramp = ramp / slope  # from 0.05 / 60 to 0.05 * 59 / 60: the excess is all there is
+    lam = [scale * ramp, 0.3 * scale * ramp[:, ::-1]]
+    x = counts._sample_cells(rng, lam, GROUPS, 16)
+    full = np.empty((n_points, n_runs, 16))
+    for g, m in zip(GROUPS, lam):
+        full[..., g] = m[..., None]
+    _check_law(x, full)
+    # the run-to-run trend is reproduced: the count per run (all points and cells of a group)
+    # against its mean, within 5 sigma in every run
+    for g, m in zip(GROUPS, lam):
+        per_run = x[..., g].sum(axis=(0, 2))
+        expect = 8 * m.sum(axis=0)
+        assert np.abs(per_run - expect).max() < 5 * np.sqrt(expect.max()), (per_run, expect)
+
+
+def test_mixed_points_and_odd_run_counts():
+    """Empty, small, large and direct points side by side; run counts that are not a power of
+    two (blocks 16 + 4 + 1) and one run; single-cell groups (unequal setting probabilities)."""
+    rng = np.random.default_rng(13)
+    lam_pts = np.array([0.0, 1e-3, 0.5, 4.0, 30.0, 150.0] * 100)
+    for n_runs in (21, 1):
+        lam = [np.repeat(lam_pts[:, None], n_runs, 1), np.repeat(0.5 * lam_pts[:, None], n_runs, 1)]
+        x = counts._sample_cells(rng, lam, GROUPS, 16)
+        full = np.empty((lam_pts.size, n_runs, 16))
+        for g, m in zip(GROUPS, lam):
+            full[..., g] = m[..., None]
+        assert (x[lam_pts == 0] == 0).all()
+        for v in (0.5, 4.0, 30.0, 150.0):
+            sel = lam_pts == v
+            _check_law(x[sel], full[sel])
+    st = Settings((0.0, 45.0), (-22.5, 22.5), (0.7, 0.3), (0.6, 0.4))
+    tab = counts.sample_tables(rng, 0.5, 0.02, 100.0, 1e3, 2e-3, 20000, st)
+    r = counts.coincidence_rates(0.5, 0.02, 100.0, 1e3)
+    m = counts.cell_means(r.true_hz * 2e-3, r.accidental_hz * 2e-3, st)
+    _check_law(tab.reshape(1, 20000, 16), np.broadcast_to(m.reshape(1, 1, 16), (1, 20000, 16)))
+
+
+def test_per_run_tables_follow_cell_means():
+    """sample_tables(per_run=True) with a moving link: each run's cells have cell_means."""
+    rng = np.random.default_rng(14)
+    st = Settings.chsh()
+    n_runs = 30
+    eta_b = np.linspace(2e-3, 3e-3, n_runs)[None, :] * np.linspace(0.5, 1.5, 500)[:, None]
+    tab = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
+    r = counts.coincidence_rates(0.5, eta_b, 100.0, 2e3)
+    m = counts.cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
+    _check_law(tab.reshape(500, n_runs, 16), m.reshape(500, n_runs, 16))
+
+
+def test_split_helpers_exact_small_cases():
+    """Coin-flip halves of n: Binomial(n, 1/2) for one-word, multi-word and rng.binomial n;
+    the bit-sliced split conserves every total and is uniform over its parts."""
+    rng = np.random.default_rng(15)
+    for n in (1, 37, 64, 65, 200, 512, 513, 5000):
+        h = counts._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
+        assert abs(h.mean() - n / 2) < 5 * np.sqrt(n / 4 / h.size)
+        assert abs(h.var() / (n / 4) - 1) < 6 * np.sqrt(2 / h.size)
+        assert h.min() >= 0 and h.max() <= n
+    tot = rng.integers(0, 65, 5000).astype(np.uint64)
+    parts = counts._bitslice_split(rng, tot, 3)
+    assert parts.shape == (8, 5000)
+    np.testing.assert_array_equal(parts.sum(axis=0), tot.astype(np.int64))
+    frac = parts.sum(axis=1) / tot.sum()
+    assert np.abs(frac - 1 / 8).max() < 5 * np.sqrt(1 / 8 * 7 / 8 / tot.sum())
+    big = np.array([0, 64, 65, 3000, 100000], dtype=np.uint64)
+    s = counts._split_equal(rng, big, 5)
+    np.testing.assert_array_equal(s.sum(axis=0), big.astype(np.int64))
