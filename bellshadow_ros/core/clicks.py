@@ -27,12 +27,12 @@ finder.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Iterable, NamedTuple
 
 import numpy as np
 
 from .bell import Settings, true_pair_outcome_probabilities
-from .channel import _check_nonneg, _check_probability
 
 PS_PER_S = 1_000_000_000_000
 
@@ -66,26 +66,128 @@ class Window(NamedTuple):
     link: LinkState
 
 
+def _check_scalar(name, x, hi=None):
+    """``x`` as a float; ValueError naming it if NaN, < 0 (or > ``hi``)."""
+    v = float(x)
+    if v != v:
+        raise ValueError(f"{name} contains NaN")
+    if v < 0:
+        raise ValueError(f"{name} must be >= 0")
+    if hi is not None and v > hi:
+        raise ValueError(f"{name} must be in [0, 1]")
+    return v
+
+
+def _neg_log_cumsum(rng, m):
+    """Partial sums ``S_1 .. S_m`` of iid standard exponentials, *negated* (float64, decreasing).
+
+    Each exponential is ``-log(1 - U)`` with ``U = rng.random()`` (inverse CDF; about twice
+    as fast as ``standard_exponential`` here); the sign is left to the caller's scale factor.
+    """
+    u = rng.random(m)
+    np.subtract(1.0, u, out=u)
+    np.log(u, out=u)
+    np.cumsum(u, out=u)
+    return u
+
+
 def _sorted_uniform(rng, n, length):
     """``n`` sorted iid uniform points on [0, length) via exponential spacings."""
     if n == 0:
         return np.empty(0)
-    c = np.cumsum(rng.standard_exponential(n + 1))
+    c = _neg_log_cumsum(rng, n + 1)
     out = c[:-1]
     out *= length / c[-1]
     return out
 
 
+def _sorted_times_ps(rng, n, t_acq, rate, light_time_s, jitter_s, t0_ps):
+    """Emission times of ``n`` sorted uniform points on [0, t_acq) (float, s, relative to the
+    window start) and their detection times (int64 ps, see :func:`_times_ps`)."""
+    if n == 0:
+        return np.empty(0), np.empty(0, dtype=np.int64)
+    c = _neg_log_cumsum(rng, n + 1)
+    total = c[-1]
+    t_rel = c[:-1]
+    x = t_rel * ((1.0 + rate) * PS_PER_S * t_acq / total)
+    t_rel *= t_acq / total
+    return t_rel, _finish_ps(x, t0_ps, light_time_s, jitter_s, rng)
+
+
+def _finish_ps(x, t0_ps, light_time_s, jitter_s, rng):
+    """``x`` (float ps since emission at t0, overwritten) + light time [+ jitter] -> int64 ps."""
+    lt_ps = light_time_s * PS_PER_S
+    if jitter_s > 0:
+        x += lt_ps
+        x += rng.normal(0.0, jitter_s * PS_PER_S, x.size)
+        np.rint(x, out=x)
+    else:
+        # x >= 0: truncation of x + 1/2 rounds to nearest (ties, of probability 0, go up)
+        x += lt_ps + 0.5
+    out = x.astype(np.int64)
+    if t0_ps:
+        out += t0_ps
+    return out
+
+
+@lru_cache(maxsize=64)
+def _setting_sampler(probs):
+    """How to draw settings with ``probs``: ``(bits, lut, cum)``.
+
+    Dyadic probabilities ``k / 2**bits`` (``bits <= 7``, e.g. uniform over 1, 2, 4, 8
+    ... settings) are drawn exactly from ``bits`` random bits (``lut`` maps them to the
+    setting, None when it is the identity); otherwise ``bits`` is None and ``cum`` holds
+    the cumulative thresholds for a uniform draw.
+    """
+    p = np.asarray(probs, dtype=float)
+    cum = np.cumsum(p)[:-1]
+    for bits in range(0, 8):
+        scaled = p * (1 << bits)
+        if np.all(scaled == np.round(scaled)) and scaled.sum() == (1 << bits):
+            counts = scaled.astype(np.int64)
+            lut = np.repeat(np.arange(p.size, dtype=np.uint8), counts)
+            if lut.size == p.size and (lut == np.arange(p.size)).all():
+                lut = None
+            elif lut is not None:
+                lut.setflags(write=False)
+            return bits, lut, cum
+    return None, None, cum
+
+
 def _draw_settings(rng, n, probs):
     """Setting index per click (uint8) drawn with ``probs``."""
-    cum = np.cumsum(probs)[:-1]
-    if cum.size == 0:
-        return np.zeros(n, dtype=np.uint8)
-    u = rng.random(n)
-    out = (u >= cum[0]).view(np.uint8)
-    for c in cum[1:]:
-        out = out + (u >= c).view(np.uint8)
-    return out.astype(np.uint8, copy=False)
+    s, _ = _settings_outcomes(rng, n, probs, False)
+    return s
+
+
+def _settings_outcomes(rng, n, probs, with_outcomes=True):
+    """Settings (uint8, drawn with ``probs``) and uniform outcomes +1/-1 (int8) of ``n`` clicks.
+
+    With dyadic probabilities both come from one random byte per click (low bits: setting,
+    top bit: outcome); otherwise the setting from a uniform and the outcome from a bit.
+    """
+    bits, lut, cum = _setting_sampler(tuple(probs))
+    if bits is None:
+        u = rng.random(n)
+        s = (u >= cum[0]).view(np.uint8)
+        for c in cum[1:]:
+            s += (u >= c).view(np.uint8)
+        return s, (_random_outcomes(rng, n) if with_outcomes else None)
+    if bits == 0 and not with_outcomes:
+        return np.zeros(n, dtype=np.uint8), None
+    raw = rng.bit_generator.random_raw((n + 7) // 8).view(np.uint8)[:n]
+    if bits == 0:
+        s = np.zeros(n, dtype=np.uint8)
+    else:
+        s = raw & np.uint8((1 << bits) - 1)
+        if lut is not None:
+            s = lut[s]
+    if not with_outcomes:
+        return s, None
+    o = (raw >> np.uint8(7)).view(np.int8)
+    o *= np.int8(-2)
+    o += np.int8(1)
+    return s, o
 
 
 def _random_outcomes(rng, n):
@@ -97,16 +199,39 @@ def _random_outcomes(rng, n):
     return bits
 
 
+def _bernoulli_positions(rng, n, p):
+    """Sorted indices ``i < n`` of the successes of ``n`` iid Bernoulli(``p``) trials.
+
+    Drawn as geometric gaps between successes (cost ~ ``n p`` draws, not ``n``).
+    """
+    if n == 0 or p <= 0.0:
+        return np.empty(0, dtype=np.int64)
+    if p >= 1.0:
+        return np.arange(n, dtype=np.int64)
+    mean = n * p
+    m = int(mean + 6.0 * np.sqrt(mean) + 16)
+    pos = np.cumsum(rng.geometric(p, m))
+    while pos[-1] < n:  # rare: draw on until past the last trial
+        more = np.cumsum(rng.geometric(p, m))
+        more += pos[-1]
+        pos = np.concatenate((pos, more))
+    pos = pos[:np.searchsorted(pos, n, side="right")]
+    pos -= 1
+    return pos
+
+
 def _times_ps(t0_ps, light_time_s, t_rel_s, rate, jitter_s, rng):
     """Detection times (int64 ps): ``t0 + light_time + t_rel (1 + rate) [+ jitter]``."""
-    x = t_rel_s * ((1.0 + rate) * PS_PER_S)
-    x += light_time_s * PS_PER_S
-    if jitter_s > 0:
-        x += rng.normal(0.0, jitter_s * PS_PER_S, x.size)
-    np.rint(x, out=x)
-    out = x.astype(np.int64)
-    out += t0_ps
-    return out
+    return _finish_ps(t_rel_s * ((1.0 + rate) * PS_PER_S), t0_ps, light_time_s, jitter_s, rng)
+
+
+@lru_cache(maxsize=64)
+def _p_same(settings, visibility, rotation_rad):
+    """Born-rule ``P(same outcome | i, j)`` of a true pair, shape (nA, nB) (read-only)."""
+    p = true_pair_outcome_probabilities(settings, visibility, rotation_rad)
+    p_same = np.ascontiguousarray(p[..., 0, 0] + p[..., 1, 1])
+    p_same.setflags(write=False)
+    return p_same
 
 
 def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e7,
@@ -122,24 +247,26 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng must be a numpy.random.Generator")
     settings = Settings.chsh() if settings is None else settings
-    ea = float(_check_probability("eta_a", eta_a))
-    eb = float(_check_probability("eta_b", eta_b))
-    t_acq = float(_check_nonneg("t_acq_s", t_acq_s))
-    r = float(_check_nonneg("source_rate_hz", source_rate_hz))
-    na = float(_check_nonneg("noise_a_hz", noise_a_hz))
-    nb = float(_check_nonneg("noise_b_hz", noise_b_hz))
-    ja = float(_check_nonneg("jitter_a_s", jitter_a_s))
-    jb = float(_check_nonneg("jitter_b_s", jitter_b_s))
-    lta = float(_check_nonneg("light_time_a_s", light_time_a_s))
-    ltb = float(_check_nonneg("light_time_b_s", light_time_b_s))
-    v0 = float(_check_probability("visibility", visibility))
+    ea = _check_scalar("eta_a", eta_a, 1.0)
+    eb = _check_scalar("eta_b", eta_b, 1.0)
+    t_acq = _check_scalar("t_acq_s", t_acq_s)
+    r = _check_scalar("source_rate_hz", source_rate_hz)
+    na = _check_scalar("noise_a_hz", noise_a_hz)
+    nb = _check_scalar("noise_b_hz", noise_b_hz)
+    ja = _check_scalar("jitter_a_s", jitter_a_s)
+    jb = _check_scalar("jitter_b_s", jitter_b_s)
+    lta = _check_scalar("light_time_a_s", light_time_a_s)
+    ltb = _check_scalar("light_time_b_s", light_time_b_s)
+    v0 = _check_scalar("visibility", visibility, 1.0)
     ra, rb = float(light_time_rate_a), float(light_time_rate_b)
-    for name, x in (("light_time_rate_a", ra), ("light_time_rate_b", rb), ("t_start_s", t_start_s),
-                    ("rotation_rad", rotation_rad)):
+    t_start, rot = float(t_start_s), float(rotation_rad)
+    for name, x in (("light_time_rate_a", ra), ("light_time_rate_b", rb), ("t_start_s", t_start),
+                    ("rotation_rad", rot)):
         if not np.isfinite(x):
             raise ValueError(f"{name} must be finite")
     if abs(ra) >= 1 or abs(rb) >= 1:
         raise ValueError("light_time_rate_a/b must be in (-1, 1)")
+    t0_ps = int(round(t_start_s * PS_PER_S))
 
     # --- end A: one Poisson process of all its clicks (emission-time frame) ---
     # noise rate in the emission frame is n (1 + rate) so that it is n in detection time
@@ -148,48 +275,60 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
     rate_noise_a = na * (1.0 + ra)
     total_a = rate_both + rate_a_only + rate_noise_a
     n_a = int(rng.poisson(total_a * t_acq))
-    t_a = _sorted_uniform(rng, n_a, t_acq)
-    u = rng.random(n_a)
-    both = u < (rate_both / total_a if total_a > 0 else 0.0)
-    set_a = _draw_settings(rng, n_a, settings.probs_a)
-    out_a = _random_outcomes(rng, n_a)
+    # sorted uniform emission times = normalised partial sums of n_a + 1 exponentials
+    c = _neg_log_cumsum(rng, n_a + 1) if n_a else None
+    # clicks whose pair is also detected at B: iid with probability rate_both / total_a
+    both = _bernoulli_positions(rng, n_a, rate_both / total_a if total_a > 0 else 0.0)
+    set_a, out_a = _settings_outcomes(rng, n_a, settings.probs_a)
+    if n_a:
+        t_p = c[both]
+        t_p *= t_acq / c[-1]                     # emission times (s) of the pairs seen at B
+        x = c[:-1]
+        x *= (1.0 + ra) * PS_PER_S * t_acq / c[-1]
+        times_a = _finish_ps(x, t0_ps, lta, ja, rng)
+    else:
+        t_p, times_a = np.empty(0), np.empty(0, dtype=np.int64)
 
     # --- end B: partners of the "both" pairs + an independent process ---
     rate_b_extra = r * (1.0 - ea) * eb + nb * (1.0 + rb)
     n_x = int(rng.poisson(rate_b_extra * t_acq))
     t_x = _sorted_uniform(rng, n_x, t_acq)
-    t_p = t_a[both]
     n_p = t_p.size
-    # merge two sorted arrays: positions of the extra clicks in the union
-    pos_x = np.searchsorted(t_p, t_x, side="left") + np.arange(n_x)
-    is_x = np.zeros(n_p + n_x, dtype=bool)
-    is_x[pos_x] = True
-    t_b = np.empty(n_p + n_x)
-    t_b[pos_x] = t_x
-    t_b[~is_x] = t_p
-    set_b = _draw_settings(rng, n_p + n_x, settings.probs_b)
-    out_b = np.empty(n_p + n_x, dtype=np.int8)
-    out_b[pos_x] = _random_outcomes(rng, n_x)
-    # Born rule for the partners, conditioned on A's (uniform) outcome
-    p = true_pair_outcome_probabilities(settings, v0, rotation_rad)
-    p_same = p[..., 0, 0] + p[..., 1, 1]
-    sb_p = set_b[~is_x]
-    same = rng.random(n_p) < p_same[set_a[both], sb_p]
-    oa_p = out_a[both]
-    out_b[~is_x] = np.where(same, oa_p, -oa_p)
+    if n_x == 0:
+        t_b, partner = t_p, None
+    else:
+        # merge two sorted arrays: positions of the extra clicks in the union
+        pos_x = np.searchsorted(t_p, t_x, side="left")
+        pos_x += np.arange(n_x)
+        partner = np.ones(n_p + n_x, dtype=bool)
+        partner[pos_x] = False
+        t_b = np.empty(n_p + n_x)
+        t_b[pos_x] = t_x
+        t_b[partner] = t_p
+    # settings of all B clicks; outcomes uniform (noise, partner lost), replaced below for partners
+    set_b, out_b = _settings_outcomes(rng, n_p + n_x, settings.probs_b)
+    if n_p:
+        # Born rule for the partners, conditioned on A's (uniform) outcome
+        p_same = _p_same(settings, v0, rot)
+        sb_p = set_b if partner is None else set_b[partner]
+        same = rng.random(n_p) < p_same[set_a[both], sb_p]
+        oa_p = out_a[both]
+        ob_p = np.where(same, oa_p, -oa_p)
+        if partner is None:
+            out_b = ob_p
+        else:
+            out_b[partner] = ob_p
 
     # --- detection times in ps ---
-    t0_ps = int(round(t_start_s * PS_PER_S))
-    times_a = _times_ps(t0_ps, lta, t_a, ra, ja, rng)
-    times_b = _times_ps(t0_ps, ltb, t_b, rb, jb, rng)
+    times_b = _finish_ps(t_b * ((1.0 + rb) * PS_PER_S), t0_ps, ltb, jb, rng)
     end_a = _sort_end(times_a, set_a, out_a) if ja > 0 else EndClicks(times_a, set_a, out_a)
     end_b = _sort_end(times_b, set_b, out_b) if jb > 0 else EndClicks(times_b, set_b, out_b)
     link = LinkState(ea, eb, lta, ltb, ra, rb, na, nb, v0)
-    return Window(float(t_start_s), t_acq, end_a, end_b, link)
+    return Window(t_start, t_acq, end_a, end_b, link)
 
 
 def _sort_end(times, setting, outcome):
-    if times.size > 1 and (np.diff(times) < 0).any():  # only with jitter
+    if times.size > 1 and (times[1:] < times[:-1]).any():  # only with jitter
         order = np.argsort(times, kind="stable")
         times, setting, outcome = times[order], setting[order], outcome[order]
     return EndClicks(times, setting, outcome)

@@ -36,23 +36,27 @@ class Coincidences(NamedTuple):
 
 
 def _check_end(name, times_ps, setting, outcome, n_settings):
+    """Validated ``(times int64, setting, outcome, diff(times))`` of one end."""
     t = np.asarray(times_ps)
     s = np.asarray(setting)
     o = np.asarray(outcome)
     if t.ndim != 1 or s.shape != t.shape or o.shape != t.shape:
         raise ValueError(f"times_{name}_ps, setting_{name}, outcome_{name} must be 1-d arrays of equal "
                          f"length, got {t.shape}, {s.shape}, {o.shape}")
-    if not np.issubdtype(t.dtype, np.integer):
-        if np.isnan(t).any():
+    if t.dtype.kind not in "iu":
+        if t.dtype.kind in "fc" and np.isnan(t).any():
             raise ValueError(f"times_{name}_ps contains NaN")
         raise ValueError(f"times_{name}_ps must be integer picoseconds")
-    if t.size > 1 and (t[1:] < t[:-1]).any():
+    t = t.astype(np.int64, copy=False)
+    d = np.subtract(t[1:], t[:-1])
+    if d.size and d.min() < 0:
         raise ValueError(f"times_{name}_ps must be sorted (non-decreasing)")
-    if not np.issubdtype(s.dtype, np.integer) or (s.size and (s.min() < 0 or s.max() >= n_settings)):
+    if s.dtype.kind not in "iu" or (s.size and ((s.dtype.kind == "i" and s.min() < 0)
+                                                or s.max() >= n_settings)):
         raise ValueError(f"setting_{name} must be integers in [0, {n_settings})")
-    if o.size and not ((o == 1) | (o == -1)).all():
+    if o.size and not (np.abs(o) == 1).all():
         raise ValueError(f"outcome_{name} must be +1 or -1")
-    return t.astype(np.int64, copy=False), s, o
+    return t, s, o, d
 
 
 def _offset(name, times, offset_ps):
@@ -65,25 +69,66 @@ def _offset(name, times, offset_ps):
     return times - off.astype(np.int64)
 
 
+def _apply_offset(name, t, s, o, d, offset_ps):
+    """Subtract the light-time offset; re-sort (stably) if per-click offsets reordered."""
+    if not (np.ndim(offset_ps) or offset_ps):
+        return t, s, o, d
+    t = _offset(name, t, offset_ps)
+    if np.ndim(offset_ps):  # a scalar offset keeps the order and the differences
+        d = np.subtract(t[1:], t[:-1])
+        if d.size and d.min() < 0:  # per-click offsets may (rarely) reorder
+            order = np.argsort(t, kind="stable")
+            t, s, o = t[order], s[order], o[order]
+            d = np.subtract(t[1:], t[:-1])
+    return t, s, o, d
+
+
+def _merge(rng, t, s, o, d, tau_c_ps):
+    """:func:`merge_multi_clicks` given ``d = diff(t)``."""
+    if t.size < 2:
+        return t, s, o
+    close = d <= tau_c_ps  # click i + 1 continues the cluster of click i
+    if not close.any():
+        return t, s, o
+    later = np.flatnonzero(close)
+    later += 1  # indices of the clicks that are not the first of their cluster
+    keep = np.ones(t.size, dtype=bool)
+    keep[later] = False
+    tm, sm, om = t[keep], s[keep], o[keep]
+    # merged index of the cluster of each later click; one entry per multi-click cluster
+    cl = later - np.arange(1, later.size + 1)
+    if cl.size > 1:
+        cl = cl[np.concatenate(([True], cl[1:] != cl[:-1]))]
+    om[cl] = 1 - 2 * rng.integers(0, 2, size=cl.size, dtype=np.int8)
+    return tm, sm, om
+
+
 def merge_multi_clicks(rng, times_ps, setting, outcome, tau_c_ps):
     """Merge clicks closer than ``tau_c_ps`` to their predecessor (see module docstring).
 
     Returns ``(times_ps, setting, outcome)`` of the merged clicks.
     """
     t = np.asarray(times_ps)
+    s, o = np.asarray(setting), np.asarray(outcome)
     if t.size < 2:
-        return t, np.asarray(setting), np.asarray(outcome)
-    start = np.empty(t.size, dtype=bool)
-    start[0] = True
-    np.greater(np.diff(t), tau_c_ps, out=start[1:])
-    if start.all():
-        return t, np.asarray(setting), np.asarray(outcome)
-    first = np.flatnonzero(start)
-    size = np.diff(np.append(first, t.size))
-    o = np.asarray(outcome)[first].copy()
-    multi = size > 1
-    o[multi] = 1 - 2 * rng.integers(0, 2, size=int(multi.sum()), dtype=np.int8)
-    return t[first], np.asarray(setting)[first], o
+        return t, s, o
+    return _merge(rng, t, s, o, np.diff(t), tau_c_ps)
+
+
+def _singles(s, o, n):
+    """``(n, 2)`` int64 counts of clicks per setting and outcome (+1, -1)."""
+    neg = o < 0
+    if n > 8:
+        return np.bincount(s.astype(np.int64) * 2 + neg, minlength=n * 2).reshape(n, 2)
+    out = np.empty((n, 2), dtype=np.int64)
+    tot, tot_neg = s.size, np.count_nonzero(neg)
+    for i in range(n - 1):
+        m = s == i
+        out[i, 1] = np.count_nonzero(m & neg)
+        out[i, 0] = np.count_nonzero(m) - out[i, 1]
+    out[n - 1, 1] = tot_neg - out[:n - 1, 1].sum()
+    out[n - 1, 0] = tot - tot_neg - out[:n - 1, 0].sum()
+    return out
 
 
 def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting_b, outcome_b,
@@ -101,44 +146,35 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
     if not np.isfinite(tau) or tau < 0:
         raise ValueError("tau_c_s must be a finite number >= 0")
     tau_ps = int(round(tau * PS_PER_S))
-    ta, sa, oa = _check_end("a", times_a_ps, setting_a, outcome_a, n_settings_a)
-    tb, sb, ob = _check_end("b", times_b_ps, setting_b, outcome_b, n_settings_b)
-    # a scalar offset keeps the order; per-click offsets may (rarely) reorder
-    if np.ndim(offset_a_ps) or offset_a_ps:
-        ta = _offset("a", ta, offset_a_ps)
-        if np.ndim(offset_a_ps) and ta.size > 1 and (ta[1:] < ta[:-1]).any():
-            order = np.argsort(ta, kind="stable")
-            ta, sa, oa = ta[order], sa[order], oa[order]
-    if np.ndim(offset_b_ps) or offset_b_ps:
-        tb = _offset("b", tb, offset_b_ps)
-        if np.ndim(offset_b_ps) and tb.size > 1 and (tb[1:] < tb[:-1]).any():
-            order = np.argsort(tb, kind="stable")
-            tb, sb, ob = tb[order], sb[order], ob[order]
-    ta, sa, oa = merge_multi_clicks(rng, ta, sa, oa, tau_ps)
-    tb, sb, ob = merge_multi_clicks(rng, tb, sb, ob, tau_ps)
+    na, nb = int(n_settings_a), int(n_settings_b)
+    ta, sa, oa, da = _check_end("a", times_a_ps, setting_a, outcome_a, na)
+    tb, sb, ob, db = _check_end("b", times_b_ps, setting_b, outcome_b, nb)
+    ta, sa, oa, da = _apply_offset("a", ta, sa, oa, da, offset_a_ps)
+    tb, sb, ob, db = _apply_offset("b", tb, sb, ob, db, offset_b_ps)
+    ta, sa, oa = _merge(rng, ta, sa, oa, da, tau_ps)
+    tb, sb, ob = _merge(rng, tb, sb, ob, db, tau_ps)
 
     ia = np.empty(0, dtype=np.int64)
     ib = np.empty(0, dtype=np.int64)
     if ta.size and tb.size:
         j = np.searchsorted(ta, tb)
-        left = np.clip(j - 1, 0, ta.size - 1)
-        right = np.clip(j, 0, ta.size - 1)
-        dl = np.abs(tb - ta[left])
-        dr = np.abs(ta[right] - tb)
-        nearest = np.where(dr < dl, right, left)
-        d = np.minimum(dl, dr)
-        hit = 2 * d <= tau_ps
-        ib = np.flatnonzero(hit)
-        ia = nearest[hit]
+        left = j - 1
+        np.maximum(left, 0, out=left)
+        right = np.minimum(j, ta.size - 1, out=j)
+        dl = tb - ta[left]
+        np.abs(dl, out=dl)
+        dr = ta[right] - tb
+        np.abs(dr, out=dr)
+        closer_right = dr < dl
+        d = np.where(closer_right, dr, dl)
+        ib = np.flatnonzero(2 * d <= tau_ps)
+        ia = np.where(closer_right[ib], right[ib], left[ib])
 
-    na, nb = int(n_settings_a), int(n_settings_b)
     oia = (oa[ia] < 0).astype(np.int64)
     oib = (ob[ib] < 0).astype(np.int64)
     flat = ((sa[ia].astype(np.int64) * nb + sb[ib]) * 2 + oia) * 2 + oib
     table = np.bincount(flat, minlength=na * nb * 4).reshape(na, nb, 2, 2)
-    singles_a = np.bincount(sa.astype(np.int64) * 2 + (oa < 0), minlength=na * 2).reshape(na, 2)
-    singles_b = np.bincount(sb.astype(np.int64) * 2 + (ob < 0), minlength=nb * 2).reshape(nb, 2)
-    return Coincidences(table, singles_a, singles_b, ia, ib)
+    return Coincidences(table, _singles(sa, oa, na), _singles(sb, ob, nb), ia, ib)
 
 
 def window_coincidences(rng, window: Window, settings, tau_c_s=1e-9):
