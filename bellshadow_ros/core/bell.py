@@ -164,6 +164,40 @@ def _check_tables(tables, settings):
     return t
 
 
+def _check_pairs(pairs, settings):
+    t = np.asarray(pairs)
+    if t.ndim < 3 or t.shape[-3:] != (settings.n_a, settings.n_b, 2):
+        raise ValueError(
+            f"pair tables must have shape (..., {settings.n_a}, {settings.n_b}, 2), got {t.shape}")
+    if not np.issubdtype(t.dtype, np.integer):
+        if np.isnan(t).any():
+            raise ValueError("pair tables contain NaN")
+    if t.size and t.min() < 0:
+        raise ValueError("pair tables must be non-negative counts")
+    return t
+
+
+def pair_counts(tables, settings):
+    """Pair tables of full tables: (..., nA, nB, 2) with ``[..., 0] = N(++) + N(--)`` (equal
+    outcomes) and ``[..., 1] = N(+-) + N(-+)``; every Bell statistic depends on these only."""
+    t = _check_tables(tables, settings)
+    return np.stack((t[..., 0, 0] + t[..., 1, 1], t[..., 0, 1] + t[..., 1, 0]), axis=-1)
+
+
+def chsh_pairs(pairs, settings):
+    """:func:`chsh` of pair tables (..., nA, nB, 2) (:func:`pair_counts`): ``(S, defined)``."""
+    t = _check_pairs(pairs, settings)
+    (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
+    nb = settings.n_b
+    four = np.array([(i * nb + j) * 2 for i, j in ((a1, b1), (a1, b2), (a2, b1), (a2, b2))])
+    flat = t.reshape(-1, settings.n_a * nb * 2)
+    same, diff = flat[:, four].astype(float), flat[:, four + 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = (same - diff) / (same + diff)  # 0 / 0 = NaN where a setting pair is empty
+    s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
+    return s.reshape(t.shape[:-3]), ~np.isnan(s).reshape(t.shape[:-3])
+
+
 def correlators(tables, settings):
     """Correlators ``E_ij = (N_same - N_diff) / (N_same + N_diff)`` and their ``defined`` mask.
 
@@ -238,6 +272,20 @@ def qber(tables, settings):
     return q, n_key, n_err
 
 
+def _qber_pairs(pairs, settings):
+    """:func:`qber` of pair tables: the errors are the equal-outcome counts of key pairs."""
+    keys = settings.key_pairs
+    shape = pairs.shape[:-3]
+    if not keys:
+        z = np.zeros(shape, dtype=np.int64)
+        return np.full(shape, np.nan), z, z
+    n_key = sum(pairs[..., i, j, 0] + pairs[..., i, j, 1] for i, j in keys)
+    n_err = sum(pairs[..., i, j, 0] for i, j in keys)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = np.where(n_key > 0, n_err / np.where(n_key > 0, n_key, 1), np.nan)
+    return q, n_key, n_err
+
+
 @dataclass
 class BellTest:
     """Result of a Bell test over n_runs runs; every field has shape (...).
@@ -291,32 +339,43 @@ def verdict(s_mean, sigma_s, n_undefined, n_sigma=1.0):
     return ok & np.isfinite(s_mean) & np.isfinite(sigma_s) & (np.asarray(n_undefined) == 0)
 
 
-def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None):
+def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
     """Bell test over the runs axis of ``tables`` (..., n_runs, nA, nB, 2, 2).
 
-    Returns a :class:`BellTest`.  ``n_sigma`` must be >= 0.
+    Returns a :class:`BellTest`.  ``n_sigma`` must be >= 0.  ``pairs=True``: ``tables``
+    are pair tables (..., n_runs, nA, nB, 2) (:func:`pair_counts`); same result.
     """
     if not (np.isfinite(n_sigma) and n_sigma >= 0):
         raise ValueError("n_sigma must be a finite number >= 0")
-    t = _check_tables(tables, settings)
-    if t.ndim < 5:
-        raise ValueError("tables need a runs axis: shape (..., n_runs, nA, nB, 2, 2)")
-    s, defined = chsh(t, settings)
+    if pairs:
+        t = _check_pairs(tables, settings)
+        if t.ndim < 4:
+            raise ValueError("pair tables need a runs axis: shape (..., n_runs, nA, nB, 2)")
+        s, defined = chsh_pairs(t, settings)
+        q_run, n_key_run, n_err_run = _qber_pairs(t, settings)
+        per_run = t.sum(axis=(-1, -2, -3)).mean(axis=-1)
+        n_runs = t.shape[-4]
+    else:
+        t = _check_tables(tables, settings)
+        if t.ndim < 5:
+            raise ValueError("tables need a runs axis: shape (..., n_runs, nA, nB, 2, 2)")
+        s, defined = chsh(t, settings)
+        q_run, n_key_run, n_err_run = qber(t, settings)
+        per_run = t.sum(axis=(-1, -2, -3, -4)).mean(axis=-1)
+        n_runs = t.shape[-5]
     s_mean, sigma_s = mean_std_defined(s, defined, axis=-1)
     n_undef = (~defined).sum(axis=-1)
-    q_run, n_key_run, n_err_run = qber(t, settings)
     n_key = n_key_run.sum(axis=-1)
     n_err = n_err_run.sum(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         q_pool = np.where(n_key > 0, n_err / np.where(n_key > 0, n_key, 1), np.nan)
     q_mean, _ = mean_std_defined(q_run, np.isfinite(q_run), axis=-1)
-    per_run = t.sum(axis=(-1, -2, -3, -4)).mean(axis=-1)
     if t_acq_s is None:
         rate = np.full(np.shape(per_run), np.nan)
     else:
         rate = per_run / np.asarray(t_acq_s, dtype=float)
     return BellTest(s=s, defined=defined, s_mean=s_mean, sigma_s=sigma_s,
-                    n_runs=t.shape[-5], n_undefined=n_undef, n_sigma=float(n_sigma),
+                    n_runs=n_runs, n_undefined=n_undef, n_sigma=float(n_sigma),
                     passed=verdict(s_mean, sigma_s, n_undef, n_sigma),
                     qber=q_pool, qber_run_mean=q_mean, n_key=n_key,
                     coincidences_per_run=per_run, coincidence_rate_hz=rate)

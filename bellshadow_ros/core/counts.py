@@ -157,23 +157,26 @@ def _binomial_half(rng, n):
     """
     flat = n.reshape(-1)
     one = np.uint64(1)
-    bits = rng.bit_generator.random_raw(flat.size)
-    bits &= np.left_shift(one, np.minimum(flat, np.uint64(64))) - one  # 1 << 64 == 0: all ones
-    out = np.bitwise_count(bits).astype(np.uint64)
-    idx = np.flatnonzero(flat > 64)
-    if idx.size:
-        huge = flat[idx] > _POPCOUNT_MAX_N
-        if huge.any():
-            hi = idx[huge]
-            out[hi] = rng.binomial(flat[hi].astype(np.int64), 0.5)
-            idx = idx[~huge]
-        rem = flat[idx] - np.uint64(64)
-        while idx.size:
-            bits = rng.bit_generator.random_raw(idx.size)
-            bits &= np.left_shift(one, np.minimum(rem, np.uint64(64))) - one
-            out[idx] += np.bitwise_count(bits)
-            more = rem > 64
-            idx, rem = idx[more], rem[more] - np.uint64(64)
+    n_max = int(flat.max(initial=0))
+    if n_max <= 64:
+        bits = rng.bit_generator.random_raw(flat.size)
+        bits &= np.left_shift(one, flat) - one  # 1 << 64 == 0: all ones
+        return np.bitwise_count(bits).astype(np.uint64).reshape(n.shape)
+    out = np.empty(flat.size, dtype=np.uint64)
+    huge = flat > _POPCOUNT_MAX_N
+    rest = flat
+    if n_max > _POPCOUNT_MAX_N:
+        out[huge] = rng.binomial(flat[huge].astype(np.int64), 0.5)
+        rest = np.where(huge, np.uint64(0), flat)
+        n_max = int(rest.max(initial=0))
+    n_words = -(-n_max // 64)
+    bits = rng.bit_generator.random_raw((n_words, flat.size))
+    valid = rest.astype(np.int64)[None, :] - 64 * np.arange(n_words)[:, None]
+    np.maximum(valid, 0, out=valid)
+    np.minimum(valid, 64, out=valid)
+    bits &= np.left_shift(one, valid.view(np.uint64)) - one
+    cnt = np.bitwise_count(bits).sum(axis=0, dtype=np.uint64)
+    np.copyto(out, cnt, where=~huge)
     return out.reshape(n.shape)
 
 
@@ -201,8 +204,24 @@ def _split_equal(rng, total, depth):
 
     The parts of a Poisson total so split are independent Poisson, each of a ``2**-depth``
     share of its mean (Poisson splitting).  Parts are halved (:func:`_binomial_half`) while
-    some exceed 64, then split bit-sliced (:func:`_bitslice_split`).
+    some exceed 64, then split bit-sliced (:func:`_bitslice_split`); points are grouped by
+    the number of halvings their total needs, so small totals are not halved for large ones.
     """
+    if depth == 0:
+        return total.view(np.int64)[None, :].copy()
+    n_max = int(total.max(initial=0))
+    if n_max <= 64:
+        return _bitslice_split(rng, total, depth)
+    levels = np.ceil(np.log2(np.maximum(total, 1) / 64.0)).clip(0, depth).astype(np.int8)
+    out = np.empty((1 << depth, total.size), dtype=np.int64)
+    for k in np.unique(levels):
+        sel = np.flatnonzero(levels == k)
+        out[:, sel] = _halve_then_slice(rng, total[sel], depth)
+    return out
+
+
+def _halve_then_slice(rng, total, depth):
+    """:func:`_split_equal` for points of similar totals: halve all while any exceeds 64."""
     arr = total[None, :]
     while depth and int(arr.max(initial=0)) > 64:
         left = _binomial_half(rng, arr)
@@ -235,17 +254,20 @@ _SPREAD_MAX_EVENTS = 4.0
 points above it draw each run's group total on its own."""
 
 
-def equal_mean_groups(settings, rotation_rad=0.0):
-    """Partition the cells (flat index over nA*nB*2*2) into groups of equal mean.
+def equal_mean_groups(settings, rotation_rad=0.0, pairs=False):
+    """Partition the cells of a table into groups of equal mean.
 
-    Cells ``(i, j, oa, ob)`` have mean ``w_ij (T (1 + oa ob V e_ij) + A)`` with
-    ``w_ij = pa_i pb_j / 4`` and ``e_ij`` the unit-visibility correlator, so
-    cells with equal ``(w_ij, oa ob e_ij)`` have equal means for every T, A,
-    V.  Returns a list of ``(cells, w, ee)``; every group has a power-of-two
-    size (larger classes are cut into such chunks), so a group total can be
-    split into its cells by fair coin splits.  A scalar ``rotation_rad``
-    gives scalar ``ee``; an array rotation gives the always-equal pairs
-    ``{++, --}`` and ``{+-, -+}`` with ``ee`` arrays of the rotation's shape.
+    Full tables (flat index over nA*nB*2*2): cells ``(i, j, oa, ob)`` have mean
+    ``w_ij (T (1 + oa ob V e_ij) + A)`` with ``w_ij = pa_i pb_j / 4`` and ``e_ij`` the
+    unit-visibility correlator.  Pair tables (``pairs=True``, flat index over nA*nB*2, see
+    :func:`sample_tables`): cell ``(i, j, 0)`` counts ``++`` and ``--`` together, mean
+    ``2 w_ij (T (1 + V e_ij) + A)``, and ``(i, j, 1)`` counts ``+-`` and ``-+``.  Cells
+    with equal ``(w, ee)`` (mean ``w (T (1 + V ee) + A)``) have equal means for every T,
+    A, V.  Returns a list of ``(cells, w, ee)``; every group has a power-of-two size
+    (larger classes are cut into such chunks), so a group total can be split into its
+    cells by fair coin splits.  A scalar ``rotation_rad`` gives scalar ``ee``; an array
+    rotation gives the always-equal pairs ``{++, --}`` and ``{+-, -+}`` (single cells of
+    pair tables) with ``ee`` arrays of the rotation's shape.
     """
     rot = np.asarray(rotation_rad, dtype=float)
     na, nb = settings.n_a, settings.n_b
@@ -255,14 +277,22 @@ def equal_mean_groups(settings, rotation_rad=0.0):
         groups = []
         for i in range(na):
             for j in range(nb):
-                base = (i * nb + j) * 4
-                groups.append((np.array([base, base + 3]), w[i, j], e[..., i, j]))
-                groups.append((np.array([base + 1, base + 2]), w[i, j], -e[..., i, j]))
+                if pairs:
+                    base = (i * nb + j) * 2
+                    groups.append((np.array([base]), 2.0 * w[i, j], e[..., i, j]))
+                    groups.append((np.array([base + 1]), 2.0 * w[i, j], -e[..., i, j]))
+                else:
+                    base = (i * nb + j) * 4
+                    groups.append((np.array([base, base + 3]), w[i, j], e[..., i, j]))
+                    groups.append((np.array([base + 1, base + 2]), w[i, j], -e[..., i, j]))
         return groups
     e = correlation(settings, 1.0, float(rot.reshape(-1)[0]))
-    sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
-    ee = (e[..., None, None] * sign).ravel()
-    ww = np.broadcast_to(w[..., None, None], e.shape + (2, 2)).ravel()
+    if pairs:
+        ee = (e[..., None] * np.array([1.0, -1.0])).ravel()
+        ww = np.broadcast_to(2.0 * w[..., None], e.shape + (2,)).ravel()
+    else:
+        ee = (e[..., None, None] * np.array([[1.0, -1.0], [-1.0, 1.0]])).ravel()
+        ww = np.broadcast_to(w[..., None, None], e.shape + (2, 2)).ravel()
     classes = {}
     for c, key in enumerate(zip(np.round(ww, 14) + 0.0, np.round(ee, 12) + 0.0)):
         classes.setdefault(key, []).append(c)
@@ -367,7 +397,7 @@ def _runs_shape(arrays, n_runs, per_run):
 def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
                   settings=None, source_rate_hz=1e7, tau_c_s=1e-9, model="physical",
                   visibility=1.0, rotation_rad=0.0, jitter_a_s=0.0, jitter_b_s=0.0,
-                  per_run=False):
+                  per_run=False, pairs=False):
     """Draw ``n_runs`` coincidence tables per link: int64 (..., n_runs, nA, nB, 2, 2).
 
     ``eta_a``, ``eta_b``, ``noise_a_hz``, ``noise_b_hz``, ``t_acq_s``,
@@ -379,6 +409,13 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
     ``settings`` defaults to :meth:`Settings.chsh`; ``model`` is
     ``"physical"`` or ``"paper"`` (module docstring).  Every draw comes from
     ``rng`` (a ``numpy.random.Generator``).
+
+    ``pairs=True`` draws *pair tables* (..., n_runs, nA, nB, 2) instead: per setting pair
+    the equal-outcome count (``++`` plus ``--``) and the opposite-outcome count (``+-``
+    plus ``-+``).  These are sums of the full table's cells, drawn directly (a sum of
+    independent Poisson cells is Poisson), so every statistic of a Bell test (S, QBER,
+    coincidences: :func:`bell.bell_test` with ``pairs=True``) has the same law, at half
+    the draws.
     """
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng must be a numpy.random.Generator")
@@ -400,8 +437,9 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
         v, rot = expand(v), expand(rot)
     else:
         t_true, t_acc = rates.true_hz * t_acq, rates.accidental_hz * t_acq
-    cells = (settings.n_a, settings.n_b, 2, 2)
-    groups = equal_mean_groups(settings, rot if rot.size != 1 else float(rot.reshape(-1)[0]))
+    cells = (settings.n_a, settings.n_b, 2) if pairs else (settings.n_a, settings.n_b, 2, 2)
+    groups = equal_mean_groups(settings, rot if rot.size != 1 else float(rot.reshape(-1)[0]),
+                               pairs)
     means = []
     for cells_g, w, ee in groups:
         lam = w * (t_true * (1.0 + v * ee) + t_acc)

@@ -110,7 +110,7 @@ class ShadowParams:
     qcs_n_min: float = 30.0
     qcs_target_s: float = 1e-9
     atmosphere_margin_m: float = 100e3
-    max_elements: int = 1 << 17
+    max_elements: int = 1 << 22
     skip_below: float = 1e-12
 
     def __post_init__(self):
@@ -283,6 +283,17 @@ def _budget_runs(b, idx, n_runs):
     return type(b)(*(f(x) for x in b))
 
 
+def _budget_upper(b):
+    """A (B, 2) budget with every two-column array replaced by its row maximum (B, 1)."""
+    if isinstance(b, SwapBudget):
+        return SwapBudget(_budget_upper(b.a), _budget_upper(b.b), b.p_sw)
+
+    def f(x):
+        x = np.asarray(x)
+        return x.max(axis=1, keepdims=True) if x.ndim == 2 and x.shape[1] == 2 else x
+    return type(b)(*(f(x) for x in b))
+
+
 def pass_probability_bound(scenario, p: ShadowParams, budget):
     """Upper bound (B,) on the probability that a pair's test can pass, from the mean counts.
 
@@ -321,13 +332,14 @@ def _test(rng, scenario, p: ShadowParams, budget):
     settings = _settings_of(scenario, p)
     kw = dict(source_rate_hz=p.hardware.source_rate_hz, tau_c_s=p.tau_c_s,
               model=p.accidental_model, per_run=True)
+    n_sigma = 1.0 if scenario == "qcs_secure" else p.n_sigma
     if isinstance(budget, SwapBudget):
         tab = sample_swap_tables(rng, budget, p.t_acq_s, n, settings, **kw)
-    else:
-        tab = sample_tables(rng, budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
-                            p.t_acq_s, n, settings, **kw)
-    n_sigma = 1.0 if scenario == "qcs_secure" else p.n_sigma
-    return bell_test(tab, settings, n_sigma, p.t_acq_s)
+        return bell_test(tab, settings, n_sigma, p.t_acq_s)
+    # the test needs each setting pair's equal- and opposite-outcome counts only
+    tab = sample_tables(rng, budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
+                        p.t_acq_s, n, settings, pairs=True, **kw)
+    return bell_test(tab, settings, n_sigma, p.t_acq_s, pairs=True)
 
 
 def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
@@ -342,10 +354,9 @@ def _sample_and_test(rng, scenario, p: ShadowParams, ends: _Ends, ref_end):
     chunk = max(1, int(p.max_elements) // (int(p.n_runs) * settings.n_a * settings.n_b * 4))
     b2 = _budget(scenario, p, ends, ref_end)
     n = int(p.n_runs)
-    bound = np.empty(B)
-    for lo in range(0, B, 8 * chunk):
-        sl = np.arange(lo, min(B, lo + 8 * chunk))
-        bound[sl] = pass_probability_bound(scenario, p, _budget_runs(b2, sl, n))
+    # every run's budget lies between the two (B, 2) ends and the mean counts rise with
+    # each transmittance and noise rate, so the ends' maxima bound every run from above
+    bound = pass_probability_bound(scenario, p, _budget_upper(b2))
     sampled = bound >= p.skip_below
     idx = np.flatnonzero(sampled)
     for lo in range(0, idx.size, chunk):
