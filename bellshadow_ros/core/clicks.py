@@ -101,30 +101,33 @@ def _sorted_uniform(rng, n, length):
     return out
 
 
-def _sorted_times_ps(rng, n, t_acq, rate, light_time_s, jitter_s, t0_ps):
-    """Emission times of ``n`` sorted uniform points on [0, t_acq) (float, s, relative to the
-    window start) and their detection times (int64 ps, see :func:`_times_ps`)."""
-    if n == 0:
-        return np.empty(0), np.empty(0, dtype=np.int64)
-    c = _neg_log_cumsum(rng, n + 1)
-    total = c[-1]
-    t_rel = c[:-1]
-    x = t_rel * ((1.0 + rate) * PS_PER_S * t_acq / total)
-    t_rel *= t_acq / total
-    return t_rel, _finish_ps(x, t0_ps, light_time_s, jitter_s, rng)
+_ROUND_MAGIC = 1.5 * 2.0 ** 52          # x + this, for |x| < 2**51, rounds x to an integer
+_ROUND_MAGIC_BITS = int(np.float64(_ROUND_MAGIC).view(np.int64))
 
 
 def _finish_ps(x, t0_ps, light_time_s, jitter_s, rng):
-    """``x`` (float ps since emission at t0, overwritten) + light time [+ jitter] -> int64 ps."""
-    lt_ps = light_time_s * PS_PER_S
+    """``x`` (float ps since emission at t0; overwritten) + light time [+ jitter], rounded to
+    the nearest ps (ties to even, as ``np.rint``), + ``t0_ps``: int64.
+
+    Converts in place when ``|x| < 2**50`` (adding 1.5 * 2**52 rounds to an integer whose
+    bits are those of the constant plus the integer): the result is a view of ``x``'s buffer,
+    no new array.  ``x`` without jitter is sorted, so its ends bound it.
+    """
+    x += light_time_s * PS_PER_S
     if jitter_s > 0:
-        x += lt_ps
-        x += rng.normal(0.0, jitter_s * PS_PER_S, x.size)
-        np.rint(x, out=x)
+        z = rng.standard_normal(x.size)
+        z *= jitter_s * PS_PER_S
+        x += z
+        small = x.size == 0 or np.abs(x).max() < 2.0 ** 50
     else:
-        # x >= 0: truncation of x + 1/2 rounds to nearest (ties, of probability 0, go up)
-        x += lt_ps + 0.5
-    out = x.astype(np.int64)
+        small = x.size == 0 or (x[-1] < 2.0 ** 50 and x[0] > -2.0 ** 50)
+    if small:
+        x += _ROUND_MAGIC
+        out = x.view(np.int64)
+        out -= _ROUND_MAGIC_BITS
+    else:
+        np.rint(x, out=x)
+        out = x.astype(np.int64)
     if t0_ps:
         out += t0_ps
     return out

@@ -19,6 +19,7 @@ per end sorted int64 time tags (ps), setting indices, outcomes +1/-1.
 
 from __future__ import annotations
 
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -35,6 +36,28 @@ class Coincidences(NamedTuple):
     index_b: np.ndarray
 
 
+_SCRATCH_MIN = 8192  # elements: smaller temporaries are cheap to allocate
+_local = threading.local()
+
+
+def _scratch(key, n, dtype=np.int64):
+    """A reusable (per thread) length-``n`` work array, or None when ``n`` is small.
+
+    Large temporaries (a 10 ms window holds ~5e4 clicks: 400 kB of int64) would otherwise
+    be fresh memory from the OS, page faults included, in every window.  Only for arrays
+    that never leave this module.
+    """
+    if key is None or n < _SCRATCH_MIN:
+        return None
+    bufs = getattr(_local, "bufs", None)
+    if bufs is None:
+        bufs = _local.bufs = {}
+    buf = bufs.get(key)
+    if buf is None or buf.size < n or buf.dtype != dtype:
+        buf = bufs[key] = np.empty(max(n, int(1.25 * (0 if buf is None else buf.size))), dtype=dtype)
+    return buf[:n]
+
+
 def _check_end(name, times_ps, setting, outcome, n_settings):
     """Validated ``(times int64, setting, outcome, diff(times))`` of one end."""
     t = np.asarray(times_ps)
@@ -48,7 +71,7 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
             raise ValueError(f"times_{name}_ps contains NaN")
         raise ValueError(f"times_{name}_ps must be integer picoseconds")
     t = t.astype(np.int64, copy=False)
-    d = np.subtract(t[1:], t[:-1])
+    d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
     if d.size and d.min() < 0:
         raise ValueError(f"times_{name}_ps must be sorted (non-decreasing)")
     if s.dtype.kind not in "iu" or (s.size and ((s.dtype.kind == "i" and s.min() < 0)
@@ -61,12 +84,13 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
 
 def _offset(name, times, offset_ps):
     off = np.asarray(offset_ps)
+    out = _scratch(("t", name), times.size)
     if off.ndim == 0:
-        return times - int(off)
+        return np.subtract(times, int(off), out=out)
     if off.shape != times.shape:
         raise ValueError(f"offset_{name}_ps must be a scalar or one offset per click "
                          f"({times.shape}), got {off.shape}")
-    return times - off.astype(np.int64)
+    return np.subtract(times, off.astype(np.int64, copy=False), out=out)
 
 
 def _apply_offset(name, t, s, o, d, offset_ps):
@@ -75,7 +99,7 @@ def _apply_offset(name, t, s, o, d, offset_ps):
         return t, s, o, d
     t = _offset(name, t, offset_ps)
     if np.ndim(offset_ps):  # a scalar offset keeps the order and the differences
-        d = np.subtract(t[1:], t[:-1])
+        d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
         if d.size and d.min() < 0:  # per-click offsets may (rarely) reorder
             order = np.argsort(t, kind="stable")
             t, s, o = t[order], s[order], o[order]
@@ -101,6 +125,46 @@ def _merge(rng, t, s, o, d, tau_c_ps):
         cl = cl[np.concatenate(([True], cl[1:] != cl[:-1]))]
     om[cl] = 1 - 2 * rng.integers(0, 2, size=cl.size, dtype=np.int8)
     return tm, sm, om
+
+
+_NO_INDEX = np.empty(0, dtype=np.int64)
+
+
+def _merge_in_place(rng, t, s, o, d, tau_c_ps, name):
+    """Multi-click merging without compaction, for the end that is searched.
+
+    Returns ``(t', s', o', later)``: ``later`` are the (sorted) indices of the clicks that
+    are not first in their cluster; in ``t'`` / ``s'`` / ``o'`` every click of a cluster
+    carries the cluster's merged time, setting and outcome (the same draws as
+    :func:`_merge`).  ``t'`` stays sorted; searching it (side="left") finds clusters at
+    their first click, and click ``i`` belongs to merged click
+    ``i - #{later <= i}``.  ``t'`` may be a scratch array.
+    """
+    if t.size < 2:
+        return t, s, o, _NO_INDEX
+    close = d <= tau_c_ps
+    if not close.any():
+        return t, s, o, _NO_INDEX
+    later = np.flatnonzero(close)
+    later += 1
+    new_run = np.empty(later.size, dtype=bool)  # later clicks of one cluster are consecutive
+    new_run[0] = True
+    np.not_equal(later[1:], later[:-1] + 1, out=new_run[1:])
+    firsts = later[new_run] - 1                 # first click of each multi-click cluster
+    cluster = np.cumsum(new_run) - 1
+    first = firsts[cluster]
+    tf = _scratch(("f", name), t.size)
+    tf = t.copy() if tf is None else tf
+    if tf is not t:
+        np.copyto(tf, t)
+    tf[later] = t[first]
+    sf = s.copy()
+    sf[later] = s[first]
+    of = o.copy()
+    new = 1 - 2 * rng.integers(0, 2, size=firsts.size, dtype=np.int8)
+    of[firsts] = new
+    of[later] = new[cluster]
+    return tf, sf, of, later
 
 
 def merge_multi_clicks(rng, times_ps, setting, outcome, tau_c_ps):
@@ -151,7 +215,9 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
     tb, sb, ob, db = _check_end("b", times_b_ps, setting_b, outcome_b, nb)
     ta, sa, oa, da = _apply_offset("a", ta, sa, oa, da, offset_a_ps)
     tb, sb, ob, db = _apply_offset("b", tb, sb, ob, db, offset_b_ps)
-    ta, sa, oa = _merge(rng, ta, sa, oa, da, tau_ps)
+    # A (searched) merged in place, B (the queries) compacted; the multi-click draws
+    # come in the same order as two calls of merge_multi_clicks
+    ta, sa, oa, later_a = _merge_in_place(rng, ta, sa, oa, da, tau_ps, "a")
     tb, sb, ob = _merge(rng, tb, sb, ob, db, tau_ps)
 
     ia = np.empty(0, dtype=np.int64)
@@ -168,13 +234,22 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
         closer_right = dr < dl
         d = np.where(closer_right, dr, dl)
         ib = np.flatnonzero(2 * d <= tau_ps)
-        ia = np.where(closer_right[ib], right[ib], left[ib])
-
-    oia = (oa[ia] < 0).astype(np.int64)
+        hit_a = np.where(closer_right[ib], right[ib], left[ib])  # indices into ta
+        ia = hit_a.copy()
+        if later_a.size:  # indices of the merged clicks
+            ia -= np.searchsorted(later_a, ia, side="right")
+        sa_c, oa_c = sa[hit_a], oa[hit_a]
+    else:
+        sa_c, oa_c = sa[ia], oa[ia]
+    oia = (oa_c < 0).astype(np.int64)
     oib = (ob[ib] < 0).astype(np.int64)
-    flat = ((sa[ia].astype(np.int64) * nb + sb[ib]) * 2 + oia) * 2 + oib
+    flat = ((sa_c.astype(np.int64) * nb + sb[ib]) * 2 + oia) * 2 + oib
     table = np.bincount(flat, minlength=na * nb * 4).reshape(na, nb, 2, 2)
-    return Coincidences(table, _singles(sa, oa, na), _singles(sb, ob, nb), ia, ib)
+    singles_a = _singles(sa, oa, na)
+    if later_a.size:  # each cluster once
+        singles_a -= np.bincount(sa[later_a].astype(np.int64) * 2 + (oa[later_a] < 0),
+                                 minlength=na * 2).reshape(na, 2)
+    return Coincidences(table, singles_a, _singles(sb, ob, nb), ia, ib)
 
 
 def window_coincidences(rng, window: Window, settings, tau_c_s=1e-9):
