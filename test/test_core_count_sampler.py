@@ -159,3 +159,29 @@ def test_split_helpers_exact_small_cases():
     big = np.array([0, 64, 65, 3000, 100000], dtype=np.uint64)
     s = counts._split_equal(rng, big, 5)
     np.testing.assert_array_equal(s.sum(axis=0), big.astype(np.int64))
+
+
+def test_pair_tables_have_the_law_of_summed_full_tables():
+    """sample_tables(pairs=True): each setting pair's equal- and opposite-outcome counts are
+    Poisson with the summed means of their two cells; bell_test on pair tables gives exactly
+    the result of bell_test on the full tables they sum."""
+    rng = np.random.default_rng(16)
+    st = Settings.chsh()
+    n_runs = 30
+    eta_b = np.linspace(2e-3, 3e-3, n_runs)[None, :] * np.linspace(0.2, 2.0, 600)[:, None]
+    tab = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True,
+                               pairs=True)
+    assert tab.shape == (600, n_runs, 2, 2, 2)
+    r = counts.coincidence_rates(0.5, eta_b, 100.0, 2e3)
+    h = counts.half_cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
+    _check_law(tab.reshape(600, n_runs, 8), 2.0 * h.reshape(600, n_runs, 8))
+    from bellshadow_ros.core import bell
+    full = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
+    st_key = Settings((0.0, 45.0), (0.0, 22.5), key_a=(0,), key_b=(0,))
+    for settings in (st, st_key):
+        a = bell.bell_test(full, settings, 1.0, 1e-3)
+        b = bell.bell_test(bell.pair_counts(full, settings), settings, 1.0, 1e-3, pairs=True)
+        for f in ("s", "defined", "s_mean", "sigma_s", "n_undefined", "passed", "qber",
+                  "qber_run_mean", "n_key", "coincidences_per_run", "coincidence_rate_hz"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert np.isfinite(a.qber).all()

@@ -189,11 +189,19 @@ def chsh_pairs(pairs, settings):
     t = _check_pairs(pairs, settings)
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
     nb = settings.n_b
-    four = np.array([(i * nb + j) * 2 for i, j in ((a1, b1), (a1, b2), (a2, b1), (a2, b2))])
+    # one product gives (same - diff) and (same + diff) per CHSH setting pair, in float32
+    # while exact there (every count < 2**23)
+    m = np.zeros((settings.n_a * nb * 2, 8))
+    for k, (i, j) in enumerate(((a1, b1), (a1, b2), (a2, b1), (a2, b2))):
+        m[(i * nb + j) * 2, [k, 4 + k]] = 1.0
+        m[(i * nb + j) * 2 + 1, [k, 4 + k]] = -1.0, 1.0
     flat = t.reshape(-1, settings.n_a * nb * 2)
-    same, diff = flat[:, four].astype(float), flat[:, four + 1]
+    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 23):
+        x = (flat.astype(np.float32) @ m.astype(np.float32)).astype(float)
+    else:
+        x = flat.astype(float) @ m
     with np.errstate(invalid="ignore", divide="ignore"):
-        e = (same - diff) / (same + diff)  # 0 / 0 = NaN where a setting pair is empty
+        e = x[:, :4] / x[:, 4:]  # 0 / 0 = NaN where a setting pair is empty
     s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
     return s.reshape(t.shape[:-3]), ~np.isnan(s).reshape(t.shape[:-3])
 
