@@ -157,19 +157,13 @@ def _setting_sampler(probs):
     return None, None, cum
 
 
-def _draw_settings(rng, n, probs):
-    """Setting index per click (uint8) drawn with ``probs``."""
-    s, _ = _settings_outcomes(rng, n, probs, False)
-    return s
-
-
 def _settings_outcomes(rng, n, probs, with_outcomes=True):
     """Settings (uint8, drawn with ``probs``) and uniform outcomes +1/-1 (int8) of ``n`` clicks.
 
     With dyadic probabilities both come from one random byte per click (low bits: setting,
     top bit: outcome); otherwise the setting from a uniform and the outcome from a bit.
     """
-    bits, lut, cum = _setting_sampler(tuple(probs))
+    bits, lut, cum = _setting_sampler(probs if type(probs) is tuple else tuple(probs))
     if bits is None:
         u = rng.random(n)
         s = (u >= cum[0]).view(np.uint8)
@@ -213,19 +207,21 @@ def _bernoulli_positions(rng, n, p):
         return np.arange(n, dtype=np.int64)
     mean = n * p
     m = int(mean + 6.0 * np.sqrt(mean) + 16)
-    pos = np.cumsum(rng.geometric(p, m))
+
+    def gaps():
+        # a gap beyond n ends the successes within n: clipping it changes nothing below n
+        # and keeps the partial sums far from int64 overflow when p is tiny
+        g = rng.geometric(p, m)
+        return np.minimum(g, n + 1, out=g).cumsum()
+
+    pos = gaps()
     while pos[-1] < n:  # rare: draw on until past the last trial
-        more = np.cumsum(rng.geometric(p, m))
+        more = gaps()
         more += pos[-1]
         pos = np.concatenate((pos, more))
     pos = pos[:np.searchsorted(pos, n, side="right")]
     pos -= 1
     return pos
-
-
-def _times_ps(t0_ps, light_time_s, t_rel_s, rate, jitter_s, rng):
-    """Detection times (int64 ps): ``t0 + light_time + t_rel (1 + rate) [+ jitter]``."""
-    return _finish_ps(t_rel_s * ((1.0 + rate) * PS_PER_S), t0_ps, light_time_s, jitter_s, rng)
 
 
 @lru_cache(maxsize=64)

@@ -154,8 +154,9 @@ def _merge_in_place(rng, t, s, o, d, tau_c_ps, name):
     cluster = np.cumsum(new_run) - 1
     first = firsts[cluster]
     tf = _scratch(("f", name), t.size)
-    tf = t.copy() if tf is None else tf
-    if tf is not t:
+    if tf is None:
+        tf = t.copy()
+    else:
         np.copyto(tf, t)
     tf[later] = t[first]
     sf = s.copy()
