@@ -187,22 +187,7 @@ def pair_counts(tables, settings):
 def chsh_pairs(pairs, settings):
     """:func:`chsh` of pair tables (..., nA, nB, 2) (:func:`pair_counts`): ``(S, defined)``."""
     t = _check_pairs(pairs, settings)
-    (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
-    nb = settings.n_b
-    # one product gives (same - diff) and (same + diff) per CHSH setting pair, in float32
-    # while exact there (every count < 2**23)
-    m = np.zeros((settings.n_a * nb * 2, 8))
-    for k, (i, j) in enumerate(((a1, b1), (a1, b2), (a2, b1), (a2, b2))):
-        m[(i * nb + j) * 2, [k, 4 + k]] = 1.0
-        m[(i * nb + j) * 2 + 1, [k, 4 + k]] = -1.0, 1.0
-    flat = t.reshape(-1, settings.n_a * nb * 2)
-    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 23):
-        x = (flat.astype(np.float32) @ m.astype(np.float32)).astype(float)
-    else:
-        x = flat.astype(float) @ m
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e = x[:, :4] / x[:, 4:]  # 0 / 0 = NaN where a setting pair is empty
-    s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
+    s, _ = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 2), settings, True)
     return s.reshape(t.shape[:-3]), ~np.isnan(s).reshape(t.shape[:-3])
 
 
@@ -230,32 +215,44 @@ def chsh(tables, settings):
     never average it away -- see :func:`bell_test`).
     """
     t = _check_tables(tables, settings)
-    lead = t.shape[:-4]
-    flat = t.reshape(-1, settings.n_a * settings.n_b * 4)
-    # one matrix product gives, per CHSH setting pair, (same - diff) and (same + diff);
-    # in float32 while every sum of four counts is exact there (< 2**24)
-    m = _chsh_matrix(settings)
-    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 22):
+    s, _ = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 4), settings, False)
+    return s.reshape(t.shape[:-4]), ~np.isnan(s).reshape(t.shape[:-4])
+
+
+def _chsh_and_total(flat, settings, pairs):
+    """S (NaN where undefined) and the coincidence total of flat tables (N, cells).
+
+    One matrix product (:func:`_chsh_matrix`) gives per CHSH setting pair ``same - diff``
+    and ``same + diff``, and the table's total; in float32 while every such sum is exact
+    there (all counts < 2**20, so sums of up to 16 cells < 2**24).
+    """
+    m = _chsh_matrix(settings, pairs)
+    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 20):
         x = (flat.astype(np.float32) @ m.astype(np.float32)).astype(float)
     else:
         x = flat.astype(float) @ m
     with np.errstate(invalid="ignore", divide="ignore"):
-        e = x[:, :4] / x[:, 4:]  # 0 / 0 = NaN where a setting pair is empty
+        e = x[:, :4] / x[:, 4:8]  # 0 / 0 = NaN where a setting pair is empty
     s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
-    defined = ~np.isnan(s)
-    return s.reshape(lead), defined.reshape(lead)
+    return s, x[:, 8]
 
 
-def _chsh_matrix(settings):
-    """(nA*nB*4, 8) matrix: columns 0-3 give N_same - N_diff, 4-7 give N_same + N_diff
-    for the setting pairs (a1 b1), (a1 b2), (a2 b1), (a2 b2)."""
+def _chsh_matrix(settings, pairs=False):
+    """(cells, 9) matrix over flat full tables (nA*nB*4 cells) or pair tables (nA*nB*2):
+    columns 0-3 give N_same - N_diff, 4-7 N_same + N_diff for the setting pairs
+    (a1 b1), (a1 b2), (a2 b1), (a2 b2); column 8 the table's total."""
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
-    m = np.zeros((settings.n_a, settings.n_b, 2, 2, 8))
-    sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    if pairs:
+        m = np.zeros((settings.n_a, settings.n_b, 2, 9))
+        sign = np.array([1.0, -1.0])
+    else:
+        m = np.zeros((settings.n_a, settings.n_b, 2, 2, 9))
+        sign = np.array([[1.0, -1.0], [-1.0, 1.0]])
     for k, (i, j) in enumerate(((a1, b1), (a1, b2), (a2, b1), (a2, b2))):
-        m[i, j, :, :, k] = sign
-        m[i, j, :, :, 4 + k] = 1.0
-    return m.reshape(-1, 8)
+        m[i, j, ..., k] = sign
+        m[i, j, ..., 4 + k] = 1.0
+    m[..., 8] = 1.0
+    return m.reshape(-1, 9)
 
 
 def qber(tables, settings):
@@ -359,18 +356,21 @@ def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
         t = _check_pairs(tables, settings)
         if t.ndim < 4:
             raise ValueError("pair tables need a runs axis: shape (..., n_runs, nA, nB, 2)")
-        s, defined = chsh_pairs(t, settings)
+        lead = t.shape[:-3]
+        s, total = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 2), settings, True)
         q_run, n_key_run, n_err_run = _qber_pairs(t, settings)
-        per_run = t.sum(axis=(-1, -2, -3)).mean(axis=-1)
         n_runs = t.shape[-4]
     else:
         t = _check_tables(tables, settings)
         if t.ndim < 5:
             raise ValueError("tables need a runs axis: shape (..., n_runs, nA, nB, 2, 2)")
-        s, defined = chsh(t, settings)
+        lead = t.shape[:-4]
+        s, total = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 4), settings, False)
         q_run, n_key_run, n_err_run = qber(t, settings)
-        per_run = t.sum(axis=(-1, -2, -3, -4)).mean(axis=-1)
         n_runs = t.shape[-5]
+    s, total = s.reshape(lead), total.reshape(lead)
+    defined = ~np.isnan(s)
+    per_run = total.mean(axis=-1)
     s_mean, sigma_s = mean_std_defined(s, defined, axis=-1)
     n_undef = (~defined).sum(axis=-1)
     n_key = n_key_run.sum(axis=-1)
