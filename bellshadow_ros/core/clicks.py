@@ -181,9 +181,8 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
             s = lut[s]
     if not with_outcomes:
         return s, None
-    o = (raw >> np.uint8(7)).view(np.int8)
-    o *= np.int8(-2)
-    o += np.int8(1)
+    o = raw.view(np.int8) >> np.int8(7)    # top bit: 0 or -1 (arithmetic shift)
+    o |= np.int8(1)                         # -> +1 or -1
     return s, o
 
 

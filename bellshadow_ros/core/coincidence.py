@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .clicks import PS_PER_S, Window, light_time_offset_ps
+from .clicks import PS_PER_S, Window, _random_outcomes, light_time_offset_ps
 
 
 class Coincidences(NamedTuple):
@@ -95,10 +95,11 @@ def _offset(name, times, offset_ps):
 
 def _apply_offset(name, t, s, o, d, offset_ps):
     """Subtract the light-time offset; re-sort (stably) if per-click offsets reordered."""
-    if not (np.ndim(offset_ps) or offset_ps):
+    per_click = np.ndim(offset_ps) > 0
+    if not (per_click or offset_ps):
         return t, s, o, d
     t = _offset(name, t, offset_ps)
-    if np.ndim(offset_ps):  # a scalar offset keeps the order and the differences
+    if per_click:  # a scalar offset keeps the order and the differences
         d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
         if d.size and d.min() < 0:  # per-click offsets may (rarely) reorder
             order = np.argsort(t, kind="stable")
@@ -111,10 +112,9 @@ def _merge(rng, t, s, o, d, tau_c_ps):
     """:func:`merge_multi_clicks` given ``d = diff(t)``."""
     if t.size < 2:
         return t, s, o
-    close = d <= tau_c_ps  # click i + 1 continues the cluster of click i
-    if not close.any():
+    later = (d <= tau_c_ps).nonzero()[0]  # click i + 1 continues the cluster of click i
+    if not later.size:
         return t, s, o
-    later = np.flatnonzero(close)
     later += 1  # indices of the clicks that are not the first of their cluster
     keep = np.ones(t.size, dtype=bool)
     keep[later] = False
@@ -123,7 +123,7 @@ def _merge(rng, t, s, o, d, tau_c_ps):
     cl = later - np.arange(1, later.size + 1)
     if cl.size > 1:
         cl = cl[np.concatenate(([True], cl[1:] != cl[:-1]))]
-    om[cl] = 1 - 2 * rng.integers(0, 2, size=cl.size, dtype=np.int8)
+    om[cl] = _random_outcomes(rng, cl.size)
     return tm, sm, om
 
 
@@ -142,10 +142,9 @@ def _merge_in_place(rng, t, s, o, d, tau_c_ps, name):
     """
     if t.size < 2:
         return t, s, o, _NO_INDEX
-    close = d <= tau_c_ps
-    if not close.any():
+    later = (d <= tau_c_ps).nonzero()[0]
+    if not later.size:
         return t, s, o, _NO_INDEX
-    later = np.flatnonzero(close)
     later += 1
     new_run = np.empty(later.size, dtype=bool)  # later clicks of one cluster are consecutive
     new_run[0] = True
@@ -162,7 +161,7 @@ def _merge_in_place(rng, t, s, o, d, tau_c_ps, name):
     sf = s.copy()
     sf[later] = s[first]
     of = o.copy()
-    new = 1 - 2 * rng.integers(0, 2, size=firsts.size, dtype=np.int8)
+    new = _random_outcomes(rng, firsts.size)
     of[firsts] = new
     of[later] = new[cluster]
     return tf, sf, of, later
@@ -185,15 +184,18 @@ def _singles(s, o, n):
     neg = o < 0
     if n > 8:
         return np.bincount(s.astype(np.int64) * 2 + neg, minlength=n * 2).reshape(n, 2)
-    out = np.empty((n, 2), dtype=np.int64)
-    tot, tot_neg = s.size, np.count_nonzero(neg)
+    count = np.count_nonzero
+    rest, rest_neg = s.size, count(neg)
+    rows = []
     for i in range(n - 1):
         m = s == i
-        out[i, 1] = np.count_nonzero(m & neg)
-        out[i, 0] = np.count_nonzero(m) - out[i, 1]
-    out[n - 1, 1] = tot_neg - out[:n - 1, 1].sum()
-    out[n - 1, 0] = tot - tot_neg - out[:n - 1, 0].sum()
-    return out
+        k = count(m)
+        k_neg = count(np.logical_and(m, neg, out=m))
+        rows.append((k - k_neg, k_neg))
+        rest -= k
+        rest_neg -= k_neg
+    rows.append((rest - rest_neg, rest_neg))
+    return np.array(rows, dtype=np.int64)
 
 
 def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting_b, outcome_b,
@@ -224,7 +226,7 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
     ia = np.empty(0, dtype=np.int64)
     ib = np.empty(0, dtype=np.int64)
     if ta.size and tb.size:
-        j = np.searchsorted(ta, tb)
+        j = ta.searchsorted(tb)
         left = j - 1
         np.maximum(left, 0, out=left)
         right = np.minimum(j, ta.size - 1, out=j)
@@ -234,11 +236,12 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
         np.abs(dr, out=dr)
         closer_right = dr < dl
         d = np.where(closer_right, dr, dl)
-        ib = np.flatnonzero(2 * d <= tau_ps)
+        d *= 2
+        ib = (d <= tau_ps).nonzero()[0]
         hit_a = np.where(closer_right[ib], right[ib], left[ib])  # indices into ta
         ia = hit_a.copy()
         if later_a.size:  # indices of the merged clicks
-            ia -= np.searchsorted(later_a, ia, side="right")
+            ia -= later_a.searchsorted(ia, side="right")
         sa_c, oa_c = sa[hit_a], oa[hit_a]
     else:
         sa_c, oa_c = sa[ia], oa[ia]
