@@ -207,11 +207,19 @@ def _bernoulli_positions(rng, n, p):
     mean = n * p
     m = int(mean + 6.0 * np.sqrt(mean) + 16)
 
+    inv_log_q = 1.0 / np.log1p(-p)
+
     def gaps():
-        # a gap beyond n ends the successes within n: clipping it changes nothing below n
-        # and keeps the partial sums far from int64 overflow when p is tiny
-        g = rng.geometric(p, m)
-        return np.minimum(g, n + 1, out=g).cumsum()
+        # geometric by inversion, 1 + floor(E / -log(1 - p)) with E = -log(1 - U)
+        # (P(gap > k) = (1 - p)**k; numpy's geometric does the same per element in C).  A
+        # gap beyond n ends the successes within n: clipping it changes nothing below n and
+        # keeps the partial sums far from int64 overflow when p is tiny
+        g = rng.random(m)
+        np.subtract(1.0, g, out=g)
+        np.log(g, out=g)
+        g *= inv_log_q
+        np.minimum(g, n, out=g)
+        return g.astype(np.int64).cumsum() + np.arange(1, m + 1)
 
     pos = gaps()
     while pos[-1] < n:  # rare: draw on until past the last trial
