@@ -14,7 +14,11 @@ clicks at A form one Poisson process of rate ``R eta_A + n_A`` whose
 events are, independently, pairs also detected at B (prob. ``R eta_A
 eta_B / S_A``), pairs lost at B, or noise; B adds an independent process of
 rate ``R (1 - eta_A) eta_B + n_B``.  Sorted uniform times come from
-normalised cumulative sums of exponentials (O(n), no sort).
+normalised cumulative sums of exponentials (O(n), no sort; each ``-log(1 - U)``).
+The A clicks whose pair is also detected at B are picked by geometric gaps
+between Bernoulli successes; settings with dyadic probabilities (e.g. uniform
+over 2 or 4 settings) and the uniform outcome come from one random byte per
+click, other probabilities from a uniform per click.
 
 Time tags are int64 picoseconds of detection time.  A photon emitted at
 ``t_e`` in a window starting at ``t0`` is detected at
@@ -166,9 +170,9 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
     bits, lut, cum = _setting_sampler(probs if type(probs) is tuple else tuple(probs))
     if bits is None:
         u = rng.random(n)
-        s = (u >= cum[0]).view(np.uint8)
+        s = (u >= cum[0]).astype(np.uint8)
         for c in cum[1:]:
-            s += (u >= c).view(np.uint8)
+            s += u >= c
         return s, (_random_outcomes(rng, n) if with_outcomes else None)
     if bits == 0 and not with_outcomes:
         return np.zeros(n, dtype=np.uint8), None
