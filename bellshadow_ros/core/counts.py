@@ -169,13 +169,20 @@ def _binomial_half(rng, n):
         out[huge] = rng.binomial(flat[huge].astype(np.int64), 0.5)
         rest = np.where(huge, np.uint64(0), flat)
         n_max = int(rest.max(initial=0))
-    n_words = -(-n_max // 64)
-    bits = rng.bit_generator.random_raw((n_words, flat.size))
-    valid = rest.astype(np.int64)[None, :] - 64 * np.arange(n_words)[:, None]
-    np.maximum(valid, 0, out=valid)
-    np.minimum(valid, 64, out=valid)
-    bits &= np.left_shift(one, valid.view(np.uint64)) - one
-    cnt = np.bitwise_count(bits).sum(axis=0, dtype=np.uint64)
+    # words every element fills completely need no mask
+    full = int(rest[~huge].min(initial=n_max)) // 64 if n_max else 0
+    cnt = np.zeros(flat.size, dtype=np.uint64)
+    if full:
+        cnt += np.bitwise_count(rng.bit_generator.random_raw((full, flat.size))).sum(
+            axis=0, dtype=np.uint64)
+    n_words = -(-n_max // 64) - full
+    if n_words:
+        bits = rng.bit_generator.random_raw((n_words, flat.size))
+        valid = rest.astype(np.int64)[None, :] - 64 * (full + np.arange(n_words))[:, None]
+        np.maximum(valid, 0, out=valid)
+        np.minimum(valid, 64, out=valid)
+        bits &= np.left_shift(one, valid.view(np.uint64)) - one
+        cnt += np.bitwise_count(bits).sum(axis=0, dtype=np.uint64)
     np.copyto(out, cnt, where=~huge)
     return out.reshape(n.shape)
 
@@ -325,36 +332,36 @@ def _sample_cells(rng, group_means, groups, n_cells):
     step = max(1, _CELL_RUNS_PER_CHUNK // r_n)
     for p0 in range(0, p_n, step):
         p1 = min(p_n, p0 + step)
-        tmp = np.zeros((n_cells, r_n, p1 - p0), dtype=np.int64)  # cell-major: leaves are rows
+        tmp = np.empty((n_cells, r_n, p1 - p0), dtype=np.int64)  # cell-major: leaves are rows
         for cells, lam in zip(groups, group_means):
             a = int(cells.size).bit_length() - 1
             for r0, b in blocks:
                 nb = 1 << b
+                runs = np.arange(r0, r0 + nb)[None, :, None]
                 lam_b = lam[p0:p1, r0:r0 + nb]
                 base = lam_b.min(axis=1)
                 excess = lam_b - base[:, None]
                 spread = excess.sum(axis=1) * cells.size
-                direct = spread > _SPREAD_MAX_EVENTS
-                if direct.any():  # geometry changing fast over the block: each run on its own
+                direct = spread > _SPREAD_MAX_EVENTS  # means changing fast: each run on its own
+                big = (base > _DIRECT_MIN_MEAN) & ~direct  # large means: one draw per cell
+                if big.all():
+                    tmp[cells, r0:r0 + nb] = rng.poisson(base, size=(1 << a, nb, p1 - p0))
+                else:  # the rest: the block's total split into its cells x runs
+                    rest = np.where(direct | big, 0.0, base)
+                    tot = rng.poisson(rest * (1 << (a + b))).view(np.uint64)
+                    tmp[cells, r0:r0 + nb] = _split_equal(rng, tot, a + b).reshape(
+                        1 << a, nb, p1 - p0)
+                    if big.any():
+                        bi = np.flatnonzero(big)
+                        tmp[cells[:, None, None], runs, bi[None, None, :]] = rng.poisson(
+                            base[bi], size=(1 << a, nb, bi.size))
+                if direct.any():
                     di = np.flatnonzero(direct)
                     per_run = np.ascontiguousarray(lam_b[di].T).reshape(-1) * cells.size
                     leaves = _split_equal(rng, rng.poisson(per_run).view(np.uint64), a)
-                    tmp[cells[:, None, None], np.arange(r0, r0 + nb)[None, :, None],
-                        di[None, None, :]] += leaves.reshape(1 << a, nb, di.size)
-                    base = np.where(direct, 0.0, base)
+                    tmp[cells[:, None, None], runs, di[None, None, :]] = leaves.reshape(
+                        1 << a, nb, di.size)
                     spread = np.where(direct, 0.0, spread)
-                big = base > _DIRECT_MIN_MEAN
-                if big.all():  # large means: a Poisson draw per cell beats splitting
-                    tmp[cells, r0:r0 + nb] += rng.poisson(base, size=(1 << a, nb, p1 - p0))
-                elif big.any():
-                    bi = np.flatnonzero(big)
-                    tmp[cells[:, None, None], np.arange(r0, r0 + nb)[None, :, None],
-                        bi[None, None, :]] += rng.poisson(base[bi], size=(1 << a, nb, bi.size))
-                    base = np.where(big, 0.0, base)
-                if not big.all():
-                    tot = rng.poisson(base * (1 << (a + b))).view(np.uint64)
-                    tmp[cells, r0:r0 + nb] += _split_equal(rng, tot, a + b).reshape(
-                        1 << a, nb, p1 - p0)
                 if spread.any():
                     _place_excess(rng, tmp, excess, spread, cells, r0)
         out[p0:p1] = tmp.transpose(2, 1, 0)
