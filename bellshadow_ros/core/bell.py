@@ -233,7 +233,8 @@ def _chsh_and_total(flat, settings, pairs):
         x = flat.astype(float) @ m
     with np.errstate(invalid="ignore", divide="ignore"):
         e = x[:, :4] / x[:, 4:8]  # 0 / 0 = NaN where a setting pair is empty
-    s = e @ np.array([1.0, 1.0, -1.0, 1.0]) * settings.chsh_sign
+    s = e[:, 0] + e[:, 1] - e[:, 2] + e[:, 3]  # in this order, whatever the BLAS
+    s *= settings.chsh_sign
     return s, x[:, 8]
 
 
