@@ -5,12 +5,17 @@ assertions state their test and level; see the equivalence test for the
 two-sample tests (Welch t-test for means, Brown-Forsythe for spreads).
 """
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy import stats
 
 from bellshadow_ros.core import bell, channel, clicks, coincidence, counts, noise, scenarios
 from bellshadow_ros.core.bell import Settings
+
+from conftest import REPO
 
 SQRT8 = 2.0 * np.sqrt(2.0)
 
@@ -410,3 +415,24 @@ def test_coincidence_finder_rules():
     assert c.table[0, 1].sum() == 2
     assert c.singles_a.sum() == 4 and c.singles_b.sum() == 4
     assert len(set(c.index_a.tolist())) == len(c.index_a)
+
+
+def test_click_window_of_a_link_near_the_horizon():
+    """eta_b ~ 1e-20 (a link at the horizon): the window is simulated, A's clicks are all
+    unpartnered, and no coincidence is found.  Run in a child process with a time bound, so a
+    regression that loops (geometric gaps overflowing at tiny probabilities) fails, not hangs."""
+    code = (
+        "import numpy as np\n"
+        "from bellshadow_ros.core import clicks, coincidence\n"
+        "from bellshadow_ros.core.bell import Settings\n"
+        "st = Settings.chsh()\n"
+        "rng = np.random.default_rng(3)\n"
+        "for eta_b in (1e-20, 1e-300, 0.0):\n"
+        "    w = clicks.simulate_window(rng, 0.5, eta_b, 10e-3, st, 1e7)\n"
+        "    c = coincidence.window_coincidences(rng, w, st, 1e-9)\n"
+        "    assert w.b.times_ps.size == 0 and int(c.table.sum()) == 0\n"
+        "    assert 4.8e4 < w.a.times_ps.size < 5.2e4\n"
+        "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=REPO)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
