@@ -157,7 +157,7 @@ SCHEMA = {
                                         doc="QBER shadow: key-basis coincidences it needs"),
         "qcs_n_min": _f("float", 30.0, min=1.0, max=1e9, doc="QCS: minimum mean pairs N_min"),
         "qcs_target_s": _f("float", 1e-9, min=1e-15, max=1.0, doc="QCS: precision target t_bin"),
-        "max_elements": _f("int", 131072, min=1024, max=2**31, doc="table entries per chunk"),
+        "max_elements": _f("int", 4194304, min=1024, max=2**31, doc="table entries per chunk"),
         "skip_below_probability": _f("float", 1e-12, min=0.0, max=1e-3,
                                      doc="cells that provably pass with less are not sampled"),
     },

@@ -166,7 +166,7 @@ class ShadowParams:
             qber_min_key=int(s.get("qber_min_key_coincidences", 1)),
             qcs_n_min=s.get("qcs_n_min", 30.0), qcs_target_s=s.get("qcs_target_s", 1e-9),
             atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
-            max_elements=int(s.get("max_elements", 1 << 17)),
+            max_elements=int(s.get("max_elements", 1 << 22)),
             skip_below=float(s.get("skip_below_probability", 1e-12)))
 
 
@@ -314,16 +314,18 @@ def pass_probability_bound(scenario, p: ShadowParams, budget):
                               p.hardware.source_rate_hz, p.tau_c_s, p.accidental_model)
         mu = (r.true_hz + r.accidental_hz) * p.t_acq_s
         poisson = True
-    mu = np.broadcast_to(mu, np.broadcast_shapes(np.shape(mu), (1, int(p.n_runs))))
+    mu = np.atleast_2d(mu)
+    # a runs axis of length 1 stands for n_runs equal runs
+    repeat = int(p.n_runs) if mu.shape[-1] == 1 else 1
     if scenario == "qber":
         wk = sum(w[i, j] for i, j in settings.key_pairs)
-        return np.minimum(1.0, mu.sum(axis=-1) * wk)
+        return np.minimum(1.0, mu.sum(axis=-1) * repeat * wk)
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
     wmin = min(w[a1, b1], w[a1, b2], w[a2, b1], w[a2, b2])
     m = mu * wmin
     per_run = -np.expm1(-m) if poisson else np.minimum(1.0, m)
     with np.errstate(divide="ignore"):
-        return np.exp(np.log(per_run).sum(axis=-1))
+        return np.exp(np.log(per_run).sum(axis=-1) * repeat)
 
 
 def _test(rng, scenario, p: ShadowParams, budget):
