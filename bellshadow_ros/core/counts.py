@@ -250,8 +250,11 @@ def _run_blocks(n_runs):
     return out
 
 
-_CELL_RUNS_PER_CHUNK = 1 << 15
-"""Point-runs drawn at once: bounds the work arrays (cells x runs x points) to a few MB."""
+_CELLS_PER_CHUNK = 1 << 20
+"""Table entries (points x runs x cells) drawn at once: bounds the work arrays (~8 MB)."""
+
+_TRANSPOSE_POINTS = 256
+"""Points moved at once from the cell-major work array into the output."""
 
 _DIRECT_MIN_MEAN = 64.0
 """Cells whose common block mean exceeds this are drawn one Poisson each, not split."""
@@ -329,7 +332,7 @@ def _sample_cells(rng, group_means, groups, n_cells):
     p_n, r_n = group_means[0].shape
     out = np.empty((p_n, r_n, n_cells), dtype=np.int64)
     blocks = _run_blocks(r_n)
-    step = max(1, _CELL_RUNS_PER_CHUNK // r_n)
+    step = max(1, _CELLS_PER_CHUNK // (r_n * n_cells))
     for p0 in range(0, p_n, step):
         p1 = min(p_n, p0 + step)
         tmp = np.empty((n_cells, r_n, p1 - p0), dtype=np.int64)  # cell-major: leaves are rows
@@ -364,7 +367,9 @@ def _sample_cells(rng, group_means, groups, n_cells):
                     spread = np.where(direct, 0.0, spread)
                 if spread.any():
                     _place_excess(rng, tmp, excess, spread, cells, r0)
-        out[p0:p1] = tmp.transpose(2, 1, 0)
+        for q0 in range(p0, p1, _TRANSPOSE_POINTS):  # in cache-sized pieces
+            q1 = min(p1, q0 + _TRANSPOSE_POINTS)
+            out[q0:q1] = tmp[:, :, q0 - p0:q1 - p0].transpose(2, 1, 0)
     return out
 
 
