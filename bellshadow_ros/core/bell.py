@@ -227,15 +227,16 @@ def _chsh_and_total(flat, settings, pairs):
     there (all counts < 2**20, so sums of up to 16 cells < 2**24).
     """
     m = _chsh_matrix(settings, pairs)
+    # the product as (9, N): every statistic below is a contiguous row
     if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 20):
-        x = (flat.astype(np.float32) @ m.astype(np.float32)).astype(float)
+        x = (m.T.astype(np.float32) @ flat.astype(np.float32).T).astype(float)
     else:
-        x = flat.astype(float) @ m
+        x = m.T @ flat.astype(float).T
     with np.errstate(invalid="ignore", divide="ignore"):
-        e = x[:, :4] / x[:, 4:8]  # 0 / 0 = NaN where a setting pair is empty
-    s = e[:, 0] + e[:, 1] - e[:, 2] + e[:, 3]  # in this order, whatever the BLAS
+        e = x[:4] / x[4:8]  # 0 / 0 = NaN where a setting pair is empty
+    s = e[0] + e[1] - e[2] + e[3]  # in this order, whatever the BLAS
     s *= settings.chsh_sign
-    return s, x[:, 8]
+    return s, x[8]
 
 
 def _chsh_matrix(settings, pairs=False):
@@ -378,7 +379,10 @@ def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
     n_err = n_err_run.sum(axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         q_pool = np.where(n_key > 0, n_err / np.where(n_key > 0, n_key, 1), np.nan)
-    q_mean, _ = mean_std_defined(q_run, np.isfinite(q_run), axis=-1)
+    if settings.key_pairs:
+        q_mean, _ = mean_std_defined(q_run, np.isfinite(q_run), axis=-1)
+    else:  # no key basis: every run's QBER is undefined
+        q_mean = np.full(np.shape(q_run)[:-1], np.nan)
     if t_acq_s is None:
         rate = np.full(np.shape(per_run), np.nan)
     else:
