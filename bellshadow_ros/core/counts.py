@@ -320,63 +320,76 @@ def _sample_cells(rng, group_means, groups, n_cells):
 
     ``group_means[k]`` (P, R) is the mean of each cell of group ``groups[k]`` (a power-of-two
     set of cells of equal mean) in each of R runs of P points.  Runs are taken in
-    power-of-two blocks (:func:`_run_blocks`).  In a block, the smallest mean over its runs
-    is common to all its ``cells x runs`` leaves: one Poisson total per point, split into
-    the leaves (:func:`_split_equal`).  What the runs have above it (the geometry moving over
-    a block) is a sparse Poisson excess: its events are drawn in total and placed on runs
-    with probabilities proportional to each run's excess, and on the group's cells
-    uniformly; where that excess is large, each run's group total is drawn and split on its
-    own instead.  Every part is independent Poisson, so each cell is Poisson with its mean,
-    independently of the others.
+    power-of-two blocks (:func:`_run_blocks`), each drawn by :func:`_sample_blocks` for all
+    groups of one size at once.
     """
     p_n, r_n = group_means[0].shape
     out = np.empty((p_n, r_n, n_cells), dtype=np.int64)
     blocks = _run_blocks(r_n)
+    by_size = {}
+    for k, g in enumerate(groups):
+        by_size.setdefault(int(g.size), []).append(k)
     step = max(1, _CELLS_PER_CHUNK // (r_n * n_cells))
     for p0 in range(0, p_n, step):
         p1 = min(p_n, p0 + step)
-        tmp = np.empty((n_cells, r_n, p1 - p0), dtype=np.int64)  # cell-major: leaves are rows
-        for cells, lam in zip(groups, group_means):
-            a = int(cells.size).bit_length() - 1
-            for r0, b in blocks:
-                nb = 1 << b
-                runs = np.arange(r0, r0 + nb)[None, :, None]
-                lam_b = lam[p0:p1, r0:r0 + nb]
-                base = lam_b.min(axis=1)
-                excess = lam_b - base[:, None]
-                spread = excess.sum(axis=1) * cells.size
-                direct = spread > _SPREAD_MAX_EVENTS  # means changing fast: each run on its own
-                big = (base > _DIRECT_MIN_MEAN) & ~direct  # large means: one draw per cell
-                if big.all():
-                    tmp[cells, r0:r0 + nb] = rng.poisson(base, size=(1 << a, nb, p1 - p0))
-                else:  # the rest: the block's total split into its cells x runs
-                    rest = np.where(direct | big, 0.0, base)
-                    tot = rng.poisson(rest * (1 << (a + b))).view(np.uint64)
-                    tmp[cells, r0:r0 + nb] = _split_equal(rng, tot, a + b).reshape(
-                        1 << a, nb, p1 - p0)
-                    if big.any():
-                        bi = np.flatnonzero(big)
-                        tmp[cells[:, None, None], runs, bi[None, None, :]] = rng.poisson(
-                            base[bi], size=(1 << a, nb, bi.size))
-                if direct.any():
-                    di = np.flatnonzero(direct)
-                    per_run = np.ascontiguousarray(lam_b[di].T).reshape(-1) * cells.size
-                    leaves = _split_equal(rng, rng.poisson(per_run).view(np.uint64), a)
-                    tmp[cells[:, None, None], runs, di[None, None, :]] = leaves.reshape(
-                        1 << a, nb, di.size)
-                    spread = np.where(direct, 0.0, spread)
-                if spread.any():
-                    _place_excess(rng, tmp, excess, spread, cells, r0)
+        pc = p1 - p0
+        tmp = np.empty((n_cells, r_n, pc), dtype=np.int64)  # cell-major: leaves are rows
+        for r0, b in blocks:
+            nb = 1 << b
+            for size, ks in by_size.items():
+                lam = np.concatenate([group_means[k][p0:p1, r0:r0 + nb] for k in ks])
+                leaves = _sample_blocks(rng, lam, size.bit_length() - 1, b)
+                for gi, k in enumerate(ks):
+                    tmp[groups[k], r0:r0 + nb] = leaves[:, :, gi * pc:(gi + 1) * pc]
         for q0 in range(p0, p1, _TRANSPOSE_POINTS):  # in cache-sized pieces
             q1 = min(p1, q0 + _TRANSPOSE_POINTS)
             out[q0:q1] = tmp[:, :, q0 - p0:q1 - p0].transpose(2, 1, 0)
     return out
 
 
-def _place_excess(rng, out, excess, spread, cells, r0):
-    """Add a Poisson excess to ``out[cells, r0 + r, :]``: per point ``Poisson(spread)``
-    events, each on run ``r`` with probability ``excess[:, r] / excess.sum(1)`` and on one
-    of ``cells`` uniformly (Poisson thinning)."""
+def _sample_blocks(rng, lam, a, b):
+    """Cells of run blocks: int64 (2**a, 2**b, V) for ``lam`` (V, 2**b), the cell mean in each
+    run of V blocks of ``2**a`` equal cells, exactly in law.
+
+    The smallest mean over a block's runs is common to all its ``cells x runs`` leaves: one
+    Poisson total per block, split into the leaves (:func:`_split_equal`).  What the runs have
+    above it (the geometry moving over a block) is a sparse Poisson excess: its events are
+    drawn in total and placed on runs with probabilities proportional to each run's excess,
+    and on the cells uniformly (:func:`_place_excess`).  Where that excess is large each run's
+    total is drawn and split on its own, and where the common mean is large every leaf is
+    drawn on its own.  Every part is independent Poisson, so each cell is Poisson with its
+    mean, independently of the others.
+    """
+    v_n, nb = lam.shape
+    size = 1 << a
+    base = lam.min(axis=1)
+    excess = lam - base[:, None]
+    spread = excess.sum(axis=1) * size
+    direct = spread > _SPREAD_MAX_EVENTS  # means changing fast over the block: run by run
+    big = (base > _DIRECT_MIN_MEAN) & ~direct  # large means: one Poisson draw per leaf
+    if big.all():
+        return rng.poisson(base, size=(size, nb, v_n))
+    rest = np.where(direct | big, 0.0, base) if (direct.any() or big.any()) else base
+    tot = rng.poisson(rest * (1 << (a + b))).view(np.uint64)
+    leaves = _split_equal(rng, tot, a + b).reshape(size, nb, v_n)
+    if big.any():
+        bi = np.flatnonzero(big)
+        leaves[:, :, bi] = rng.poisson(base[bi], size=(size, nb, bi.size))
+    if direct.any():
+        di = np.flatnonzero(direct)
+        per_run = np.ascontiguousarray(lam[di].T).reshape(-1) * size  # (run, block) order
+        split = _split_equal(rng, rng.poisson(per_run).view(np.uint64), a)
+        leaves[:, :, di] = split.reshape(size, nb, di.size)
+        spread = np.where(direct, 0.0, spread)
+    if spread.any():
+        _place_excess(rng, leaves, excess, spread)
+    return leaves
+
+
+def _place_excess(rng, leaves, excess, spread):
+    """Add a Poisson excess to ``leaves`` (cells, runs, V): per block ``Poisson(spread)``
+    events, each on run ``r`` with probability ``excess[:, r] / excess.sum(1)`` and on a
+    cell uniformly (Poisson thinning)."""
     n_ev = rng.poisson(spread)
     pts = np.repeat(np.arange(n_ev.size), n_ev)
     if not pts.size:
@@ -384,8 +397,8 @@ def _place_excess(rng, out, excess, spread, cells, r0):
     cum = np.cumsum(excess[pts], axis=1)
     u = rng.random(pts.size) * cum[:, -1]
     run = np.minimum((cum <= u[:, None]).sum(axis=1), excess.shape[1] - 1)
-    cell = cells[rng.integers(0, cells.size, pts.size)]
-    np.add.at(out, (cell, r0 + run, pts), 1)
+    cell = rng.integers(0, leaves.shape[0], pts.size)
+    np.add.at(leaves, (cell, run, pts), 1)
 
 
 def _check_n_runs(n_runs):
