@@ -46,7 +46,7 @@ bell:
   key_settings: false      # CHSH settings only (the paper's Bell shadows)
 
 shadow:
-  grid_step_deg: 1.0       # 0.25 works too (about 10 s per snapshot of 10 shadows)
+  grid_step_deg: 1.0       # 0.25 works too (a few seconds per snapshot of 10 shadows)
   grid_kind: latlon        # or equal_area
   period_s: 10.0           # sim seconds between snapshots
   scenarios: [single_downlink, double_downlink, qber]
@@ -55,6 +55,8 @@ shadow:
   qber_max: 0.11
   qcs_n_min: 30.0
   qcs_target_s: 1.0e-9
+  workers: 2               # processes per snapshot (same shadows for any number); this graph
+                           # runs two nodes, so the shadow node may use both cores
 
 launch:
   nodes: [ephemeris, shadow]

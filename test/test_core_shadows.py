@@ -93,6 +93,23 @@ def test_same_seed_same_shadow(sat):
     assert (a.passed != shadow(sat, seed=4).passed).any()  # the edge is finite statistics
 
 
+@pytest.mark.parametrize("scenario", ["single_downlink", "double_downlink"])
+def test_worker_processes_do_not_change_the_shadow(sat, scenario):
+    """Pairs are evaluated in tasks with generators spawned from the caller's: the same shadow
+    in this process and in two worker processes, and a different task size is a different
+    (equally valid) draw of the same shadow."""
+    one = shadow(sat, scenario, pairs_per_task=300)
+    two = shadow(sat, scenario, pairs_per_task=300, workers=2)
+    assert one.cells.size > 4 * 300
+    for field in ("passed", "s_mean", "s_sigma", "n_undefined", "coincidences_per_run"):
+        np.testing.assert_array_equal(getattr(one, field), getattr(two, field), err_msg=field)
+    other = shadow(sat, scenario, pairs_per_task=1000)
+    assert other.fraction == pytest.approx(one.fraction, abs=0.02)
+    assert not np.array_equal(other.s_mean, one.s_mean, equal_nan=True)
+    with pytest.raises(ValueError, match="workers"):
+        ShadowParams(workers=0)
+
+
 def test_chunking_bounds_memory_and_skipped_cells_cannot_pass(sat):
     """Small chunks give a valid shadow of the same size; cells skipped by the prescreen have
     a vanishing pass bound and sampling them anyway never passes."""

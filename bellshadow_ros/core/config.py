@@ -160,6 +160,10 @@ SCHEMA = {
         "max_elements": _f("int", 4194304, min=1024, max=2**31, doc="table entries per chunk"),
         "skip_below_probability": _f("float", 1e-12, min=0.0, max=1e-3,
                                      doc="cells that provably pass with less are not sampled"),
+        "pairs_per_task": _f("int", 4096, min=64, max=2**31,
+                             doc="(satellite, cell) pairs per task, each with its own generator"),
+        "workers": _f("int", 1, min=1, max=256,
+                      doc="processes a snapshot's tasks run in (same shadows for any number)"),
     },
     # --- rerun_recorder node (issue: live shadows in Rerun). Keys owned by that node.
     "recorder": {

@@ -203,7 +203,9 @@ def _bitslice_split(rng, n, depth):
         np.bitwise_and(cur, rng.bit_generator.random_raw(p_n), out=nxt[:k])
         np.bitwise_xor(cur, nxt[:k], out=nxt[k:])
         cur = nxt
-    return np.bitwise_count(cur).astype(np.int64)
+    out = np.empty(cur.shape, dtype=np.int64)
+    np.bitwise_count(cur, out=out)
+    return out
 
 
 def _split_equal(rng, total, depth):
@@ -220,8 +222,11 @@ def _split_equal(rng, total, depth):
     if n_max <= 64:
         return _bitslice_split(rng, total, depth)
     levels = np.ceil(np.log2(np.maximum(total, 1) / 64.0)).clip(0, depth).astype(np.int8)
+    kinds = np.unique(levels)
+    if kinds.size == 1:
+        return _halve_then_slice(rng, total, depth)
     out = np.empty((1 << depth, total.size), dtype=np.int64)
-    for k in np.unique(levels):
+    for k in kinds:
         sel = np.flatnonzero(levels == k)
         out[:, sel] = _halve_then_slice(rng, total[sel], depth)
     return out

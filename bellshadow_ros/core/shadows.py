@@ -45,7 +45,13 @@ the farthest shadow cell's; 1 for a solid shadow, lower where finite statistics 
 
 from __future__ import annotations
 
+import os
+import signal
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
+from multiprocessing import get_context
 
 import numpy as np
 
@@ -92,6 +98,9 @@ class ShadowParams:
     ``max_elements``: bound on table entries (cells x runs x table size) held at once.
     ``skip_below``: pairs whose chance of passing is provably below it are not sampled
     (:func:`pass_probability_bound`; they fail, with ``sampled`` False and S NaN).
+    ``pairs_per_task``: the (satellite, cell) pairs of a snapshot are evaluated in tasks of
+    about this many, each with its own generator spawned from the caller's, so a shadow does
+    not depend on ``workers``, the number of processes the tasks run in (1: this one).
     """
 
     hardware: channel.Hardware = channel.Hardware()
@@ -112,6 +121,8 @@ class ShadowParams:
     atmosphere_margin_m: float = 100e3
     max_elements: int = 1 << 22
     skip_below: float = 1e-12
+    pairs_per_task: int = 4096
+    workers: int = 1
 
     def __post_init__(self):
         for name in ("t_acq_s", "tau_c_s", "qcs_target_s"):
@@ -128,6 +139,10 @@ class ShadowParams:
             raise ValueError(f"n_runs must be a whole number >= 2, got {self.n_runs!r}")
         if self.max_elements < 1:
             raise ValueError("max_elements must be >= 1")
+        for name in ("pairs_per_task", "workers"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
 
     @property
     def bell_settings(self) -> Settings:
@@ -167,7 +182,9 @@ class ShadowParams:
             qcs_n_min=s.get("qcs_n_min", 30.0), qcs_target_s=s.get("qcs_target_s", 1e-9),
             atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
             max_elements=int(s.get("max_elements", 1 << 22)),
-            skip_below=float(s.get("skip_below_probability", 1e-12)))
+            skip_below=float(s.get("skip_below_probability", 1e-12)),
+            pairs_per_task=int(s.get("pairs_per_task", 4096)),
+            workers=int(s.get("workers", 1)))
 
 
 # ------------------------------------------------------------------------ link budgets
@@ -576,6 +593,79 @@ def _evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, 
     return out
 
 
+_POOLS = {}
+
+
+def _pool(workers):
+    """A process pool of ``workers`` (started once, with the spawn method: workers import only
+    this package's core, never the caller's ROS state)."""
+    ex = _POOLS.get(workers)
+    if ex is None:
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                 initializer=_worker_init, initargs=(os.getpid(),))
+        _POOLS[workers] = ex
+    return ex
+
+
+def _worker_init(parent_pid):
+    """In a pool worker: die with the process that started the pool, even if it is killed."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:  # the parent died before the line above
+        os._exit(1)
+
+
+def _evaluate_task(args):
+    return _evaluate_pairs(*args)
+
+
+def _evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg,
+                       cell_lon_deg, ref=None, ref_index=None):
+    """:func:`_evaluate_pairs` in tasks of about ``p.pairs_per_task`` pairs, each with its own
+    generator spawned from ``rng``, run in ``p.workers`` processes; same result for any
+    number of workers."""
+    n = sat_pos.shape[0]
+    n_tasks = max(1, -(-n // int(p.pairs_per_task)))
+    edges = np.linspace(0, n, n_tasks + 1).round().astype(int)
+    rngs = rng.spawn(n_tasks)
+    tasks = [(rngs[k], scenario, p, sat_pos[lo:hi], sat_vel[lo:hi], cell_pos[lo:hi],
+              cell_lat_deg[lo:hi], cell_lon_deg[lo:hi], ref,
+              None if ref_index is None else ref_index[lo:hi])
+             for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+    if int(p.workers) > 1 and n_tasks > 1:
+        try:
+            results = _run_tasks(tasks, int(p.workers))
+        except BrokenProcessPool as e:
+            _POOLS.pop(int(p.workers) - 1, None)
+            raise RuntimeError(f"a shadow worker process died ({e}); the pool is restarted "
+                               "on the next call") from e
+    else:
+        results = [_evaluate_task(t) for t in tasks]
+    return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+
+
+def _run_tasks(tasks, workers):
+    """Results of ``tasks`` in order: ``workers - 1`` pool processes take tasks from the end
+    while this process works through them from the start, until they meet."""
+    pool = _pool(workers - 1)
+    out = [None] * len(tasks)
+    pending = {}
+    lo, hi = 0, len(tasks) - 1
+    while lo <= hi:
+        if len(pending) < 2 * (workers - 1):
+            pending[pool.submit(_evaluate_task, tasks[hi])] = hi
+            hi -= 1
+            continue
+        out[lo] = _evaluate_task(tasks[lo])
+        lo += 1
+        for f in [f for f in pending if f.done()]:
+            out[pending.pop(f)] = f.result()
+    for f, k in pending.items():
+        out[k] = f.result()
+    return out
+
+
 def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid: Grid,
                     params: ShadowParams = ShadowParams(), reference=SUBSATELLITE):
     """Shadows of ``scenario`` for every satellite at one instant: a list of :class:`Shadow`.
@@ -610,9 +700,9 @@ def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, gri
         if not isinstance(reference, str):
             refs = [refs[0]] * len(sizes)
         ref_index = sat_idx
-    res = _evaluate_pairs(rng, scenario, params, sat_pos[sat_idx], sat_vel[sat_idx],
-                          grid.position_m[cells], grid.latitude_deg[cells],
-                          grid.longitude_deg[cells], refs, ref_index)
+    res = _evaluate_in_tasks(rng, scenario, params, sat_pos[sat_idx], sat_vel[sat_idx],
+                             grid.position_m[cells], grid.latitude_deg[cells],
+                             grid.longitude_deg[cells], refs, ref_index)
     out = []
     lo = 0
     for k, sid in enumerate(satellite_ids):

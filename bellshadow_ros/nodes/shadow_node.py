@@ -21,7 +21,8 @@ from __future__ import annotations
 import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import (IntegerRange, ParameterDescriptor, ParameterType,
+                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -103,6 +104,11 @@ class ShadowNode(Node):
             type=ParameterType.PARAMETER_STRING,
             description="reference of double_downlink/swap/qber/constellation: a station id "
                         "or 'subsatellite'"))
+        self.declare_parameter("workers", s["workers"], ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER, read_only=True,
+            description="processes a snapshot's Monte Carlo runs in (same shadows for any "
+                        "number; 1: this process)",
+            integer_range=[IntegerRange(from_value=1, to_value=256, step=1)]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.scenarios = list(self.get_parameter("scenarios").value)
@@ -110,7 +116,8 @@ class ShadowNode(Node):
         if bad:
             raise ConfigError(f"{path}: shadow.scenarios: unknown {bad} "
                               f"(known: {', '.join(sh.SCENARIOS)})")
-        self.params = sh.ShadowParams.from_config(cfg)
+        self.params = sh.ShadowParams.from_config(cfg).with_(
+            workers=int(self.get_parameter("workers").value))
         self.seed = int(cfg["seed"])
         try:
             self.grid = make_grid(self.get_parameter("grid_step_deg").value,
