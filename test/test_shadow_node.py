@@ -1,6 +1,7 @@
 """The shadow node in its own process, fed hand-made Ephemeris messages from this one."""
 
 import numpy as np
+import psutil
 import pytest
 import rclpy
 import yaml
@@ -27,7 +28,9 @@ CONFIG = {
     "bell": {"t_acq_s": 1e-3, "key_settings": False},
     "shadow": {"grid_step_deg": 1.0, "period_s": 1.0,
                "scenarios": ["single_downlink", "double_downlink"],
-               "reference_station": "subsatellite"},
+               "reference_station": "subsatellite",
+               # the Monte Carlo in two worker processes (tasks of 500 pairs): the same shadows
+               "workers": 2, "pairs_per_task": 500},
 }
 INSTANTS_S = [0.0, 600.0, 1200.0, 2400.0]
 
@@ -42,8 +45,12 @@ def graph(tmp_path_factory):
     yield proc, node
     node.destroy_node()
     rclpy.shutdown()
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    assert any("multiprocessing" in " ".join(w.cmdline()) for w in workers), workers
     code = proc.stop()
     assert code == 0, proc.output()
+    _, alive = psutil.wait_procs(workers, timeout=10.0)  # the pool ends with its node
+    assert not alive, alive
 
 
 def centroid(msg):
