@@ -187,8 +187,8 @@ def pair_counts(tables, settings):
 def chsh_pairs(pairs, settings):
     """:func:`chsh` of pair tables (..., nA, nB, 2) (:func:`pair_counts`): ``(S, defined)``."""
     t = _check_pairs(pairs, settings)
-    s, _ = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 2), settings, True)
-    return s.reshape(t.shape[:-3]), ~np.isnan(s).reshape(t.shape[:-3])
+    s, _ = _chsh_and_total(t.reshape(t.shape[:-3] + (-1,)), settings, True)
+    return s, ~np.isnan(s)
 
 
 def correlators(tables, settings):
@@ -215,28 +215,44 @@ def chsh(tables, settings):
     never average it away -- see :func:`bell_test`).
     """
     t = _check_tables(tables, settings)
-    s, _ = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 4), settings, False)
-    return s.reshape(t.shape[:-4]), ~np.isnan(s).reshape(t.shape[:-4])
+    s, _ = _chsh_and_total(t.reshape(t.shape[:-4] + (-1,)), settings, False)
+    return s, ~np.isnan(s)
 
 
-def _chsh_and_total(flat, settings, pairs):
-    """S (NaN where undefined) and the coincidence total of flat tables (N, cells).
+def _chsh_and_total(t, settings, pairs):
+    """S (NaN where undefined) and the coincidence total of tables ``t`` (..., cells), (...).
 
     One matrix product (:func:`_chsh_matrix`) gives per CHSH setting pair ``same - diff``
     and ``same + diff``, and the table's total; in float32 while every such sum is exact
-    there (all counts < 2**20, so sums of up to 16 cells < 2**24).
+    there (all counts < 2**20, so sums of up to 16 cells < 2**24).  Tables stored cell-major
+    (as :func:`counts.sample_tables` returns them) are read in place.
     """
+    rows, fold = _cell_rows(t)
     m = _chsh_matrix(settings, pairs)
     # the product as (9, N): every statistic below is a contiguous row
-    if np.issubdtype(flat.dtype, np.integer) and (not flat.size or flat.max() < 1 << 20):
-        x = (m.T.astype(np.float32) @ flat.astype(np.float32).T).astype(float)
+    if np.issubdtype(rows.dtype, np.integer) and (not rows.size or rows.max() < 1 << 20):
+        x = (m.T.astype(np.float32) @ rows.astype(np.float32)).astype(float)
     else:
-        x = m.T @ flat.astype(float).T
+        x = m.T @ rows.astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
         e = x[:4] / x[4:8]  # 0 / 0 = NaN where a setting pair is empty
     s = e[0] + e[1] - e[2] + e[3]  # in this order, whatever the BLAS
     s *= settings.chsh_sign
-    return s, x[8]
+    return fold(s), fold(x[8])
+
+
+def _cell_rows(t):
+    """``t`` (..., cells) as rows (cells, N), and a function folding an (N,) result back to
+    a C-contiguous (...).  No copy when ``t`` is C-contiguous or stored cell-major."""
+    lead = t.shape[:-1]
+    if t.flags.c_contiguous or t.ndim == 1:
+        return t.reshape(-1, t.shape[-1]).T, lambda v: v.reshape(lead)
+    cm = np.moveaxis(t, -1, 0)
+    order = sorted(range(len(lead)), key=lambda k: -cm.strides[k + 1])  # memory order
+    cmp = cm.transpose([0] + [k + 1 for k in order])
+    inv = np.argsort(order)
+    return cmp.reshape(cmp.shape[0], -1), \
+        lambda v: np.ascontiguousarray(v.reshape(cmp.shape[1:]).transpose(inv))
 
 
 def _chsh_matrix(settings, pairs=False):
@@ -358,19 +374,16 @@ def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
         t = _check_pairs(tables, settings)
         if t.ndim < 4:
             raise ValueError("pair tables need a runs axis: shape (..., n_runs, nA, nB, 2)")
-        lead = t.shape[:-3]
-        s, total = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 2), settings, True)
+        s, total = _chsh_and_total(t.reshape(t.shape[:-3] + (-1,)), settings, True)
         q_run, n_key_run, n_err_run = _qber_pairs(t, settings)
         n_runs = t.shape[-4]
     else:
         t = _check_tables(tables, settings)
         if t.ndim < 5:
             raise ValueError("tables need a runs axis: shape (..., n_runs, nA, nB, 2, 2)")
-        lead = t.shape[:-4]
-        s, total = _chsh_and_total(t.reshape(-1, settings.n_a * settings.n_b * 4), settings, False)
+        s, total = _chsh_and_total(t.reshape(t.shape[:-4] + (-1,)), settings, False)
         q_run, n_key_run, n_err_run = qber(t, settings)
         n_runs = t.shape[-5]
-    s, total = s.reshape(lead), total.reshape(lead)
     defined = ~np.isnan(s)
     per_run = total.mean(axis=-1)
     s_mean, sigma_s = mean_std_defined(s, defined, axis=-1)

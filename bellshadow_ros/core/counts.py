@@ -258,8 +258,6 @@ def _run_blocks(n_runs):
 _CELLS_PER_CHUNK = 1 << 20
 """Table entries (points x runs x cells) drawn at once: bounds the work arrays (~8 MB)."""
 
-_TRANSPOSE_POINTS = 256
-"""Points moved at once from the cell-major work array into the output."""
 
 _DIRECT_MIN_MEAN = 64.0
 """Cells whose common block mean exceeds this are drawn one Poisson each, not split."""
@@ -321,7 +319,8 @@ def equal_mean_groups(settings, rotation_rad=0.0, pairs=False):
 
 
 def _sample_cells(rng, group_means, groups, n_cells):
-    """Independent Poisson draws for every cell and run, exactly in law: int64 (P, R, n_cells).
+    """Independent Poisson draws for every cell and run, exactly in law: int64 (P, R, n_cells),
+    stored cell-major (a transposed view of a C-ordered (n_cells, R, P) array).
 
     ``group_means[k]`` (P, R) is the mean of each cell of group ``groups[k]`` (a power-of-two
     set of cells of equal mean) in each of R runs of P points.  Runs are taken in
@@ -329,7 +328,7 @@ def _sample_cells(rng, group_means, groups, n_cells):
     groups of one size at once.
     """
     p_n, r_n = group_means[0].shape
-    out = np.empty((p_n, r_n, n_cells), dtype=np.int64)
+    out = np.empty((n_cells, r_n, p_n), dtype=np.int64)  # cell-major: leaves are rows
     blocks = _run_blocks(r_n)
     by_size = {}
     for k, g in enumerate(groups):
@@ -338,7 +337,7 @@ def _sample_cells(rng, group_means, groups, n_cells):
     for p0 in range(0, p_n, step):
         p1 = min(p_n, p0 + step)
         pc = p1 - p0
-        tmp = np.empty((n_cells, r_n, pc), dtype=np.int64)  # cell-major: leaves are rows
+        tmp = out[:, :, p0:p1]
         for r0, b in blocks:
             nb = 1 << b
             for size, ks in by_size.items():
@@ -346,10 +345,7 @@ def _sample_cells(rng, group_means, groups, n_cells):
                 leaves = _sample_blocks(rng, lam, size.bit_length() - 1, b)
                 for gi, k in enumerate(ks):
                     tmp[groups[k], r0:r0 + nb] = leaves[:, :, gi * pc:(gi + 1) * pc]
-        for q0 in range(p0, p1, _TRANSPOSE_POINTS):  # in cache-sized pieces
-            q1 = min(p1, q0 + _TRANSPOSE_POINTS)
-            out[q0:q1] = tmp[:, :, q0 - p0:q1 - p0].transpose(2, 1, 0)
-    return out
+    return out.transpose(2, 1, 0)  # (P, R, cells), stored cell-major
 
 
 def _sample_blocks(rng, lam, a, b):
@@ -439,6 +435,9 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
     ``settings`` defaults to :meth:`Settings.chsh`; ``model`` is
     ``"physical"`` or ``"paper"`` (module docstring).  Every draw comes from
     ``rng`` (a ``numpy.random.Generator``).
+
+    The result is stored cell-major (each cell's counts over all runs and links contiguous, as
+    :func:`bell.bell_test` reads them); ``np.ascontiguousarray`` gives a C-ordered copy.
 
     ``pairs=True`` draws *pair tables* (..., n_runs, nA, nB, 2) instead: per setting pair
     the equal-outcome count (``++`` plus ``--``) and the opposite-outcome count (``+-``
