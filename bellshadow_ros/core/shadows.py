@@ -624,15 +624,19 @@ def _evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_de
                        cell_lon_deg, ref=None, ref_index=None):
     """:func:`_evaluate_pairs` in tasks of about ``p.pairs_per_task`` pairs, each with its own
     generator spawned from ``rng``, run in ``p.workers`` processes; same result for any
-    number of workers."""
+    number of workers.  Task ``k`` of ``n`` takes every ``n``-th pair from the ``k``-th, so
+    every task holds a like share of each satellite's costly and cheap cells; the number of
+    tasks is even, so two workers share them evenly."""
     n = sat_pos.shape[0]
     n_tasks = max(1, -(-n // int(p.pairs_per_task)))
-    edges = np.linspace(0, n, n_tasks + 1).round().astype(int)
+    n_tasks += n_tasks % 2 if n > n_tasks else 0
     rngs = rng.spawn(n_tasks)
-    tasks = [(rngs[k], scenario, p, sat_pos[lo:hi], sat_vel[lo:hi], cell_pos[lo:hi],
-              cell_lat_deg[lo:hi], cell_lon_deg[lo:hi], ref,
-              None if ref_index is None else ref_index[lo:hi])
-             for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+    take = [slice(k, None, n_tasks) for k in range(n_tasks)]
+    c = np.ascontiguousarray
+    tasks = [(rngs[k], scenario, p, c(sat_pos[sl]), c(sat_vel[sl]), c(cell_pos[sl]),
+              c(cell_lat_deg[sl]), c(cell_lon_deg[sl]), ref,
+              None if ref_index is None else c(ref_index[sl]))
+             for k, sl in enumerate(take)]
     if int(p.workers) > 1 and n_tasks > 1:
         try:
             results = _run_tasks(tasks, int(p.workers))
@@ -642,7 +646,13 @@ def _evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_de
                                "on the next call") from e
     else:
         results = [_evaluate_task(t) for t in tasks]
-    return {k: np.concatenate([r[k] for r in results]) for k in results[0]}
+    out = {}
+    for key, first in results[0].items():
+        arr = np.empty((n,) + first.shape[1:], dtype=first.dtype)
+        for sl, r in zip(take, results):
+            arr[sl] = r[key]
+        out[key] = arr
+    return out
 
 
 def _run_tasks(tasks, workers):
