@@ -128,43 +128,114 @@ def _merge(rng, t, s, o, d, tau_c_ps):
 
 
 _NO_INDEX = np.empty(0, dtype=np.int64)
+_PAD_LIMIT = 2 ** 62  # sentinels only where they and their distances stay far from overflow
 
 
-def _merge_in_place(rng, t, s, o, d, tau_c_ps, name):
-    """Multi-click merging without compaction, for the end that is searched.
+def _codes(s, o, n):
+    """Per click ``2 setting + (outcome < 0)`` (a fresh array): the singles' cell."""
+    if s.dtype == np.uint8 and o.dtype == np.int8 and n <= 128:
+        code = np.left_shift(s, np.uint8(1))
+        code |= o.view(np.uint8) >> np.uint8(7)   # sign bit: 1 for -1
+        return code
+    code = s.astype(np.int64) * 2
+    code += o < 0
+    return code
 
-    Returns ``(t', s', o', later)``: ``later`` are the (sorted) indices of the clicks that
-    are not first in their cluster; in ``t'`` / ``s'`` / ``o'`` every click of a cluster
-    carries the cluster's merged time, setting and outcome (the same draws as
-    :func:`_merge`).  ``t'`` stays sorted; searching it (side="left") finds clusters at
-    their first click, and click ``i`` belongs to merged click
-    ``i - #{later <= i}``.  ``t'`` may be a scratch array.
+
+def _padded(name, t, tb, h):
+    """``t`` with a sentinel before and after (a scratch array), or None near int64 limits.
+
+    The sentinels lie more than ``h`` from every ``tb`` and keep ``t`` sorted, so the
+    neighbours of a query are ``j - 1`` and ``j`` (``j`` its left insertion point) with no
+    clipping, and distances to them are >= 0 without ``abs``.
     """
-    if t.size < 2:
-        return t, s, o, _NO_INDEX
-    later = (d <= tau_c_ps).nonzero()[0]
-    if not later.size:
-        return t, s, o, _NO_INDEX
-    later += 1
-    new_run = np.empty(later.size, dtype=bool)  # later clicks of one cluster are consecutive
-    new_run[0] = True
-    np.not_equal(later[1:], later[:-1] + 1, out=new_run[1:])
-    firsts = later[new_run] - 1                 # first click of each multi-click cluster
-    cluster = np.cumsum(new_run) - 1
-    first = firsts[cluster]
-    tf = _scratch(("f", name), t.size)
-    if tf is None:
-        tf = t.copy()
-    else:
-        np.copyto(tf, t)
-    tf[later] = t[first]
-    sf = s.copy()
-    sf[later] = s[first]
-    of = o.copy()
-    new = _random_outcomes(rng, firsts.size)
-    of[firsts] = new
-    of[later] = new[cluster]
-    return tf, sf, of, later
+    lo = min(int(t[0]), int(tb[0])) - h - 1
+    hi = max(int(t[-1]), int(tb[-1])) + h + 1
+    if lo < -_PAD_LIMIT or hi > _PAD_LIMIT:
+        return None
+    n = t.size
+    tp = _scratch(("p", name), n + 2)
+    if tp is None:
+        tp = np.empty(n + 2, dtype=np.int64)
+    tp[0] = lo
+    tp[n + 1] = hi
+    tp[1:n + 1] = t
+    return tp
+
+
+def _core(rng, ta, sa, oa, da, tb, sb, ob, db, tau_ps, na, nb):
+    """:func:`find_coincidences` on checked, offset-corrected clicks (``d* = diff(t*)``)."""
+    # A (searched): multi-clicks merged in place (every click of a cluster carries the
+    # cluster's time and cell; ``later_a`` the clicks that are not first in their cluster);
+    # B (the queries) compacted.  The draws come in the same order as two calls of
+    # merge_multi_clicks
+    code_a = _codes(sa, oa, na)
+    later_a = _NO_INDEX
+    first_a = None
+    if ta.size >= 2:
+        later = (da <= tau_ps).nonzero()[0]
+        if later.size:
+            later += 1
+            new_run = np.empty(later.size, dtype=bool)  # later clicks of one cluster are consecutive
+            new_run[0] = True
+            np.not_equal(later[1:], later[:-1] + 1, out=new_run[1:])
+            firsts = later[new_run] - 1                 # first click of each multi-click cluster
+            cluster = np.cumsum(new_run) - 1
+            first_a = firsts[cluster]
+            new = _random_outcomes(rng, firsts.size)
+            cf = code_a[firsts]
+            cf &= ~1 if cf.dtype != np.uint8 else np.uint8(0xFE)
+            cf |= new < 0
+            code_a[firsts] = cf
+            code_a[later] = cf[cluster]
+            later_a = later
+    tb, sb, ob = _merge(rng, tb, sb, ob, db, tau_ps)
+    code_b = _codes(sb, ob, nb)
+
+    ia = ib = hit = _NO_INDEX
+    if ta.size and tb.size:
+        h = tau_ps // 2  # |dt| <= tau / 2 for integer dt
+        tp = _padded("a", ta, tb, h)
+        if tp is not None:
+            if first_a is not None:
+                tp[later_a + 1] = ta[first_a]
+            j = tp.searchsorted(tb)                # in [1, n]: tp[j - 1] < tb <= tp[j]
+            jm = j - 1
+            dl = tb - tp[jm]
+            dr = tp[j] - tb
+            closer_right = dr < dl
+            np.minimum(dl, dr, out=dl)
+            ib = (dl <= h).nonzero()[0]
+            hit = jm[ib]                           # padded index of the left neighbour - 1
+            hit += closer_right[ib]
+            hit -= 1                               # index into ta
+        else:  # times within 2**62 of the int64 limits: clipped neighbours
+            tf = ta.copy()
+            if first_a is not None:
+                tf[later_a] = ta[first_a]
+            j = tf.searchsorted(tb)
+            left = j - 1
+            np.maximum(left, 0, out=left)
+            right = np.minimum(j, ta.size - 1, out=j)
+            dl = np.abs(tb - tf[left])
+            dr = np.abs(tf[right] - tb)
+            closer_right = dr < dl
+            d = np.where(closer_right, dr, dl)
+            ib = (d <= h).nonzero()[0]
+            hit = np.where(closer_right[ib], right[ib], left[ib])
+        ia = hit
+        if later_a.size:  # indices of the merged clicks
+            ia = hit - later_a.searchsorted(hit, side="right")
+    # table[i, j, oa, ob] from the cells 2 i + oa, 2 j + ob
+    flat = np.multiply(code_a[hit], 2 * nb, dtype=np.int64)
+    flat += code_b[ib]
+    table = np.bincount(flat, minlength=na * nb * 4).reshape(na, 2, nb, 2).transpose(0, 2, 1, 3)
+    table = np.ascontiguousarray(table)
+    singles_a = np.bincount(code_a, minlength=2 * na)
+    if later_a.size:  # each cluster once
+        singles_a -= np.bincount(code_a[later_a], minlength=2 * na)
+    singles_b = np.bincount(code_b, minlength=2 * nb)
+    return Coincidences(table, singles_a.reshape(na, 2), singles_b.reshape(nb, 2), ia, ib)
 
 
 def merge_multi_clicks(rng, times_ps, setting, outcome, tau_c_ps):
@@ -177,25 +248,6 @@ def merge_multi_clicks(rng, times_ps, setting, outcome, tau_c_ps):
     if t.size < 2:
         return t, s, o
     return _merge(rng, t, s, o, np.diff(t), tau_c_ps)
-
-
-def _singles(s, o, n):
-    """``(n, 2)`` int64 counts of clicks per setting and outcome (+1, -1)."""
-    neg = o < 0
-    if n > 8:
-        return np.bincount(s.astype(np.int64) * 2 + neg, minlength=n * 2).reshape(n, 2)
-    count = np.count_nonzero
-    rest, rest_neg = s.size, count(neg)
-    rows = []
-    for i in range(n - 1):
-        m = s == i
-        k = count(m)
-        k_neg = count(np.logical_and(m, neg, out=m))
-        rows.append((k - k_neg, k_neg))
-        rest -= k
-        rest_neg -= k_neg
-    rows.append((rest - rest_neg, rest_neg))
-    return np.array(rows, dtype=np.int64)
 
 
 def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting_b, outcome_b,
@@ -218,42 +270,7 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
     tb, sb, ob, db = _check_end("b", times_b_ps, setting_b, outcome_b, nb)
     ta, sa, oa, da = _apply_offset("a", ta, sa, oa, da, offset_a_ps)
     tb, sb, ob, db = _apply_offset("b", tb, sb, ob, db, offset_b_ps)
-    # A (searched) merged in place, B (the queries) compacted; the multi-click draws
-    # come in the same order as two calls of merge_multi_clicks
-    ta, sa, oa, later_a = _merge_in_place(rng, ta, sa, oa, da, tau_ps, "a")
-    tb, sb, ob = _merge(rng, tb, sb, ob, db, tau_ps)
-
-    ia = np.empty(0, dtype=np.int64)
-    ib = np.empty(0, dtype=np.int64)
-    if ta.size and tb.size:
-        j = ta.searchsorted(tb)
-        left = j - 1
-        np.maximum(left, 0, out=left)
-        right = np.minimum(j, ta.size - 1, out=j)
-        dl = tb - ta[left]
-        np.abs(dl, out=dl)
-        dr = ta[right] - tb
-        np.abs(dr, out=dr)
-        closer_right = dr < dl
-        d = np.where(closer_right, dr, dl)
-        d *= 2
-        ib = (d <= tau_ps).nonzero()[0]
-        hit_a = np.where(closer_right[ib], right[ib], left[ib])  # indices into ta
-        ia = hit_a.copy()
-        if later_a.size:  # indices of the merged clicks
-            ia -= later_a.searchsorted(ia, side="right")
-        sa_c, oa_c = sa[hit_a], oa[hit_a]
-    else:
-        sa_c, oa_c = sa[ia], oa[ia]
-    oia = (oa_c < 0).astype(np.int64)
-    oib = (ob[ib] < 0).astype(np.int64)
-    flat = ((sa_c.astype(np.int64) * nb + sb[ib]) * 2 + oia) * 2 + oib
-    table = np.bincount(flat, minlength=na * nb * 4).reshape(na, nb, 2, 2)
-    singles_a = _singles(sa, oa, na)
-    if later_a.size:  # each cluster once
-        singles_a -= np.bincount(sa[later_a].astype(np.int64) * 2 + (oa[later_a] < 0),
-                                 minlength=na * 2).reshape(na, 2)
-    return Coincidences(table, singles_a, _singles(sb, ob, nb), ia, ib)
+    return _core(rng, ta, sa, oa, da, tb, sb, ob, db, tau_ps, na, nb)
 
 
 def window_coincidences(rng, window: Window, settings, tau_c_s=1e-9):
