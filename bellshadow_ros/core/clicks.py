@@ -48,6 +48,23 @@ class EndClicks(NamedTuple):
     outcome: np.ndarray
 
 
+class _SimEnd(EndClicks):
+    """:class:`EndClicks` made by :func:`simulate_window`: read-only arrays, settings below
+    ``n_settings``, so the coincidence finder may skip its input checks."""
+    n_settings = None  # set per instance (lost in a copy or pickle: then checked as usual)
+
+
+_SIM_END = _SimEnd
+
+
+def _sim_end(times, setting, outcome, n_settings):
+    for x in (times, setting, outcome):
+        x.flags.writeable = False
+    e = _SimEnd(times, setting, outcome)
+    e.n_settings = n_settings
+    return e
+
+
 class LinkState(NamedTuple):
     """Link parameters of one window (constant over it, light time linear in time)."""
     eta_a: float
@@ -331,8 +348,10 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
 
     # --- detection times in ps ---
     times_b = _finish_ps(t_b * ((1.0 + rb) * PS_PER_S), t0_ps, ltb, jb, rng)
-    end_a = _sort_end(times_a, set_a, out_a) if ja > 0 else EndClicks(times_a, set_a, out_a)
-    end_b = _sort_end(times_b, set_b, out_b) if jb > 0 else EndClicks(times_b, set_b, out_b)
+    end_a = _sort_end(times_a, set_a, out_a) if ja > 0 else (times_a, set_a, out_a)
+    end_b = _sort_end(times_b, set_b, out_b) if jb > 0 else (times_b, set_b, out_b)
+    end_a = _sim_end(*end_a, settings.n_a)
+    end_b = _sim_end(*end_b, settings.n_b)
     link = LinkState(ea, eb, lta, ltb, ra, rb, na, nb, v0)
     return Window(t_start, t_acq, end_a, end_b, link)
 
@@ -341,7 +360,7 @@ def _sort_end(times, setting, outcome):
     if times.size > 1 and (times[1:] < times[:-1]).any():  # only with jitter
         order = np.argsort(times, kind="stable")
         times, setting, outcome = times[order], setting[order], outcome[order]
-    return EndClicks(times, setting, outcome)
+    return times, setting, outcome
 
 
 def light_time_offset_ps(times_ps, t_start_s, light_time_s, light_time_rate=0.0):

@@ -24,7 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .clicks import PS_PER_S, Window, _random_outcomes, light_time_offset_ps
+from .clicks import _SIM_END, PS_PER_S, Window, _random_outcomes, light_time_offset_ps
 
 
 class Coincidences(NamedTuple):
@@ -142,6 +142,20 @@ def _codes(s, o, n):
     return code
 
 
+def _cell_counts(code, n_cells):
+    """``bincount(code, minlength=n_cells)`` (int64); a few compares for few cells (no int cast)."""
+    if n_cells > 8 or code.dtype != np.uint8:
+        return np.bincount(code, minlength=n_cells)
+    out = np.empty(n_cells, dtype=np.int64)
+    rest = code.size
+    for c in range(n_cells - 1):
+        k = np.count_nonzero(code == c)
+        out[c] = k
+        rest -= k
+    out[n_cells - 1] = rest
+    return out
+
+
 def _padded(name, t, tb, h):
     """``t`` with a sentinel before and after (a scratch array), or None near int64 limits.
 
@@ -231,10 +245,10 @@ def _core(rng, ta, sa, oa, da, tb, sb, ob, db, tau_ps, na, nb):
     flat += code_b[ib]
     table = np.bincount(flat, minlength=na * nb * 4).reshape(na, 2, nb, 2).transpose(0, 2, 1, 3)
     table = np.ascontiguousarray(table)
-    singles_a = np.bincount(code_a, minlength=2 * na)
+    singles_a = _cell_counts(code_a, 2 * na)
     if later_a.size:  # each cluster once
         singles_a -= np.bincount(code_a[later_a], minlength=2 * na)
-    singles_b = np.bincount(code_b, minlength=2 * nb)
+    singles_b = _cell_counts(code_b, 2 * nb)
     return Coincidences(table, singles_a.reshape(na, 2), singles_b.reshape(nb, 2), ia, ib)
 
 
@@ -276,6 +290,24 @@ def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting
 def window_coincidences(rng, window: Window, settings, tau_c_s=1e-9):
     """:func:`find_coincidences` for a :class:`clicks.Window` (offsets from its link state)."""
     lk = window.link
+    n_a, n_b = settings.n_a, settings.n_b
+    a, b = window.a, window.b
+    if (type(a) is _SIM_END and type(b) is _SIM_END and a.n_settings is not None
+            and b.n_settings is not None and a.n_settings <= n_a and b.n_settings <= n_b
+            and isinstance(rng, np.random.Generator)):
+        # clicks of simulate_window (read-only arrays, valid by construction): no checks
+        tau = float(tau_c_s)
+        if not np.isfinite(tau) or tau < 0:
+            raise ValueError("tau_c_s must be a finite number >= 0")
+        ends = []
+        for name, end, lt, rate in (("a", a, lk.light_time_a_s, lk.light_time_rate_a),
+                                    ("b", b, lk.light_time_b_s, lk.light_time_rate_b)):
+            t = end.times_ps
+            d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
+            off = (light_time_offset_ps(t, window.t_start_s, lt, rate) if rate
+                   else int(round(lt * PS_PER_S)))
+            ends.append(_apply_offset(name, t, end.setting, end.outcome, d, off))
+        return _core(rng, *ends[0], *ends[1], int(round(tau * PS_PER_S)), int(n_a), int(n_b))
     off_a, off_b = (
         light_time_offset_ps(end.times_ps, window.t_start_s, lt, rate) if rate
         else int(round(lt * PS_PER_S))
