@@ -31,6 +31,7 @@ finder.
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 from typing import Iterable, NamedTuple
 
@@ -216,6 +217,19 @@ def _random_outcomes(rng, n):
     return bits
 
 
+_ARANGE1 = np.arange(1, 1, dtype=np.int64)
+
+
+def _arange1(m):
+    """``1 .. m`` (int64, read-only; a view of a cached array)."""
+    global _ARANGE1
+    if _ARANGE1.size < m:
+        a = np.arange(1, max(m, 2 * _ARANGE1.size) + 1, dtype=np.int64)
+        a.setflags(write=False)
+        _ARANGE1 = a
+    return _ARANGE1[:m]
+
+
 def _bernoulli_positions(rng, n, p):
     """Sorted indices ``i < n`` of the successes of ``n`` iid Bernoulli(``p``) trials.
 
@@ -226,9 +240,10 @@ def _bernoulli_positions(rng, n, p):
     if p >= 1.0:
         return np.arange(n, dtype=np.int64)
     mean = n * p
-    m = int(mean + 6.0 * np.sqrt(mean) + 16)
+    m = int(mean + 6.0 * math.sqrt(mean) + 16)
 
-    inv_log_q = 1.0 / np.log1p(-p)
+    inv_log_q = 1.0 / math.log1p(-p)
+    steps = _arange1(m)
 
     def gaps():
         # geometric by inversion, 1 + floor(E / -log(1 - p)) with E = -log(1 - U)
@@ -240,7 +255,10 @@ def _bernoulli_positions(rng, n, p):
         np.log(g, out=g)
         g *= inv_log_q
         np.minimum(g, n, out=g)
-        return g.astype(np.int64).cumsum() + np.arange(1, m + 1)
+        g = g.astype(np.int64)
+        np.cumsum(g, out=g)
+        g += steps
+        return g
 
     pos = gaps()
     while pos[-1] < n:  # rare: draw on until past the last trial
