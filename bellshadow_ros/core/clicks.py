@@ -393,9 +393,13 @@ def light_time_offset_ps(times_ps, t_start_s, light_time_s, light_time_rate=0.0)
     lt_ps = light_time_s * PS_PER_S
     if light_time_rate == 0.0:
         return np.full(t.shape, int(round(lt_ps)), dtype=np.int64)
-    rel = (t - t0_ps).astype(float) - lt_ps
-    off = lt_ps + light_time_rate * rel / (1.0 + light_time_rate)
-    return np.rint(off).astype(np.int64)
+    off = (t - t0_ps).astype(float)   # lt_ps + rate * rel / (1 + rate), rel = t - t0 - lt_ps
+    off -= lt_ps
+    off *= light_time_rate
+    off /= 1.0 + light_time_rate
+    off += lt_ps
+    np.rint(off, out=off)
+    return off.astype(np.int64)
 
 
 def stream_windows(rng, link, t_acq_s, settings=None, source_rate_hz=1e7,
