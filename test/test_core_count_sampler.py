@@ -187,3 +187,22 @@ def test_pair_tables_have_the_law_of_summed_full_tables():
                   "qber_run_mean", "n_key", "coincidences_per_run", "coincidence_rate_hz"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
     assert np.isfinite(a.qber).all()
+
+
+def test_a_32_bit_generator_gives_the_same_law():
+    """MT19937's raw words carry 32 random bits: the samplers join two (core.randbits), so
+    coin-flip halves, bit-sliced splits and whole tables keep their law."""
+    rng = np.random.Generator(np.random.MT19937(17))
+    for n in (64, 200):
+        h = counts._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
+        assert abs(h.mean() - n / 2) < 5 * np.sqrt(n / 4 / h.size)
+        assert abs(h.var() / (n / 4) - 1) < 6 * np.sqrt(2 / h.size)
+    parts = counts._bitslice_split(rng, np.full(5000, 64, dtype=np.uint64), 3)
+    frac = parts.sum(axis=1) / parts.sum()
+    assert np.abs(frac - 1 / 8).max() < 5 * np.sqrt(1 / 8 * 7 / 8 / parts.sum())
+    lam = np.stack([np.full((400, 30), 3.0), np.full((400, 30), 0.7)])
+    x = counts._sample_cells(rng, list(lam), GROUPS, 16)
+    full = np.empty((400, 30, 16))
+    for g, m in zip(GROUPS, lam):
+        full[..., g] = m[..., None]
+    _check_law(x, full)

@@ -436,3 +436,15 @@ def test_click_window_of_a_link_near_the_horizon():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, cwd=REPO)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_click_settings_and_outcomes_with_a_32_bit_generator():
+    """Settings and noise outcomes come from raw random bits; with MT19937 (32 random bits per
+    raw word) they stay uniform: each setting and outcome near 1/2 within 5 sigma."""
+    rng = np.random.Generator(np.random.MT19937(5))
+    st = Settings.chsh()
+    w = clicks.simulate_window(rng, 0.5, 1e-3, 20e-3, st, 1e7, noise_a_hz=1e5)
+    for arr in (w.a.setting, (w.a.outcome > 0)):
+        n = arr.size
+        assert n > 5e4
+        assert abs(arr.mean() - 0.5) < 5 * 0.5 / np.sqrt(n), arr.mean()

@@ -38,6 +38,7 @@ from typing import Iterable, NamedTuple
 import numpy as np
 
 from .bell import Settings, true_pair_outcome_probabilities
+from .randbits import random_words
 
 PS_PER_S = 1_000_000_000_000
 
@@ -194,7 +195,7 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
         return s, (_random_outcomes(rng, n) if with_outcomes else None)
     if bits == 0 and not with_outcomes:
         return np.zeros(n, dtype=np.uint8), None
-    raw = rng.bit_generator.random_raw((n + 7) // 8).view(np.uint8)[:n]
+    raw = random_words(rng, (n + 7) // 8).view(np.uint8)[:n]
     if bits == 0:
         s = np.zeros(n, dtype=np.uint8)
     else:
@@ -210,7 +211,7 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
 
 def _random_outcomes(rng, n):
     """Uniform +1/-1 as int8 (one random bit each)."""
-    words = rng.bit_generator.random_raw((n + 63) // 64)
+    words = random_words(rng, (n + 63) // 64)
     bits = np.unpackbits(words.view(np.uint8))[:n].view(np.int8)
     bits *= -2
     bits += 1

@@ -41,6 +41,7 @@ from scipy.special import erf
 
 from .bell import Settings, correlation
 from .channel import _check_nonneg, _check_probability
+from .randbits import random_words
 
 ACCIDENTAL_MODELS = ("physical", "paper")
 
@@ -159,7 +160,7 @@ def _binomial_half(rng, n):
     one = np.uint64(1)
     n_max = int(flat.max(initial=0))
     if n_max <= 64:
-        bits = rng.bit_generator.random_raw(flat.size)
+        bits = random_words(rng, flat.size)
         bits &= np.left_shift(one, flat) - one  # 1 << 64 == 0: all ones
         return np.bitwise_count(bits).astype(np.uint64).reshape(n.shape)
     out = np.empty(flat.size, dtype=np.uint64)
@@ -173,11 +174,11 @@ def _binomial_half(rng, n):
     full = int(rest[~huge].min(initial=n_max)) // 64 if n_max else 0
     cnt = np.zeros(flat.size, dtype=np.uint64)
     if full:
-        cnt += np.bitwise_count(rng.bit_generator.random_raw((full, flat.size))).sum(
+        cnt += np.bitwise_count(random_words(rng, (full, flat.size))).sum(
             axis=0, dtype=np.uint64)
     n_words = -(-n_max // 64) - full
     if n_words:
-        bits = rng.bit_generator.random_raw((n_words, flat.size))
+        bits = random_words(rng, (n_words, flat.size))
         valid = rest.astype(np.int64)[None, :] - 64 * (full + np.arange(n_words))[:, None]
         np.maximum(valid, 0, out=valid)
         np.minimum(valid, 64, out=valid)
@@ -200,7 +201,7 @@ def _bitslice_split(rng, n, depth):
     for level in range(depth):
         k = 1 << level
         nxt, free = free[: 2 * k], free[2 * k:]
-        np.bitwise_and(cur, rng.bit_generator.random_raw(p_n), out=nxt[:k])
+        np.bitwise_and(cur, random_words(rng, p_n), out=nxt[:k])
         np.bitwise_xor(cur, nxt[:k], out=nxt[k:])
         cur = nxt
     out = np.empty(cur.shape, dtype=np.int64)
