@@ -448,3 +448,29 @@ def test_click_settings_and_outcomes_with_a_32_bit_generator():
         n = arr.size
         assert n > 5e4
         assert abs(arr.mean() - 0.5) < 5 * 0.5 / np.sqrt(n), arr.mean()
+
+
+def test_coincidence_finder_near_the_int64_limits_and_on_copied_windows():
+    """Tags within 2**62 of the int64 limits take the finder's clipped search and pair as
+    elsewhere; a window copied (or received) loses the simulator's trusted arrays and is
+    checked again, with the same table."""
+    rng = np.random.default_rng(8)
+    st = Settings.chsh()
+    t_a = np.array([10, 2000, 5000, 9000], dtype=np.int64)
+    t_b = np.array([11, 2600, 4999, 20000], dtype=np.int64)
+    s = np.zeros(4, dtype=np.uint8)
+    o = np.ones(4, dtype=np.int8)
+    base = coincidence.find_coincidences(rng, t_a, s, o, t_b, s, o, 1e-9, 2, 2)
+    assert int(base.table.sum()) == 2  # 10~11 and 5000~4999 within 0.5 ns
+    for shift in (2**63 - 30000, -2**63 + 10):
+        c = coincidence.find_coincidences(rng, t_a + shift, s, o, t_b + shift, s, o, 1e-9, 2, 2)
+        np.testing.assert_array_equal(c.table, base.table)
+    w = clicks.simulate_window(rng, 0.5, 0.05, 5e-3, st, 1e7, noise_b_hz=1e3)
+    a = coincidence.window_coincidences(np.random.default_rng(1), w, st)
+    copied = w._replace(a=clicks.EndClicks(*(np.array(x) for x in w.a)),
+                        b=clicks.EndClicks(*(np.array(x) for x in w.b)))
+    b = coincidence.window_coincidences(np.random.default_rng(1), copied, st)
+    np.testing.assert_array_equal(a.table, b.table)
+    bad = copied._replace(a=copied.a._replace(setting=np.full(copied.a.setting.size, 7, np.uint8)))
+    with pytest.raises(ValueError):
+        coincidence.window_coincidences(np.random.default_rng(1), bad, st)
