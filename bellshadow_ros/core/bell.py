@@ -151,30 +151,25 @@ def _combine(e, settings):
     return settings.chsh_sign * raw
 
 
-def _check_tables(tables, settings):
+def _check_tables(tables, settings, pairs=False):
+    """``tables`` as an array after checking shape (..., nA, nB, 2, 2) -- pair tables
+    (..., nA, nB, 2) with ``pairs`` -- and that they hold non-negative counts, no NaN."""
     t = np.asarray(tables)
-    if t.ndim < 4 or t.shape[-4:] != (settings.n_a, settings.n_b, 2, 2):
-        raise ValueError(
-            f"tables must have shape (..., {settings.n_a}, {settings.n_b}, 2, 2), got {t.shape}")
+    what, tail = ("pair tables", (settings.n_a, settings.n_b, 2)) if pairs else \
+        ("tables", (settings.n_a, settings.n_b, 2, 2))
+    if t.ndim < len(tail) or t.shape[-len(tail):] != tail:
+        raise ValueError(f"{what} must have shape (..., {', '.join(map(str, tail))}), "
+                         f"got {t.shape}")
     if not np.issubdtype(t.dtype, np.integer):
         if np.isnan(t).any():
-            raise ValueError("tables contain NaN")
+            raise ValueError(f"{what} contain NaN")
     if t.size and t.min() < 0:
-        raise ValueError("tables must be non-negative counts")
+        raise ValueError(f"{what} must be non-negative counts")
     return t
 
 
 def _check_pairs(pairs, settings):
-    t = np.asarray(pairs)
-    if t.ndim < 3 or t.shape[-3:] != (settings.n_a, settings.n_b, 2):
-        raise ValueError(
-            f"pair tables must have shape (..., {settings.n_a}, {settings.n_b}, 2), got {t.shape}")
-    if not np.issubdtype(t.dtype, np.integer):
-        if np.isnan(t).any():
-            raise ValueError("pair tables contain NaN")
-    if t.size and t.min() < 0:
-        raise ValueError("pair tables must be non-negative counts")
-    return t
+    return _check_tables(pairs, settings, pairs=True)
 
 
 def pair_counts(tables, settings):
