@@ -29,21 +29,24 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from bellshadow_msgs.msg import BellTest, DetectorClicks, GroundStation, LinkGeometryArray
+from bellshadow_msgs.msg import (BellTest, BellTestArray, DetectorClicks, GroundStation,
+                                 LinkGeometryArray)
 from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core import emulation as em
 from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.ephemeris import satellites_from_config
 from bellshadow_ros.core.links import hardware_from_config
 from bellshadow_ros.core.stations import station_from_dict
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert_links import (STREAM, clicks_msg, samples_from_msg, topic_bell,
-                                                topic_clicks)
+from bellshadow_ros.nodes.convert_links import (STREAM, TOPIC_BELL_TESTS, clicks_msg,
+                                                samples_from_msg, topic_bell, topic_clicks)
 
 
 class StationClient(Node):
@@ -73,6 +76,14 @@ class StationClient(Node):
         self.done = False
         self.registered = False
         self.client = self.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
+        # subscribe to the verdicts of every link this station can have before producing
+        # anything: verdict topics are volatile, a reader the graph has not yet discovered
+        # misses what is published meanwhile
+        for sat in satellites_from_config(cfg):
+            lid = f"{sat.id}__{self.station.id}"
+            self.create_subscription(BellTest, topic_bell(lid), self._on_bell, STREAM)
+        self.summary = self.create_subscription(BellTestArray, TOPIC_BELL_TESTS,
+                                                lambda m: None, common.RELIABLE)
         self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
                                  common.RELIABLE)
         self.create_timer(0.02, self._step)
@@ -95,7 +106,15 @@ class StationClient(Node):
             raise RuntimeError("registration call timed out")
         return future.result()
 
-    def register(self):
+    def register(self, discovery_timeout_s=10.0):
+        # the bell_test node is there (its summary topic is matched): it has had the time to
+        # discover this process's verdict readers before any link of this station exists
+        deadline = time.monotonic() + discovery_timeout_s
+        while self.summary.get_publisher_count() == 0 and time.monotonic() < deadline:
+            rclpy.spin_once(self, timeout_sec=0.05)
+        if self.summary.get_publisher_count() == 0:
+            print(f"warning: no bell_test node seen on {TOPIC_BELL_TESTS} after "
+                  f"{discovery_timeout_s:g} s; registering anyway", flush=True)
         r = self.call(RegisterGroundStation.Request.JOIN)
         if not r.accepted:
             raise RuntimeError(f"registration refused: {r.reason}")
@@ -129,7 +148,6 @@ class StationClient(Node):
                                        self.cfg["bell"]["key_settings"])
             self.links[lid] = (spec, settings)
             self.pubs[lid] = self.create_publisher(DetectorClicks, topic_clicks(lid, "b"), STREAM)
-            self.create_subscription(BellTest, topic_bell(lid), self._on_bell, STREAM)
             print(f"link {lid}: publishing {topic_clicks(lid, 'b')}, verdicts from "
                   f"{topic_bell(lid)}", flush=True)
 
