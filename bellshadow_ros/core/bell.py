@@ -365,20 +365,14 @@ def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
     """
     if not (np.isfinite(n_sigma) and n_sigma >= 0):
         raise ValueError("n_sigma must be a finite number >= 0")
-    if pairs:
-        t = _check_pairs(tables, settings)
-        if t.ndim < 4:
-            raise ValueError("pair tables need a runs axis: shape (..., n_runs, nA, nB, 2)")
-        s, total = _chsh_and_total(t.reshape(t.shape[:-3] + (-1,)), settings, True)
-        q_run, n_key_run, n_err_run = _qber_pairs(t, settings)
-        n_runs = t.shape[-4]
-    else:
-        t = _check_tables(tables, settings)
-        if t.ndim < 5:
-            raise ValueError("tables need a runs axis: shape (..., n_runs, nA, nB, 2, 2)")
-        s, total = _chsh_and_total(t.reshape(t.shape[:-4] + (-1,)), settings, False)
-        q_run, n_key_run, n_err_run = qber(t, settings)
-        n_runs = t.shape[-5]
+    t = _check_tables(tables, settings, pairs)
+    k = 3 if pairs else 4  # table axes
+    if t.ndim < k + 1:
+        what, tail = ("pair tables", "2") if pairs else ("tables", "2, 2")
+        raise ValueError(f"{what} need a runs axis: shape (..., n_runs, nA, nB, {tail})")
+    s, total = _chsh_and_total(t.reshape(t.shape[:-k] + (-1,)), settings, pairs)
+    q_run, n_key_run, n_err_run = (_qber_pairs if pairs else qber)(t, settings)
+    n_runs = t.shape[-k - 1]
     defined = ~np.isnan(s)
     per_run = total.mean(axis=-1)
     s_mean, sigma_s = mean_std_defined(s, defined, axis=-1)
