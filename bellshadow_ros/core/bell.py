@@ -19,6 +19,7 @@ same formula gives S = 0 for the singlet (the contract's warning).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -250,6 +251,7 @@ def _cell_rows(t):
         lambda v: np.ascontiguousarray(v.reshape(cmp.shape[1:]).transpose(inv))
 
 
+@lru_cache(maxsize=64)
 def _chsh_matrix(settings, pairs=False):
     """(cells, 9) matrix over flat full tables (nA*nB*4 cells) or pair tables (nA*nB*2):
     columns 0-3 give N_same - N_diff, 4-7 N_same + N_diff for the setting pairs
@@ -265,7 +267,9 @@ def _chsh_matrix(settings, pairs=False):
         m[i, j, ..., k] = sign
         m[i, j, ..., 4 + k] = 1.0
     m[..., 8] = 1.0
-    return m.reshape(-1, 9)
+    m = m.reshape(-1, 9)
+    m.flags.writeable = False  # cached: shared by every call with these settings
+    return m
 
 
 def qber(tables, settings):
