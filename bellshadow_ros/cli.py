@@ -3,6 +3,8 @@
   bellshadow launch CONFIG.yaml [--nodes a,b]   start the node graph (separate processes)
   bellshadow check CONFIG.yaml                  validate a configuration and summarise it
   bellshadow bench NAME                         run a benchmark from bench/ (ephemeris, core, ...)
+  bellshadow config --defaults                  print every key with its default, as commented YAML
+  bellshadow config --json-schema               print the JSON Schema of a configuration file
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ def _cmd_launch(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .core.ephemeris import EphemerisModel
+    from .core.graph.ephemeris import EphemerisModel
     cfg = load_config(args.config)
     model = EphemerisModel.from_config(cfg)
     print(f"{cfg['_path']}: ok")
@@ -60,6 +62,12 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_config(args) -> int:
+    from .core.config import defaults_yaml, json_schema_text
+    sys.stdout.write(defaults_yaml() if args.defaults else json_schema_text())
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="bellshadow", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -75,6 +83,13 @@ def main(argv=None) -> int:
     p.add_argument("name")
     p.add_argument("rest", nargs=argparse.REMAINDER)
     p.set_defaults(func=_cmd_bench)
+    p = sub.add_parser("config", help="print the configuration schema")
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--defaults", action="store_true",
+                      help="every key with its default, description, unit and range (YAML)")
+    what.add_argument("--json-schema", action="store_true",
+                      help="JSON Schema of a configuration file (for editors)")
+    p.set_defaults(func=_cmd_config)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

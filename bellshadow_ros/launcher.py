@@ -16,6 +16,7 @@ import threading
 import time
 
 from .core.config import load_config
+from .core.procs import die_with_parent
 
 #: Nodes the launcher knows, by name: module under bellshadow_ros.nodes.
 NODES = {
@@ -53,11 +54,7 @@ def node_env(environ=None) -> dict:
 
 def _die_with_parent() -> None:
     """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+    die_with_parent(signal.SIGTERM)
 
 
 def _forward(name: str, stream, out) -> None:

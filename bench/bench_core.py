@@ -4,7 +4,7 @@
 
 Prints
 (a) click level, one single-downlink link at R = 1e7 pairs/s (satellite end
-    kappa_sat = 0.5 -> 5e6 clicks/s; ground end at 45 deg elevation),
+    sat_detector_efficiency = 0.5 -> 5e6 clicks/s; ground end at 45 deg elevation),
     emission through coincidence tables, as a real-time factor on one core;
 (b) count level in cell-runs per second (one cell-run = one grid point's
     one-run table and its S), for a whole-Earth 1 deg snapshot and for
@@ -27,8 +27,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from bellshadow_ros.core import bell, clicks, coincidence, counts, scenarios  # noqa: E402
-from bellshadow_ros.core.channel import Hardware, light_time_s  # noqa: E402
+from bellshadow_ros.core.physics import bell, clicks, coincidence, rates, scenarios, streams, tables  # noqa: E402,E501
+from bellshadow_ros.core.physics.channel import Hardware, light_time_s  # noqa: E402
 
 R_EARTH_M = 6371e3
 
@@ -51,9 +51,9 @@ def bench_click(seconds, t_acq_s):
     link = clicks.LinkState(float(b.eta_a), float(b.eta_b), 0.0, lt, 0.0, 1.5e-5)
     t0 = time.perf_counter()
     n_clicks = n_coinc = 0
-    for w in clicks.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
+    for w in streams.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
                                    float(b.noise_a_hz), float(b.noise_b_hz)):
-        c = coincidence.window_coincidences(rng, w, st, hw.tau_c_s)
+        c = coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s)
         n_clicks += w.a.times_ps.size + w.b.times_ps.size
         n_coinc += int(c.table.sum())
     dt = time.perf_counter() - t0
@@ -86,13 +86,13 @@ def bench_counts(repeats=3):
     for n_coinc in (1.0, 30.0, 300.0, 3000.0):
         g = 20000
         eta_b = np.full(g, n_coinc / (1e7 * 0.5 * 1e-3))
-        b = counts.LinkBudget(np.full(g, 0.5), eta_b, np.full(g, 100.0), np.full(g, 1100.0), 1.0)
+        b = rates.LinkBudget(np.full(g, 0.5), eta_b, np.full(g, 100.0), np.full(g, 1100.0), 1.0)
         cases.append((f"all visible, ~{n_coinc:g} coincidences/run", b, 1e-3, g))
     for label, b, t_acq, g in cases:
         best = np.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
-            tab = counts.sample_budget_tables(rng, b, t_acq, n_runs, st)
+            tab = tables.sample_budget_tables(rng, b, t_acq, n_runs, st)
             s, d = bell.chsh(tab, st)
             best = min(best, time.perf_counter() - t0)
         print(f"(b) count level, {label}: {g * n_runs / best / 1e6:.2f} M cell-runs/s "
@@ -117,8 +117,8 @@ def bench_memory(minutes_list, t_acq_s, rate_hz):
         tracemalloc.start()
         t0 = time.perf_counter()
         total = np.zeros((st.n_a, st.n_b, 2, 2), dtype=np.int64)
-        for w in clicks.stream_windows(rng, link, t_acq_s, st, rate_hz, n_windows=n_win):
-            total += coincidence.window_coincidences(rng, w, st, hw.tau_c_s).table
+        for w in streams.stream_windows(rng, link, t_acq_s, st, rate_hz, n_windows=n_win):
+            total += coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s).table
         dt = time.perf_counter() - t0
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()

@@ -15,10 +15,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bellshadow_ros.core.channel import Hardware  # noqa: E402
-from bellshadow_ros.core.links import LinkModel  # noqa: E402
-from bellshadow_ros.core.orbits import Constellation, timescale, walker  # noqa: E402
-from bellshadow_ros.core.stations import GroundStation, StationRegistry  # noqa: E402
+from bellshadow_ros.core.physics.channel import Hardware  # noqa: E402
+from bellshadow_ros.core.graph.links import LinkModel  # noqa: E402
+from bellshadow_ros.core.earth.orbits import Constellation, timescale, walker  # noqa: E402
+from bellshadow_ros.core.earth.stations import GroundStation, StationRegistry  # noqa: E402
 
 
 def main():
@@ -52,7 +52,7 @@ def main():
           f"satellite states/s")
 
     try:
-        from bellshadow_ros.nodes.convert import links_msg
+        from bellshadow_ros.nodes.common.convert import links_msg
     except ImportError as e:  # messages not built
         print(f"message building skipped: {e}")
         return

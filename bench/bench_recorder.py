@@ -34,7 +34,7 @@ os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(102, 200))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from bellshadow_ros.core.config import load_config  # noqa: E402
-from bellshadow_ros.core.ephemeris import EphemerisModel  # noqa: E402
+from bellshadow_ros.core.graph.ephemeris import EphemerisModel  # noqa: E402
 
 STATIONS = [("nyc", 40.71, -74.01), ("london", 51.51, -0.13), ("tokyo", 35.68, 139.65),
             ("santiago", -33.45, -70.67), ("nairobi", -1.29, 36.82)]
@@ -124,7 +124,7 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                                      GroundStationArray, LinkGeometryArray)
     from bellshadow_ros.launcher import node_command
     from bellshadow_ros.nodes import common
-    from bellshadow_ros.nodes.convert import ephemeris_msg, links_msg, stations_msg, time_msg
+    from bellshadow_ros.nodes.common.convert import ephemeris_msg, links_msg, stations_msg, time_msg
 
     proc = subprocess.Popen(node_command("rerun_recorder", cfg_path), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)

@@ -25,9 +25,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bellshadow_ros.core.grid import make_grid  # noqa: E402
-from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale  # noqa: E402
-from bellshadow_ros.core.shadows import ShadowParams, compute_shadows  # noqa: E402
+from bellshadow_ros.core.earth.grid import make_grid  # noqa: E402
+from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale  # noqa: E402
+from bellshadow_ros.core.shadow import ShadowParams, compute_shadows  # noqa: E402
 
 
 def main(steps, kinds=("latlon", "equal_area")):

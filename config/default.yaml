@@ -3,8 +3,10 @@
 # Sec. V A). The whole graph runs for one pass (900 sim s at 10x: about 90 s of wall time):
 # ephemeris -> link_emulator (count level) -> bell_test, the shadow node, and the Rerun
 # recorder, which saves out/bellshadow.rrd and serves a web viewer on 127.0.0.1.
-# Every key, its unit and its range: bellshadow_ros/core/config.py (SCHEMA); `bellshadow config
-# --defaults` prints them all.
+# Every key, its unit and its range: bellshadow_ros/core/config/schema.py; `bellshadow config
+# --defaults` prints them all. Editors check this file against bellshadow.schema.json (the line
+# below; `bellshadow config --json-schema` prints it).
+# yaml-language-server: $schema=bellshadow.schema.json
 seed: 20261212
 
 time:

@@ -19,7 +19,7 @@ What it does, in the order a real station would:
 
 The clicks: a real station publishes what its time tagger recorded.  This example has no
 telescope, so it stands in for one: it draws its end of each window with the library
-(:func:`bellshadow_ros.core.emulation.click_window`) from the per-window generator
+(:func:`bellshadow_ros.core.graph.window.click_window`) from the per-window generator
 ``(seed, link id, window index)`` that the graph's emulator uses for the satellite's end, so
 that its clicks are correlated with the satellite's as real entangled photons would be.  Replace
 :meth:`StationClient.clicks_for_window` with your time tagger's output.
@@ -39,14 +39,15 @@ from rclpy.parameter import Parameter
 from bellshadow_msgs.msg import (BellTest, BellTestArray, DetectorClicks, GroundStation,
                                  LinkGeometryArray)
 from bellshadow_msgs.srv import RegisterGroundStation
-from bellshadow_ros.core import emulation as em
+from bellshadow_ros.core import graph as em
 from bellshadow_ros.core.config import load_config
-from bellshadow_ros.core.ephemeris import satellites_from_config
-from bellshadow_ros.core.links import hardware_from_config
-from bellshadow_ros.core.stations import station_from_dict
+from bellshadow_ros.core.graph.ephemeris import satellites_from_config
+from bellshadow_ros.core.physics.channel import hardware_from_config
+from bellshadow_ros.core.earth.stations import station_from_dict
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert_links import (STREAM, TOPIC_BELL_TESTS, clicks_msg,
-                                                samples_from_msg, topic_bell, topic_clicks)
+from bellshadow_ros.nodes.common import STREAM, TOPIC_BELL_TESTS, topic_bell, topic_clicks
+from bellshadow_ros.nodes.common.convert import samples_from_msg
+from bellshadow_ros.nodes.common.windows import clicks_msg
 
 
 class StationClient(Node):

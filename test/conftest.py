@@ -1,4 +1,9 @@
-"""Test session set-up: an isolated ROS 2 domain, and helpers to run nodes as processes."""
+"""Test session set-up: an isolated ROS 2 domain, and the fixtures shared by the test modules.
+
+Plain helpers (node processes, probe nodes, ``Inbox``, ``spin_until``, ``free_port``) are in
+``rosproc.py``; the link-graph and rerun-recorder scenes in ``linkgraph.py`` and
+``rerunscene.py``. Test modules import those, never each other.
+"""
 
 import os
 import random
@@ -18,3 +23,25 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 @pytest.fixture
 def repo():
     return REPO
+
+
+def _probe(request):
+    """rclpy in this process with one node named after the test module (test_link_graph ->
+    link_graph_probe). rosproc is imported here, not at the top, so collecting the tests that
+    need no ROS does not import bellshadow_ros.launcher."""
+    from rosproc import start_probe, stop_probe
+    node = start_probe(request.module.__name__.removeprefix("test_") + "_probe")
+    yield node
+    stop_probe(node)
+
+
+@pytest.fixture
+def probe(request):
+    """A probe node for one test (rclpy initialised and shut down around each test)."""
+    yield from _probe(request)
+
+
+@pytest.fixture(scope="module")
+def ros(request):
+    """A probe node shared by the tests of one module."""
+    yield from _probe(request)

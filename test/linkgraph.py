@@ -1,4 +1,7 @@
-"""Shared set-up of the link-graph tests: a synthetic overhead pass, probes, library replay."""
+"""Shared set-up of the link-graph tests: a synthetic overhead pass and library replay.
+
+The probe node that listens to the graph is the ``probe`` fixture (conftest.py); ``Inbox`` is
+in rosproc.py."""
 
 from __future__ import annotations
 
@@ -7,10 +10,10 @@ import copy
 import numpy as np
 import yaml
 
-from bellshadow_ros.core import emulation as em
+from bellshadow_ros.core import graph as em
 from bellshadow_ros.core.config import load_config
-from bellshadow_ros.core.ephemeris import EphemerisModel
-from bellshadow_ros.core.links import hardware_from_config
+from bellshadow_ros.core.graph.ephemeris import EphemerisModel
+from bellshadow_ros.core.physics.channel import hardware_from_config
 
 # The default ring passes overhead New York City about 480 s after 00:00 (86 deg elevation),
 # visible from about 140 s to 810 s.  Sim time starts at 00:01:00: 80 sim s for the nodes to discover each other first.
@@ -40,12 +43,6 @@ def write_config(tmp_path, **overrides) -> str:
     path = tmp_path / "link_graph.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return str(path)
-
-
-class Inbox:
-    def __init__(self, node, msg_type, topic, qos):
-        self.msgs = []
-        self.sub = node.create_subscription(msg_type, topic, self.msgs.append, qos)
 
 
 class Library:
@@ -115,4 +112,4 @@ class Library:
         return em.coincide_window(self.cfg["seed"], link_id, k,
                                   (*w.a, wl.light_time_a_s, wl.light_time_rate_a),
                                   (*w.b, wl.light_time_b_s, wl.light_time_rate_b),
-                                  settings, self.phys.tau_c_s)
+                                  settings, self.phys.coincidence_window_s)

@@ -1,9 +1,14 @@
-"""Run bellshadow nodes as separate processes in tests, and talk to them from this one."""
+"""Run bellshadow nodes as separate processes in tests, and talk to them from this one.
+
+rclpy is imported only inside the helpers that use it, so conftest.py can import this module
+lazily and tests that need no ROS never load it.
+"""
 
 from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -58,6 +63,36 @@ class NodeProcess:
     def kill9(self) -> None:
         os.kill(self.proc.pid, signal.SIGKILL)
         self.proc.wait(timeout=5)
+
+
+def start_probe(name: str):
+    """``rclpy.init()`` in this process and one plain node, ``name``, to listen and publish from."""
+    import rclpy
+    from rclpy.node import Node
+    rclpy.init()
+    return Node(name)
+
+
+def stop_probe(node) -> None:
+    """Undo :func:`start_probe`: destroy ``node`` and shut rclpy down."""
+    import rclpy
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+class Inbox:
+    """Every message of one topic heard by ``node``, in arrival order, in ``msgs``."""
+
+    def __init__(self, node, msg_type, topic, qos):
+        self.msgs = []
+        self.sub = node.create_subscription(msg_type, topic, self.msgs.append, qos)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def spin_until(node, predicate, timeout_s: float) -> bool:

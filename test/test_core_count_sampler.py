@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bellshadow_ros.core import counts
-from bellshadow_ros.core.bell import Settings
+from bellshadow_ros.core.physics import rates, sampler, tables
+from bellshadow_ros.core.physics.bell import Settings
 
 GROUPS = [np.array([0, 3, 4, 7, 8, 11, 13, 14]), np.array([1, 2, 5, 6, 9, 10, 12, 15])]
 
@@ -73,7 +73,7 @@ def test_constant_means_each_cell_poisson(lam_lo, lam_hi):
     rng = np.random.default_rng(11)
     n_points, n_runs = 400, 30
     lam = np.stack([np.full((n_points, n_runs), lam_hi), np.full((n_points, n_runs), lam_lo)])
-    x = counts._sample_cells(rng, list(lam), GROUPS, 16)
+    x = sampler.sample_cells(rng, list(lam), GROUPS, 16)
     assert x.shape == (n_points, n_runs, 16) and x.dtype == np.int64
     full = np.empty((n_points, n_runs, 16))
     for g, m in zip(GROUPS, lam):
@@ -96,7 +96,7 @@ def test_means_moving_over_the_runs(offset, slope):
     if not offset:
         ramp = ramp / slope  # from 0.05 / 60 to 0.05 * 59 / 60: the excess is all there is
     lam = [scale * ramp, 0.3 * scale * ramp[:, ::-1]]
-    x = counts._sample_cells(rng, lam, GROUPS, 16)
+    x = sampler.sample_cells(rng, lam, GROUPS, 16)
     full = np.empty((n_points, n_runs, 16))
     for g, m in zip(GROUPS, lam):
         full[..., g] = m[..., None]
@@ -116,7 +116,7 @@ def test_mixed_points_and_odd_run_counts():
     lam_pts = np.array([0.0, 1e-3, 0.5, 4.0, 30.0, 150.0] * 100)
     for n_runs in (21, 1):
         lam = [np.repeat(lam_pts[:, None], n_runs, 1), np.repeat(0.5 * lam_pts[:, None], n_runs, 1)]
-        x = counts._sample_cells(rng, lam, GROUPS, 16)
+        x = sampler.sample_cells(rng, lam, GROUPS, 16)
         full = np.empty((lam_pts.size, n_runs, 16))
         for g, m in zip(GROUPS, lam):
             full[..., g] = m[..., None]
@@ -125,9 +125,9 @@ def test_mixed_points_and_odd_run_counts():
             sel = lam_pts == v
             _check_law(x[sel], full[sel])
     st = Settings((0.0, 45.0), (-22.5, 22.5), (0.7, 0.3), (0.6, 0.4))
-    tab = counts.sample_tables(rng, 0.5, 0.02, 100.0, 1e3, 2e-3, 20000, st)
-    r = counts.coincidence_rates(0.5, 0.02, 100.0, 1e3)
-    m = counts.cell_means(r.true_hz * 2e-3, r.accidental_hz * 2e-3, st)
+    tab = tables.sample_tables(rng, 0.5, 0.02, 100.0, 1e3, 2e-3, 20000, st)
+    r = rates.coincidence_rates(0.5, 0.02, 100.0, 1e3)
+    m = rates.cell_means(r.true_hz * 2e-3, r.accidental_hz * 2e-3, st)
     _check_law(tab.reshape(1, 20000, 16), np.broadcast_to(m.reshape(1, 1, 16), (1, 20000, 16)))
 
 
@@ -137,9 +137,9 @@ def test_per_run_tables_follow_cell_means():
     st = Settings.chsh()
     n_runs = 30
     eta_b = np.linspace(2e-3, 3e-3, n_runs)[None, :] * np.linspace(0.5, 1.5, 500)[:, None]
-    tab = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
-    r = counts.coincidence_rates(0.5, eta_b, 100.0, 2e3)
-    m = counts.cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
+    tab = tables.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
+    r = rates.coincidence_rates(0.5, eta_b, 100.0, 2e3)
+    m = rates.cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
     _check_law(tab.reshape(500, n_runs, 16), m.reshape(500, n_runs, 16))
 
 
@@ -148,18 +148,18 @@ def test_split_helpers_exact_small_cases():
     the bit-sliced split conserves every total and is uniform over its parts."""
     rng = np.random.default_rng(15)
     for n in (1, 37, 64, 65, 200, 512, 513, 5000):
-        h = counts._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
+        h = sampler._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
         assert abs(h.mean() - n / 2) < 5 * np.sqrt(n / 4 / h.size)
         assert abs(h.var() / (n / 4) - 1) < 6 * np.sqrt(2 / h.size)
         assert h.min() >= 0 and h.max() <= n
     tot = rng.integers(0, 65, 5000).astype(np.uint64)
-    parts = counts._bitslice_split(rng, tot, 3)
+    parts = sampler._bitslice_split(rng, tot, 3)
     assert parts.shape == (8, 5000)
     np.testing.assert_array_equal(parts.sum(axis=0), tot.astype(np.int64))
     frac = parts.sum(axis=1) / tot.sum()
     assert np.abs(frac - 1 / 8).max() < 5 * np.sqrt(1 / 8 * 7 / 8 / tot.sum())
     big = np.array([0, 64, 65, 3000, 100000], dtype=np.uint64)
-    s = counts._split_equal(rng, big, 5)
+    s = sampler._split_equal(rng, big, 5)
     np.testing.assert_array_equal(s.sum(axis=0), big.astype(np.int64))
 
 
@@ -171,19 +171,19 @@ def test_pair_tables_have_the_law_of_summed_full_tables():
     st = Settings.chsh()
     n_runs = 30
     eta_b = np.linspace(2e-3, 3e-3, n_runs)[None, :] * np.linspace(0.2, 2.0, 600)[:, None]
-    tab = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True,
+    tab = tables.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True,
                                pairs=True)
     assert tab.shape == (600, n_runs, 2, 2, 2)
-    r = counts.coincidence_rates(0.5, eta_b, 100.0, 2e3)
-    h = counts.half_cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
+    r = rates.coincidence_rates(0.5, eta_b, 100.0, 2e3)
+    h = rates.half_cell_means(r.true_hz * 1e-3, r.accidental_hz * 1e-3, st)
     _check_law(tab.reshape(600, n_runs, 8), 2.0 * h.reshape(600, n_runs, 8))
-    from bellshadow_ros.core import bell
-    full = counts.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
+    from bellshadow_ros.core.physics import bell
+    full = tables.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, n_runs, st, per_run=True)
     st_key = Settings((0.0, 45.0), (0.0, 22.5), key_a=(0,), key_b=(0,))
     for settings in (st, st_key):
         a = bell.bell_test(full, settings, 1.0, 1e-3)
         b = bell.bell_test(bell.pair_counts(full, settings), settings, 1.0, 1e-3, pairs=True)
-        for f in ("s", "defined", "s_mean", "sigma_s", "n_undefined", "passed", "qber",
+        for f in ("s", "defined", "s_mean", "s_sigma", "n_undefined", "passed", "qber",
                   "qber_run_mean", "n_key", "coincidences_per_run", "coincidence_rate_hz"):
             np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
     assert np.isfinite(a.qber).all()
@@ -194,14 +194,14 @@ def test_a_32_bit_generator_gives_the_same_law():
     coin-flip halves, bit-sliced splits and whole tables keep their law."""
     rng = np.random.Generator(np.random.MT19937(17))
     for n in (64, 200):
-        h = counts._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
+        h = sampler._binomial_half(rng, np.full(20000, n, dtype=np.uint64)).astype(float)
         assert abs(h.mean() - n / 2) < 5 * np.sqrt(n / 4 / h.size)
         assert abs(h.var() / (n / 4) - 1) < 6 * np.sqrt(2 / h.size)
-    parts = counts._bitslice_split(rng, np.full(5000, 64, dtype=np.uint64), 3)
+    parts = sampler._bitslice_split(rng, np.full(5000, 64, dtype=np.uint64), 3)
     frac = parts.sum(axis=1) / parts.sum()
     assert np.abs(frac - 1 / 8).max() < 5 * np.sqrt(1 / 8 * 7 / 8 / parts.sum())
     lam = np.stack([np.full((400, 30), 3.0), np.full((400, 30), 0.7)])
-    x = counts._sample_cells(rng, list(lam), GROUPS, 16)
+    x = sampler.sample_cells(rng, list(lam), GROUPS, 16)
     full = np.empty((400, 30, 16))
     for g, m in zip(GROUPS, lam):
         full[..., g] = m[..., None]

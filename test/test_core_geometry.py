@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from skyfield.api import wgs84
 
-from bellshadow_ros.core.geometry import (C_MPS, WGS84_A_M, ecef_to_geodetic, enu_basis,
+from bellshadow_ros.core.units import SPEED_OF_LIGHT_M_S
+from bellshadow_ros.core.earth.geometry import (WGS84_A_M, ecef_to_geodetic, enu_basis,
                                           geodetic_to_ecef, ground_links, line_of_sight_clear)
-from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
 
 A = WGS84_A_M
 
@@ -45,7 +46,7 @@ def test_elevation_azimuth_visibility_hand_computed():
     np.testing.assert_allclose(np.degrees(g.elevation_rad), [90, 45, 0, -45, 30], atol=1e-9)
     np.testing.assert_allclose(np.degrees(g.azimuth_rad[1:]), [90, 0, 0, 270], atol=1e-9)
     np.testing.assert_allclose(g.range_m[:3], [500e3, 100e3 * math.sqrt(2), 300e3], rtol=1e-12)
-    np.testing.assert_allclose(g.light_time_s, g.range_m / C_MPS)
+    np.testing.assert_allclose(g.light_time_s, g.range_m / SPEED_OF_LIGHT_M_S)
     visible = g.elevation_rad >= 0.0
     assert visible.tolist() == [True, True, True, False, True]
     # Moving straight up at 1 km/s: the range grows at 1 km/s; moving sideways: no range rate.

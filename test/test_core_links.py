@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from bellshadow_ros.core import channel
-from bellshadow_ros.core.links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel
-from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
-from bellshadow_ros.core.stations import GroundStation, StationRegistry
+from bellshadow_ros.core.physics import channel
+from bellshadow_ros.core.graph.links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel
+from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.earth.stations import GroundStation, StationRegistry
 
 
 def test_every_pair_with_visibility_and_transmittance_split():
@@ -26,10 +26,10 @@ def test_every_pair_with_visibility_and_transmittance_split():
     k = by_id["ring_00__under"]
     assert links.visible[k] and links.range_m[k] == pytest.approx(state.altitude_m[0], abs=1.0)
     assert np.degrees(links.elevation_rad[k]) == pytest.approx(90.0, abs=0.01)
-    # Overhead: eta_fs at 500 km, eta_atm = eta_zen, eta_det = kappa_gs.
+    # Overhead: eta_fs at 500 km, eta_atm = eta_zenith, eta_det = detector_efficiency.
     assert links.eta_diffraction[k] == pytest.approx(
-        channel.eta_fs(links.range_m[k], hw.r_sat_m, 0.60, hw.wavelength_m))
-    assert links.eta_atmosphere[k] == pytest.approx(hw.eta_zen, rel=1e-6)
+        channel.eta_fs(links.range_m[k], hw.sat_telescope_radius_m, 0.60, hw.wavelength_m))
+    assert links.eta_atmosphere[k] == pytest.approx(hw.eta_zenith, rel=1e-6)
     assert links.eta_total[k] == pytest.approx(
         links.eta_diffraction[k] * links.eta_atmosphere[k] * 0.5)
     assert not links.visible[by_id["ring_00__masked"]]      # below its 89 deg mask
@@ -43,4 +43,4 @@ def test_every_pair_with_visibility_and_transmittance_split():
             timescale().utc(2026, 6, 21)), StationRegistry())
     # 12-ring: 30 deg neighbours see each other (chord 163+ km up), 60 deg ones do not.
     assert two.visible.sum() == 12
-    assert (two.eta_atmosphere == 1.0).all() and (two.eta_detector == hw.kappa_sat).all()
+    assert (two.eta_atmosphere == 1.0).all() and (two.eta_detector == hw.sat_detector_efficiency).all()

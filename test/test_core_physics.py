@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from bellshadow_ros.core import bell, channel, clicks, coincidence, counts, noise, scenarios
-from bellshadow_ros.core.bell import Settings
+from bellshadow_ros.core.earth.time import timescale
+from bellshadow_ros.core.physics import (bell, channel, clicks, coincidence, noise, rates, scenarios,
+                                        streams, tables)
+from bellshadow_ros.core.physics.bell import Settings
 
 from conftest import REPO
 
@@ -63,9 +65,9 @@ def test_uplink_weaker_than_downlink():
     eta_down = down.eta_a * down.eta_b
     eta_up = up.eta_a * up.eta_b
     assert np.all(eta_up < eta_down)
-    # the paper's eta_down = eta_fs eta_atm kappa_sat kappa_gs at zenith: 0.34991 * 0.5 * 0.25
+    # the paper's eta_down = eta_fs eta_atm sat_detector_efficiency detector_efficiency at zenith: 0.34991 * 0.5 * 0.25
     assert eta_down[0] == pytest.approx(0.34991 * 0.5 * 0.25, rel=1e-4)
-    # double downlink: no kappa_sat anywhere
+    # double downlink: no sat_detector_efficiency anywhere
     dd = scenarios.double_downlink(500e3, 0.0, 500e3, 0.0, hw)
     assert dd.eta_a == pytest.approx(0.34991 * 0.5 * 0.5, rel=1e-4)
 
@@ -75,12 +77,12 @@ def test_uplink_weaker_than_downlink():
 def test_noise_rates_and_sun():
     assert noise.noise_rate_hz(1e3, 100.0, receives=True) == pytest.approx(1100.0)
     assert noise.noise_rate_hz(1e3, 100.0, receives=False) == pytest.approx(100.0)
-    with pytest.raises(ValueError, match="background_hz"):
+    with pytest.raises(ValueError, match="background_rate_hz"):
         noise.noise_rate_hz(-1.0, 100.0)
     bkg = noise.background_from_sun_hz(np.radians([-30.0, -9.0, 10.0]), night_hz=1e3, day_hz=1e5)
     assert bkg[0] == pytest.approx(1e3) and bkg[2] == pytest.approx(1e5)
     assert bkg[1] == pytest.approx(1e4, rel=1e-9)  # halfway through twilight, geometric
-    ts = noise.timescale()
+    ts = timescale()
     t = ts.utc(2024, 6, 20, 12, 0)
     # near the June solstice at 12:00 UTC the Sun is close to the zenith at (23.4 N, ~2 E)
     el = noise.sun_elevation_rad(t, np.array([23.44, -66.0, 0.0]), np.array([2.0, 2.0, 180.0]))
@@ -99,8 +101,8 @@ def test_ideal_singlet_and_settings_order():
     wrong = Settings.chsh(angles_b_deg=(22.5, -22.5))  # b1 = +22.5 first
     assert abs(bell.ideal_chsh(wrong)) < 1e-12
     rng = np.random.default_rng(11)
-    tab = counts.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 1e-3, 200, wrong, source_rate_hz=1e6,
-                               tau_c_s=0.0)
+    tab = tables.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 1e-3, 200, wrong, source_rate_hz=1e6,
+                               coincidence_window_s=0.0)
     s, d = bell.chsh(tab, wrong)
     assert d.all() and abs(s.mean()) < 5 * s.std(ddof=1) / np.sqrt(s.size)
 
@@ -108,11 +110,11 @@ def test_ideal_singlet_and_settings_order():
 def test_no_loss_no_noise_count_level():
     rng = np.random.default_rng(1)
     st = Settings.qkd()
-    tab = counts.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 1e-3, 400, st, source_rate_hz=1e6,
-                               tau_c_s=0.0)
+    tab = tables.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 1e-3, 400, st, source_rate_hz=1e6,
+                               coincidence_window_s=0.0)
     bt = bell.bell_test(tab, st, n_sigma=3.0, t_acq_s=1e-3)
     assert bt.n_undefined == 0 and bt.passed
-    assert abs(bt.s_mean - SQRT8) < 5 * bt.sigma_s / np.sqrt(400)
+    assert abs(bt.s_mean - SQRT8) < 5 * bt.s_sigma / np.sqrt(400)
     assert bt.qber == 0.0
     assert bt.coincidence_rate_hz == pytest.approx(1e6, rel=0.01)
 
@@ -125,10 +127,10 @@ def test_no_loss_no_noise_click_level():
     for k in range(40):
         w = clicks.simulate_window(rng, 1.0, 1.0, 0.01, st, source_rate_hz=1e5, t_start_s=0.01 * k,
                                    light_time_b_s=1.7e-3, light_time_rate_b=-2e-5)
-        tabs.append(coincidence.window_coincidences(rng, w, st, tau_c_s=1e-10).table)
+        tabs.append(coincidence.window_coincidences(rng, w, st, coincidence_window_s=1e-10).table)
     bt = bell.bell_test(np.array(tabs), st)
     assert bt.n_undefined == 0
-    assert abs(bt.s_mean - SQRT8) < 5 * bt.sigma_s / np.sqrt(40) + 0.01
+    assert abs(bt.s_mean - SQRT8) < 5 * bt.s_sigma / np.sqrt(40) + 0.01
     assert bt.qber < 1e-3
     assert bt.coincidences_per_run == pytest.approx(1000, rel=0.05)
 
@@ -163,37 +165,37 @@ def test_count_level_mean_and_sigma(point):
     rng = np.random.default_rng(7)
     st = Settings.chsh()
     n_runs = 4000
-    tab = counts.sample_tables(rng, ea, eb, na, nb, t_acq, n_runs, st, source_rate_hz=r,
-                               tau_c_s=tau, model=model, visibility=v0)
-    rates = counts.coincidence_rates(ea, eb, na, nb, r, tau, model)
-    v = counts.expected_visibility(rates, v0)
+    tab = tables.sample_tables(rng, ea, eb, na, nb, t_acq, n_runs, st, source_rate_hz=r,
+                               coincidence_window_s=tau, accidental_model=model, visibility=v0)
+    link_rates = rates.coincidence_rates(ea, eb, na, nb, r, tau, model)
+    v = rates.expected_visibility(link_rates, v0)
     bt = bell.bell_test(tab, st)
     assert bt.n_undefined == 0
-    assert abs(bt.s_mean - SQRT8 * v) < 5 * bt.sigma_s / np.sqrt(n_runs)
-    mu_pair = (rates.true_hz + rates.accidental_hz) * t_acq / 4.0
+    assert abs(bt.s_mean - SQRT8 * v) < 5 * bt.s_sigma / np.sqrt(n_runs)
+    mu_pair = (link_rates.true_hz + link_rates.accidental_hz) * t_acq / 4.0
     e = bell.correlation(st, v)
     sig2 = sum((1 - e[i, j] ** 2) * _expected_inv_n(mu_pair) for i in range(2) for j in range(2))
-    assert bt.sigma_s == pytest.approx(np.sqrt(sig2), rel=0.06)
+    assert bt.s_sigma == pytest.approx(np.sqrt(sig2), rel=0.06)
     assert 0.2 < v < 1.0
 
 
 def test_paper_model_rates():
-    r = counts.coincidence_rates(0.5, 0.01, 100.0, 1100.0, 1e7, 1e-9, model="paper")
+    r = rates.coincidence_rates(0.5, 0.01, 100.0, 1100.0, 1e7, 1e-9, accidental_model="paper")
     assert r.true_hz == pytest.approx(1e7 * 0.5 * 0.01)
     assert r.accidental_hz == pytest.approx(0.5 * 1100 + 0.01 * 100 + 100 * 1100 / 1e7)
-    p = counts.coincidence_rates(0.5, 0.01, 100.0, 1100.0, 1e7, 1e-9, model="physical")
+    p = rates.coincidence_rates(0.5, 0.01, 100.0, 1100.0, 1e7, 1e-9, accidental_model="physical")
     assert p.accidental_hz == pytest.approx((5e6 + 100) * (1e5 + 1100) * 1e-9)
     # multi-pair floor: V <= 1 / (1 + R tau_c) without any noise
-    q = counts.coincidence_rates(1.0, 1.0, 0.0, 0.0, 1e7, 1e-9)
-    assert counts.expected_visibility(q) == pytest.approx(1 / 1.01)
+    q = rates.coincidence_rates(1.0, 1.0, 0.0, 0.0, 1e7, 1e-9)
+    assert rates.expected_visibility(q) == pytest.approx(1 / 1.01)
 
 
 def test_strict_rule_undefined_runs():
     st = Settings.chsh()
     rng = np.random.default_rng(5)
     # 2-4 coincidences per run: many runs lack a setting pair
-    tab = counts.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 3e-6, 30, st, source_rate_hz=1e6,
-                               tau_c_s=0.0)
+    tab = tables.sample_tables(rng, 1.0, 1.0, 0.0, 0.0, 3e-6, 30, st, source_rate_hz=1e6,
+                               coincidence_window_s=0.0)
     bt = bell.bell_test(tab, st, n_sigma=0.0)
     s, d = bell.chsh(tab, st)
     assert bt.n_undefined == (~d).sum() > 0
@@ -246,7 +248,7 @@ def _click_runs(rng, pt, st, n_runs):
         return clicks.LinkState(ea, eb, 0.0, 2e-3 + 2e-5 * t, 0.0, 2e-5)
 
     tabs = [coincidence.window_coincidences(rng, w, st, tau).table
-            for w in clicks.stream_windows(rng, link, t_acq, st, r, na, nb, n_windows=n_runs,
+            for w in streams.stream_windows(rng, link, t_acq, st, r, na, nb, n_windows=n_runs,
                                            jitter_a_s=jit, jitter_b_s=jit, visibility=v0,
                                            rotation_rad=rot)]
     return np.array(tabs)
@@ -269,8 +271,8 @@ def test_click_level_equivalent_to_count_level():
     for pt in EQUIV_POINTS:
         name, r, ea, eb, na, nb, tau, t_acq, v0, rot, jit = pt
         tc = _click_runs(rng, pt, st, N_CLICK_RUNS)
-        tn = counts.sample_tables(rng, ea, eb, na, nb, t_acq, 2000, st, source_rate_hz=r,
-                                  tau_c_s=tau, visibility=v0, rotation_rad=rot,
+        tn = tables.sample_tables(rng, ea, eb, na, nb, t_acq, 2000, st, source_rate_hz=r,
+                                  coincidence_window_s=tau, visibility=v0, rotation_rad=rot,
                                   jitter_a_s=jit, jitter_b_s=jit)
         sc, dc = bell.chsh(tc, st)
         sn, dn = bell.chsh(tn, st)
@@ -286,8 +288,8 @@ def test_click_level_equivalent_to_count_level():
         p_n = stats.ttest_ind(tc.sum(axis=(1, 2, 3, 4)), tn.sum(axis=(1, 2, 3, 4)),
                               equal_var=False).pvalue
         assert p_n > ALPHA / n_tests, f"{name}: coincidence counts differ (p = {p_n:.2e})"
-        rates = counts.coincidence_rates(ea, eb, na, nb, r, tau, jitter_a_s=jit, jitter_b_s=jit)
-        vis.append(float(counts.expected_visibility(rates, v0)))
+        link_rates = rates.coincidence_rates(ea, eb, na, nb, r, tau, jitter_a_s=jit, jitter_b_s=jit)
+        vis.append(float(rates.expected_visibility(link_rates, v0)))
     assert max(vis) > 0.95 and min(vis) < 0.4
 
 
@@ -297,13 +299,13 @@ def test_swap_scales_with_p_sw():
     rng = np.random.default_rng(9)
     st = Settings.chsh()
     s_means = []
-    for p_sw in (1.0, 0.9, 0.75, 0.5):
-        b = scenarios.swapped_downlinks(600e3, np.radians(20.0), 800e3, np.radians(40.0), p_sw)
-        mu_a, mu_b, v = counts.swap_pair_law(b, 1e-3)
-        tab = counts.sample_budget_tables(rng, b, 1e-3, 3000, st)
+    for swap_probability in (1.0, 0.9, 0.75, 0.5):
+        b = scenarios.swap(600e3, np.radians(20.0), 800e3, np.radians(40.0), swap_probability)
+        mu_a, mu_b, v = rates.swap_pair_law(b, 1e-3)
+        tab = tables.sample_budget_tables(rng, b, 1e-3, 3000, st)
         bt = bell.bell_test(tab, st)
         assert bt.n_undefined == 0
-        assert abs(bt.s_mean - SQRT8 * v) < 5 * bt.sigma_s / np.sqrt(3000)
+        assert abs(bt.s_mean - SQRT8 * v) < 5 * bt.s_sigma / np.sqrt(3000)
         # coincidences per run: min of the two downlinks' heralded pairs
         assert bt.coincidences_per_run <= min(mu_a, mu_b) * 1.01
         s_means.append(bt.s_mean)
@@ -325,25 +327,25 @@ def test_scenarios_vectorised_over_grid():
     zen = rng.uniform(0, np.pi, (18, 36))
     b = scenarios.single_downlink(range_m, zen)
     assert b.eta_b.shape == (18, 36) and (b.eta_b[zen >= np.pi / 2] == 0).all()
-    tab = counts.sample_budget_tables(rng, b, 1e-3, 30)
+    tab = tables.sample_budget_tables(rng, b, 1e-3, 30)
     assert tab.shape == (18, 36, 30, 2, 2, 2, 2)
     # geometry moving between runs: trailing runs axis
     eta = np.linspace(0.01, 0.05, 30)[None, :] * np.ones((4, 1))
-    tab = counts.sample_tables(rng, 0.5, eta, 100.0, 1e3, 1e-3, 30, per_run=True)
+    tab = tables.sample_tables(rng, 0.5, eta, 100.0, 1e3, 1e-3, 30, per_run=True)
     assert tab.shape == (4, 30, 2, 2, 2, 2)
     per_run = tab.sum(axis=(0, 2, 3, 4, 5))
     assert per_run[-5:].sum() > 3 * per_run[:5].sum()
     with pytest.raises(ValueError, match="per_run"):
-        counts.sample_tables(rng, 0.5, np.ones((4, 7)) * 0.01, 0, 0, 1e-3, 30, per_run=True)
+        tables.sample_tables(rng, 0.5, np.ones((4, 7)) * 0.01, 0, 0, 1e-3, 30, per_run=True)
 
 
 # ---------------------------------------------------------------- reproducibility, bad input
 
 def test_same_seed_same_numbers():
     st = Settings.qkd()
-    a = counts.sample_tables(np.random.default_rng(3), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
-    b = counts.sample_tables(np.random.default_rng(3), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
-    c = counts.sample_tables(np.random.default_rng(4), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
+    a = tables.sample_tables(np.random.default_rng(3), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
+    b = tables.sample_tables(np.random.default_rng(3), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
+    c = tables.sample_tables(np.random.default_rng(4), 0.5, [0.01, 0.02], 100, 1e3, 1e-3, 30, st)
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
     def run(seed):
@@ -361,15 +363,15 @@ def test_same_seed_same_numbers():
 def test_bad_input_raises_named_value_error():
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="noise_a_hz"):
-        counts.sample_tables(rng, 0.5, 0.1, -1.0, 0.0, 1e-3, 10)
+        tables.sample_tables(rng, 0.5, 0.1, -1.0, 0.0, 1e-3, 10)
     with pytest.raises(ValueError, match="eta_b"):
-        counts.sample_tables(rng, 0.5, np.nan, 0.0, 0.0, 1e-3, 10)
+        tables.sample_tables(rng, 0.5, np.nan, 0.0, 0.0, 1e-3, 10)
     with pytest.raises(ValueError, match="eta_a"):
-        counts.sample_tables(rng, 1.5, 0.1, 0.0, 0.0, 1e-3, 10)
+        tables.sample_tables(rng, 1.5, 0.1, 0.0, 0.0, 1e-3, 10)
     with pytest.raises(ValueError, match="n_runs"):
-        counts.sample_tables(rng, 0.5, 0.1, 0.0, 0.0, 1e-3, 0)
+        tables.sample_tables(rng, 0.5, 0.1, 0.0, 0.0, 1e-3, 0)
     with pytest.raises(ValueError, match="rng"):
-        counts.sample_tables(np.random, 0.5, 0.1, 0.0, 0.0, 1e-3, 10)
+        tables.sample_tables(np.random, 0.5, 0.1, 0.0, 0.0, 1e-3, 10)
     with pytest.raises(ValueError, match="range_m"):
         channel.eta_fs(np.array([1e5, np.nan]), 0.1, 0.6)
     with pytest.raises(ValueError, match="zenith_rad"):
@@ -391,8 +393,8 @@ def test_bad_input_raises_named_value_error():
         Settings(probs_b=(0.7, 0.7))
     with pytest.raises(ValueError, match="tables"):
         bell.chsh(np.zeros((3, 2, 2)), Settings.chsh())
-    with pytest.raises(ValueError, match="p_sw"):
-        scenarios.swapped_downlinks(5e5, 0.0, 5e5, 0.0, 1.2)
+    with pytest.raises(ValueError, match="swap_probability"):
+        scenarios.swap(5e5, 0.0, 5e5, 0.0, 1.2)
 
 
 def test_coincidence_finder_rules():
@@ -423,8 +425,8 @@ def test_click_window_of_a_link_near_the_horizon():
     regression that loops (geometric gaps overflowing at tiny probabilities) fails, not hangs."""
     code = (
         "import numpy as np\n"
-        "from bellshadow_ros.core import clicks, coincidence\n"
-        "from bellshadow_ros.core.bell import Settings\n"
+        "from bellshadow_ros.core.physics import clicks, coincidence\n"
+        "from bellshadow_ros.core.physics.bell import Settings\n"
         "st = Settings.chsh()\n"
         "rng = np.random.default_rng(3)\n"
         "for eta_b in (1e-20, 1e-300, 0.0):\n"

@@ -1,4 +1,4 @@
-"""Whole-Earth shadow engine: grids, visibility, scenarios, the trends of contract §8.
+"""Whole-Earth shadow engine: grids, visibility, scenarios, the trends of docs/physics.md §8.
 
 Every Monte Carlo here has a fixed seed.  One satellite of a polar 500 km ring at its epoch
 (sub-satellite point near 0 N, 91 E) on a 1 deg grid (about 2000 visible cells) unless said.
@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 from dataclasses import replace
 
-from bellshadow_ros.core import shadows as sh
-from bellshadow_ros.core.geometry import enu_basis, ground_links
-from bellshadow_ros.core.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
-from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
-from bellshadow_ros.core.shadows import GroundEnd, ShadowParams, compute_shadow
-from bellshadow_ros.core.stations import GroundStation
+from bellshadow_ros.core import shadow as sh
+from bellshadow_ros.core.earth.visibility import hop_counts, space_link_graph, visible_cells
+from bellshadow_ros.core.physics.scenarios import SUBSATELLITE
+from bellshadow_ros.core.earth.geometry import enu_basis, ground_links
+from bellshadow_ros.core.earth.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
+from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.shadow import GroundEnd, ShadowParams, compute_shadow
+from bellshadow_ros.core.earth.stations import GroundStation
 
 GRID = make_grid(1.0)
 
@@ -26,7 +28,7 @@ def sat():
         float(np.degrees(st.latitude_rad[0])), float(np.degrees(st.longitude_rad[0]))
 
 
-def shadow(sat, scenario="single_downlink", reference=sh.SUBSATELLITE, seed=5, grid=GRID, **kw):
+def shadow(sat, scenario="single_downlink", reference=SUBSATELLITE, seed=5, grid=GRID, **kw):
     p = ShadowParams().with_(**kw)
     return compute_shadow(np.random.default_rng(seed), scenario, "sat", sat[0], sat[1], 0, grid,
                           p, reference)
@@ -58,8 +60,8 @@ def test_bad_grid_and_inputs_are_refused(sat):
         shadow(sat, "triple_downlink")
     with pytest.raises(ValueError, match="t_acq_s"):
         ShadowParams(t_acq_s=0.0)
-    with pytest.raises(ValueError, match="p_sw"):
-        ShadowParams(p_sw=1.5)
+    with pytest.raises(ValueError, match="swap_probability"):
+        ShadowParams(swap_probability=1.5)
     with pytest.raises(ValueError, match="non-finite"):
         compute_shadow(np.random.default_rng(0), "single_downlink", "s", [np.nan, 0, 0],
                        [0, 0, 0], 0, GRID)
@@ -67,7 +69,7 @@ def test_bad_grid_and_inputs_are_refused(sat):
 
 def test_visible_cells_match_brute_force_elevation(sat):
     """The pre-selection by central angle never drops a visible cell."""
-    cells, _ = sh.visible_cells(GRID, sat[0])
+    cells, _ = visible_cells(GRID, sat[0])
     enu = enu_basis(np.radians(GRID.latitude_deg), np.radians(GRID.longitude_deg))
     g = ground_links(sat[0][None, :], sat[1][None, :], GRID.position_m, enu)
     np.testing.assert_array_equal(cells, np.flatnonzero(g.elevation_rad >= 0))
@@ -77,7 +79,7 @@ def test_visible_cells_match_brute_force_elevation(sat):
                                       "swap", "qber", "qcs_precision", "qcs_secure"])
 def test_every_shadow_lies_inside_its_visibility_shadow(sat, scenario):
     s = shadow(sat, scenario, t_acq_s=1e-2)
-    visible, _ = sh.visible_cells(GRID, sat[0])
+    visible, _ = visible_cells(GRID, sat[0])
     assert set(s.cells[s.passed]) <= set(visible)
     assert s.shadow_area_m2 <= s.visibility_area_m2
     assert s.shadow_area_m2 > 0, scenario
@@ -110,19 +112,19 @@ def test_worker_processes_do_not_change_the_shadow(sat, scenario):
         ShadowParams(workers=0)
 
 
-def test_chunking_bounds_memory_and_skipped_cells_cannot_pass(sat):
+def test_small_chunks_give_a_shadow_of_the_same_size_and_skipped_cells_cannot_pass(sat):
     """Small chunks give a valid shadow of the same size; cells skipped by the prescreen have
     a vanishing pass bound and sampling them anyway never passes."""
     small = shadow(sat, max_elements=2000)
     big = shadow(sat)
     assert small.fraction == pytest.approx(big.fraction, abs=0.02)
     assert (~big.sampled).any() and not big.passed[~big.sampled].any()
-    everything = shadow(sat, skip_below=0.0)
+    everything = shadow(sat, skip_below_probability=0.0)
     assert everything.sampled.all()
     assert not everything.passed[~big.sampled].any()
 
 
-# ------------------------------------------------------------------ trends (contract §8)
+# ------------------------------------------------------------------ trends (docs/physics.md §8)
 
 def test_shadow_grows_with_t_acq(sat):
     f = [frac(sat, t_acq_s=t, accidental_model="paper") for t in (1e-4, 1e-3, 1e-2)]
@@ -131,19 +133,19 @@ def test_shadow_grows_with_t_acq(sat):
 
 
 def test_shadow_shrinks_with_background_paper_model(sat):
-    f = [frac(sat, background_hz=b, accidental_model="paper") for b in (1e3, 1e4, 1e5)]
+    f = [frac(sat, background_rate_hz=b, accidental_model="paper") for b in (1e3, 1e4, 1e5)]
     assert f[0] > f[1] > f[2] and f[2] < 0.5 * f[0]
 
 
 def test_shadow_shrinks_with_dark_counts_paper_model(sat):
-    f = [frac(sat, dark_count_hz=d, sat_dark_count_hz=d, accidental_model="paper")
+    f = [frac(sat, dark_count_rate_hz=d, sat_dark_count_rate_hz=d, accidental_model="paper")
          for d in (1e2, 1e4)]
     assert f[0] > 1.15 * f[1]
 
 
 def test_physical_model_background_matters_little(sat):
     """Contract §3: with multi-pair accidentals the background hardly moves the shadow."""
-    f = [frac(sat, background_hz=b, accidental_model="physical") for b in (1e3, 1e5)]
+    f = [frac(sat, background_rate_hz=b, accidental_model="physical") for b in (1e3, 1e5)]
     assert f[1] == pytest.approx(f[0], abs=0.03)
 
 
@@ -157,12 +159,12 @@ def test_shadow_shrinks_with_n_sigma(sat, model):
 def test_no_noise_ample_statistics_fills_all_but_the_horizon(sat, air_mass, lo):
     """No noise, 1 s runs: every cell above 10 deg elevation passes; the cells lost are near
     the horizon, where the air mass kills the link (fraction about 0.62 secz, 0.65 K-Y)."""
-    p = ShadowParams(t_acq_s=1.0, ground=GroundEnd(background_hz=0.0, dark_count_hz=0.0),
-                     sat_dark_count_hz=0.0)
-    p = replace(p, hardware=replace(p.hardware, air_mass_model=air_mass))
+    p = ShadowParams(t_acq_s=1.0, ground=GroundEnd(background_rate_hz=0.0, dark_count_rate_hz=0.0),
+                     sat_dark_count_rate_hz=0.0)
+    p = replace(p, hardware=replace(p.hardware, air_mass=air_mass))
     s = compute_shadow(np.random.default_rng(1), "single_downlink", "s", sat[0], sat[1], 0,
                        GRID, p)
-    _, el = sh.visible_cells(GRID, sat[0])
+    _, el = visible_cells(GRID, sat[0])
     el_deg = np.degrees(el)
     assert s.passed[el_deg >= 10.0].all()
     assert not s.passed[el_deg < 2.0].any()
@@ -188,7 +190,7 @@ def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
     (10 kHz at the reference, 100 Hz elsewhere) is close to (100 Hz, 100 Hz)."""
     def area(ref_bkg, cell_bkg):
         ref = GroundStation("ref", sat[2], sat[3], background_rate_hz=ref_bkg)
-        return shadow(sat, "double_downlink", ref, background_hz=cell_bkg, t_acq_s=1e-2,
+        return shadow(sat, "double_downlink", ref, background_rate_hz=cell_bkg, t_acq_s=1e-2,
                       accidental_model="paper").shadow_area_m2
     asym, high, mid = area(100.0, 1e4), area(1e4, 1e4), area(1e3, 1e3)
     assert abs(asym - high) < abs(asym - mid)
@@ -201,13 +203,13 @@ def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
 def test_swap_shrinks_with_p_sw_and_vanishes_below_threshold(sat):
     """1 kHz background, 100 Hz dark counts, 10 ms: larger than the double downlink at 0.9,
     smaller at 0.75, all but gone at 0.72 (a few cells in 10^4 by fluctuation), gone at 0.71."""
-    kw = dict(background_hz=1e3, dark_count_hz=100.0, sat_dark_count_hz=100.0, t_acq_s=1e-2,
+    kw = dict(background_rate_hz=1e3, dark_count_rate_hz=100.0, sat_dark_count_rate_hz=100.0, t_acq_s=1e-2,
               accidental_model="paper")
     dd = frac(sat, "double_downlink", **kw)
-    f = {p: frac(sat, "swap", p_sw=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.71, 0.7)}
+    f = {p: frac(sat, "swap", swap_probability=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.71, 0.7)}
     assert f[0.9] > dd > f[0.75] > 0
     assert f[0.9] > f[0.8] > f[0.75] > f[0.72]
-    # S <= 2 sqrt 2 p_sw: at 0.72 (S <= 2.04) only rare fluctuations pass, below none
+    # S <= 2 sqrt 2 swap_probability: at 0.72 (S <= 2.04) only rare fluctuations pass, below none
     assert f[0.72] < 0.005 and f[0.71] == 0 and f[0.7] == 0
 
 
@@ -229,9 +231,9 @@ def test_constellation_connectivity_hand_checked():
     r = 6378137.0 + 500e3
     lons = np.radians([0.0, 30.0, 60.0])
     pos = np.stack([r * np.cos(lons), r * np.sin(lons), np.zeros(3)], axis=-1)
-    adj = sh.space_link_graph(pos, 100e3)
+    adj = space_link_graph(pos, 100e3)
     np.testing.assert_array_equal(adj, [[0, 1, 0], [1, 0, 1], [0, 1, 0]])
-    hops = sh.hop_counts(adj)
+    hops = hop_counts(adj)
     np.testing.assert_array_equal(hops, [[0, 1, 2], [1, 0, 1], [2, 1, 0]])
     # station A under satellite 0 only; points B under sat 0, 1, 2, under nobody
     a = np.array([True, False, False])
@@ -242,13 +244,13 @@ def test_constellation_connectivity_hand_checked():
     # cut the 1-2 link: the third point is no longer connected
     adj2 = adj.copy()
     adj2[1, 2] = adj2[2, 1] = False
-    assert sh.connect(a, b, sh.hop_counts(adj2))[0].tolist() == [0, 1, -1, -1]
+    assert sh.connect(a, b, hop_counts(adj2))[0].tolist() == [0, 1, -1, -1]
 
 
 def test_constellation_shadow_of_three_satellites():
     """The same three satellites: stations under each; the reference under satellite 0.
-    Cells under satellite 2 connect over two links (three swaps, p_sw**3); with p_sw = 1
-    they pass, with p_sw = 0.9 (0.73) they cannot: S <= 2 sqrt 2 * 0.73 < 2."""
+    Cells under satellite 2 connect over two links (three swaps, swap_probability**3); with swap_probability = 1
+    they pass, with swap_probability = 0.9 (0.73) they cannot: S <= 2 sqrt 2 * 0.73 < 2."""
     r = 6378137.0 + 500e3
     lons = np.radians([0.0, 30.0, 60.0])
     pos = np.stack([r * np.cos(lons), r * np.sin(lons), np.zeros(3)], axis=-1)
@@ -256,9 +258,9 @@ def test_constellation_shadow_of_three_satellites():
     ref = GroundStation("ref", 0.0, 0.0, background_rate_hz=0.0, dark_count_rate_hz=0.0)
     grid = make_grid(2.0)
 
-    def run(p_sw):
-        p = ShadowParams(t_acq_s=1e-2, p_sw=p_sw, ground=GroundEnd(background_hz=0.0,
-                         dark_count_hz=0.0), sat_dark_count_hz=0.0)
+    def run(swap_probability):
+        p = ShadowParams(t_acq_s=1e-2, swap_probability=swap_probability, ground=GroundEnd(background_rate_hz=0.0,
+                         dark_count_rate_hz=0.0), sat_dark_count_rate_hz=0.0)
         return sh.constellation_shadow(np.random.default_rng(2), ["s0", "s1", "s2"], pos, vel,
                                        0, grid, p, ref)
     s = run(1.0)

@@ -5,20 +5,18 @@ import os
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from bellshadow_msgs.msg import Ephemeris, GroundStation, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core.config import load_config
-from bellshadow_ros.core.ephemeris import EphemerisModel
+from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert import time_ns
+from bellshadow_ros.nodes.common.convert import time_ns
 
-from rosproc import NodeProcess, spin_until
+from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
 CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 20.0},
@@ -33,19 +31,11 @@ def graph(tmp_path_factory):
     path = tmp_path_factory.mktemp("eph") / "config.yaml"
     path.write_text(yaml.safe_dump(CONFIG))
     proc = NodeProcess("ephemeris", str(path))
-    rclpy.init()
-    node = Node("ephemeris_probe")
+    node = start_probe("ephemeris_probe")
     yield proc, node, str(path)
-    node.destroy_node()
-    rclpy.shutdown()
+    stop_probe(node)
     code = proc.stop()
     assert code == 0, proc.output()
-
-
-class Inbox:
-    def __init__(self, node, msg_type, topic, qos):
-        self.msgs = []
-        node.create_subscription(msg_type, topic, self.msgs.append, qos)
 
 
 def test_publishes_ephemeris_links_clock_and_serves_registration(graph):

@@ -9,20 +9,19 @@ import sys
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from bellshadow_msgs.msg import BellTest, CoincidenceCounts
-from bellshadow_ros.core.bell import bell_test
-from bellshadow_ros.core.stations import station_from_dict
+from bellshadow_ros.core.physics.bell import bell_test
+from bellshadow_ros.core.earth.stations import station_from_dict
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert import time_ns
-from bellshadow_ros.nodes.convert_links import STREAM, counts_table, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.convert import time_ns
+from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.windows import counts_table
 
 from conftest import REPO
-from linkgraph import PASS_END_S, Inbox, Library, write_config
-from rosproc import NodeProcess, spin_until
+from linkgraph import PASS_END_S, Library, write_config
+from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
 STATION = dict(id="philly", latitude_deg=39.9526, longitude_deg=-75.1652)
 LINK = "ring_00__philly"
@@ -31,8 +30,7 @@ LINK = "ring_00__philly"
 def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
     path = write_config(tmp_path)
     procs = {n: NodeProcess(n, path) for n in ("link_emulator", "coincidence", "bell_test")}
-    rclpy.init()
-    probe = Node("client_probe")
+    probe = start_probe("client_probe")
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
@@ -66,8 +64,7 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
             client.kill()
             client.wait(timeout=5)
         log.close()
-        probe.destroy_node()
-        rclpy.shutdown()
+        stop_probe(probe)
         for p in procs.values():
             p.stop()
 

@@ -8,30 +8,19 @@ levels, and every window the graph publishes equals the library's replay of that
 from __future__ import annotations
 
 import numpy as np
-import pytest
-import rclpy
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from bellshadow_msgs.msg import BellTest, CoincidenceCounts
-from bellshadow_ros.core.bell import bell_test
+from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert import time_ns
-from bellshadow_ros.nodes.convert_links import STREAM, counts_table, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.convert import time_ns
+from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.windows import counts_table
 
-from linkgraph import Inbox, Library, write_config
-from rosproc import NodeProcess, spin_until
+from linkgraph import Library, write_config
+from rosproc import Inbox, NodeProcess, spin_until
 
 LINK = "ring_00__nyc"
-
-
-@pytest.fixture
-def probe():
-    rclpy.init()
-    node = Node("link_graph_probe")
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
 
 
 def run_pass(probe, path, nodes, end_s=470.0, during=None):

@@ -10,24 +10,22 @@ import math
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 
 from bellshadow_msgs.msg import (BellTest, CoincidenceCounts, DetectorClicks, GroundStation,
                                  GroundStationArray, LinkGeometry, LinkGeometryArray)
-from bellshadow_ros.core import emulation as em
-from bellshadow_ros.core.bell import bell_test
+from bellshadow_ros.core import graph as em
+from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.core.config import load_config
-from bellshadow_ros.core.counts import LinkBudget
-from bellshadow_ros.core.stations import GroundStation as Station
+from bellshadow_ros.core.physics.rates import LinkBudget
+from bellshadow_ros.core.earth.stations import GroundStation as Station
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert import time_msg
-from bellshadow_ros.nodes.convert_links import (STREAM, clicks_msg, counts_msg, counts_table,
-                                                topic_bell, topic_clicks, topic_counts)
+from bellshadow_ros.nodes.common.convert import time_msg
+from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_clicks, topic_counts
+from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg, counts_table
 
-from rosproc import NodeProcess, spin_until
+from rosproc import NodeProcess, spin_until, start_probe, stop_probe
 
 ANGLES = [0.0, 45.0, -22.5, 22.5]
 CONFIG = {
@@ -48,15 +46,13 @@ def graph(tmp_path_factory):
     path = tmp_path_factory.mktemp("inputs") / "config.yaml"
     path.write_text(yaml.safe_dump(CONFIG))
     procs = {n: NodeProcess(n, str(path)) for n in ("link_emulator", "coincidence", "bell_test")}
-    rclpy.init()
-    node = Node("link_inputs_probe")
+    node = start_probe("link_inputs_probe")
     g = Graph(node, load_config(str(path)), procs)
     try:
         g.start()
         yield g
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
+        stop_probe(node)
         for p in procs.values():
             p.stop()
 
@@ -143,7 +139,7 @@ class Graph:
                 "b": clicks_msg(lid, "b", sid, t0, t1, k, seq, 2e-3, 1e-6,
                                 settings.angles_b_deg, *w.b)}
         ref = em.coincide_window(self.cfg["seed"], lid, k, (*w.a, 0.0, 0.0), (*w.b, 2e-3, 1e-6),
-                                 settings, self.phys.tau_c_s)
+                                 settings, self.phys.coincidence_window_s)
         return ends, ref
 
     def counts_window(self, k, seq, rng):

@@ -18,10 +18,10 @@ import time
 import psutil
 import pytest
 
-from rosproc import NodeProcess
-from test_rerun_recorder import free_port, make_config, publish_everything, ros  # noqa: F401
+from conftest import REPO
+from rerunscene import make_config, publish_everything
+from rosproc import NodeProcess, free_port
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CHROMIUM = "/usr/bin/chromium"
 #: Where the last screenshot is copied (for a person to look at).
 SCREENSHOT_COPY = os.path.join(REPO, "out", "rerun_web_viewer.png")

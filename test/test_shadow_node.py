@@ -3,18 +3,15 @@
 import numpy as np
 import psutil
 import pytest
-import rclpy
 import yaml
-from rclpy.node import Node
 
 from bellshadow_msgs.msg import BellShadow, Ephemeris
 from bellshadow_msgs.srv import ComputeShadow
-from bellshadow_ros.core.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.convert import ephemeris_msg, time_msg, time_ns
-from bellshadow_ros.nodes.shadow_node import SERVICE_COMPUTE
+from bellshadow_ros.nodes.common.convert import ephemeris_msg, time_msg, time_ns
 
-from rosproc import NodeProcess, spin_until
+from rosproc import NodeProcess, spin_until, start_probe, stop_probe
 
 START = "2026-06-21T00:00:00Z"
 START_NS = 1782000000 * 1_000_000_000  # 2026-06-21T00:00:00Z
@@ -40,11 +37,9 @@ def graph(tmp_path_factory):
     path = tmp_path_factory.mktemp("shadow") / "config.yaml"
     path.write_text(yaml.safe_dump(CONFIG))
     proc = NodeProcess("shadow", str(path))
-    rclpy.init()
-    node = Node("shadow_probe")
+    node = start_probe("shadow_probe")
     yield proc, node
-    node.destroy_node()
-    rclpy.shutdown()
+    stop_probe(node)
     workers = psutil.Process(proc.pid).children(recursive=True)
     assert any("multiprocessing" in " ".join(w.cmdline()) for w in workers), workers
     code = proc.stop()
@@ -115,7 +110,7 @@ def test_shadows_follow_the_satellite_and_service_computes_on_demand(graph):
         assert msg.reference_id == "subsatellite"
         assert msg.shadow_area_m2 <= msg.visibility_area_m2
 
-    client = node.create_client(ComputeShadow, SERVICE_COMPUTE)
+    client = node.create_client(ComputeShadow, common.SERVICE_COMPUTE)
     assert client.wait_for_service(timeout_sec=10.0)
 
     def call(**kw):
@@ -155,8 +150,7 @@ def test_with_the_ephemeris_node_in_another_process(tmp_path):
                shadow=dict(CONFIG["shadow"], period_s=10.0, scenarios=["single_downlink"]))
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    rclpy.init()
-    node = Node("shadow_probe2")
+    node = start_probe("shadow_probe2")
     got, eph = [], {}
     node.create_subscription(BellShadow, "/shadows/single_downlink", got.append, common.RELIABLE)
     node.create_subscription(Ephemeris, common.TOPIC_EPHEMERIS,
@@ -178,7 +172,6 @@ def test_with_the_ephemeris_node_in_another_process(tmp_path):
             ang = np.arccos(np.clip(centroid(msg) @ unit(*sub), -1, 1))
             assert ang < np.radians(CONFIG["shadow"]["grid_step_deg"])
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
+        stop_probe(node)
         assert ephem.stop() == 0, ephem.output()
         assert shadow.stop() == 0, shadow.output()

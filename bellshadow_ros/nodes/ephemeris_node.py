@@ -22,24 +22,27 @@ from rosgraph_msgs.msg import Clock
 from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 
-from ..core.ephemeris import EphemerisModel
-from ..core.stations import StationError
+from ..core.earth.stations import StationError
+from ..core.graph.ephemeris import EphemerisModel
 from . import common
-from .convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
+from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
+from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
+from .common.params import float_param, load_node_config
+from .common.run import run
 
 
 class EphemerisNode(Node):
 
     def __init__(self):
         super().__init__("ephemeris")
-        cfg = common.load_node_config(self, "constellation, stations, hardware, time")
-        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], common.float_param(
+        cfg = load_node_config(self, "constellation, stations, hardware, time")
+        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], float_param(
             "ephemeris and link-geometry publications per sim second", 1e-3, 100.0))
-        self.declare_parameter("time_scale", cfg["time"]["time_scale"], common.float_param(
+        self.declare_parameter("time_scale", cfg["time"]["time_scale"], float_param(
             "sim seconds per wall second (1: real time)", 1e-3, 1e5))
-        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], common.float_param(
+        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], float_param(
             "/clock publications per wall second", 1.0, 1000.0))
-        self.declare_parameter("duration_s", cfg["time"]["duration_s"], common.float_param(
+        self.declare_parameter("duration_s", cfg["time"]["duration_s"], float_param(
             "sim seconds to run before the node exits with code 0; 0: unbounded", 0.0, 1e9))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -55,14 +58,15 @@ class EphemerisNode(Node):
         self.last_refusal = ""
         self._next_progress_s = 0.0
 
-        self.clock_pub = self.create_publisher(Clock, "/clock", common.CLOCK)
+        self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK)
         self.ephemeris_pub = self.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS,
                                                    common.RELIABLE)
         self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
                                                common.RELIABLE)
         self.stations_pub = self.create_publisher(GroundStationArray,
                                                   common.TOPIC_GROUND_STATIONS, common.LATCHED)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
+                                              common.DIAGNOSTICS)
         self.create_service(RegisterGroundStation, common.SERVICE_REGISTER, self._on_register)
         self.create_timer(1.0 / self.get_parameter("clock_rate_hz").value, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -147,15 +151,15 @@ class EphemerisNode(Node):
                       satellites=len(self.model.constellation),
                       sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}", time_scale=self._scale,
                       last_refusal=self.last_refusal)
-        level = common.WARN if self.counts["skipped_publications"] else common.OK
+        level = WARN if self.counts["skipped_publications"] else OK
         message = ("falling behind: publications skipped" if level else "ok")
-        common.publish_diagnostics(self, self.diag_pub, [
-            common.diagnostic_status(self, "ephemeris", level, message, values)],
+        publish_diagnostics(self, self.diag_pub, [
+            diagnostic_status(self, "ephemeris", level, message, values)],
             self.get_clock().now().to_msg())
 
 
 def main(args=None) -> int:
-    return common.run(EphemerisNode, args)
+    return run(EphemerisNode, args)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """link_emulator: emulates the photon pairs of every visible link of its share of satellites.
 
 On sim time (use_sim_time; /clock from ephemeris). Window k of the schedule
-(:class:`core.emulation.WindowSchedule`) is emulated once sim time has passed its end and a
+(:class:`core.graph.schedule.WindowSchedule`) is emulated once sim time has passed its end and a
 geometry sample at or after its start has arrived; its link state is interpolated between the two
 geometry samples around its start, and its generator is derived from (seed, link id, k), so every
 window is reproducible by the library alone.
@@ -16,6 +16,7 @@ Publishes
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 """
 
+
 from __future__ import annotations
 
 import math
@@ -23,106 +24,59 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks, GroundStationArray, LinkGeometryArray
 
-from ..core import emulation as em
-from ..core.config import ConfigError, load_config
-from ..core.links import hardware_from_config
-from ..core.stations import StationError
+from ..core.config import ConfigError
+from ..core.graph.link_state import GeometryHistory, window_budget
+from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs
+from ..core.graph.window import PhysicsParams, click_window, count_window
+from ..core.physics.channel import hardware_from_config
 from . import common
-from .convert import station_from_msg
-from .convert_links import (STREAM, Stats, clicks_msg, counts_msg, samples_from_msg,
-                            shutdown_safe, topic_clicks, topic_counts)
+from .common.convert import samples_from_msg, stations_from_msg
+from .common.diagnostics import OK, WARN, Stats, diagnostic_status, publish_diagnostics
+from .common.params import comma_list, load_link_config, string_param
+from .common.run import run, shutdown_safe
+from .common.windows import clicks_msg, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
-
-
-def _str_param(description: str, read_only=True) -> ParameterDescriptor:
-    return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description=description,
-                               read_only=read_only)
-
-
-def _list_param(value: str, fallback: list) -> list:
-    return [x.strip() for x in value.split(",") if x.strip()] if value else list(fallback)
-
-
-def load_link_config(node, name: str):
-    """Declare ``config_file`` and load it; ConfigError when unset or invalid."""
-    node.declare_parameter("config_file", "", _str_param(
-        "project YAML (sections bell, link_emulator, hardware, time); see config/"))
-    path = node.get_parameter("config_file").value
-    if not path:
-        raise ConfigError(f"{name}: parameter config_file: not set (pass -p config_file:=FILE.yaml)")
-    cfg = load_config(path)
-    try:
-        schedule = em.schedule_from_config(cfg)
-    except ValueError as e:
-        raise ConfigError(f"{path}: {e}") from None
-    return cfg, schedule
-
-
-class StationBook:
-    """Stations from /ground_stations (bad entries refused one by one) and the link plan."""
-
-    def __init__(self, stats: Stats):
-        self.stats = stats
-        self.stations = {}
-        self.version = 0
-
-    def update(self, msg: GroundStationArray) -> None:
-        stations = {}
-        for s in msg.stations:
-            try:
-                st = station_from_msg(s)
-            except StationError as e:
-                self.stats.refuse("station", f"station {s.id!r}: {e}")
-                continue
-            stations[st.id] = st
-        self.stations = stations
-        self.version += 1
 
 
 class LinkEmulatorNode(Node):
 
     def __init__(self):
         super().__init__("link_emulator")
-        cfg, self.schedule = load_link_config(self, "link_emulator")
+        cfg, self.schedule = load_link_config(self)
         le = dict(cfg["link_emulator"])
-        self.declare_parameter("satellite_ids", "", _str_param(
+        self.declare_parameter("satellite_ids", "", string_param(
             "comma-separated satellite ids of this emulator's share (empty: config "
             "link_emulator.satellite_ids; both empty: all)"))
-        self.declare_parameter("click_links", "", _str_param(
-            "comma-separated link ids emulated at click level (empty: config link_emulator.click_links)"))
-        le["satellite_ids"] = _list_param(self.get_parameter("satellite_ids").value,
-                                          le["satellite_ids"])
-        le["click_links"] = _list_param(self.get_parameter("click_links").value, le["click_links"])
+        self.declare_parameter("click_links", "", string_param(
+            "comma-separated link ids emulated at click level (empty: config "
+            "link_emulator.click_links)"))
+        le["satellite_ids"] = comma_list(self.get_parameter("satellite_ids").value,
+                                         le["satellite_ids"])
+        le["click_links"] = comma_list(self.get_parameter("click_links").value, le["click_links"])
         try:
             for key in ("double_downlink_pairs", "swap_pairs"):
-                em.parse_pairs(le[key], f"link_emulator.{key}")
+                parse_pairs(le[key], f"link_emulator.{key}")
         except ValueError as e:
             raise ConfigError(f"{cfg['_path']}: {e}") from None
         self.le = le
         self.cfg = cfg
         self.seed = cfg["seed"]
         self.hw = hardware_from_config(cfg)
-        self.sat_background_hz = cfg["hardware"]["sat_background_rate_hz"]
-        self.phys = em.PhysicsParams.from_config(cfg)
-        self.key_settings = cfg["bell"]["key_settings"]
+        self.sat_background_rate_hz = cfg["hardware"]["sat_background_rate_hz"]
+        self.phys = PhysicsParams.from_config(cfg)
         self.max_windows = le["max_windows_per_tick"]
 
         self.stats = Stats(self.get_logger())
-        self.book = StationBook(self.stats)
+        self.planner = LinkPlanner(le, cfg["bell"]["key_settings"])
         self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
-        self.history = em.GeometryHistory(HISTORY, max_span_ns=self.step_ns)
-        self.satellites = []
-        self.plan = {}               # link id -> (LinkSpec, Settings)
-        self.plan_version = 0
-        self._plan_key = None
+        self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.pubs = {}               # topic -> publisher
         self.seq = {}                # (link id, end or "counts") -> next sequence number
         self.last_k = None           # last window index processed
@@ -130,10 +84,11 @@ class LinkEmulatorNode(Node):
 
         # keep-all on the reader side: a busy step must not make the reader drop samples
         self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
-                                 STREAM)
+                                 common.STREAM)
         self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
                                  self._on_stations, common.LATCHED)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
+                                              common.DIAGNOSTICS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.02, self._step, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -142,10 +97,14 @@ class LinkEmulatorNode(Node):
             f"t_acq {self.schedule.t_acq_s:g} s, n_runs {self.schedule.n_runs}, "
             f"test period {le['test_period_s']:g} s")
 
+    @property
+    def plan(self) -> dict:
+        return self.planner.plan
+
     # ------------------------------------------------------------------ inputs
     @shutdown_safe
     def _on_stations(self, msg) -> None:
-        self.book.update(msg)
+        self.planner.set_stations(stations_from_msg(msg, self.stats.refuse))
         self._replan()
 
     @shutdown_safe
@@ -167,8 +126,8 @@ class LinkEmulatorNode(Node):
                 f"{self.step_ns / 1e9:g} s); windows in it are not emulated")
         self.stats.add("geometry_samples")
         sats = sorted({lid.split("__")[0] for lid in samples})
-        if sats != self.satellites:
-            self.satellites = sats
+        if sats != self.planner.satellites:
+            self.planner.set_satellites(sats)
             self._replan()
         if self.last_k is None:
             # first window that starts at or after the first sample
@@ -176,33 +135,22 @@ class LinkEmulatorNode(Node):
             self.last_k = max(first, 0) - 1
 
     def _replan(self) -> None:
-        key = (tuple(self.satellites), self.book.version)
-        if key == self._plan_key:
-            return
-        self._plan_key = key
-        plan = {}
-        for spec in em.plan_links(self.le, self.satellites, list(self.book.stations.values())):
-            try:
-                settings = em.settings_for(spec, self.book.stations, self.key_settings)
-            except ValueError as e:
-                self.stats.refuse("link", f"{spec.link_id}: {e}")
-                continue
-            plan[spec.link_id] = (spec, settings)
-            if spec.mode == em.MODE_COUNT:
-                self._publisher(CoincidenceCounts, topic_counts(spec.link_id))
+        new, refused = self.planner.update()
+        for lid, why in refused:
+            self.stats.refuse("link", f"{lid}: {why}")
+        for spec, _ in self.plan.values():
+            if spec.mode == MODE_COUNT:
+                self._publisher(CoincidenceCounts, common.topic_counts(spec.link_id))
             else:
                 for end in spec.emulated_ends:
-                    self._publisher(DetectorClicks, topic_clicks(spec.link_id, end))
-        new = sorted(set(plan) - set(self.plan))
-        self.plan = plan
-        self.plan_version += 1
+                    self._publisher(DetectorClicks, common.topic_clicks(spec.link_id, end))
         if new:
-            self.get_logger().info(f"{len(plan)} links planned, new: {', '.join(new[:20])}"
+            self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
 
     def _publisher(self, msg_type, topic):
         if topic not in self.pubs:
-            self.pubs[topic] = self.create_publisher(msg_type, topic, STREAM)
+            self.pubs[topic] = self.create_publisher(msg_type, topic, common.STREAM)
         return self.pubs[topic]
 
     # ------------------------------------------------------------------ windows
@@ -231,7 +179,7 @@ class LinkEmulatorNode(Node):
 
     def _emulate(self, k: int) -> None:
         t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
-        br, visible_ids = self.history.visible_links(t0, self.plan, self.plan_version)
+        br, visible_ids = self.history.visible_links(t0, self.plan, self.planner.version)
         if br is None:                  # before the first sample, or across a geometry gap
             self.stats.add("windows_without_geometry")
             return
@@ -239,27 +187,27 @@ class LinkEmulatorNode(Node):
         for lid in visible_ids:
             spec, settings = self.plan[lid]
             samples = self.history.link_samples(spec, t0)
-            wl = em.window_budget(spec, samples, self.book.stations, self.hw,
-                                  self.sat_background_hz, self.le["swap_probability"])
+            wl = window_budget(spec, samples, self.planner.stations, self.hw,
+                               self.sat_background_rate_hz, self.le["swap_probability"])
             if wl is None:
                 continue
             visible += 1
-            if spec.mode == em.MODE_COUNT:
-                cw = em.count_window(self.seed, lid, k, wl, settings, self.phys)
+            if spec.mode == MODE_COUNT:
+                cw = count_window(self.seed, lid, k, wl, settings, self.phys)
                 seq = self._next_seq(lid, "counts")
-                self.pubs[topic_counts(lid)].publish(counts_msg(
+                self.pubs[common.topic_counts(lid)].publish(counts_msg(
                     lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
-                    cw.singles_a, cw.singles_b, cw.accidentals_expected, self.phys.tau_c_s))
+                    cw.singles_a, cw.singles_b, cw.accidentals_expected, self.phys.coincidence_window_s))
                 self.stats.add("counts_published")
             else:
-                win = em.click_window(self.seed, lid, k, wl, settings, self.phys)
+                win = click_window(self.seed, lid, k, wl, settings, self.phys)
                 ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
                         "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
                 for end in spec.emulated_ends:
                     clicks, angles, lt, lr = ends[end]
                     seq = self._next_seq(lid, end)
                     frame = spec.end_ids[0 if end == "a" else 1]
-                    self.pubs[topic_clicks(lid, end)].publish(clicks_msg(
+                    self.pubs[common.topic_clicks(lid, end)].publish(clicks_msg(
                         lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
                         clicks.setting, clicks.outcome))
                     self.stats.add("clicks_messages_published")
@@ -280,23 +228,23 @@ class LinkEmulatorNode(Node):
         lag = (now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None else float("nan")
         modes = [spec.mode for spec, _ in self.plan.values()]
         values = dict(self.stats.values(), links_planned=len(self.plan),
-                      links_click_mode=modes.count(em.MODE_CLICK),
-                      links_visible=self.visible_links, satellites=len(self.satellites),
-                      stations=len(self.book.stations), last_window_index=self.last_k,
+                      links_click_mode=modes.count(MODE_CLICK),
+                      links_visible=self.visible_links, satellites=len(self.planner.satellites),
+                      stations=len(self.planner.stations), last_window_index=self.last_k,
                       lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}")
-        level = common.OK
+        level = OK
         message = "ok"
         if self.stats.refused:
-            level, message = common.WARN, f"inputs refused: {self.stats.last_refusal}"
+            level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
         if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
-            level, message = common.WARN, f"falling behind sim time by {lag:.1f} s"
-        common.publish_diagnostics(self, self.diag_pub, [
-            common.diagnostic_status(self, "link_emulator", level, message, values)],
+            level, message = WARN, f"falling behind sim time by {lag:.1f} s"
+        publish_diagnostics(self, self.diag_pub, [
+            diagnostic_status(self, "link_emulator", level, message, values)],
             self.get_clock().now().to_msg())
 
 
 def main(args=None) -> int:
-    return common.run(LinkEmulatorNode, args, executor="events")
+    return run(LinkEmulatorNode, args, executor="events")
 
 
 if __name__ == "__main__":

@@ -18,28 +18,30 @@ lives in :mod:`bellshadow_ros.viz`; this node only turns messages into arrays.
 
 from __future__ import annotations
 
-import re
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris,
                                  GroundStationArray, LinkGeometryArray)
 
-from ..core.config import ConfigError, load_config
+from ..core.config import ConfigError
 from ..viz import SceneRecorder
 from ..viz.mcap_log import McapLog
 from ..viz.blueprint import default_blueprint
 from ..viz.sinks import MODES, open_sinks
 from . import common
-from .convert import time_ns
+from .common.convert import time_ns
+from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
+from .common.params import int_param, load_node_config, string_param
+from .common.run import run
 
-TOPIC_BELL_TESTS = "/bell_tests"
-_PER_LINK_BELL = re.compile(r"^/links/([A-Za-z0-9_]+)/bell$")
+
+def _port(description: str):
+    return int_param(description, 1, 65535, read_only=True)
 _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
 
 
@@ -73,38 +75,22 @@ def _look_at(stations) -> tuple:
     return float(np.degrees(np.arctan2(z, np.hypot(x, y)))), float(np.degrees(np.arctan2(y, x)))
 
 
-def _str_param(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(type=ParameterType.PARAMETER_STRING, read_only=True,
-                               description=description)
-
-
-def _port_param(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(type=ParameterType.PARAMETER_INTEGER, read_only=True,
-                               description=description,
-                               integer_range=[IntegerRange(from_value=1, to_value=65535, step=1)])
-
-
 class RerunRecorderNode(Node):
 
     def __init__(self):
         super().__init__("rerun_recorder")
-        self.declare_parameter("config_file", "", _str_param(
-            "project YAML (recorder and shadow sections); see config/"))
-        path = self.get_parameter("config_file").value
-        if not path:
-            raise ConfigError("parameter config_file: not set (pass -p config_file:=FILE.yaml)")
-        cfg = load_config(path)
+        cfg = load_node_config(self, "recorder and shadow sections")
         rc = cfg["recorder"]
-        self.declare_parameter("mode", rc["mode"], _str_param(
+        self.declare_parameter("mode", rc["mode"], string_param(
             "auto | spawn | connect | serve | save (auto: spawn with a display, else save+serve)"))
-        self.declare_parameter("rrd_path", rc["rrd_path"], _str_param(".rrd file (save mode)"))
-        self.declare_parameter("connect_url", rc["connect_url"], _str_param(
+        self.declare_parameter("rrd_path", rc["rrd_path"], string_param(".rrd file (save mode)"))
+        self.declare_parameter("connect_url", rc["connect_url"], string_param(
             "viewer gRPC URL (connect mode), e.g. rerun+http://127.0.0.1:9876/proxy"))
-        self.declare_parameter("grpc_port", rc["grpc_port"], _port_param(
+        self.declare_parameter("grpc_port", rc["grpc_port"], _port(
             "gRPC port on 127.0.0.1 (serve) or of the spawned viewer (spawn)"))
-        self.declare_parameter("web_port", rc["web_port"], _port_param(
+        self.declare_parameter("web_port", rc["web_port"], _port(
             "web viewer HTTP port on 127.0.0.1 (serve)"))
-        self.declare_parameter("mcap_path", rc["mcap_path"] or "", _str_param(
+        self.declare_parameter("mcap_path", rc["mcap_path"] or "", string_param(
             "also record the graph's topics to this MCAP file; empty: off"))
         mode = self.get_parameter("mode").value
         if mode not in MODES:
@@ -114,7 +100,7 @@ class RerunRecorderNode(Node):
         try:
             self.sinks = self._open_sinks(mode, look_at)
         except OSError as e:
-            raise ConfigError(f"{path}: {e}") from None
+            raise ConfigError(f"{cfg['_path']}: {e}") from None
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
@@ -135,11 +121,12 @@ class RerunRecorderNode(Node):
                         self._on_links)
         self._subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED,
                         self._on_stations, stream=False)
-        self._subscribe(BellTestArray, TOPIC_BELL_TESTS, common.RELIABLE, self._on_bell_tests)
+        self._subscribe(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE, self._on_bell_tests)
         self.scenarios = list(cfg["shadow"]["scenarios"])
         for scenario in self.scenarios:
-            self._subscribe(BellShadow, f"/shadows/{scenario}", common.RELIABLE, self._on_shadow)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+            self._subscribe(BellShadow, common.topic_shadow(scenario), common.RELIABLE, self._on_shadow)
+        self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
+                                              common.DIAGNOSTICS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         self.create_timer(2.0, self._scan_bell_topics, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -183,7 +170,7 @@ class RerunRecorderNode(Node):
 
     def _scan_bell_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
-            if name not in self._bell_topics and _PER_LINK_BELL.match(name) and _BELL_TYPE in types:
+            if name not in self._bell_topics and common.PER_LINK_BELL.match(name) and _BELL_TYPE in types:
                 self._bell_topics.add(name)
                 self._subscribe(BellTest, name, common.RELIABLE, self._on_bell_test)
 
@@ -252,9 +239,9 @@ class RerunRecorderNode(Node):
                       last_error=self.last_error)
         if self.mcap is not None:
             values["mcap_messages"] = self.mcap.count
-        level = common.WARN if self.counts["errors"] else common.OK
-        common.publish_diagnostics(self, self.diag_pub, [
-            common.diagnostic_status(self, "recorder", level,
+        level = WARN if self.counts["errors"] else OK
+        publish_diagnostics(self, self.diag_pub, [
+            diagnostic_status(self, "recorder", level,
                                      "messages refused" if level else "ok", values)],
             self.get_clock().now().to_msg())
 
@@ -274,7 +261,7 @@ class RerunRecorderNode(Node):
 
 
 def main(args=None) -> int:
-    return common.run(RerunRecorderNode, args)
+    return run(RerunRecorderNode, args)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ import math
 
 import rerun.blueprint as rrb
 
-from ..core.geometry import WGS84_A_M
+from ..core.earth.geometry import WGS84_A_M
 from . import style
 
 #: Camera distance from the Earth's centre, Earth radii.

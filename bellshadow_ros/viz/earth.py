@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from ..core.geometry import WGS84_A_M, WGS84_B_M, geodetic_to_ecef
+from ..core.earth.geometry import WGS84_A_M, WGS84_B_M, geodetic_to_ecef
 from . import style
 
 #: Cities a viewer can orient by: name, latitude degrees north, longitude degrees east.

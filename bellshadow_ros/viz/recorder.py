@@ -9,7 +9,7 @@ import collections
 import numpy as np
 import rerun as rr
 
-from ..core.geometry import geodetic_to_ecef
+from ..core.earth.geometry import geodetic_to_ecef
 from . import plots, scene, shadows
 from .earth import log_earth
 

@@ -9,7 +9,6 @@ spawned native viewer also listens on 127.0.0.1 only, and outlives the node.
 
 from __future__ import annotations
 
-import ctypes
 import os
 import shutil
 import signal
@@ -20,8 +19,10 @@ from dataclasses import dataclass, field
 import rerun as rr
 import rerun_bindings
 
+from ..core.procs import die_with_parent
+
 LOOPBACK = "127.0.0.1"
-MODES = ("auto", "spawn", "connect", "serve", "save")
+from ..core.config import RECORDER_MODES as MODES  # noqa: E402 - declared in the schema
 
 
 def resolve_mode(mode: str, environ=None) -> list[str]:
@@ -49,11 +50,8 @@ def rerun_cli() -> str:
 
 
 def _die_with_parent() -> None:
-    # PR_SET_PDEATHSIG with SIGKILL: the rerun CLI does not exit on SIGTERM in this mode.
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)
-    except OSError:
-        pass
+    # SIGKILL: the rerun CLI does not exit on SIGTERM in this mode.
+    die_with_parent(signal.SIGKILL)
 
 
 def free_port() -> int:

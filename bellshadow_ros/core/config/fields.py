@@ -1,0 +1,183 @@
+"""Value types of the configuration schema: YAML values checked the way a person writes them.
+
+Each type is a pydantic ``Annotated`` type whose checks raise ready-worded errors (``expected a
+number, got 'fast'``); ranges are pydantic ``ge``/``le`` constraints, so they appear in the
+JSON Schema, and :mod:`.errors` words their violations (``is below the minimum 0.001``).
+
+* :func:`Number` -- a finite real; a string that parses as one is accepted (YAML 1.1 reads
+  ``1.0e7``, without an exponent sign, as a string). ``true``/``false`` are not numbers.
+* :func:`Whole` -- a whole number (``3`` or ``3.0``), returned as ``int``.
+* :data:`Flag` -- ``true`` or ``false`` only (not ``1``, not ``"yes"``).
+* :data:`Text` -- a non-empty string; :func:`Choice` -- one of a tuple of strings;
+  :data:`PathText` -- a path, made absolute against ``context["base_dir"]`` when given.
+* :class:`Section` -- a mapping of declared keys only; a key set to ``null`` takes its default.
+* :func:`Key` -- a key's default and description (``Field`` with the description second).
+"""
+
+import math
+import os
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
+
+import annotated_types
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, \
+    ValidationInfo, model_validator
+from pydantic_core import PydanticCustomError
+
+
+def _fail(kind: str, message: str, **ctx):
+    # ctx values are already words: the template only substitutes them.
+    raise PydanticCustomError(kind, message, {k: str(v) for k, v in ctx.items()})
+
+
+def _to_number(value, whole: bool = False):
+    if isinstance(value, str):  # YAML 1.1 reads 1.0e7 (no exponent sign) as a string
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail("number_expected", "expected a number, got {got}", got=repr(value))
+    if whole and not float(value).is_integer():
+        _fail("whole_number_expected", "expected a whole number, got {got}", got=repr(value))
+    if not math.isfinite(value):
+        _fail("finite_number_expected", "{got} is not a finite number", got=repr(value))
+    return value  # pydantic casts it (2 -> 2.0, 3.0 -> 3); range errors show it as written
+
+
+def _to_whole(value):
+    return _to_number(value, whole=True)
+
+
+def _to_flag(value):
+    if not isinstance(value, bool):
+        _fail("bool_expected", "expected true or false, got {got}", got=repr(value))
+    return value
+
+
+def _to_text(value):
+    if not isinstance(value, str) or not value:
+        _fail("text_expected", "expected a non-empty string, got {got}", got=repr(value))
+    return value
+
+
+def _resolve(value: str, info: ValidationInfo) -> str:
+    base = (info.context or {}).get("base_dir")
+    if base is None or os.path.isabs(value):
+        return value
+    return os.path.normpath(os.path.join(base, value))
+
+
+def Number(ge: float | None = None, le: float | None = None):
+    """A finite real number in ``ge..le`` (either bound may be None)."""
+    # The converter last: it runs first, so a range error shows the value it returns.
+    return Annotated[float, Field(ge=ge, le=le), BeforeValidator(_to_number)]
+
+
+def Whole(ge: int | None = None, le: int | None = None):
+    """A whole number in ``ge..le``, as ``int``."""
+    return Annotated[int, Field(ge=ge, le=le), BeforeValidator(_to_whole)]
+
+
+def Choice(choices: tuple[str, ...]):
+    """One of ``choices`` (a tuple of strings, defined where the names live)."""
+    def check(value):
+        _to_text(value)
+        if value not in choices:
+            _fail("choice", "{got} is not one of {choices}", got=repr(value),
+                  choices=", ".join(choices))
+        return value
+    return Annotated[Literal[tuple(choices)], BeforeValidator(check)]
+
+
+def Key(default, description: str, **kw):
+    """A key's default (``...``: required) and description (its unit last, in brackets)."""
+    return Field(default, description=description, **kw)
+
+
+Flag = Annotated[bool, BeforeValidator(_to_flag)]
+Text = Annotated[str, BeforeValidator(_to_text)]
+PathText = Annotated[str, BeforeValidator(_to_text), AfterValidator(_resolve)]
+
+
+class Section(BaseModel):
+    """A mapping with declared keys only; ``null`` (or an empty section) means the defaults."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _mapping(cls, data: Any):
+        if data is None:
+            return {}
+        if isinstance(data, BaseModel):
+            return data
+        if not isinstance(data, dict):
+            _fail("mapping_expected", "expected a mapping, got {got}", got=type(data).__name__)
+        return {k: v for k, v in data.items() if v is not None}
+
+
+# --- reading the schema back (ranges, choices, item types) for messages and documentation.
+
+def unwrap(tp):
+    """``(type, metadata)``: ``tp`` without ``Annotated`` and ``Optional`` around it."""
+    meta = []
+    while True:
+        if get_origin(tp) is Annotated:
+            meta += list(tp.__metadata__)
+            tp = get_args(tp)[0]
+        elif get_origin(tp) is Union and type(None) in get_args(tp):
+            rest = [a for a in get_args(tp) if a is not type(None)]
+            tp = rest[0] if len(rest) == 1 else Union[tuple(rest)]
+        else:
+            return tp, meta
+
+
+def _flat(meta):
+    for m in meta:
+        if hasattr(m, "metadata") and not isinstance(m, annotated_types.BaseMetadata):
+            yield from _flat(m.metadata)  # a FieldInfo inside Annotated
+        else:
+            yield m
+
+
+def value_range(tp, metadata=()) -> tuple[float | None, float | None]:
+    """The ``(min, max)`` of a value type (or of a list's items), None where unbounded."""
+    tp, meta = unwrap(tp)
+    if get_origin(tp) is list:
+        return value_range(get_args(tp)[0])
+    lo = hi = None
+    for m in _flat(list(metadata) + meta):
+        if isinstance(m, annotated_types.Ge):
+            lo = m.ge
+        elif isinstance(m, annotated_types.Le):
+            hi = m.le
+    return lo, hi
+
+
+def choices_of(tp) -> tuple | None:
+    """The choices of a :func:`Choice` type (or of a list's items), else None."""
+    tp, _ = unwrap(tp)
+    if get_origin(tp) is list:
+        return choices_of(get_args(tp)[0])
+    return get_args(tp) if get_origin(tp) is Literal else None
+
+
+def is_path(tp, metadata=()) -> bool:
+    """True for a :data:`PathText` (resolved against the config file's directory)."""
+    _, meta = unwrap(tp)
+    return any(isinstance(m, AfterValidator) and m.func is _resolve
+               for m in _flat(list(metadata) + meta))
+
+
+def field_range(model: type[BaseModel], name: str) -> tuple[float | None, float | None]:
+    """The ``(min, max)`` declared for ``model``'s field ``name``."""
+    f = model.model_fields[name]
+    return value_range(f.annotation, f.metadata)
+
+
+def item_model(tp) -> type[BaseModel] | None:
+    """The model of a section type, or of the items of a list of sections, else None."""
+    tp, _ = unwrap(tp)
+    if get_origin(tp) is list:
+        tp, _ = unwrap(get_args(tp)[0])
+    return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None

@@ -1,0 +1,240 @@
+"""The configuration schema: every key's type, default, unit and range, declared once.
+
+``name: Type(min, max) = Key(default, description)``; ``Key(..., ...)`` is a required key. A
+key's unit is in its name (``_s``, ``_m``, ``_deg``, ``_hz``) and, in brackets, at the end of
+its description. Choices that exist elsewhere in the core are imported from there.
+:class:`Config` is the whole file; ``bellshadow config --defaults`` and ``--json-schema`` print
+it (:mod:`.emit`).
+"""
+
+from typing import Optional
+
+from pydantic import Field, create_model
+
+from ..earth.grid import GRID_KINDS
+from ..physics.channel import AIR_MASS_MODELS
+from ..physics.rates import ACCIDENTAL_MODELS
+from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
+from .fields import Choice, Flag, Key, Number, PathText, Section, Text, Whole
+
+#: Where the rerun_recorder node sends its recording (``viz/sinks.py`` implements them).
+RECORDER_MODES = ("auto", "spawn", "connect", "serve", "save")
+#: Synthetic constellation patterns (``core/earth/orbits.py``: polar_ring, walker).
+SYNTHETIC_KINDS = ("polar_ring", "walker_delta", "walker_star")
+#: The keys a ground station must give itself (``station_defaults`` cannot fill them).
+STATION_REQUIRED = ("id", "latitude_deg", "longitude_deg")
+#: A station id (it becomes part of topic names); ``station_from_dict`` enforces it.
+STATION_ID_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,62}$"
+
+
+class Station(Section):
+    """One optical ground station: the GroundStation message, field for field."""
+
+    id: Text = Key(..., "unique id, letters, digits and _ (starts with a letter, at most 63 "
+                        "characters: it becomes part of topic names)", examples=["nyc"],
+                   json_schema_extra={"pattern": STATION_ID_PATTERN})
+    latitude_deg: Number(-90.0, 90.0) = Key(..., "WGS84 geodetic latitude, north [deg]",
+                                            examples=[40.7128])
+    longitude_deg: Number(-180.0, 180.0) = Key(..., "WGS84 longitude, east [deg]",
+                                               examples=[-74.006])
+    height_m: Number(-500.0, 10000.0) = Key(0.0, "height above the WGS84 ellipsoid [m]")
+    telescope_radius_m: Number(1e-3, 10.0) = Key(0.60, "telescope aperture radius (paper: "
+                                                       "0.60) [m]")
+    detector_efficiency: Number(0.0, 1.0) = Key(0.5, "detector efficiency (paper kappa_gs: 0.5)")
+    background_rate_hz: Number(0.0, 1e9) = Key(1e3, "background click rate at the telescope "
+                                                    "(paper: 1e3..1e5) [Hz]")
+    dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the detectors (paper: "
+                                                    "1e2..1e4) [Hz]")
+    elevation_mask_deg: Number(-5.0, 90.0) = Key(0.0, "links below this elevation are not "
+                                                      "visible [deg]")
+    setting_angles_deg: Optional[list[Number()]] = Key(
+        None, "analyser angles; default: the Bell party B set [deg]")
+    setting_probabilities: Optional[list[Number(0.0, 1.0)]] = Key(
+        None, "probability of each setting angle, summing to 1; default: uniform")
+    hardware_in_the_loop: Flag = Key(False, "the station publishes its own clicks (real "
+                                            "hardware) instead of the graph emulating them")
+
+
+#: ``station_defaults``: every station key but the required ones, same types and defaults.
+StationDefaults = create_model(
+    "StationDefaults", __base__=Section,
+    __doc__="Values of the station keys a ground station leaves out.",
+    **{name: (f.annotation, f) for name, f in Station.model_fields.items()
+       if name not in STATION_REQUIRED})
+
+
+class Synthetic(Section):
+    """A synthetic pattern of circular orbits, turned into SGP4 element sets."""
+
+    kind: Choice(SYNTHETIC_KINDS) = Key(..., "pattern: polar_ring of N at altitude h; "
+                                             "walker_delta and walker_star i: T/P/F",
+                                        examples=["polar_ring"])
+    n_satellites: Whole(1, 10000) = Key(1, "polar_ring only")
+    total: Optional[Whole(1, 100000)] = Key(None, "walker: T")
+    planes: Optional[Whole(1, 1000)] = Key(None, "walker: P")
+    phasing: Whole(0, 1000) = Key(0, "walker: F")
+    altitude_m: Number(100e3, 50000e3) = Key(500e3, "circular orbit altitude [m]")
+    inclination_deg: Number(0.0, 180.0) = Key(90.0, "orbit inclination [deg]")
+    raan_deg: Number(-360.0, 360.0) = Key(0.0, "right ascension of the ascending node "
+                                               "(walker: of plane 0) [deg]")
+    phase_deg: Number(-360.0, 360.0) = Key(0.0, "mean anomaly of the first satellite at the "
+                                                "epoch [deg]")
+    epoch_utc: Optional[Text] = Key(None, "element-set epoch; default: time.start_utc "
+                                          "[UTC, ISO 8601]")
+    id_prefix: Optional[Text] = Key(None, "satellite ids <prefix>_NN...; default: ring or "
+                                          "walker, then ring<i>, walker<i>")
+
+
+class Time(Section):
+    """Simulated time: the ephemeris node publishes it on /clock."""
+
+    start_utc: Text = Key("2026-06-21T00:00:00Z", "sim time at start [UTC, ISO 8601]")
+    time_scale: Number(1e-3, 1e5) = Key(1.0, "sim seconds per wall second")
+    duration_s: Number(0.0, 1e9) = Key(0.0, "sim seconds to run; 0: unbounded [s]")
+    clock_rate_hz: Number(1.0, 1000.0) = Key(50.0, "/clock publications per wall second [Hz]")
+
+
+class Constellation(Section):
+    """The satellites: TLE files first, then synthetic patterns."""
+
+    tle_files: list[PathText] = Key([], "TLE files (several satellites each), relative to the "
+                                        "config file")
+    synthetic: list[Synthetic] = Key([], "synthetic patterns, in order")
+    ids: list[Text] = Key([], "keep only these satellite ids (empty: all)")
+
+
+class Hardware(Section):
+    """Satellite and source hardware, and the atmosphere (paper Table I)."""
+
+    wavelength_m: Number(1e-7, 1e-5) = Key(810e-9, "photon wavelength [m]")
+    sat_telescope_radius_m: Number(1e-3, 10.0) = Key(0.10, "satellite telescope aperture "
+                                                           "radius [m]")
+    sat_detector_efficiency: Number(0.0, 1.0) = Key(0.5, "satellite detector efficiency")
+    sat_dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the satellite "
+                                                        "detectors [Hz]")
+    sat_background_rate_hz: Number(0.0, 1e9) = Key(0.0, "background click rate at a receiving "
+                                                        "satellite telescope [Hz]")
+    source_rate_hz: Number(0.0, 1e12) = Key(1e7, "entangled-pair rate of the source [Hz]")
+    eta_zenith: Number(0.0, 1.0) = Key(0.5, "atmospheric transmittance at zenith")
+    air_mass: Choice(AIR_MASS_MODELS) = Key("secz", "air-mass model of the atmosphere")
+
+
+class Links(Section):
+    """Which links the ephemeris node publishes."""
+
+    space_links: Flag = Key(False, "also publish satellite-satellite links")
+    atmosphere_margin_m: Number(0.0, 1000e3) = Key(100e3, "a space link is visible when its "
+                                                          "line of sight clears the Earth plus "
+                                                          "this [m]")
+
+
+class Ephemeris(Section):
+    """The ephemeris node."""
+
+    rate_hz: Number(1e-3, 100.0) = Key(1.0, "publications per sim second [Hz]")
+
+
+class Launch(Section):
+    """The launcher: bellshadow launch."""
+
+    nodes: list[Text] = Key(["ephemeris"], "nodes the launcher starts, in order")
+
+
+class Bell(Section):
+    """Bell tests (docs/physics.md §4); used by link_emulator, coincidence, bell_test, shadow."""
+
+    t_acq_s: Number(1e-6, 10.0) = Key(1e-3, "acquisition window of one run [s]")
+    n_runs: Whole(2, 100000) = Key(30, "runs per test")
+    n_sigma: Number(0.0, 100.0) = Key(1.0, "verdict: S_mean - n sigma >= 2")
+    coincidence_window_s: Number(1e-12, 1e-3) = Key(1e-9, "tau_c [s]")
+    accidental_model: Choice(ACCIDENTAL_MODELS) = Key("physical", "accidental coincidences "
+                                                                  "(docs/physics.md)")
+    key_settings: Flag = Key(True, "QKD: key settings {0, 45} deg at both ends")
+    publish_stride_runs: Whole(0, 100000) = Key(0, "bell_test: publish a test every this many "
+                                                   "runs; 0: n_runs")
+    max_clicks_per_window: Whole(1, 1_000_000_000) = Key(10_000_000, "clicks or counts per "
+                                                                      "window above this are "
+                                                                      "refused")
+
+
+class LinkEmulator(Section):
+    """The link_emulator node (the live link graph)."""
+
+    satellite_ids: list[Text] = Key([], "this emulator's share; empty: all")
+    click_links: list[Text] = Key([], "link ids simulated at click level")
+    scenario: Choice(LINK_SCENARIOS) = Key(SINGLE_DOWNLINK, "scenario of the satellite-station "
+                                                            "links")
+    double_downlink_pairs: list[Text] = Key([], "station pairs 'a:b' for double downlinks")
+    swap_probability: Number(0.0, 1.0) = Key(0.9, "p_sw: success probability of one "
+                                                  "entanglement swap")
+    swap_pairs: list[Text] = Key([], "station pairs 'a:b' for swapped downlinks")
+    uplink_stations: list[Text] = Key([], "stations whose single links are uplinks")
+    test_period_s: Number(0.0, 1e6) = Key(1.0, "sim s between Bell tests (n_runs windows each); "
+                                               "0: every window [s]")
+    max_windows_per_tick: Whole(1, 10_000_000) = Key(2000, "windows emulated per processing "
+                                                           "step before yielding")
+
+
+class Shadow(Section):
+    """The shadow node (Bell shadows on a whole-Earth grid)."""
+
+    grid_step_deg: Number(0.05, 10.0) = Key(1.0, "grid cell size [deg]")
+    grid_kind: Choice(GRID_KINDS) = Key("latlon", "whole-Earth grid")
+    period_s: Number(0.01, 1e6) = Key(10.0, "sim seconds between shadows [s]")
+    scenarios: list[Choice(SHADOW_SCENARIOS)] = Key([SINGLE_DOWNLINK], "shadows computed")
+    reference_station: Text = Key(SUBSATELLITE, "double downlink / swap reference: a station "
+                                                f"id or {SUBSATELLITE}")
+    swap_probability: Number(0.0, 1.0) = Key(0.9, "p_sw: success probability of one "
+                                                  "entanglement swap")
+    qber_max: Number(0.0, 0.5) = Key(0.11, "QBER shadow: QBER below this")
+    qber_min_key_coincidences: Whole(1, 2**31) = Key(1, "QBER shadow: key-basis coincidences "
+                                                        "it needs")
+    qcs_n_min: Number(1.0, 1e9) = Key(30.0, "QCS: minimum mean pairs N_min")
+    qcs_target_s: Number(1e-15, 1.0) = Key(1e-9, "QCS: precision target t_bin [s]")
+    max_elements: Whole(1024, 2**31) = Key(4194304, "table entries per chunk")
+    skip_below_probability: Number(0.0, 1e-3) = Key(1e-12, "cells that provably pass with less "
+                                                           "are not sampled")
+    pairs_per_task: Whole(64, 2**31) = Key(4096, "(satellite, cell) pairs per task, each with "
+                                                 "its own generator")
+    workers: Whole(1, 256) = Key(1, "processes a snapshot's tasks run in (same shadows for any "
+                                    "number)")
+
+
+class Recorder(Section):
+    """The rerun_recorder node (live shadows in Rerun)."""
+
+    mode: Choice(RECORDER_MODES) = Key("auto", "auto: spawn a viewer with a display, else "
+                                               "save + serve")
+    rrd_path: Text = Key("out/bellshadow.rrd", ".rrd file (save)")
+    connect_url: Text = Key("rerun+http://127.0.0.1:9876/proxy", "viewer gRPC URL (connect)")
+    grpc_port: Whole(1, 65535) = Key(9876, "gRPC port on 127.0.0.1 (serve) or of the spawned "
+                                           "viewer (spawn)")
+    web_port: Whole(1, 65535) = Key(9090, "web viewer HTTP port on 127.0.0.1 (serve)")
+    mcap_path: Optional[Text] = Key(None, "also record the graph's topics to this MCAP file")
+    track_s: Number(0.0, 1e6) = Key(5700.0, "sim seconds of past orbit track [s]")
+    track_step_s: Number(0.1, 1e5) = Key(30.0, "sim seconds between kept orbit-track points [s]")
+
+
+def _section(model):
+    return Field(default_factory=model, description=model.__doc__)
+
+
+class Config(Section):
+    """A bellshadow project configuration (one YAML file per scenario)."""
+
+    seed: Whole(0, 2**63 - 1) = Key(20261212, "seeds every random generator")
+    time: Time = _section(Time)
+    constellation: Constellation = _section(Constellation)
+    hardware: Hardware = _section(Hardware)
+    links: Links = _section(Links)
+    ephemeris: Ephemeris = _section(Ephemeris)
+    station_defaults: StationDefaults = _section(StationDefaults)
+    ground_stations: list[Station] = Key([], "stations, or load them from ground_stations_file")
+    ground_stations_file: Optional[PathText] = Key(None, "a YAML file with a ground_stations "
+                                                         "list, read before the inline ones; "
+                                                         "relative to the config file")
+    launch: Launch = _section(Launch)
+    bell: Bell = _section(Bell)
+    link_emulator: LinkEmulator = _section(LinkEmulator)
+    shadow: Shadow = _section(Shadow)
+    recorder: Recorder = _section(Recorder)

@@ -1,0 +1,116 @@
+"""Ground grids for whole-Earth shadows (docs/physics.md §6).
+
+Two kinds, both with cell centres in WGS84 geodetic latitude/longitude (degrees) and cell
+areas in square metres on the authalic sphere (radius :data:`AUTHALIC_RADIUS_M`, the sphere
+of the WGS84 ellipsoid's area), so the areas of a whole grid add up to the Earth's:
+
+``"latlon"``
+    regular latitude/longitude cells of ``step_deg`` on both axes; a cell between latitudes
+    phi1 and phi2 has area ``R**2 * dlon * (sin phi2 - sin phi1)`` (small near the poles).
+``"equal_area"``
+    latitude bands of ``step_deg``; band ``i`` is cut into
+    ``max(1, round(360 cos(phi_i) / step_deg))`` equal cells, so every cell's area is within a
+    few per cent of ``(R step)**2`` (exactly equal inside a band).
+
+>>> g = make_grid(1.0)
+>>> len(g), round(g.area_m2.sum() / 1e12, 1)   # cells, million km^2
+(64800, 510.1)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .geometry import enu_basis, geodetic_to_ecef
+
+#: Radius of the sphere with the WGS84 ellipsoid's surface area, metres.
+AUTHALIC_RADIUS_M = 6371007.1809
+
+GRID_KINDS = ("latlon", "equal_area")
+
+
+@dataclass
+class Grid:
+    """Cell centres (degrees), areas (m^2) and Earth-fixed positions (m) of a ground grid.
+
+    ``band`` is the latitude band index of every cell and ``band_start`` the first cell of
+    each band (cells are stored band after band, west to east): neighbours are cheap to find.
+    """
+
+    kind: str
+    step_deg: float
+    latitude_deg: np.ndarray
+    longitude_deg: np.ndarray
+    area_m2: np.ndarray
+    band: np.ndarray
+    band_start: np.ndarray
+    position_m: np.ndarray = field(repr=False)
+    unit: np.ndarray = field(repr=False)
+
+    def __len__(self):
+        return self.latitude_deg.size
+
+    def enu(self, cells) -> np.ndarray:
+        """East, north, up bases (n, 3, 3) of the given cell indices."""
+        return enu_basis(np.radians(self.latitude_deg[cells]), np.radians(self.longitude_deg[cells]))
+
+    @property
+    def total_area_m2(self) -> float:
+        return float(self.area_m2.sum())
+
+
+def make_grid(step_deg: float = 1.0, kind: str = "latlon") -> Grid:
+    """A whole-Earth grid of ``kind`` (:data:`GRID_KINDS`) with cells of ``step_deg`` degrees.
+
+    ``180 / step_deg`` must be a whole number (e.g. 1, 0.5, 0.25, 2, 5).
+    """
+    if kind not in GRID_KINDS:
+        raise ValueError(f"grid kind must be one of {GRID_KINDS}, got {kind!r}")
+    step = float(step_deg)
+    if not np.isfinite(step) or step <= 0 or step > 90:
+        raise ValueError(f"grid step_deg must be in (0, 90], got {step_deg!r}")
+    n_lat = 180.0 / step
+    if abs(n_lat - round(n_lat)) > 1e-6:
+        raise ValueError(f"grid step_deg={step_deg!r}: 180 / step_deg must be a whole number")
+    n_lat = int(round(n_lat))
+    edges = np.radians(-90.0 + step * np.arange(n_lat + 1))
+    lat_c = -90.0 + step * (np.arange(n_lat) + 0.5)
+    band_area = AUTHALIC_RADIUS_M ** 2 * 2 * np.pi * np.diff(np.sin(edges))
+    if kind == "latlon":
+        n_lon = np.full(n_lat, int(round(360.0 / step)))
+    else:
+        n_lon = np.maximum(1, np.round(360.0 * np.cos(np.radians(lat_c)) / step)).astype(int)
+    band = np.repeat(np.arange(n_lat), n_lon)
+    band_start = np.concatenate([[0], np.cumsum(n_lon)[:-1]])
+    k = np.arange(band.size) - band_start[band]
+    lon = -180.0 + (k + 0.5) * 360.0 / n_lon[band]
+    lat = lat_c[band]
+    area = (band_area / n_lon)[band]
+    pos = geodetic_to_ecef(np.radians(lat), np.radians(lon), 0.0)
+    unit = pos / np.linalg.norm(pos, axis=-1, keepdims=True)
+    return Grid(kind, step, lat, lon, area, band, band_start, pos, unit)
+
+
+def neighbours(grid: Grid, cells) -> np.ndarray:
+    """Indices (n, 4) of the west, east, south and north neighbours of ``cells`` (-1: none).
+
+    South/north neighbours are the cells of the adjacent band nearest in longitude.
+    """
+    cells = np.asarray(cells)
+    b = grid.band[cells]
+    start = grid.band_start
+    n_band = np.diff(np.concatenate([start, [len(grid)]]))
+    k = cells - start[b]
+    out = np.full((cells.size, 4), -1, dtype=np.int64)
+    out[:, 0] = start[b] + (k - 1) % n_band[b]
+    out[:, 1] = start[b] + (k + 1) % n_band[b]
+    for col, db in ((2, -1), (3, 1)):
+        nb = b + db
+        ok = (nb >= 0) & (nb < n_band.size)
+        nbc = np.clip(nb, 0, n_band.size - 1)
+        kk = np.floor((grid.longitude_deg[cells] + 180.0) / 360.0 * n_band[nbc]).astype(np.int64)
+        kk = np.clip(kk, 0, n_band[nbc] - 1)
+        out[:, col] = np.where(ok, start[nbc] + kk, -1)
+    return out

@@ -1,0 +1,68 @@
+"""Bell tests assembled from a link's stream of per-window tables (docs/physics.md §4).
+
+A test is ``n_runs`` consecutive windows of one link: consecutive sequence numbers and window
+indices, and the same analyser settings.  A sequence gap is counted as lost windows and a test
+never spans it; a window index that jumps (the next test block) or a change of settings starts
+a new test; a smaller sequence number on a later window means its publisher restarted, and the
+current test restarts.  A test is ready every ``stride_runs`` runs once ``n_runs`` are held.
+"""
+
+from __future__ import annotations
+
+import collections
+from typing import NamedTuple
+
+
+class Added(NamedTuple):
+    """What one window did to a link's tests."""
+    refused: str = ""          # why the window was not used ("" when it was)
+    restarted: bool = False    # its publisher restarted (sequence went back)
+    lost: int = 0              # windows lost before it (sequence gap)
+    ready: tuple | None = None  # the runs of a test that is now complete, oldest first
+
+
+class LinkTestAssembly:
+    """The rolling test of one link: feed windows in arrival order with :meth:`add`."""
+
+    def __init__(self, n_runs: int, stride_runs: int | None = None):
+        self.n_runs = int(n_runs)
+        self.stride_runs = int(stride_runs or n_runs)
+        self.runs = collections.deque(maxlen=self.n_runs)
+        self.last_seq = None
+        self.last_index = None
+        self.windows_lost = 0
+        self.since_ready = 0
+        self.settings_key = None
+
+    def _restart(self) -> None:
+        self.runs.clear()
+        self.since_ready = 0
+
+    def add(self, window_index: int, sequence: int, settings_key, run) -> Added:
+        """Take window ``window_index`` (sequence number ``sequence``, settings ``settings_key``,
+        payload ``run``: whatever the caller tests later, e.g. its table)."""
+        if self.last_index is not None and window_index <= self.last_index:
+            return Added(refused=f"window from the past: window {window_index} (sequence "
+                                 f"{sequence}) after window {self.last_index}")
+        restarted = self.last_seq is not None and sequence <= self.last_seq
+        if restarted:
+            self.last_seq = None
+            self._restart()
+        lost = 0
+        if self.last_seq is not None and sequence > self.last_seq + 1:
+            lost = int(sequence - self.last_seq - 1)
+            self.windows_lost += lost
+            self._restart()
+        elif self.last_index is not None and window_index != self.last_index + 1:
+            self._restart()                       # a new test block, not a loss
+        if settings_key != self.settings_key:
+            self._restart()
+            self.settings_key = settings_key
+        self.last_seq, self.last_index = int(sequence), int(window_index)
+        self.runs.append(run)
+        self.since_ready += 1
+        ready = None
+        if len(self.runs) == self.n_runs and self.since_ready >= self.stride_runs:
+            ready = tuple(self.runs)
+            self.since_ready = 0
+        return Added(restarted=restarted, lost=lost, ready=ready)

@@ -1,0 +1,173 @@
+"""The state of a link in a window: geometry samples, interpolation, per-end budget.
+
+:func:`interpolate_sample` / :func:`window_budget`: the link state of a window from the two
+geometry samples around its start (linear in time), turned into per-end transmittances and
+noise with :mod:`..physics.channel` and :mod:`..physics.noise`; :class:`GeometryHistory`
+keeps the samples a node has received.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import NamedTuple
+
+from ..physics import channel, noise
+from ..physics.rates import LinkBudget, SwapBudget
+from ..units import SPEED_OF_LIGHT_M_S
+from .plan import LinkSpec
+
+
+# ----------------------------------------------------------------------------- geometry
+class LinkSample(NamedTuple):
+    """One ground link's geometry at ``stamp_ns`` (a LinkGeometry message's fields, SI)."""
+    stamp_ns: int
+    visible: bool
+    range_m: float
+    range_rate_mps: float
+    elevation_rad: float
+    light_time_s: float
+    eta_total: float
+
+
+def interpolate_sample(s0: LinkSample, s1: LinkSample, t_ns: int) -> LinkSample | None:
+    """The link at ``t_ns`` in ``[s0.stamp_ns, s1.stamp_ns)``, linear in time; None if not
+    visible at both samples."""
+    if not (s0.visible and s1.visible):
+        return None
+    span = s1.stamp_ns - s0.stamp_ns
+    f = 0.0 if span <= 0 else (t_ns - s0.stamp_ns) / span
+    lerp = lambda a, b: a + (b - a) * f
+    return LinkSample(int(t_ns), True, lerp(s0.range_m, s1.range_m),
+                      lerp(s0.range_rate_mps, s1.range_rate_mps),
+                      lerp(s0.elevation_rad, s1.elevation_rad),
+                      lerp(s0.light_time_s, s1.light_time_s),
+                      max(0.0, lerp(s0.eta_total, s1.eta_total)))
+
+
+class WindowLink(NamedTuple):
+    """Everything one window of one link needs: per-end eta, noise (Hz), light time."""
+    budget: object                 # counts.LinkBudget or counts.SwapBudget
+    light_time_a_s: float
+    light_time_b_s: float
+    light_time_rate_a: float
+    light_time_rate_b: float
+
+
+def _station_noise(st, receives=True):
+    return float(noise.noise_rate_hz(st.background_rate_hz, st.dark_count_rate_hz, receives))
+
+
+def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Hardware,
+                  sat_background_rate_hz: float = 0.0, swap_probability: float = 0.9):
+    """:class:`WindowLink` of ``spec`` from its ground links' samples at the window start.
+
+    ``samples`` maps each of ``spec.ground_links`` to a :class:`LinkSample` (or None: not
+    visible, then the result is None).  ``hw`` gives the satellite's detector and dark counts.
+    """
+    ss = [samples.get(g) for g in spec.ground_links]
+    if any(s is None for s in ss):
+        return None
+    c = SPEED_OF_LIGHT_M_S
+    sat_dark = float(noise.noise_rate_hz(0.0, hw.dark_count_rate_hz, receives=False))
+    if spec.scenario == "single_downlink":
+        st, s = stations[spec.stations[0]], ss[0]
+        budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark, _station_noise(st))
+        return WindowLink(budget, 0.0, s.light_time_s, 0.0, s.range_rate_mps / c)
+    if spec.scenario == "single_uplink":
+        st, s = stations[spec.stations[0]], ss[0]
+        hw_st = replace(hw, telescope_radius_m=st.telescope_radius_m, detector_efficiency=st.detector_efficiency)
+        zenith = max(0.0, 0.5 * math.pi - s.elevation_rad)
+        eta_up = float(channel.uplink_transmittance(s.range_m, zenith, hw_st))
+        noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz, hw.dark_count_rate_hz, True))
+        budget = LinkBudget(eta_up, st.detector_efficiency, noise_sat,
+                            _station_noise(st, receives=False))
+        return WindowLink(budget, s.light_time_s, 0.0, s.range_rate_mps / c, 0.0)
+    sta, stb = stations[spec.stations[0]], stations[spec.stations[1]]
+    if spec.scenario == "double_downlink":
+        budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, _station_noise(sta),
+                            _station_noise(stb))
+        return WindowLink(budget, ss[0].light_time_s, ss[1].light_time_s,
+                          ss[0].range_rate_mps / c, ss[1].range_rate_mps / c)
+    if spec.scenario == "swap":
+        a = LinkBudget(hw.sat_detector_efficiency, ss[0].eta_total, sat_dark, _station_noise(sta))
+        b = LinkBudget(hw.sat_detector_efficiency, ss[1].eta_total, sat_dark, _station_noise(stb))
+        return WindowLink(SwapBudget(a, b, swap_probability), ss[0].light_time_s,
+                          ss[1].light_time_s, 0.0, 0.0)
+    raise ValueError(f"unknown scenario {spec.scenario!r}")
+
+
+
+class GeometryHistory:
+    """The last ``size`` geometry samples (stamp ns -> {ground link id: LinkSample}), in order.
+
+    :meth:`link_samples` gives a link's samples at a window start from the two samples around
+    it, exactly as the emulator does (so a station client can do the same).  With
+    ``max_span_ns`` (the ephemeris' publication step), two samples further apart -- a lost or
+    skipped publication -- bracket nothing: such windows are not emulated (and are counted by
+    the caller), so every emulated window is reproducible from the regular sample grid.
+    """
+
+    def __init__(self, size: int = 32, max_span_ns: int | None = None):
+        self.size = size
+        self.max_span_ns = max_span_ns
+        self.samples = []
+
+    def add(self, stamp_ns: int, samples: dict) -> bool:
+        """Append a sample; False (and nothing stored) unless it is newer than the last one."""
+        if self.samples and stamp_ns <= self.samples[-1][0]:
+            return False
+        self.samples.append((int(stamp_ns), samples))
+        del self.samples[:-self.size]
+        return True
+
+    @property
+    def latest_ns(self):
+        return self.samples[-1][0] if self.samples else None
+
+    def _stamps(self, t_ns: int):
+        """Indices of consecutive samples with ``t0 <= t_ns < t1`` (strict on the right, so the
+        bracket of an instant never depends on whether a later sample has arrived), or None."""
+        h = self.samples
+        for i in range(len(h) - 1, 0, -1):
+            if h[i - 1][0] <= t_ns < h[i][0]:
+                if self.max_span_ns is not None and h[i][0] - h[i - 1][0] > self.max_span_ns:
+                    return None
+                return i - 1, i
+            if h[i][0] < t_ns:
+                break
+        return None
+
+    def bracket(self, t_ns: int):
+        """``(s0, s1)`` with ``s0.stamp <= t_ns < s1.stamp`` (consecutive samples), or None."""
+        ij = self._stamps(t_ns)
+        return None if ij is None else (self.samples[ij[0]][1], self.samples[ij[1]][1])
+
+    def visible_links(self, t_ns: int, plan: dict, plan_version: int = 0):
+        """``(bracket, [link ids of plan visible at both samples])`` for a window at ``t_ns``.
+
+        ``plan`` maps link id -> (LinkSpec, ...); cached per bracket and ``plan_version`` (bump
+        it when the plan changes), so a window costs only its visible links."""
+        ij = self._stamps(t_ns)
+        if ij is None:
+            return None, []
+        s0, s1 = self.samples[ij[0]][1], self.samples[ij[1]][1]
+        key = (self.samples[ij[0]][0], self.samples[ij[1]][0], plan_version)
+        if getattr(self, "_vis_key", None) != key:
+            ok = lambda g: g in s0 and g in s1 and s0[g].visible and s1[g].visible
+            self._vis = [lid for lid, v in plan.items() if all(ok(g) for g in v[0].ground_links)]
+            self._vis_key = key
+        return (s0, s1), self._vis
+
+    def link_samples(self, spec: LinkSpec, t_ns: int):
+        """``{ground link: LinkSample or None}`` of ``spec`` at ``t_ns``; None without a bracket."""
+        br = self.bracket(t_ns)
+        if br is None:
+            return None
+        s0, s1 = br
+        out = {}
+        for g in spec.ground_links:
+            a, b = s0.get(g), s1.get(g)
+            out[g] = interpolate_sample(a, b, t_ns) if a and b else None
+        return out
+

@@ -1,0 +1,111 @@
+"""One window of one link at count or click level, reproducible from (seed, link, window).
+
+:func:`count_window`, :func:`click_window`, :func:`coincide_window`: the physics is in
+:mod:`..physics.tables`, :mod:`..physics.clicks` and :mod:`..physics.coincidence`; each
+window's generator comes from :func:`.schedule.window_rng`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from ..physics.bell import Settings
+from ..physics.clicks import light_time_offset_ps, simulate_window
+from ..physics.coincidence import find_coincidences
+from ..physics.rates import SwapBudget, cell_means, coincidence_rates
+from ..physics.tables import sample_swap_tables
+from .link_state import WindowLink
+from .schedule import STREAM_COINCIDE, STREAM_EMIT, window_rng
+
+
+# ----------------------------------------------------------------------------- one window
+class CountWindow(NamedTuple):
+    """Count-level result of one window."""
+    table: np.ndarray           # int64 (nA, nB, 2, 2)
+    singles_a: int
+    singles_b: int
+    accidentals_expected: float
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """The ``bell`` / ``hardware`` numbers a window needs."""
+    t_acq_s: float
+    source_rate_hz: float
+    coincidence_window_s: float
+    accidental_model: str = "physical"
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> "PhysicsParams":
+        return cls(cfg["bell"]["t_acq_s"], cfg["hardware"]["source_rate_hz"],
+                   cfg["bell"]["coincidence_window_s"], cfg["bell"]["accidental_model"])
+
+
+def expected_accidentals(singles_a, singles_b, coincidence_window_s, t_acq_s) -> float:
+    """Accidental coincidences expected from the singles of a window: ``S_A S_B tau_c / t_acq``."""
+    if t_acq_s <= 0:
+        return 0.0
+    return float(singles_a) * float(singles_b) * coincidence_window_s / t_acq_s
+
+
+def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: PhysicsParams):
+    """One window at count level; a :class:`CountWindow`.
+
+    Single links: each cell ``Poisson(counts.cell_means)`` (the law of
+    :func:`counts.sample_tables`); swap links: :func:`counts.sample_swap_tables`.
+
+    Singles are drawn after the table, from the same window generator (Poisson of the rates).
+    """
+    rng = window_rng(seed, link_id, k, STREAM_EMIT)
+    b = wl.budget
+    if isinstance(b, SwapBudget):
+        table = sample_swap_tables(rng, b, p.t_acq_s, 1, settings, p.source_rate_hz, p.coincidence_window_s,
+                                   p.accidental_model)[0]
+        rates_a = coincidence_rates(b.a.eta_a, b.a.eta_b, b.a.noise_a_hz, b.a.noise_b_hz,
+                                    p.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+        rates_b = coincidence_rates(b.b.eta_a, b.b.eta_b, b.b.noise_a_hz, b.b.noise_b_hz,
+                                    p.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+        sa, sb = float(rates_a.singles_b_hz), float(rates_b.singles_b_hz)
+    else:
+        # one window: every cell Poisson with its mean (counts.cell_means), drawn at once --
+        # the law of counts.sample_tables, without its batching machinery
+        r = coincidence_rates(b.eta_a, b.eta_b, b.noise_a_hz, b.noise_b_hz, p.source_rate_hz,
+                              p.coincidence_window_s, p.accidental_model)
+        means = cell_means(float(r.true_hz) * p.t_acq_s, float(r.accidental_hz) * p.t_acq_s,
+                           settings, b.visibility)
+        table = rng.poisson(means).astype(np.int64)
+        sa, sb = float(r.singles_a_hz), float(r.singles_b_hz)
+    n_a = int(rng.poisson(sa * p.t_acq_s))
+    n_b = int(rng.poisson(sb * p.t_acq_s))
+    return CountWindow(table, n_a, n_b, expected_accidentals(n_a, n_b, p.coincidence_window_s, p.t_acq_s))
+
+
+def click_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: PhysicsParams):
+    """One window at click level (:func:`clicks.simulate_window`), time tags in ps since the
+    window start; a :class:`clicks.Window`."""
+    b = wl.budget
+    if isinstance(b, SwapBudget):
+        raise ValueError(f"{link_id}: swap links run at count level only")
+    rng = window_rng(seed, link_id, k, STREAM_EMIT)
+    return simulate_window(rng, b.eta_a, b.eta_b, p.t_acq_s, settings, p.source_rate_hz,
+                           b.noise_a_hz, b.noise_b_hz, 0.0, wl.light_time_a_s, wl.light_time_b_s,
+                           wl.light_time_rate_a, wl.light_time_rate_b, visibility=b.visibility)
+
+
+def coincide_window(seed, link_id, k, end_a, end_b, settings: Settings, coincidence_window_s: float):
+    """Coincidences of one window from both ends' clicks; a :class:`coincidence.Coincidences`.
+
+    ``end_a`` / ``end_b``: ``(times_ps, setting, outcome, light_time_s, light_time_rate)`` with
+    times in ps since the window start.  Multi-click outcomes come from the window's
+    ``STREAM_COINCIDE`` generator.
+    """
+    ta, sa, oa, lta, lra = end_a
+    tb, sb, ob, ltb, lrb = end_b
+    off_a = light_time_offset_ps(ta, 0.0, lta, lra)
+    off_b = light_time_offset_ps(tb, 0.0, ltb, lrb)
+    rng = window_rng(seed, link_id, k, STREAM_COINCIDE)
+    return find_coincidences(rng, ta, sa, oa, tb, sb, ob, coincidence_window_s, settings.n_a, settings.n_b,
+                             off_a, off_b)

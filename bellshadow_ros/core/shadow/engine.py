@@ -1,0 +1,63 @@
+"""The shadow engine's entry points: :func:`compute_shadows` and its generator per instant."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..earth.grid import Grid
+from ..physics.scenarios import CONSTELLATION, SHADOW_SCENARIOS, SUBSATELLITE
+from .constellation import constellation_shadow
+from .params import ShadowParams
+from .result import Shadow
+from .snapshot import satellite_shadows
+
+
+def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid: Grid,
+                    params: ShadowParams = ShadowParams(), reference=SUBSATELLITE) -> list:
+    """Shadows of ``scenario`` for every satellite at one instant: a list of :class:`.Shadow`.
+
+    ``sat_pos`` / ``sat_vel``: (n_sat, 3) ECEF m and m/s at ``unix_ns``; ``reference``: a
+    :class:`~..earth.stations.GroundStation` or ``"subsatellite"`` (referenced scenarios
+    only).  Every random draw comes from ``rng``.  ``"constellation"``: one shadow for the
+    whole constellation (:func:`.constellation.constellation_shadow`).
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    if scenario not in SHADOW_SCENARIOS:
+        raise ValueError(f"scenario must be one of {', '.join(SHADOW_SCENARIOS)}, got {scenario!r}")
+    sat_pos = np.asarray(sat_pos, float).reshape(-1, 3)
+    sat_vel = np.asarray(sat_vel, float).reshape(-1, 3)
+    if len(satellite_ids) != sat_pos.shape[0] or sat_vel.shape != sat_pos.shape:
+        raise ValueError("satellite_ids, sat_pos (n, 3) and sat_vel (n, 3) must agree")
+    if not (np.isfinite(sat_pos).all() and np.isfinite(sat_vel).all()):
+        raise ValueError("sat_pos / sat_vel contain non-finite values")
+    if not satellite_ids:
+        return []
+    if scenario == CONSTELLATION:
+        return [constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid,
+                                     params, reference)]
+    return satellite_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid,
+                             params, reference)
+
+
+def compute_shadow(rng, scenario, satellite_id, sat_pos, sat_vel, unix_ns, grid,
+                   params: ShadowParams = ShadowParams(), reference=SUBSATELLITE) -> Shadow:
+    """One satellite's shadow (see :func:`compute_shadows`)."""
+    return compute_shadows(rng, scenario, [satellite_id], sat_pos, sat_vel, unix_ns, grid,
+                           params, reference)[0]
+
+
+
+def shadow_instant_seed(seed: int, unix_ns: int, stream: int = 0) -> np.random.Generator:
+    """The generator of the shadow at ``unix_ns``: same config seed, same instant -> same draws,
+    whatever order shadows are computed in."""
+    return np.random.default_rng(np.random.SeedSequence([int(seed), 0x5AD0, int(stream),
+                                                         int(unix_ns) // 1_000_000]))
+
+
+
+def scenario_rng(seed: int, unix_ns: int, scenario: str) -> np.random.Generator:
+    """The generator of ``scenario``'s shadows at ``unix_ns`` (:func:`shadow_instant_seed`
+    with the scenario's stream): the shadow node and :func:`bellshadow_ros.api.snapshot`
+    draw from it, so both give the same shadows."""
+    return shadow_instant_seed(seed, unix_ns, SHADOW_SCENARIOS.index(scenario))

@@ -1,0 +1,123 @@
+"""Conversions between core objects and the graph-level messages: time, stations, ephemerides,
+link geometry (no physics here)."""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+
+from bellshadow_msgs.msg import (Ephemeris, GroundStation as GroundStationMsg,
+                                 GroundStationArray, LinkGeometry, LinkGeometryArray,
+                                 SatelliteState)
+
+from ...core.earth.orbits import ConstellationState
+from ...core.earth.stations import GroundStation, StationError, station_from_dict
+from ...core.graph.link_state import LinkSample
+from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
+from ...core.units import NS_PER_S
+
+#: REP-105 name of the Earth-fixed frame (ECEF).
+EARTH_FRAME = "earth"
+
+
+def time_msg(unix_ns: int) -> TimeMsg:
+    """builtin_interfaces/Time from integer nanoseconds since the Unix epoch."""
+    return TimeMsg(sec=int(unix_ns // NS_PER_S), nanosec=int(unix_ns % NS_PER_S))
+
+
+def time_ns(stamp: TimeMsg) -> int:
+    """Integer nanoseconds since the Unix epoch of a builtin_interfaces/Time."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def station_to_msg(st: GroundStation) -> GroundStationMsg:
+    return GroundStationMsg(
+        id=st.id, latitude_deg=st.latitude_deg, longitude_deg=st.longitude_deg,
+        height_m=st.height_m, telescope_radius_m=st.telescope_radius_m,
+        detector_efficiency=st.detector_efficiency, background_rate_hz=st.background_rate_hz,
+        dark_count_rate_hz=st.dark_count_rate_hz, elevation_mask_deg=st.elevation_mask_deg,
+        setting_angles_deg=[float(a) for a in st.setting_angles_deg],
+        setting_probabilities=[float(p) for p in st.setting_probabilities],
+        hardware_in_the_loop=st.hardware_in_the_loop)
+
+
+def station_from_msg(msg: GroundStationMsg) -> GroundStation:
+    """Check and convert a GroundStation message (raises StationError naming the field)."""
+    return station_from_dict({
+        "id": msg.id, "latitude_deg": msg.latitude_deg, "longitude_deg": msg.longitude_deg,
+        "height_m": msg.height_m, "telescope_radius_m": msg.telescope_radius_m,
+        "detector_efficiency": msg.detector_efficiency,
+        "background_rate_hz": msg.background_rate_hz,
+        "dark_count_rate_hz": msg.dark_count_rate_hz,
+        "elevation_mask_deg": msg.elevation_mask_deg,
+        "setting_angles_deg": list(msg.setting_angles_deg),
+        "setting_probabilities": list(msg.setting_probabilities),
+        "hardware_in_the_loop": msg.hardware_in_the_loop})
+
+
+def stations_from_msg(msg: GroundStationArray, refuse) -> dict:
+    """``{id: GroundStation}`` of a GroundStationArray; each bad entry is refused on its own
+    (``refuse(what, reason)``, e.g. :meth:`.diagnostics.Stats.refuse`) and left out."""
+    stations = {}
+    for s in msg.stations:
+        try:
+            st = station_from_msg(s)
+        except StationError as e:
+            refuse("station", f"station {s.id!r}: {e}")
+            continue
+        stations[st.id] = st
+    return stations
+
+
+def stations_msg(stations, unix_ns: int) -> GroundStationArray:
+    msg = GroundStationArray(stations=[station_to_msg(s) for s in stations])
+    msg.header.stamp = time_msg(unix_ns)
+    msg.header.frame_id = EARTH_FRAME
+    return msg
+
+
+def ephemeris_msg(state: ConstellationState, satellites, unix_ns: int) -> Ephemeris:
+    """Ephemeris message of a single-instant :class:`ConstellationState`."""
+    msg = Ephemeris()
+    msg.header.stamp = time_msg(unix_ns)
+    msg.header.frame_id = EARTH_FRAME
+    lat = np.degrees(state.latitude_rad)
+    lon = np.degrees(state.longitude_rad)
+    for k, sat in enumerate(satellites):
+        msg.satellites.append(SatelliteState(
+            id=sat.id, norad_id=sat.norad_id, source=sat.source,
+            source_detail=sat.source_detail,
+            position_ecef_m=state.position_ecef_m[k].tolist(),
+            velocity_ecef_mps=state.velocity_ecef_mps[k].tolist(),
+            latitude_deg=float(lat[k]), longitude_deg=float(lon[k]),
+            altitude_m=float(state.altitude_m[k])))
+    return msg
+
+
+def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
+    msg = LinkGeometryArray()
+    msg.header.stamp = time_msg(unix_ns)
+    msg.header.frame_id = EARTH_FRAME
+    cols = [a.tolist() for a in (links.kind, links.range_m, links.range_rate_mps,
+                                 links.elevation_rad, links.azimuth_rad, links.visible,
+                                 links.light_time_s, links.eta_diffraction,
+                                 links.eta_atmosphere, links.eta_detector, links.eta_total)]
+    msg.links = [
+        LinkGeometry(link_id=lid, end_a=a, end_b=b, kind=kind, range_m=r, range_rate_mps=rr,
+                     elevation_rad=el, azimuth_rad=az, visible=vis, light_time_s=lt,
+                     eta_diffraction=fs, eta_atmosphere=atm, eta_detector=det, eta_total=tot)
+        for lid, a, b, kind, r, rr, el, az, vis, lt, fs, atm, det, tot
+        in zip(links.link_ids, links.end_a, links.end_b, *cols)]
+    return msg
+
+
+def samples_from_msg(msg) -> tuple[int, dict]:
+    """``(stamp_ns, {link_id: LinkSample})`` of a LinkGeometryArray (space-ground links only)."""
+    stamp = time_ns(msg.header.stamp)
+    out = {}
+    for g in msg.links:
+        if g.kind != KIND_SPACE_GROUND:
+            continue
+        out[g.link_id] = LinkSample(stamp, bool(g.visible), g.range_m, g.range_rate_mps,
+                                    g.elevation_rad, g.light_time_s, g.eta_total)
+    return stamp, out

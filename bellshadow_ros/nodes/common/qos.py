@@ -1,0 +1,24 @@
+"""QoS profiles of the graph's topics, each chosen for what its data is."""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["CLOCK", "DIAGNOSTICS", "LATCHED", "RELIABLE", "STREAM"]
+
+#: Data that must not be lost (ephemerides, geometry, tests, shadows): reliable, volatile.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+#: State a late joiner needs at once (station registry, configuration): transient local.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /clock: only the newest value matters.
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE)
+#: Clicks, counts and Bell tests: reliable and keep-all, so a slow reader slows the writer down
+#: instead of losing windows (a KEEP_LAST history drops bursts of windows under load).
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+#: /diagnostics: the ROS default of a diagnostic publisher (keep last 10).
+DIAGNOSTICS = 10

@@ -1,0 +1,75 @@
+"""Conversions of the shadow messages: BellShadow from a core shadow, ComputeShadow requests."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bellshadow_msgs.msg import BellShadow
+
+from ...core.physics.scenarios import verdict_n_sigma
+from ...core.shadow.result import Shadow
+from .convert import EARTH_FRAME, time_msg
+
+
+def shadow_msg(s: Shadow) -> BellShadow:
+    """BellShadow message of a core :class:`~...core.shadow.result.Shadow`."""
+    p = s.params
+    msg = BellShadow()
+    msg.header.stamp = time_msg(s.unix_ns)
+    msg.header.frame_id = EARTH_FRAME
+    msg.scenario = s.scenario
+    msg.satellite_ids = list(s.satellite_ids)
+    if s.reference is not None:
+        msg.reference_id = s.reference[0]
+        msg.reference_latitude_deg, msg.reference_longitude_deg = s.reference[1], s.reference[2]
+    else:
+        msg.reference_latitude_deg = msg.reference_longitude_deg = float("nan")
+    msg.grid_kind = s.grid.kind
+    msg.grid_step_deg = float(s.grid.step_deg)
+    msg.latitude_deg = s.latitude_deg.astype(float).tolist()
+    msg.longitude_deg = s.longitude_deg.astype(float).tolist()
+    msg.cell_area_m2 = s.cell_area_m2.astype(float).tolist()
+    msg.s_mean = s.s_mean.astype(float).tolist()
+    msg.s_sigma = s.s_sigma.astype(float).tolist()
+    msg.visible = [True] * s.cells.size
+    msg.in_shadow = s.passed.astype(bool).tolist()
+    msg.n_sigma = verdict_n_sigma(s.scenario, p.n_sigma)
+    msg.n_runs = int(p.n_runs)
+    msg.t_acq_s = float(p.t_acq_s)
+    msg.visibility_area_m2 = s.visibility_area_m2
+    msg.shadow_area_m2 = s.shadow_area_m2
+    msg.subsatellite_latitude_deg, msg.subsatellite_longitude_deg = map(float, s.subsatellite_deg)
+    msg.qber = s.qber.astype(float).tolist()
+    msg.n_undefined_runs = s.n_undefined.astype(np.int32).tolist()
+    msg.t_bin_s = [] if s.t_bin_s is None else s.t_bin_s.astype(float).tolist()
+    msg.shadow_fraction = s.fraction
+    msg.edge_density = s.edge_density
+    msg.accidental_model = p.accidental_model
+    msg.swap_probability = float(p.swap_probability)
+    return msg
+
+
+#: ComputeShadow request fields that override a parameter, and the value meaning "not given".
+_OVERRIDES = (("t_acq_s", -1.0), ("n_sigma", -1.0), ("background_rate_hz", -1.0),
+              ("dark_count_rate_hz", -1.0), ("swap_probability", -1.0), ("n_runs", 0),
+              ("accidental_model", ""))
+
+
+def request_overrides(request) -> dict:
+    """The parameters a ComputeShadow request overrides, by name (fields left at their
+    "not given" value are left out: negative numbers, ``n_runs`` 0, an empty model).  Values
+    are checked by the core (:meth:`~...core.shadow.params.ShadowParams.overridden`); here
+    only that numbers are finite."""
+    out = {}
+    for name, unset in _OVERRIDES:
+        value = getattr(request, name)
+        if isinstance(unset, float):
+            if not math.isfinite(value):
+                raise ValueError(f"{name}: {value!r} is not a finite number")
+            if value >= 0:
+                out[name] = float(value)
+        elif value != unset:
+            out[name] = value
+    return out

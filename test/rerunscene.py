@@ -1,0 +1,150 @@
+"""Shared set-up of the rerun_recorder tests (test_rerun_recorder.py, test_rerun_browser.py):
+a known scene, published by a probe node to a recorder node, and the recorder's config."""
+
+import math
+
+import numpy as np
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+
+from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris, GroundStation,
+                                 GroundStationArray, LinkGeometry, LinkGeometryArray,
+                                 SatelliteState)
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.common.convert import time_msg
+
+from rosproc import spin_until
+
+T0_NS = 1_782_000_000_000_000_000  # 2026-06-21T00:00:00Z (1782000000 s)
+STEP_NS = 1_000_000_000
+N_STEPS = 4
+SATS = ("ring_00", "ring_01")
+STATIONS = (("nyc", 40.7128, -74.006, 10.0), ("boston", 42.3601, -71.0589, 40.0))
+LINKS = ("ring_00__nyc", "ring_00__boston", "ring_01__nyc")
+PER_LINK = "ring_01__boston"
+
+
+def sat_position(k: int, step: int) -> list[float]:
+    """Known, distinct ECEF positions, metres (not an orbit; the recorder does not care)."""
+    ang = 0.01 * step + 1.3 * k
+    return [6.9e6 * math.cos(ang), 6.9e6 * math.sin(ang), 1.0e5 * step - 2.5e5 * k]
+
+
+def s_value(j: int, step: int) -> float:
+    return 2.1 + 0.1 * j + 0.05 * step
+
+
+def shadow_grid():
+    """A 1 deg grid patch over the US east coast: 25 x 21 cells, S rising to the east."""
+    lat, lon = np.meshgrid(np.arange(30.0, 55.0, 1.0), np.arange(-85.0, -64.0, 1.0),
+                           indexing="ij")
+    lat, lon = lat.ravel(), lon.ravel()
+    s = 1.8 + 0.05 * (lon + 85.0)            # 1.8 .. 2.8
+    s[::17] = np.nan                          # some undefined cells
+    in_shadow = np.nan_to_num(s, nan=0.0) - 0.3 >= 2.0
+    return lat, lon, s, in_shadow
+
+
+def make_config(tmp, **recorder):
+    cfg = {"recorder": dict({"mode": "save", "rrd_path": str(tmp / "run.rrd")}, **recorder),
+           "shadow": {"scenarios": ["single_downlink"]}}
+    path = tmp / "config.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return str(path)
+
+
+def recorder_values(diags):
+    for m in diags[::-1]:
+        for st in m.status:
+            if st.name.endswith(": recorder"):
+                return {kv.key: kv.value for kv in st.values}
+    return {}
+
+
+def publish_everything(node, proc):
+    """Publish a known scene; return what was published. Waits for the recorder to log it."""
+    pubs = {
+        "eph": node.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE),
+        "links": node.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
+                                       common.RELIABLE),
+        "stations": node.create_publisher(GroundStationArray, common.TOPIC_GROUND_STATIONS,
+                                          common.LATCHED),
+        "bell": node.create_publisher(BellTestArray, "/bell_tests", common.RELIABLE),
+        "shadow": node.create_publisher(BellShadow, "/shadows/single_downlink",
+                                        common.RELIABLE),
+    }
+    diags = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    assert spin_until(node, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()),
+                      30.0), proc.output()
+
+    st = GroundStationArray(stations=[GroundStation(id=i, latitude_deg=la, longitude_deg=lo,
+                                                    height_m=h) for i, la, lo, h in STATIONS])
+    st.header.stamp = time_msg(T0_NS)
+    pubs["stations"].publish(st)
+    sent = {"eph": [], "bell": []}
+    for step in range(N_STEPS):
+        t = T0_NS + step * STEP_NS
+        eph = Ephemeris(satellites=[SatelliteState(
+            id=sid, position_ecef_m=sat_position(k, step), latitude_deg=10.0 * k + step,
+            longitude_deg=-70.0 + k, altitude_m=500e3) for k, sid in enumerate(SATS)])
+        eph.header.stamp = time_msg(t)
+        pubs["eph"].publish(eph)
+        sent["eph"].append(eph)
+        la = LinkGeometryArray(links=[LinkGeometry(link_id=lid, end_a=lid.split("__")[0],
+                                                   end_b=lid.split("__")[1], visible=True)
+                                      for lid in LINKS])
+        la.header.stamp = time_msg(t)
+        pubs["links"].publish(la)
+        # Link 0 passes, link 1 fails, link 2 has no test.
+        tests = []
+        for j, lid in enumerate(LINKS[:2]):
+            bt = BellTest(link_id=lid, scenario="single_downlink", n_runs=30,
+                          s_mean=s_value(j, step), s_sigma=0.02 + 0.01 * j, n_sigma=3.0,
+                          passed=(j == 0), qber=0.03 + 0.01 * j + 0.001 * step,
+                          coincidence_rate_hz=1000.0 * (j + 1) + step)
+            bt.header.stamp = time_msg(t)
+            tests.append(bt)
+        ba = BellTestArray(tests=tests)
+        ba.header.stamp = time_msg(t)
+        pubs["bell"].publish(ba)
+        sent["bell"].append(ba)
+        rclpy.spin_once(node, timeout_sec=0.02)
+    lat, lon, s, in_shadow = shadow_grid()
+    sh = BellShadow(scenario="single_downlink", satellite_ids=["ring_00"], grid_kind="latlon",
+                    grid_step_deg=1.0, latitude_deg=lat.tolist(), longitude_deg=lon.tolist(),
+                    cell_area_m2=[1e10] * lat.size, s_mean=s.tolist(),
+                    s_sigma=[0.05] * lat.size, visible=[True] * lat.size,
+                    in_shadow=in_shadow.tolist(), n_sigma=3.0, n_runs=30, t_acq_s=1e-3,
+                    visibility_area_m2=lat.size * 1e10,
+                    shadow_area_m2=float(in_shadow.sum()) * 1e10)
+    sh.header.stamp = time_msg(T0_NS + 2 * STEP_NS)
+    pubs["shadow"].publish(sh)
+    sent["shadow"] = sh
+    # A per-link topic, found by the recorder's topic scan (every 2 s), for a link that is not
+    # in the geometry (so the verdict colours above stay as they are).
+    per_link = node.create_publisher(BellTest, f"/links/{PER_LINK}/bell", common.RELIABLE)
+    assert spin_until(node, lambda: per_link.get_subscription_count() >= 1, 30.0), proc.output()
+    bt = BellTest(link_id=PER_LINK, scenario="single_downlink", n_runs=30, s_mean=2.61,
+                  s_sigma=0.04, n_sigma=3.0, passed=True, qber=0.02, coincidence_rate_hz=321.0)
+    bt.header.stamp = time_msg(T0_NS + STEP_NS)
+    per_link.publish(bt)
+    sent["per_link"] = bt
+    pubs["per_link"] = per_link
+    expected = 1 + 3 * N_STEPS + 1 + 1
+    assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1)) >= expected,
+                      30.0), (recorder_values(diags), proc.output())
+    # Topics are not ordered among themselves: one more geometry, published after every
+    # Bell test is known to be recorded, is drawn with the verdicts.
+    la = LinkGeometryArray(links=[LinkGeometry(link_id=lid, end_a=lid.split("__")[0],
+                                               end_b=lid.split("__")[1], visible=True)
+                                  for lid in LINKS])
+    la.header.stamp = time_msg(T0_NS + N_STEPS * STEP_NS)
+    pubs["links"].publish(la)
+    assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1))
+                      >= expected + 1, 30.0), (recorder_values(diags), proc.output())
+    assert recorder_values(diags)["errors"] == "0"
+    for p in pubs.values():
+        node.destroy_publisher(p)
+    return sent
