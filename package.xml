@@ -16,6 +16,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>python3-skyfield-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>

@@ -4,7 +4,7 @@
 #   bellshadow launch config/link_graph.yaml
 #   python examples/ground_station_client.py --config config/link_graph.yaml \
 #       --id philly --latitude-deg 39.9526 --longitude-deg -75.1652 --tests 5
-# Every key, its unit and its range: bellshadow_ros/core/config.py (SCHEMA).
+# Every key, its unit and its range: `bellshadow config --defaults` (schema: bellshadow_ros/core/config/schema.py).
 seed: 20261212
 
 time:

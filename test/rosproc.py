@@ -66,7 +66,7 @@ class NodeProcess:
 
 
 def start_probe(name: str):
-    """``rclpy.init()`` in this process and one plain node, ``name``, to listen and publish from."""
+    """``rclpy.init()`` in this process, and a node ``name`` to listen and publish from."""
     import rclpy
     from rclpy.node import Node
     rclpy.init()

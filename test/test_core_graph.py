@@ -1,0 +1,133 @@
+"""The state machines of the live graph, without ROS: test assembly, click pairing, link plan,
+and the checks of a shadow request."""
+
+import pytest
+
+from bellshadow_ros.core.earth.stations import GroundStation
+from bellshadow_ros.core.graph.assembly import LinkTestAssembly
+from bellshadow_ros.core.graph.pairing import ClickPairing
+from bellshadow_ros.core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner
+from bellshadow_ros.core.shadow import ShadowParams
+
+KEY = ("settings",)
+
+
+def feed(asm, windows, key=KEY):
+    """Add (window index, sequence) pairs; the payload is the window index."""
+    return [asm.add(k, s, key, k) for k, s in windows]
+
+
+def test_assembly_gives_a_test_per_block_of_n_runs():
+    asm = LinkTestAssembly(n_runs=3)
+    out = feed(asm, [(0, 0), (1, 1), (2, 2), (10, 3), (11, 4), (12, 5)])
+    assert [o.ready for o in out] == [None, None, (0, 1, 2), None, None, (10, 11, 12)]
+    assert asm.windows_lost == 0
+
+
+def test_assembly_stride_publishes_a_rolling_test():
+    asm = LinkTestAssembly(n_runs=3, stride_runs=1)
+    out = feed(asm, [(k, k) for k in range(5)])
+    assert [o.ready for o in out] == [None, None, (0, 1, 2), (1, 2, 3), (2, 3, 4)]
+
+
+def test_assembly_sequence_gap_counts_lost_windows_and_restarts_the_test():
+    asm = LinkTestAssembly(n_runs=3)
+    out = feed(asm, [(0, 0), (1, 1), (4, 5), (5, 6), (6, 7)])
+    assert out[2].lost == 3 and asm.windows_lost == 3
+    assert out[-1].ready == (4, 5, 6)        # the test never spans the gap
+
+
+def test_assembly_refuses_windows_from_the_past_and_sees_restarts():
+    asm = LinkTestAssembly(n_runs=2)
+    feed(asm, [(5, 10), (6, 11)])
+    assert "window from the past" in asm.add(6, 12, KEY, 6).refused
+    r = asm.add(7, 0, KEY, 7)                # a later window, a smaller sequence: restarted
+    assert r.restarted and not r.lost and r.ready is None
+    assert asm.add(8, 1, KEY, 8).ready == (7, 8)
+
+
+def test_assembly_settings_change_starts_a_new_test():
+    asm = LinkTestAssembly(n_runs=2)
+    feed(asm, [(0, 0)])
+    assert asm.add(1, 1, ("other",), 1).ready is None
+    assert asm.add(2, 2, ("other",), 2).ready == (1, 2)
+
+
+def test_pairing_pairs_both_ends_of_a_window():
+    p = ClickPairing()
+    assert p.deliver("a", 3, 0, "a3").pair is None
+    got = p.deliver("b", 3, 0, "b3")
+    assert got.pair == (3, {"a": "a3", "b": "b3"}) and not p.pending
+    p.closed(3)
+    assert "already closed" in p.deliver("a", 3, 1, "again").refused
+
+
+def test_pairing_drops_a_window_whose_other_end_moved_on():
+    p = ClickPairing()
+    p.deliver("a", 1, 0, "a1")
+    p.deliver("b", 2, 0, "b2")               # end b skipped window 1: it will never pair
+    got = p.deliver("a", 2, 1, "a2")
+    assert got.pair == (2, {"b": "b2", "a": "a2"}) or got.pair[0] == 2
+    assert p.deliver("b", 3, 1, "b3").dropped == () and 1 not in p.pending
+
+
+def test_pairing_memory_is_bounded_and_losses_are_counted():
+    p = ClickPairing(max_pending=4)
+    dropped = []
+    for k in range(10):
+        dropped += p.deliver("a", k, k, k).dropped
+    assert len(p.pending) == 4 and [k for k, _ in dropped] == list(range(6))
+    got = p.deliver("a", 20, 15, 20)
+    assert got.lost == 5 and p.lost["a"] == 5
+    assert "of this end" in p.deliver("a", 19, 16, 19).refused
+
+
+def test_pairing_sees_a_restarted_end():
+    p = ClickPairing()
+    p.deliver("a", 5, 7, "x")
+    got = p.deliver("a", 6, 0, "y")
+    assert got.restarted and got.lost == 0
+
+
+def station(sid, hil=False, angles=(0.0, 45.0, -22.5, 22.5)):
+    return GroundStation(sid, 40.0, -74.0, setting_angles_deg=angles, hardware_in_the_loop=hil)
+
+
+LE = {"satellite_ids": [], "click_links": ["s1__b"], "scenario": "single_downlink",
+      "double_downlink_pairs": ["a:b"], "swap_pairs": [], "uplink_stations": []}
+
+
+def test_planner_plans_once_per_change_and_names_new_links():
+    pl = LinkPlanner(LE)
+    pl.set_stations({"a": station("a"), "b": station("b")})
+    pl.set_satellites(["s1"])
+    new, refused = pl.update()
+    assert sorted(new) == ["s1__a", "s1__a__b", "s1__b"] and not refused
+    assert pl.plan["s1__b"][0].mode == MODE_CLICK and pl.plan["s1__a"][0].mode == MODE_COUNT
+    assert pl.update() == ([], [])            # nothing changed: no replan
+    pl.set_satellites(["s1", "s2"])
+    new, _ = pl.update()
+    assert sorted(new) == ["s2__a", "s2__a__b", "s2__b"] and len(pl.plan) == 6
+
+
+def test_planner_refuses_a_link_whose_settings_cannot_be_made():
+    pl = LinkPlanner(LE)
+    pl.set_stations({"a": station("a"), "b": station("b", angles=(10.0,))})
+    pl.set_satellites(["s1"])
+    new, refused = pl.update()
+    assert "s1__a" in new and {lid for lid, _ in refused} >= {"s1__b"}
+
+
+def test_shadow_request_overrides_are_checked_against_the_schema():
+    p = ShadowParams()
+    q = p.overridden(t_acq_s=5e-3, n_runs=40, dark_count_rate_hz=10.0,
+                     accidental_model="paper")
+    assert (q.t_acq_s, q.n_runs, q.accidental_model) == (5e-3, 40, "paper")
+    assert q.ground.dark_count_rate_hz == q.sat_dark_count_rate_hz == 10.0
+    for kw, name in ((dict(t_acq_s=0.0), "t_acq_s"), (dict(n_runs=1), "n_runs"),
+                     (dict(swap_probability=1.5), "swap_probability"),
+                     (dict(accidental_model="other"), "accidental_model"),
+                     (dict(wavelength_m=1e-6), "wavelength_m")):
+        with pytest.raises(ValueError) as e:
+            p.overridden(**kw)
+        assert str(e.value).startswith(name), str(e.value)
