@@ -27,22 +27,26 @@ from .core.earth.time import skyfield_time, timescale, utc_to_unix_ns
 from .core.graph.ephemeris import EphemerisModel
 from .core.physics import scenarios
 from .core.physics.bell import BellTest, Settings, bell_test, ideal_chsh
-from .core.physics.channel import (Hardware, downlink_transmittance, hardware_from_config,
-                                   uplink_transmittance)
+from .core.physics.channel import (
+    Hardware,
+    downlink_transmittance,
+    hardware_from_config,
+    uplink_transmittance,
+)
 from .core.physics.rates import LinkBudget, SwapBudget, coincidence_rates, expected_visibility
 from .core.physics.scenarios import REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
 from .core.physics.tables import sample_swap_tables, sample_tables
-from .core.shadow import (Shadow, ShadowParams, compute_shadows, pair_series, scenario_rng)
+from .core.shadow import Shadow, ShadowParams, compute_shadows, pair_series, scenario_rng
 
 __all__ = [
     "BellTest", "ConfigError", "Constellation", "EphemerisModel", "GRID_KINDS", "Grid",
     "GroundStation", "Hardware", "LinkBudget", "REFERENCED", "SHADOW_SCENARIOS", "SUBSATELLITE",
     "Settings", "Shadow", "ShadowParams", "SwapBudget", "bell_test", "coincidence_rates",
-    "compute_shadows", "downlink_transmittance", "scenario_rng", "expected_visibility", "hardware_from_config",
-    "ideal_chsh", "load_config", "load_tle_file", "make_grid", "pair_series", "pass_series",
-    "polar_ring", "sample_swap_tables", "sample_tables", "scenarios", "skyfield_time",
-    "snapshot", "station_from_dict", "timescale", "uplink_transmittance", "utc_to_unix_ns",
-    "walker",
+    "compute_shadows", "downlink_transmittance", "scenario_rng", "expected_visibility",
+    "hardware_from_config", "ideal_chsh", "load_config", "load_tle_file", "make_grid",
+    "pair_series", "pass_series", "polar_ring", "sample_swap_tables", "sample_tables", "scenarios",
+    "skyfield_time", "snapshot", "station_from_dict", "timescale", "uplink_transmittance",
+    "utc_to_unix_ns", "walker",
 ]
 
 

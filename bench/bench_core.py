@@ -27,7 +27,15 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from bellshadow_ros.core.physics import bell, clicks, coincidence, rates, scenarios, streams, tables  # noqa: E402,E501
+from bellshadow_ros.core.physics import (  # noqa: E402
+    bell,
+    clicks,
+    coincidence,
+    rates,
+    scenarios,
+    streams,
+    tables,
+)
 from bellshadow_ros.core.physics.channel import Hardware, light_time_s  # noqa: E402
 
 R_EARTH_M = 6371e3
@@ -57,7 +65,8 @@ def bench_click(seconds, t_acq_s):
         n_clicks += w.a.times_ps.size + w.b.times_ps.size
         n_coinc += int(c.table.sum())
     dt = time.perf_counter() - t0
-    print(f"(a) click level, R = 1e7/s, eta_a = {float(b.eta_a):.2f}, eta_b = {float(b.eta_b):.4f}, "
+    print(f"(a) click level, R = 1e7/s, eta_a = {float(b.eta_a):.2f}, "
+          f"eta_b = {float(b.eta_b):.4f}, "
           f"t_acq = {t_acq_s * 1e3:g} ms: {seconds:g} s simulated in {dt:.3f} s -> "
           f"real-time factor {seconds / dt:.1f}x  ({n_clicks / seconds / 1e6:.2f} M clicks/s, "
           f"{n_coinc / seconds:.3g} coincidences/s)")
@@ -68,8 +77,8 @@ def bench_counts(repeats=3):
     st = bell.Settings.chsh()
     hw = Hardware()
     # whole-Earth 1 deg grid, satellite at 500 km over (0, 0): elevation from the central angle
-    lat, lon = np.meshgrid(np.radians(np.arange(-89.5, 90, 1.0)), np.radians(np.arange(-179.5, 180, 1.0)),
-                           indexing="ij")
+    lat, lon = np.meshgrid(np.radians(np.arange(-89.5, 90, 1.0)),
+                           np.radians(np.arange(-179.5, 180, 1.0)), indexing="ij")
     cosg = np.cos(lat) * np.cos(lon)
     gamma = np.arccos(np.clip(cosg, -1, 1))
     rs = R_EARTH_M + 500e3
@@ -131,8 +140,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short runs (pass lengths 0.1 and 1 min)")
     ap.add_argument("--pass-rate-hz", type=float, default=1e6,
-                    help="pair rate of the streamed pass in (c) (default 1e6 so that the 10-min pass "
-                         "takes ~1 min; 1e7 works, ~10x longer)")
+                    help="pair rate of the streamed pass in (c) (default 1e6 so that the 10-min "
+                         "pass takes ~1 min; 1e7 works, ~10x longer)")
     args = ap.parse_args()
     bench_click(0.5 if args.quick else 2.0, 10e-3)
     bench_click(0.2 if args.quick else 0.5, 1e-3)

@@ -15,10 +15,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bellshadow_ros.core.physics.channel import Hardware  # noqa: E402
-from bellshadow_ros.core.graph.links import LinkModel  # noqa: E402
 from bellshadow_ros.core.earth.orbits import Constellation, timescale, walker  # noqa: E402
 from bellshadow_ros.core.earth.stations import GroundStation, StationRegistry  # noqa: E402
+from bellshadow_ros.core.graph.links import LinkModel  # noqa: E402
+from bellshadow_ros.core.physics.channel import Hardware  # noqa: E402
 
 
 def main():

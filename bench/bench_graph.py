@@ -33,7 +33,6 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-
 from rosproc import NodeProcess, spin_until  # noqa: E402
 
 HW_STATIONS = {"background_rate_hz": 1e4, "dark_count_rate_hz": 100.0,

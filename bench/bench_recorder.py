@@ -120,8 +120,14 @@ def bench_node(cfg_path, model, wall_s, time_scale):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris,
-                                     GroundStationArray, LinkGeometryArray)
+    from bellshadow_msgs.msg import (
+        BellShadow,
+        BellTest,
+        BellTestArray,
+        Ephemeris,
+        GroundStationArray,
+        LinkGeometryArray,
+    )
     from bellshadow_ros.launcher import node_command
     from bellshadow_ros.nodes import common
     from bellshadow_ros.nodes.common.convert import ephemeris_msg, links_msg, stations_msg, time_msg
@@ -235,8 +241,8 @@ def bench_node(cfg_path, model, wall_s, time_scale):
                         if v["logged_lag_max_s"] != "nan" else -1.0)["logged_lag_max_topic"]
             lag_txt = (f"lag behind sim time when handed to Rerun (/clock - stamp, sim s): mean "
                        f"{np.mean(mean):.2f}, max {np.max(mx):.2f} (on {worst}); recorder busy "
-                       f"{100 * np.mean(busy):.0f} % of wall time in its callbacks; this publisher was at "
-                       f"most {late_s * scale:.2f} sim s late itself"
+                       f"{100 * np.mean(busy):.0f} % of wall time in its callbacks; this "
+                       f"publisher was at most {late_s * scale:.2f} sim s late itself"
                        if mean else "lag: no diagnostics")
             lost = f" ({sent - got} lost in transport)" if got < sent else ""
             print(f"node, {label}: {sent} messages ({len(plan)} sim s) published in "

@@ -36,14 +36,19 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from bellshadow_msgs.msg import (BellTest, BellTestArray, DetectorClicks, GroundStation,
-                                 LinkGeometryArray)
+from bellshadow_msgs.msg import (
+    BellTest,
+    BellTestArray,
+    DetectorClicks,
+    GroundStation,
+    LinkGeometryArray,
+)
 from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core import graph as em
 from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.earth.stations import station_from_dict
 from bellshadow_ros.core.graph.ephemeris import satellites_from_config
 from bellshadow_ros.core.physics.channel import hardware_from_config
-from bellshadow_ros.core.earth.stations import station_from_dict
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common import STREAM, TOPIC_BELL_TESTS, topic_bell, topic_clicks
 from bellshadow_ros.nodes.common.convert import samples_from_msg
@@ -179,7 +184,8 @@ class StationClient(Node):
                     wl.light_time_rate_b, settings.angles_b_deg, times, setting, outcome))
             self.last_k = k
         if self.args.duration_s > 0 and self.history.latest_ns is not None:
-            if self.get_clock().now().nanoseconds >= self.schedule.epoch_ns + self.args.duration_s * 1e9:
+            if self.get_clock().now().nanoseconds \
+                    >= self.schedule.epoch_ns + self.args.duration_s * 1e9:
                 self.done = True
 
     def _on_bell(self, m):

@@ -16,7 +16,8 @@ from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.core.physics.channel import hardware_from_config
 
 # The default ring passes overhead New York City about 480 s after 00:00 (86 deg elevation),
-# visible from about 140 s to 810 s.  Sim time starts at 00:01:00: 80 sim s for the nodes to discover each other first.
+# visible from about 140 s to 810 s.  Sim time starts at 00:01:00: 80 sim s for the nodes to
+# discover each other first.
 PASS_CONFIG = {
     "seed": 4242,
     "time": {"start_utc": "2026-06-21T00:01:00Z", "time_scale": 60.0},
@@ -65,12 +66,12 @@ class Library:
 
     def samples_at(self, stamp_ns):
         if stamp_ns not in self._samples:
-            _, l = self.model.at_unix_ns(stamp_ns)
+            _, links = self.model.at_unix_ns(stamp_ns)
             self._samples[stamp_ns] = {
-                lid: em.LinkSample(stamp_ns, bool(l.visible[i]), float(l.range_m[i]),
-                                   float(l.range_rate_mps[i]), float(l.elevation_rad[i]),
-                                   float(l.light_time_s[i]), float(l.eta_total[i]))
-                for i, lid in enumerate(l.link_ids)}
+                lid: em.LinkSample(stamp_ns, bool(links.visible[i]), float(links.range_m[i]),
+                                   float(links.range_rate_mps[i]), float(links.elevation_rad[i]),
+                                   float(links.light_time_s[i]), float(links.eta_total[i]))
+                for i, lid in enumerate(links.link_ids)}
         return self._samples[stamp_ns]
 
     def spec(self, link_id):
@@ -83,7 +84,8 @@ class Library:
 
     def bracket_stamps(self, t0):
         """The ephemeris' regular samples around ``t0`` (the emulator uses no other bracket)."""
-        s0 = self.model.start_unix_ns + (t0 - self.model.start_unix_ns) // self.step_ns * self.step_ns
+        start = self.model.start_unix_ns
+        s0 = start + (t0 - start) // self.step_ns * self.step_ns
         return s0, s0 + self.step_ns
 
     def window_link(self, spec, k):

@@ -7,14 +7,21 @@ import numpy as np
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rosproc import spin_until
 
-from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris, GroundStation,
-                                 GroundStationArray, LinkGeometry, LinkGeometryArray,
-                                 SatelliteState)
+from bellshadow_msgs.msg import (
+    BellShadow,
+    BellTest,
+    BellTestArray,
+    Ephemeris,
+    GroundStation,
+    GroundStationArray,
+    LinkGeometry,
+    LinkGeometryArray,
+    SatelliteState,
+)
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common.convert import time_msg
-
-from rosproc import spin_until
 
 T0_NS = 1_782_000_000_000_000_000  # 2026-06-21T00:00:00Z (1782000000 s)
 STEP_NS = 1_000_000_000

@@ -6,9 +6,9 @@ import subprocess
 import sys
 
 import numpy as np
+from conftest import REPO
 
 from bellshadow_ros import api
-from conftest import REPO
 
 
 def readme_example() -> str:

@@ -7,7 +7,6 @@ import subprocess
 import sys
 
 import pytest
-
 from conftest import REPO
 
 VENV = sys.prefix
@@ -43,7 +42,8 @@ def test_colcon_builds_both_packages_and_messages_import(tmp_path):
             "from bellshadow_msgs.srv import RegisterGroundStation\n"
             "from rclpy.serialization import serialize_message, deserialize_message\n"
             "m = Ephemeris(); m.header.frame_id = 'earth'\n"
-            "assert deserialize_message(serialize_message(m), Ephemeris).header.frame_id == 'earth'\n"
+            "back = deserialize_message(serialize_message(m), Ephemeris)\n"
+            "assert back.header.frame_id == 'earth'\n"
             "print(bellshadow_msgs.__file__)\n")
     run_env = dict(env, PYTHONPATH=str(site),
                    LD_LIBRARY_PATH=str(install / "bellshadow_msgs" / "lib") + os.pathsep

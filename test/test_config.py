@@ -7,12 +7,12 @@ import textwrap
 
 import pytest
 import yaml
+from conftest import REPO
 
 from bellshadow_ros.core.config import ConfigError, load_config
 from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.launcher import node_command
 
-from conftest import REPO
 ISS = ("ISS (ZARYA)\n"
        "1 25544U 98067A   18135.61844383  .00002728  00000-0  48567-4 0  9998\n"
        "2 25544  51.6402 181.0633 0004018  88.8954  22.2246 15.54059185113452\n")

@@ -9,11 +9,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import REPO  # noqa: E402
 
 from bellshadow_ros.core.config import Config, ConfigError, Station, check_value, load_config
 from bellshadow_ros.core.earth.stations import GroundStation, StationError, station_from_dict
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCHEMA_FILE = os.path.join(REPO, "config", "bellshadow.schema.json")
 
 

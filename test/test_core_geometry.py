@@ -6,10 +6,16 @@ import numpy as np
 import pytest
 from skyfield.api import wgs84
 
-from bellshadow_ros.core.units import SPEED_OF_LIGHT_M_S
-from bellshadow_ros.core.earth.geometry import (WGS84_A_M, ecef_to_geodetic, enu_basis,
-                                          geodetic_to_ecef, ground_links, line_of_sight_clear)
+from bellshadow_ros.core.earth.geometry import (
+    WGS84_A_M,
+    ecef_to_geodetic,
+    enu_basis,
+    geodetic_to_ecef,
+    ground_links,
+    line_of_sight_clear,
+)
 from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
+from bellshadow_ros.core.units import SPEED_OF_LIGHT_M_S
 
 A = WGS84_A_M
 

@@ -131,3 +131,19 @@ def test_shadow_request_overrides_are_checked_against_the_schema():
         with pytest.raises(ValueError) as e:
             p.overridden(**kw)
         assert str(e.value).startswith(name), str(e.value)
+
+
+def test_sim_clock_scales_wall_time_and_stays_continuous():
+    from bellshadow_ros.core.graph.clock import Publications, SimClock
+    wall = [100.0]
+    clock = SimClock(5_000_000_000, 10.0, wall=lambda: wall[0])
+    wall[0] += 1.5
+    assert clock.now_ns() == 20_000_000_000
+    clock.set_time_scale(2.0)
+    assert clock.now_ns() == 20_000_000_000           # no jump at the change
+    wall[0] += 1.0
+    assert clock.now_ns() == 22_000_000_000
+    pubs = Publications(0, max_per_call=4)
+    assert pubs.due(2_500_000_000, 1_000_000_000) == [0, 1_000_000_000, 2_000_000_000]
+    assert pubs.due(9_000_000_000, 1_000_000_000) == [3e9, 4e9, 5e9, 6e9]
+    assert pubs.skipped == 3 and pubs.next_ns == 10_000_000_000

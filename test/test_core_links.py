@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from bellshadow_ros.core.physics import channel
-from bellshadow_ros.core.graph.links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel
 from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
 from bellshadow_ros.core.earth.stations import GroundStation, StationRegistry
+from bellshadow_ros.core.graph.links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel
+from bellshadow_ros.core.physics import channel
 
 
 def test_every_pair_with_visibility_and_transmittance_split():
@@ -43,4 +43,5 @@ def test_every_pair_with_visibility_and_transmittance_split():
             timescale().utc(2026, 6, 21)), StationRegistry())
     # 12-ring: 30 deg neighbours see each other (chord 163+ km up), 60 deg ones do not.
     assert two.visible.sum() == 12
-    assert (two.eta_atmosphere == 1.0).all() and (two.eta_detector == hw.sat_detector_efficiency).all()
+    assert (two.eta_atmosphere == 1.0).all()
+    assert (two.eta_detector == hw.sat_detector_efficiency).all()

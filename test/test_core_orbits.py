@@ -5,13 +5,21 @@ import os
 
 import numpy as np
 import pytest
+from conftest import REPO
 from skyfield.api import EarthSatellite, wgs84
 from skyfield.framelib import itrs
 
-from bellshadow_ros.core.earth.orbits import (MU_WGS72_M3PS2, RADIUS_WGS72_M, Constellation,
-                                        OrbitError, load_tle_file, polar_ring, timescale, walker)
+from bellshadow_ros.core.earth.orbits import (
+    MU_WGS72_M3PS2,
+    RADIUS_WGS72_M,
+    Constellation,
+    OrbitError,
+    load_tle_file,
+    polar_ring,
+    timescale,
+    walker,
+)
 
-from conftest import REPO
 ISS_L1 = "1 25544U 98067A   18135.61844383  .00002728  00000-0  48567-4 0  9998"
 ISS_L2 = "2 25544  51.6402 181.0633 0004018  88.8954  22.2246 15.54059185113452"
 

@@ -10,14 +10,22 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import REPO
 from scipy import stats
 
 from bellshadow_ros.core.earth.time import timescale
-from bellshadow_ros.core.physics import (bell, channel, clicks, coincidence, noise, rates, scenarios,
-                                        streams, tables)
+from bellshadow_ros.core.physics import (
+    bell,
+    channel,
+    clicks,
+    coincidence,
+    noise,
+    rates,
+    scenarios,
+    streams,
+    tables,
+)
 from bellshadow_ros.core.physics.bell import Settings
-
-from conftest import REPO
 
 SQRT8 = 2.0 * np.sqrt(2.0)
 
@@ -65,7 +73,7 @@ def test_uplink_weaker_than_downlink():
     eta_down = down.eta_a * down.eta_b
     eta_up = up.eta_a * up.eta_b
     assert np.all(eta_up < eta_down)
-    # the paper's eta_down = eta_fs eta_atm sat_detector_efficiency detector_efficiency at zenith: 0.34991 * 0.5 * 0.25
+    # the paper's eta_down = eta_fs eta_atm kappa_sat kappa_gs at zenith: 0.34991 * 0.5 * 0.25
     assert eta_down[0] == pytest.approx(0.34991 * 0.5 * 0.25, rel=1e-4)
     # double downlink: no sat_detector_efficiency anywhere
     dd = scenarios.double_downlink(500e3, 0.0, 500e3, 0.0, hw)

@@ -4,18 +4,19 @@ Every Monte Carlo here has a fixed seed.  One satellite of a polar 500 km ring a
 (sub-satellite point near 0 N, 91 E) on a 1 deg grid (about 2000 visible cells) unless said.
 """
 
-import numpy as np
-import pytest
 from dataclasses import replace
 
+import numpy as np
+import pytest
+
 from bellshadow_ros.core import shadow as sh
-from bellshadow_ros.core.earth.visibility import hop_counts, space_link_graph, visible_cells
-from bellshadow_ros.core.physics.scenarios import SUBSATELLITE
 from bellshadow_ros.core.earth.geometry import enu_basis, ground_links
 from bellshadow_ros.core.earth.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
 from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
-from bellshadow_ros.core.shadow import GroundEnd, ShadowParams, compute_shadow
 from bellshadow_ros.core.earth.stations import GroundStation
+from bellshadow_ros.core.earth.visibility import hop_counts, space_link_graph, visible_cells
+from bellshadow_ros.core.physics.scenarios import SUBSATELLITE
+from bellshadow_ros.core.shadow import GroundEnd, ShadowParams, compute_shadow
 
 GRID = make_grid(1.0)
 
@@ -203,8 +204,8 @@ def test_asymmetric_noise_the_larger_rate_sets_the_size(sat):
 def test_swap_shrinks_with_p_sw_and_vanishes_below_threshold(sat):
     """1 kHz background, 100 Hz dark counts, 10 ms: larger than the double downlink at 0.9,
     smaller at 0.75, all but gone at 0.72 (a few cells in 10^4 by fluctuation), gone at 0.71."""
-    kw = dict(background_rate_hz=1e3, dark_count_rate_hz=100.0, sat_dark_count_rate_hz=100.0, t_acq_s=1e-2,
-              accidental_model="paper")
+    kw = dict(background_rate_hz=1e3, dark_count_rate_hz=100.0, sat_dark_count_rate_hz=100.0,
+              t_acq_s=1e-2, accidental_model="paper")
     dd = frac(sat, "double_downlink", **kw)
     f = {p: frac(sat, "swap", swap_probability=p, **kw) for p in (0.9, 0.8, 0.75, 0.72, 0.71, 0.7)}
     assert f[0.9] > dd > f[0.75] > 0
@@ -249,7 +250,7 @@ def test_constellation_connectivity_hand_checked():
 
 def test_constellation_shadow_of_three_satellites():
     """The same three satellites: stations under each; the reference under satellite 0.
-    Cells under satellite 2 connect over two links (three swaps, swap_probability**3); with swap_probability = 1
+    Cells under satellite 2 connect over two links (three swaps, p_sw**3); with p_sw = 1
     they pass, with swap_probability = 0.9 (0.73) they cannot: S <= 2 sqrt 2 * 0.73 < 2."""
     r = 6378137.0 + 500e3
     lons = np.radians([0.0, 30.0, 60.0])
@@ -259,8 +260,9 @@ def test_constellation_shadow_of_three_satellites():
     grid = make_grid(2.0)
 
     def run(swap_probability):
-        p = ShadowParams(t_acq_s=1e-2, swap_probability=swap_probability, ground=GroundEnd(background_rate_hz=0.0,
-                         dark_count_rate_hz=0.0), sat_dark_count_rate_hz=0.0)
+        p = ShadowParams(t_acq_s=1e-2, swap_probability=swap_probability,
+                         ground=GroundEnd(background_rate_hz=0.0, dark_count_rate_hz=0.0),
+                         sat_dark_count_rate_hz=0.0)
         return sh.constellation_shadow(np.random.default_rng(2), ["s0", "s1", "s2"], pos, vel,
                                        0, grid, p, ref)
     s = run(1.0)

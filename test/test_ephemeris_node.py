@@ -1,13 +1,13 @@
 """The ephemeris node in its own process, heard and driven from this one."""
 
 import math
-import os
 
 import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
+from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
 from bellshadow_msgs.msg import Ephemeris, GroundStation, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
@@ -15,8 +15,6 @@ from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common.convert import time_ns
-
-from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
 CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 20.0},
@@ -65,7 +63,7 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
                                state.velocity_ecef_mps, atol=1e-9)
     assert msg.satellites[0].altitude_m == pytest.approx(500e3, abs=30e3)
     lmsg = links.msgs[-1]
-    assert [l.link_id for l in lmsg.links] == ["ring_00__nyc", "ring_01__nyc"]
+    assert [g.link_id for g in lmsg.links] == ["ring_00__nyc", "ring_01__nyc"]
     for link in lmsg.links:
         assert link.eta_total == pytest.approx(
             link.eta_diffraction * link.eta_atmosphere * link.eta_detector)
@@ -86,7 +84,7 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     r = call(RegisterGroundStation.Request.JOIN, **good)
     assert r.accepted and r.reason == ""
     assert spin_until(node, lambda: any(
-        "ring_00__tokyo" in [l.link_id for l in m.links] for m in links.msgs[-3:]), 20.0)
+        "ring_00__tokyo" in [g.link_id for g in m.links] for m in links.msgs[-3:]), 20.0)
     assert spin_until(node, lambda: "tokyo" in [s.id for s in stations.msgs[-1].stations], 10.0)
 
     bad = dict(good, id="paris", latitude_deg=math.nan)
@@ -113,5 +111,5 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert r.accepted
     n_before = len(links.msgs)
     assert spin_until(node, lambda: len(links.msgs) > n_before + 1, 20.0)
-    assert "ring_00__tokyo" not in [l.link_id for l in links.msgs[-1].links]
+    assert "ring_00__tokyo" not in [g.link_id for g in links.msgs[-1].links]
     assert proc.alive()

@@ -8,20 +8,18 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
-from rosgraph_msgs.msg import Clock
-
-from bellshadow_msgs.msg import BellTest, CoincidenceCounts
-from bellshadow_ros.core.physics.bell import bell_test
-from bellshadow_ros.core.earth.stations import station_from_dict
-from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_ns
-from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
-from bellshadow_ros.nodes.common.windows import counts_table
-
 from conftest import REPO
 from linkgraph import PASS_END_S, Library, write_config
+from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
+
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_ros.core.earth.stations import station_from_dict
+from bellshadow_ros.core.physics.bell import bell_test
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.convert import time_ns
+from bellshadow_ros.nodes.common.windows import counts_table
 
 STATION = dict(id="philly", latitude_deg=39.9526, longitude_deg=-75.1652)
 LINK = "ring_00__philly"
@@ -69,7 +67,7 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
             p.stop()
 
     # the client printed the graph's verdicts for its link
-    verdict_lines = [l for l in out.splitlines() if l.startswith(f"verdict {LINK}")]
+    verdict_lines = [x for x in out.splitlines() if x.startswith(f"verdict {LINK}")]
     heard = {(t.first_window_index, t.last_window_index): t.passed for t in tests.msgs}
     printed = {}
     for line in verdict_lines:

@@ -8,17 +8,16 @@ levels, and every window the graph publishes equals the library's replay of that
 from __future__ import annotations
 
 import numpy as np
+from linkgraph import Library, write_config
 from rosgraph_msgs.msg import Clock
+from rosproc import Inbox, NodeProcess, spin_until
 
 from bellshadow_msgs.msg import BellTest, CoincidenceCounts
 from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_ns
 from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
+from bellshadow_ros.nodes.common.convert import time_ns
 from bellshadow_ros.nodes.common.windows import counts_table
-
-from linkgraph import Library, write_config
-from rosproc import Inbox, NodeProcess, spin_until
 
 LINK = "ring_00__nyc"
 
@@ -50,7 +49,7 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
     finally:
         for n, p in procs.items():
             p.stop()
-            warnings = [l for l in p.output().splitlines() if "WARN" in l or "ERROR" in l]
+            warnings = [x for x in p.output().splitlines() if "WARN" in x or "ERROR" in x]
             print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
             out = p.output()
             if "Error occurred" in out:
@@ -92,10 +91,12 @@ def test_count_mode_pass_matches_library(probe, tmp_path):
     assert len(counts.msgs) > 500 and len(tests.msgs) > 20
     # per-window results equal the library's, window by window
     seqs = [m.sequence for m in counts.msgs]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), gaps
     for m in counts.msgs[:: max(1, len(counts.msgs) // 300)]:
         ref = lib.count_table(LINK, m.window_index)
-        np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=f"window {m.window_index}")
+        np.testing.assert_array_equal(counts_table(m), ref.table,
+                                      err_msg=f"window {m.window_index}")
         assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
         assert m.source == "count" and m.scenario == "single_downlink"
     check_tests_equal_library(tests, counts, lib)
@@ -107,10 +108,12 @@ def test_click_mode_pass_matches_library(probe, tmp_path):
     counts, tests, lib, _ = run_pass(probe, path, ["link_emulator", "coincidence", "bell_test"])
     assert len(counts.msgs) > 500 and len(tests.msgs) > 20
     seqs = [m.sequence for m in counts.msgs]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if b != a + 1]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), gaps
     for m in counts.msgs[:: max(1, len(counts.msgs) // 150)]:
         ref = lib.click_table(LINK, m.window_index)
-        np.testing.assert_array_equal(counts_table(m), ref.table, err_msg=f"window {m.window_index}")
+        np.testing.assert_array_equal(counts_table(m), ref.table,
+                                      err_msg=f"window {m.window_index}")
         assert (m.singles_a, m.singles_b) == (int(ref.singles_a.sum()), int(ref.singles_b.sum()))
         assert m.source == "click"
     check_tests_equal_library(tests, counts, lib)

@@ -12,20 +12,26 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-
-from bellshadow_msgs.msg import (BellTest, CoincidenceCounts, DetectorClicks, GroundStation,
-                                 GroundStationArray, LinkGeometry, LinkGeometryArray)
-from bellshadow_ros.core import graph as em
-from bellshadow_ros.core.physics.bell import bell_test
-from bellshadow_ros.core.config import load_config
-from bellshadow_ros.core.physics.rates import LinkBudget
-from bellshadow_ros.core.earth.stations import GroundStation as Station
-from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_msg
-from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_clicks, topic_counts
-from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg, counts_table
-
 from rosproc import NodeProcess, spin_until, start_probe, stop_probe
+
+from bellshadow_msgs.msg import (
+    BellTest,
+    CoincidenceCounts,
+    DetectorClicks,
+    GroundStation,
+    GroundStationArray,
+    LinkGeometry,
+    LinkGeometryArray,
+)
+from bellshadow_ros.core import graph as em
+from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.earth.stations import GroundStation as Station
+from bellshadow_ros.core.physics.bell import bell_test
+from bellshadow_ros.core.physics.rates import LinkBudget
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_clicks, topic_counts
+from bellshadow_ros.nodes.common.convert import time_msg
+from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg, counts_table
 
 ANGLES = [0.0, 45.0, -22.5, 22.5]
 CONFIG = {
@@ -215,7 +221,8 @@ def test_bad_clicks_are_refused_and_other_links_unaffected(graph):
     np.testing.assert_array_equal(counts_table(g.counts[NYC][-1]), ref.table)
 
     # boston, another link, is unaffected: its windows pair as the library says
-    pa, pb = g.pub(DetectorClicks, topic_clicks(BOS, "a")), g.pub(DetectorClicks, topic_clicks(BOS, "b"))
+    pa = g.pub(DetectorClicks, topic_clicks(BOS, "a"))
+    pb = g.pub(DetectorClicks, topic_clicks(BOS, "b"))
     refs = []
     for i, k in enumerate((20, 21, 22)):
         ends, ref = g.clicks(BOS, k, i)

@@ -17,7 +17,6 @@ import time
 
 import psutil
 import pytest
-
 from conftest import REPO
 from rerunscene import make_config, publish_everything
 from rosproc import NodeProcess, free_port
@@ -179,7 +178,7 @@ def test_web_viewer_loads_connects_and_renders(chromium, ros, tmp_path):
         # A rendered viewer (globe, labels, plots) has many colours; the loading screen has few.
         colours = img.getcolors(maxcolors=1 << 20)
         assert colours is None or len(colours) > 200, len(colours)
-        renderer = [l for l in browser.console if "Renderer:" in l or "adapter" in l.lower()]
+        renderer = [x for x in browser.console if "Renderer:" in x or "adapter" in x.lower()]
         print(f"screenshot: {SCREENSHOT_COPY}; {renderer[:2]}")
     finally:
         if browser is not None:

@@ -7,13 +7,21 @@ import socket
 import numpy as np
 import psutil
 import pytest
+from rerunscene import (
+    LINKS,
+    N_STEPS,
+    PER_LINK,
+    SATS,
+    STATIONS,
+    STEP_NS,
+    T0_NS,
+    make_config,
+    publish_everything,
+)
+from rosproc import NodeProcess, free_port, spin_until
 
 from bellshadow_ros.nodes import common
 from bellshadow_ros.viz import style
-
-from rerunscene import (LINKS, N_STEPS, PER_LINK, SATS, STATIONS, STEP_NS, T0_NS, make_config,
-                        publish_everything)
-from rosproc import NodeProcess, free_port, spin_until
 
 # The probe node ``ros`` (module-scoped) is a fixture in conftest.py; the scene published to
 # the recorder is in rerunscene.py.
@@ -242,6 +250,7 @@ def test_scene_refuses_mismatched_shadow_arrays():
     """Bad input is refused naming the field (the node counts it and reports it in
     /diagnostics last_error), never drawn half-right."""
     import rerun as rr
+
     from bellshadow_ros.viz import SceneRecorder
     rec = rr.RecordingStream("bellshadow_test")
     rec.memory_recording()
@@ -255,6 +264,7 @@ def test_repeated_and_late_bell_tests():
     """/bell_tests repeats each link's latest test: logged once; a late older test is logged
     at its own time but does not change the link's verdict."""
     import rerun as rr
+
     from bellshadow_ros.viz import SceneRecorder
     rec = rr.RecordingStream("bellshadow_test")
     rec.memory_recording()
@@ -273,7 +283,9 @@ def test_connect_mode_streams_to_a_running_viewer(ros, tmp_path):
     saving what it receives, in its own process), and the data arrives."""
     import signal
     import subprocess
+
     from rerun.chunk import RrdReader
+
     from bellshadow_ros.viz.sinks import rerun_cli
     port = free_port()
     received = tmp_path / "received.rrd"

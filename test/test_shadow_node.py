@@ -4,14 +4,13 @@ import numpy as np
 import psutil
 import pytest
 import yaml
+from rosproc import NodeProcess, spin_until, start_probe, stop_probe
 
 from bellshadow_msgs.msg import BellShadow, Ephemeris
 from bellshadow_msgs.srv import ComputeShadow
 from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common.convert import ephemeris_msg, time_msg, time_ns
-
-from rosproc import NodeProcess, spin_until, start_probe, stop_probe
 
 START = "2026-06-21T00:00:00Z"
 START_NS = 1782000000 * 1_000_000_000  # 2026-06-21T00:00:00Z

@@ -2,7 +2,8 @@
 
 Clicks come from the link emulator or from real hardware (a station marked
 hardware_in_the_loop publishes its own end). Both ends of window k are paired by
-:class:`core.graph.pairing.ClickPairing` and coincide with :func:`core.graph.window.coincide_window` (multi-click outcomes from the (seed, link, k) generator),
+:class:`core.graph.pairing.ClickPairing` and coincide with
+:func:`core.graph.window.coincide_window` (multi-click outcomes from the (seed, link, k) generator),
 so every table is reproducible by the library. A table's sequence number is end a's.
 
 Subscribes
@@ -78,7 +79,8 @@ class CoincidenceNode(Node):
         if not why:
             want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
             if tuple(m.setting_angles_deg) != tuple(want):
-                why = f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's {want}"
+                why = (f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's "
+                       f"{want}")
         if why:
             self.stats.refuse("clicks", f"{lid}/{end}: {why}")
             return
@@ -105,7 +107,8 @@ class CoincidenceNode(Node):
     def _pair(self, lid, spec, settings, pairing, k, slot):
         (ma, (ta, sa, oa)), (mb, (tb, sb, ob)) = slot["a"], slot["b"]
         try:
-            c = coincide_window(self.seed, lid, k, (ta, sa, oa, ma.light_time_s, ma.light_time_rate),
+            c = coincide_window(self.seed, lid, k,
+                                (ta, sa, oa, ma.light_time_s, ma.light_time_rate),
                                 (tb, sb, ob, mb.light_time_s, mb.light_time_rate), settings,
                                 self.coincidence_window_s)
         except ValueError as e:

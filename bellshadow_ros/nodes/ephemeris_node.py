@@ -12,8 +12,6 @@ Serves
 
 from __future__ import annotations
 
-import time
-
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -23,6 +21,7 @@ from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 
 from ..core.earth.stations import StationError
+from ..core.graph.clock import Publications, SimClock
 from ..core.graph.ephemeris import EphemerisModel
 from . import common
 from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
@@ -49,10 +48,8 @@ class EphemerisNode(Node):
         self.model = EphemerisModel.from_config(cfg)
         self.done = False
         self.exit_code = 0
-        self._wall0 = time.monotonic()
-        self._sim0_ns = self.model.start_unix_ns
-        self._scale = float(self.get_parameter("time_scale").value)
-        self._next_ns = self._sim0_ns
+        self.clock = SimClock(self.model.start_unix_ns, self.get_parameter("time_scale").value)
+        self.publications = Publications(self.model.start_unix_ns)
         self.counts = {"ephemerides": 0, "registrations_accepted": 0,
                        "registrations_refused": 0, "skipped_publications": 0}
         self.last_refusal = ""
@@ -73,33 +70,25 @@ class EphemerisNode(Node):
         self._publish_stations()
         self.get_logger().info(
             f"{len(self.model.constellation)} satellites, {len(self.model.registry)} stations, "
-            f"sim start {self.model.start_utc}, time scale {self._scale:g}")
+            f"sim start {self.model.start_utc}, time scale {self.clock.time_scale:g}")
 
     # ------------------------------------------------------------------ sim time
     def sim_now_ns(self) -> int:
-        return self._sim0_ns + int((time.monotonic() - self._wall0) * self._scale * 1e9)
+        return self.clock.now_ns()
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name == "time_scale":
-                # Keep sim time continuous across a change of scale.
-                now = self.sim_now_ns()
-                self._wall0, self._sim0_ns, self._scale = time.monotonic(), now, float(p.value)
+                self.clock.set_time_scale(p.value)
         return SetParametersResult(successful=True)
 
     def _tick(self) -> None:
         now_ns = self.sim_now_ns()
         self.clock_pub.publish(Clock(clock=time_msg(now_ns)))
         step_ns = int(1e9 / self.get_parameter("rate_hz").value)
-        published = 0
-        while self._next_ns <= now_ns and published < 4:
-            self._publish_state(self._next_ns)
-            self._next_ns += step_ns
-            published += 1
-        if self._next_ns <= now_ns:  # cannot keep up: skip ahead, and say so
-            behind = (now_ns - self._next_ns) // step_ns + 1
-            self.counts["skipped_publications"] += int(behind)
-            self._next_ns += behind * step_ns
+        for stamp_ns in self.publications.due(now_ns, step_ns):
+            self._publish_state(stamp_ns)
+        self.counts["skipped_publications"] = self.publications.skipped
         duration_s = self.get_parameter("duration_s").value
         elapsed_s = (now_ns - self.model.start_unix_ns) / 1e9
         progress_step_s = duration_s / 10 if duration_s > 0 else 60.0
@@ -149,7 +138,7 @@ class EphemerisNode(Node):
     def _publish_diagnostics(self) -> None:
         values = dict(self.counts, stations=len(self.model.registry),
                       satellites=len(self.model.constellation),
-                      sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}", time_scale=self._scale,
+                      sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}", time_scale=self.clock.time_scale,
                       last_refusal=self.last_refusal)
         level = WARN if self.counts["skipped_publications"] else OK
         message = ("falling behind: publications skipped" if level else "ok")

@@ -27,7 +27,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks, GroundStationArray, LinkGeometryArray
+from bellshadow_msgs.msg import (
+    CoincidenceCounts,
+    DetectorClicks,
+    GroundStationArray,
+    LinkGeometryArray,
+)
 
 from ..core.config import ConfigError
 from ..core.graph.link_state import GeometryHistory, window_budget
@@ -197,12 +202,15 @@ class LinkEmulatorNode(Node):
                 seq = self._next_seq(lid, "counts")
                 self.pubs[common.topic_counts(lid)].publish(counts_msg(
                     lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
-                    cw.singles_a, cw.singles_b, cw.accidentals_expected, self.phys.coincidence_window_s))
+                    cw.singles_a, cw.singles_b, cw.accidentals_expected,
+                    self.phys.coincidence_window_s))
                 self.stats.add("counts_published")
             else:
                 win = click_window(self.seed, lid, k, wl, settings, self.phys)
-                ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
-                        "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
+                ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s,
+                              wl.light_time_rate_a),
+                        "b": (win.b, settings.angles_b_deg, wl.light_time_b_s,
+                              wl.light_time_rate_b)}
                 for end in spec.emulated_ends:
                     clicks, angles, lt, lr = ends[end]
                     seq = self._next_seq(lid, end)
@@ -225,7 +233,8 @@ class LinkEmulatorNode(Node):
     @shutdown_safe
     def _publish_diagnostics(self) -> None:
         now = self._sim_now_ns()
-        lag = (now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None else float("nan")
+        lag = ((now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None
+               else float("nan"))
         modes = [spec.mode for spec, _ in self.plan.values()]
         values = dict(self.stats.values(), links_planned=len(self.plan),
                       links_click_mode=modes.count(MODE_CLICK),

@@ -25,13 +25,19 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from bellshadow_msgs.msg import (BellShadow, BellTest, BellTestArray, Ephemeris,
-                                 GroundStationArray, LinkGeometryArray)
+from bellshadow_msgs.msg import (
+    BellShadow,
+    BellTest,
+    BellTestArray,
+    Ephemeris,
+    GroundStationArray,
+    LinkGeometryArray,
+)
 
 from ..core.config import ConfigError
 from ..viz import SceneRecorder
-from ..viz.mcap_log import McapLog
 from ..viz.blueprint import default_blueprint
+from ..viz.mcap_log import McapLog
 from ..viz.sinks import MODES, open_sinks
 from . import common
 from .common.convert import time_ns
@@ -121,10 +127,12 @@ class RerunRecorderNode(Node):
                         self._on_links)
         self._subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED,
                         self._on_stations, stream=False)
-        self._subscribe(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE, self._on_bell_tests)
+        self._subscribe(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE,
+                        self._on_bell_tests)
         self.scenarios = list(cfg["shadow"]["scenarios"])
         for scenario in self.scenarios:
-            self._subscribe(BellShadow, common.topic_shadow(scenario), common.RELIABLE, self._on_shadow)
+            self._subscribe(BellShadow, common.topic_shadow(scenario), common.RELIABLE,
+                            self._on_shadow)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
@@ -170,7 +178,8 @@ class RerunRecorderNode(Node):
 
     def _scan_bell_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
-            if name not in self._bell_topics and common.PER_LINK_BELL.match(name) and _BELL_TYPE in types:
+            if name not in self._bell_topics and common.PER_LINK_BELL.match(name) \
+                    and _BELL_TYPE in types:
                 self._bell_topics.add(name)
                 self._subscribe(BellTest, name, common.RELIABLE, self._on_bell_test)
 
@@ -191,9 +200,9 @@ class RerunRecorderNode(Node):
 
     def _on_links(self, msg: LinkGeometryArray) -> None:
         links = msg.links
-        self.scene.links(self._seen(msg.header.stamp), [l.link_id for l in links],
-                         [l.end_a for l in links], [l.end_b for l in links],
-                         [bool(l.visible) for l in links])
+        self.scene.links(self._seen(msg.header.stamp), [link.link_id for link in links],
+                         [link.end_a for link in links], [link.end_b for link in links],
+                         [bool(link.visible) for link in links])
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         st = msg.stations

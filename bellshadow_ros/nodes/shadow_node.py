@@ -38,8 +38,13 @@ from ..core.physics.scenarios import REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
 from . import common
 from .common.convert import station_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
-from .common.params import float_param, int_param, load_node_config, string_array_param, \
-    string_param
+from .common.params import (
+    float_param,
+    int_param,
+    load_node_config,
+    string_array_param,
+    string_param,
+)
 from .common.run import run
 from .common.shadows import request_overrides, shadow_msg
 
@@ -205,7 +210,8 @@ class ShadowNode(Node):
 
     def _serve(self, r):
         if r.scenario not in SHADOW_SCENARIOS:
-            raise ValueError(f"scenario: {r.scenario!r} is not one of {', '.join(SHADOW_SCENARIOS)}")
+            raise ValueError(f"scenario: {r.scenario!r} is not one of "
+                             f"{', '.join(SHADOW_SCENARIOS)}")
         params = self.params.overridden(**request_overrides(r))
         grid = self.grid
         if r.grid_step_deg >= 0 and r.grid_step_deg != grid.step_deg:

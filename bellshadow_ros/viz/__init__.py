@@ -24,6 +24,6 @@ Entity paths (3D in ECEF kilometres under ``/world``, the 2D map under ``/map``,
   /plots/shadow_area/<scenario>/<sat>/{visibility,shadow}   square kilometres
 """
 
-from .recorder import SceneRecorder, TIMELINE
+from .recorder import TIMELINE, SceneRecorder
 
 __all__ = ["SceneRecorder", "TIMELINE"]

@@ -60,10 +60,10 @@ def log_earth(rec: rr.RecordingStream, graticule_step_deg: float = 15.0,
         half_sizes=[[a_km, a_km, b_km]], colors=[style.GLOBE], fill_mode="solid"), static=True)
     parallels, meridians = graticule_lat_lon(graticule_step_deg)
     lines = parallels + meridians
-    strips = [surface_points_km(l[:, 0], l[:, 1]) for l in lines]
-    colors = [style.EQUATOR if (abs(l[0, 0]) < 1e-9 and np.ptp(l[:, 0]) == 0)
-              or (np.ptp(l[:, 1]) == 0 and abs(l[0, 1]) < 1e-9) else style.GRATICULE
-              for l in lines]
+    strips = [surface_points_km(line[:, 0], line[:, 1]) for line in lines]
+    colors = [style.EQUATOR if (abs(line[0, 0]) < 1e-9 and np.ptp(line[:, 0]) == 0)
+              or (np.ptp(line[:, 1]) == 0 and abs(line[0, 1]) < 1e-9) else style.GRATICULE
+              for line in lines]
     rec.log("/world/earth/graticule", rr.LineStrips3D(strips, colors=colors,
                                                       radii=rr.Radius.ui_points(0.75)),
             static=True)

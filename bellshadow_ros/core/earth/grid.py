@@ -54,7 +54,8 @@ class Grid:
 
     def enu(self, cells) -> np.ndarray:
         """East, north, up bases (n, 3, 3) of the given cell indices."""
-        return enu_basis(np.radians(self.latitude_deg[cells]), np.radians(self.longitude_deg[cells]))
+        return enu_basis(np.radians(self.latitude_deg[cells]),
+                         np.radians(self.longitude_deg[cells]))
 
     @property
     def total_area_m2(self) -> float:

@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..config.fields import field_range
-from ..config.schema import STATION_ID_PATTERN, Station as StationSchema
+from ..config.schema import STATION_ID_PATTERN
+from ..config.schema import Station as StationSchema
 from .geometry import enu_basis, geodetic_to_ecef
 
 #: Default analyser angles of a ground station: the CHSH party B set, degrees.

@@ -8,22 +8,44 @@ public API; each is defined in one of its modules.
 """
 
 from .assembly import Added, LinkTestAssembly
+from .clock import Publications, SimClock
 from .ephemeris import EphemerisModel, satellites_from_config
-from .link_state import (GeometryHistory, LinkSample, WindowLink, interpolate_sample,
-                         window_budget)
+from .link_state import GeometryHistory, LinkSample, WindowLink, interpolate_sample, window_budget
 from .links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel, LinkSet, link_id
 from .pairing import ClickPairing, Delivered
-from .plan import (MODE_CLICK, MODE_COUNT, LinkPlanner, LinkSpec, link_settings, parse_pairs,
-                   plan_links, settings_for)
-from .schedule import (STREAM_COINCIDE, STREAM_EMIT, WindowSchedule, epoch_ns_from_config,
-                       schedule_from_config, stable_hash, window_rng)
-from .window import (CountWindow, PhysicsParams, click_window, coincide_window, count_window,
-                     expected_accidentals)
+from .plan import (
+    MODE_CLICK,
+    MODE_COUNT,
+    LinkPlanner,
+    LinkSpec,
+    link_settings,
+    parse_pairs,
+    plan_links,
+    settings_for,
+)
+from .schedule import (
+    STREAM_COINCIDE,
+    STREAM_EMIT,
+    WindowSchedule,
+    epoch_ns_from_config,
+    schedule_from_config,
+    stable_hash,
+    window_rng,
+)
+from .window import (
+    CountWindow,
+    PhysicsParams,
+    click_window,
+    coincide_window,
+    count_window,
+    expected_accidentals,
+)
 
 __all__ = [
     "Added", "ClickPairing", "CountWindow", "Delivered", "EphemerisModel", "GeometryHistory",
     "KIND_SPACE_GROUND", "KIND_SPACE_SPACE", "LinkModel", "LinkPlanner", "LinkSample",
     "LinkSet", "LinkSpec", "LinkTestAssembly", "MODE_CLICK", "MODE_COUNT", "PhysicsParams",
+    "Publications", "SimClock",
     "STREAM_COINCIDE", "STREAM_EMIT", "WindowLink", "WindowSchedule", "click_window",
     "coincide_window", "count_window", "epoch_ns_from_config", "expected_accidentals",
     "interpolate_sample", "link_id", "link_settings", "parse_pairs", "plan_links",

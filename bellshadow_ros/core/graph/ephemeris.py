@@ -10,14 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-
 from ..config import ConfigError
-from ..physics.channel import hardware_from_config
-from .links import LinkModel, LinkSet
-from ..earth.orbits import (Constellation, ConstellationState, OrbitError, load_tle_file,
-                     polar_ring, walker)
+from ..earth.orbits import (
+    Constellation,
+    ConstellationState,
+    OrbitError,
+    load_tle_file,
+    polar_ring,
+    walker,
+)
 from ..earth.stations import StationRegistry, station_from_dict
 from ..earth.time import TimeError, skyfield_time, utc_to_unix_ns
+from ..physics.channel import hardware_from_config
+from .links import LinkModel, LinkSet
 
 
 def satellites_from_config(cfg: dict) -> list:

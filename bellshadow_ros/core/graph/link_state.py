@@ -76,7 +76,8 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
         return WindowLink(budget, 0.0, s.light_time_s, 0.0, s.range_rate_mps / c)
     if spec.scenario == "single_uplink":
         st, s = stations[spec.stations[0]], ss[0]
-        hw_st = replace(hw, telescope_radius_m=st.telescope_radius_m, detector_efficiency=st.detector_efficiency)
+        hw_st = replace(hw, telescope_radius_m=st.telescope_radius_m,
+                        detector_efficiency=st.detector_efficiency)
         zenith = max(0.0, 0.5 * math.pi - s.elevation_rad)
         eta_up = float(channel.uplink_transmittance(s.range_m, zenith, hw_st))
         noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz, hw.dark_count_rate_hz, True))

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics import channel
 from ..earth.geometry import ground_links, line_of_sight_clear, space_links
 from ..earth.orbits import ConstellationState
 from ..earth.stations import StationRegistry
+from ..physics import channel
 
 KIND_SPACE_GROUND = 0
 KIND_SPACE_SPACE = 1
@@ -93,7 +93,8 @@ class LinkModel:
             i, j = np.triu_indices(n_sat, k=1)
             p, v = state.position_ecef_m, state.velocity_ecef_mps
             rng_m, rate, lt = space_links(p[i], v[i], p[j], v[j])
-            vis = line_of_sight_clear(p[i], p[j], self.atmosphere_margin_m) & state.ok[i] & state.ok[j]
+            vis = (line_of_sight_clear(p[i], p[j], self.atmosphere_margin_m)
+                   & state.ok[i] & state.ok[j])
             r_sat = self.hardware.sat_telescope_radius_m
             extra = {
                 "kind": np.full(len(i), KIND_SPACE_SPACE, np.uint8),

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 from ..physics.bell import Settings
 
-
 MODE_COUNT = "count"
 MODE_CLICK = "click"
 

@@ -19,7 +19,6 @@ import numpy as np
 from ..earth.time import utc_to_unix_ns
 from ..units import NS_PER_S
 
-
 #: RNG streams of one window: emission (emulator), coincidence search (multi-click outcomes).
 STREAM_EMIT = 0
 STREAM_COINCIDE = 1
@@ -34,7 +33,8 @@ def stable_hash(text: str) -> int:
 
 
 def window_rng(seed: int, link_id: str, window_index: int, stream: int = STREAM_EMIT):
-    """The generator of one window of one link: ``default_rng([seed, hash(link_id), k, stream])``."""
+    """The generator of one window of one link:
+    ``default_rng([seed, hash(link_id), k, stream])``."""
     if window_index < 0:
         raise ValueError(f"window_index must be >= 0, got {window_index}")
     return np.random.default_rng([int(seed), stable_hash(link_id), int(window_index), int(stream)])
@@ -63,7 +63,8 @@ class WindowSchedule:
             pw = int(round(period * NS_PER_S / t_acq_ns))
             if pw < bell["n_runs"]:
                 raise ValueError(f"link_emulator.test_period_s: {period:g} s is shorter than "
-                                 f"bell.n_runs * bell.t_acq_s = {bell['n_runs'] * bell['t_acq_s']:g} s")
+                                 f"bell.n_runs * bell.t_acq_s = "
+                                 f"{bell['n_runs'] * bell['t_acq_s']:g} s")
         else:
             pw = 0
         return cls(int(epoch_ns), t_acq_ns, int(bell["n_runs"]), pw)

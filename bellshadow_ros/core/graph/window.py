@@ -62,8 +62,8 @@ def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: Physic
     rng = window_rng(seed, link_id, k, STREAM_EMIT)
     b = wl.budget
     if isinstance(b, SwapBudget):
-        table = sample_swap_tables(rng, b, p.t_acq_s, 1, settings, p.source_rate_hz, p.coincidence_window_s,
-                                   p.accidental_model)[0]
+        table = sample_swap_tables(rng, b, p.t_acq_s, 1, settings, p.source_rate_hz,
+                                   p.coincidence_window_s, p.accidental_model)[0]
         rates_a = coincidence_rates(b.a.eta_a, b.a.eta_b, b.a.noise_a_hz, b.a.noise_b_hz,
                                     p.source_rate_hz, p.coincidence_window_s, p.accidental_model)
         rates_b = coincidence_rates(b.b.eta_a, b.b.eta_b, b.b.noise_a_hz, b.b.noise_b_hz,
@@ -80,7 +80,8 @@ def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: Physic
         sa, sb = float(r.singles_a_hz), float(r.singles_b_hz)
     n_a = int(rng.poisson(sa * p.t_acq_s))
     n_b = int(rng.poisson(sb * p.t_acq_s))
-    return CountWindow(table, n_a, n_b, expected_accidentals(n_a, n_b, p.coincidence_window_s, p.t_acq_s))
+    return CountWindow(table, n_a, n_b,
+                       expected_accidentals(n_a, n_b, p.coincidence_window_s, p.t_acq_s))
 
 
 def click_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: PhysicsParams):
@@ -95,7 +96,8 @@ def click_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: Physic
                            wl.light_time_rate_a, wl.light_time_rate_b, visibility=b.visibility)
 
 
-def coincide_window(seed, link_id, k, end_a, end_b, settings: Settings, coincidence_window_s: float):
+def coincide_window(seed, link_id, k, end_a, end_b, settings: Settings,
+                    coincidence_window_s: float):
     """Coincidences of one window from both ends' clicks; a :class:`coincidence.Coincidences`.
 
     ``end_a`` / ``end_b``: ``(times_ps, setting, outcome, light_time_s, light_time_rate)`` with
@@ -107,5 +109,5 @@ def coincide_window(seed, link_id, k, end_a, end_b, settings: Settings, coincide
     off_a = light_time_offset_ps(ta, 0.0, lta, lra)
     off_b = light_time_offset_ps(tb, 0.0, ltb, lrb)
     rng = window_rng(seed, link_id, k, STREAM_COINCIDE)
-    return find_coincidences(rng, ta, sa, oa, tb, sb, ob, coincidence_window_s, settings.n_a, settings.n_b,
-                             off_a, off_b)
+    return find_coincidences(rng, ta, sa, oa, tb, sb, ob, coincidence_window_s, settings.n_a,
+                             settings.n_b, off_a, off_b)

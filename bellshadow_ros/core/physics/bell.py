@@ -18,10 +18,9 @@ same formula gives S = 0 for the singlet (the contract's warning).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
-
-import warnings
 
 import numpy as np
 
@@ -60,7 +59,8 @@ class Settings:
                 raise ValueError(f"{name} must be a non-empty list of finite angles")
             if len(angles) > 255:
                 raise ValueError(f"{name}: at most 255 settings")
-        for name, probs, n in (("probs_a", self.probs_a, len(a)), ("probs_b", self.probs_b, len(b))):
+        for name, probs, n in (("probs_a", self.probs_a, len(a)),
+                               ("probs_b", self.probs_b, len(b))):
             if probs is None:
                 p = np.full(n, 1.0 / n)
             else:
@@ -70,8 +70,10 @@ class Settings:
                 if np.isnan(p).any() or (p < 0).any() or abs(p.sum() - 1.0) > 1e-9:
                     raise ValueError(f"{name} must be non-negative and sum to 1")
             object.__setattr__(self, name, tuple(float(x) for x in p))
-        for name, idx, n, size in (("chsh_a", self.chsh_a, len(a), 2), ("chsh_b", self.chsh_b, len(b), 2),
-                                   ("key_a", self.key_a, len(a), None), ("key_b", self.key_b, len(b), None)):
+        for name, idx, n, size in (("chsh_a", self.chsh_a, len(a), 2),
+                                   ("chsh_b", self.chsh_b, len(b), 2),
+                                   ("key_a", self.key_a, len(a), None),
+                                   ("key_b", self.key_b, len(b), None)):
             idx = tuple(int(i) for i in idx)
             if size is not None and len(idx) != size:
                 raise ValueError(f"{name} must hold exactly {size} indices")

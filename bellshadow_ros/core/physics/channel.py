@@ -58,7 +58,8 @@ class Hardware:
     air_mass: str = "secz"
 
     def __post_init__(self):
-        for name in ("wavelength_m", "sat_telescope_radius_m", "telescope_radius_m", "source_rate_hz", "coincidence_window_s"):
+        for name in ("wavelength_m", "sat_telescope_radius_m", "telescope_radius_m",
+                     "source_rate_hz", "coincidence_window_s"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
@@ -150,7 +151,7 @@ def eta_atm(zenith_rad, eta_zenith=0.5, model="secz"):
     return out
 
 
-def downlink_transmittance(range_m, zenith_rad, hw=Hardware()):
+def downlink_transmittance(range_m, zenith_rad, hw=Hardware()):  # noqa: B008
     """Ground (receiving) end of a downlink: ``eta_fs * eta_atm * detector_efficiency``.
 
     Transmitter w0 = ``hw.sat_telescope_radius_m``, receiver r = ``hw.telescope_radius_m``.  The
@@ -160,7 +161,7 @@ def downlink_transmittance(range_m, zenith_rad, hw=Hardware()):
             * eta_atm(zenith_rad, hw.eta_zenith, hw.air_mass) * hw.detector_efficiency)
 
 
-def uplink_transmittance(range_m, zenith_rad, hw=Hardware()):
+def uplink_transmittance(range_m, zenith_rad, hw=Hardware()):  # noqa: B008
     """Satellite (receiving) end of an uplink: ``eta_fs * eta_atm * sat_detector_efficiency``.
 
     Transmitter w0 = ``hw.telescope_radius_m``, receiver r = ``hw.sat_telescope_radius_m``.  The

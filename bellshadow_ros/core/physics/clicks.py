@@ -37,10 +37,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .bell import Settings, true_pair_outcome_probabilities
 from ..units import PS_PER_S
+from .bell import Settings, true_pair_outcome_probabilities
 from .randbits import random_words
-
 
 
 class EndClicks(NamedTuple):

@@ -55,7 +55,8 @@ def _scratch(key, n, dtype=np.int64):
         bufs = _local.bufs = {}
     buf = bufs.get(key)
     if buf is None or buf.size < n or buf.dtype != dtype:
-        buf = bufs[key] = np.empty(max(n, int(1.25 * (0 if buf is None else buf.size))), dtype=dtype)
+        buf = bufs[key] = np.empty(max(n, int(1.25 * (0 if buf is None else buf.size))),
+                                   dtype=dtype)
     return buf[:n]
 
 
@@ -65,8 +66,8 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
     s = np.asarray(setting)
     o = np.asarray(outcome)
     if t.ndim != 1 or s.shape != t.shape or o.shape != t.shape:
-        raise ValueError(f"times_{name}_ps, setting_{name}, outcome_{name} must be 1-d arrays of equal "
-                         f"length, got {t.shape}, {s.shape}, {o.shape}")
+        raise ValueError(f"times_{name}_ps, setting_{name}, outcome_{name} must be 1-d arrays of "
+                         f"equal length, got {t.shape}, {s.shape}, {o.shape}")
     if t.dtype.kind not in "iu":
         if t.dtype.kind in "fc" and np.isnan(t).any():
             raise ValueError(f"times_{name}_ps contains NaN")
@@ -191,7 +192,8 @@ def _core(rng, ta, sa, oa, da, tb, sb, ob, db, tau_ps, na, nb):
         later = (da <= tau_ps).nonzero()[0]
         if later.size:
             later += 1
-            new_run = np.empty(later.size, dtype=bool)  # later clicks of one cluster are consecutive
+            # later clicks of one cluster are consecutive
+            new_run = np.empty(later.size, dtype=bool)
             new_run[0] = True
             np.not_equal(later[1:], later[:-1] + 1, out=new_run[1:])
             firsts = later[new_run] - 1                 # first click of each multi-click cluster
@@ -266,7 +268,8 @@ def merge_multi_clicks(rng, times_ps, setting, outcome, tau_c_ps):
 
 
 def find_coincidences(rng, times_a_ps, setting_a, outcome_a, times_b_ps, setting_b, outcome_b,
-                      coincidence_window_s, n_settings_a, n_settings_b, offset_a_ps=0, offset_b_ps=0):
+                      coincidence_window_s, n_settings_a, n_settings_b, offset_a_ps=0,
+                      offset_b_ps=0):
     """Coincidence table and singles from two click streams; a :class:`Coincidences`.
 
     ``times_*_ps`` sorted int64 detection times; ``offset_*_ps`` light-time
@@ -314,5 +317,5 @@ def window_coincidences(rng, window: Window, settings, coincidence_window_s=1e-9
         else int(round(lt * PS_PER_S))
         for end, lt, rate in ((window.a, lk.light_time_a_s, lk.light_time_rate_a),
                               (window.b, lk.light_time_b_s, lk.light_time_rate_b)))
-    return find_coincidences(rng, *window.a, *window.b, coincidence_window_s, settings.n_a, settings.n_b,
-                             off_a, off_b)
+    return find_coincidences(rng, *window.a, *window.b, coincidence_window_s, settings.n_a,
+                             settings.n_b, off_a, off_b)

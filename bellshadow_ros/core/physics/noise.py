@@ -66,8 +66,10 @@ def background_from_sun_hz(sun_elevation_rad, night_hz=1e3, day_hz=1e5,
 @functools.lru_cache(maxsize=1)
 def _loader():
     import warnings
+
     from skyfield.api import Loader
-    with warnings.catch_warnings():  # skyfield-data warns that its finals2000A.all is old; unused here
+    # skyfield-data warns that its finals2000A.all is old; unused here
+    with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         from skyfield_data import get_skyfield_data_path
         path = get_skyfield_data_path()

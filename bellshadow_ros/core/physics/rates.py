@@ -58,7 +58,8 @@ class LinkBudget(NamedTuple):
 
 
 class SwapBudget(NamedTuple):
-    """Two single downlinks joined by an entanglement swap of success probability ``swap_probability``."""
+    """Two single downlinks joined by an entanglement swap of success probability
+    ``swap_probability``."""
     a: LinkBudget
     b: LinkBudget
     swap_probability: np.ndarray
@@ -78,7 +79,8 @@ def window_efficiency(coincidence_window_s, jitter_a_s=0.0, jitter_b_s=0.0):
 
 
 def coincidence_rates(eta_a, eta_b, noise_a_hz=0.0, noise_b_hz=0.0, source_rate_hz=1e7,
-                      coincidence_window_s=1e-9, accidental_model="physical", jitter_a_s=0.0, jitter_b_s=0.0):
+                      coincidence_window_s=1e-9, accidental_model="physical", jitter_a_s=0.0,
+                      jitter_b_s=0.0):
     """True and accidental coincidence rates and singles of a link, as :class:`Rates`.
 
     See the module docstring for both models.  All inputs broadcast.
@@ -100,7 +102,8 @@ def coincidence_rates(eta_a, eta_b, noise_a_hz=0.0, noise_b_hz=0.0, source_rate_
         true = r * ea * eb
         acc = ea * nb + eb * na + na * nb / r
     else:
-        raise ValueError(f"accidental_model must be one of {ACCIDENTAL_MODELS}, got {accidental_model!r}")
+        raise ValueError(f"accidental_model must be one of {ACCIDENTAL_MODELS}, "
+                         f"got {accidental_model!r}")
     return Rates(true, acc, sa, sb)
 
 
@@ -140,7 +143,8 @@ def cell_means(true_counts, acc_counts, settings, visibility=1.0, rotation_rad=0
 
 
 
-def swap_pair_law(budget, t_acq_s, source_rate_hz=1e7, coincidence_window_s=1e-9, accidental_model="physical"):
+def swap_pair_law(budget, t_acq_s, source_rate_hz=1e7, coincidence_window_s=1e-9,
+                  accidental_model="physical"):
     """Per-run means of heralded pairs of both downlinks and the swapped visibility.
 
     Each downlink X is a single downlink (:class:`LinkBudget`) delivering

@@ -14,7 +14,6 @@ import numpy as np
 from .bell import correlation
 from .randbits import random_words
 
-
 _POPCOUNT_MAX_N = 512
 """Largest ``n`` split by popcount of random words (8 words); larger ``n`` use ``rng.binomial``."""
 

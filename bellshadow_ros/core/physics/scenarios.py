@@ -19,8 +19,8 @@ import numpy as np
 from ..units import SPEED_OF_LIGHT_M_S
 from .channel import Hardware, downlink_transmittance, uplink_transmittance
 from .checks import check_nonneg, check_probability
-from .rates import LinkBudget, SwapBudget
 from .noise import noise_rate_hz
+from .rates import LinkBudget, SwapBudget
 
 #: Scenario names, defined here once (config, messages, graph and shadows use these).
 SINGLE_DOWNLINK = "single_downlink"
@@ -59,8 +59,8 @@ def _noise(hw, background_rate_hz, dark_count_rate_hz):
     return bkg, dc
 
 
-def single_downlink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None, dark_count_rate_hz=None,
-                    visibility=1.0):
+def single_downlink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None,  # noqa: B008
+                    dark_count_rate_hz=None, visibility=1.0):
     """Source on the satellite, one photon measured on board (A), one sent down (B).
 
     ``eta_a = sat_detector_efficiency`` (local), ``eta_b = eta_fs eta_atm detector_efficiency``;
@@ -74,8 +74,8 @@ def single_downlink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None,
                       noise_rate_hz(bkg, dc, receives=True), np.asarray(visibility, dtype=float))
 
 
-def single_uplink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None, dark_count_rate_hz=None,
-                  visibility=1.0):
+def single_uplink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None,  # noqa: B008
+                  dark_count_rate_hz=None, visibility=1.0):
     """Source on the ground, one photon measured there (A), one sent up (B).
 
     ``eta_a = detector_efficiency`` (local), ``eta_b = eta_fs(w0 = r_gs, r = r_sat)
@@ -89,7 +89,8 @@ def single_uplink(range_m, zenith_rad, hw=Hardware(), background_rate_hz=None, d
                       noise_rate_hz(bkg, dc, receives=True), np.asarray(visibility, dtype=float))
 
 
-def double_downlink(range_a_m, zenith_a_rad, range_b_m, zenith_b_rad, hw=Hardware(),
+def double_downlink(range_a_m, zenith_a_rad, range_b_m, zenith_b_rad,
+                    hw=Hardware(),  # noqa: B008
                     background_rate_a_hz=None, background_rate_b_hz=None,
                     dark_count_rate_a_hz=None, dark_count_rate_b_hz=None, visibility=1.0):
     """Source on the satellite, one photon to each of two ground stations A and B.
@@ -105,9 +106,10 @@ def double_downlink(range_a_m, zenith_a_rad, range_b_m, zenith_b_rad, hw=Hardwar
                       np.asarray(visibility, dtype=float))
 
 
-def swap(range_a_m, zenith_a_rad, range_b_m, zenith_b_rad, swap_probability, hw=Hardware(),
-                      background_rate_a_hz=None, background_rate_b_hz=None,
-                      dark_count_rate_a_hz=None, dark_count_rate_b_hz=None):
+def swap(range_a_m, zenith_a_rad, range_b_m, zenith_b_rad, swap_probability,
+         hw=Hardware(),  # noqa: B008
+         background_rate_a_hz=None, background_rate_b_hz=None,
+         dark_count_rate_a_hz=None, dark_count_rate_b_hz=None):
     """Two independent single downlinks joined by an entanglement swap on board.
 
     Each downlink is :func:`single_downlink` (on-board end ``sat_detector_efficiency``,

@@ -34,9 +34,9 @@ def _runs_shape(arrays, n_runs, per_run):
 
 
 def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
-                  settings=None, source_rate_hz=1e7, coincidence_window_s=1e-9, accidental_model="physical",
-                  visibility=1.0, rotation_rad=0.0, jitter_a_s=0.0, jitter_b_s=0.0,
-                  per_run=False, pairs=False):
+                  settings=None, source_rate_hz=1e7, coincidence_window_s=1e-9,
+                  accidental_model="physical", visibility=1.0, rotation_rad=0.0, jitter_a_s=0.0,
+                  jitter_b_s=0.0, per_run=False, pairs=False):
     """Draw ``n_runs`` coincidence tables per link: int64 (..., n_runs, nA, nB, 2, 2).
 
     ``eta_a``, ``eta_b``, ``noise_a_hz``, ``noise_b_hz``, ``t_acq_s``,
@@ -70,8 +70,8 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
     rot = np.asarray(rotation_rad, dtype=float)
     if np.isnan(rot).any():
         raise ValueError("rotation_rad contains NaN")
-    rates = coincidence_rates(eta_a, eta_b, noise_a_hz, noise_b_hz, source_rate_hz, coincidence_window_s,
-                              accidental_model, jitter_a_s, jitter_b_s)
+    rates = coincidence_rates(eta_a, eta_b, noise_a_hz, noise_b_hz, source_rate_hz,
+                              coincidence_window_s, accidental_model, jitter_a_s, jitter_b_s)
     shape = _runs_shape((rates.true_hz, rates.accidental_hz, t_acq, v, rot), n_runs, per_run)
     if not per_run:
         expand = lambda x: np.asarray(x)[..., None]
@@ -91,14 +91,16 @@ def sample_tables(rng, eta_a, eta_b, noise_a_hz, noise_b_hz, t_acq_s, n_runs,
 
 
 def sample_budget_tables(rng, budget, t_acq_s, n_runs, settings=None, source_rate_hz=1e7,
-                         coincidence_window_s=1e-9, accidental_model="physical", per_run=False, **kw):
-    """:func:`sample_tables` for a :class:`LinkBudget` (or :func:`sample_swap_tables` for a :class:`SwapBudget`)."""
+                         coincidence_window_s=1e-9, accidental_model="physical", per_run=False,
+                         **kw):
+    """:func:`sample_tables` for a :class:`LinkBudget` (or :func:`sample_swap_tables` for a
+    :class:`SwapBudget`)."""
     if isinstance(budget, SwapBudget):
         return sample_swap_tables(rng, budget, t_acq_s, n_runs, settings, source_rate_hz,
                                   coincidence_window_s, accidental_model, per_run=per_run)
     return sample_tables(rng, budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
-                         t_acq_s, n_runs, settings, source_rate_hz, coincidence_window_s, accidental_model,
-                         visibility=budget.visibility, per_run=per_run, **kw)
+                         t_acq_s, n_runs, settings, source_rate_hz, coincidence_window_s,
+                         accidental_model, visibility=budget.visibility, per_run=per_run, **kw)
 
 
 
@@ -118,14 +120,16 @@ def sample_swap_tables(rng, budget, t_acq_s, n_runs, settings=None, source_rate_
     """
     n_runs = _check_n_runs(n_runs)
     settings = Settings.chsh() if settings is None else settings
-    mu_a, mu_b, v = swap_pair_law(budget, t_acq_s, source_rate_hz, coincidence_window_s, accidental_model)
+    mu_a, mu_b, v = swap_pair_law(budget, t_acq_s, source_rate_hz, coincidence_window_s,
+                                  accidental_model)
     shape = _runs_shape((mu_a, mu_b, v), n_runs, per_run)
     if not per_run:
         mu_a, mu_b, v = (np.asarray(x)[..., None] for x in (mu_a, mu_b, v))
     mu_a, mu_b, v = (np.broadcast_to(x, shape) for x in (mu_a, mu_b, v))
     n = np.minimum(rng.poisson(mu_a), rng.poisson(mu_b))
     p = true_pair_outcome_probabilities(settings, v)
-    p = p * (np.asarray(settings.probs_a)[:, None] * np.asarray(settings.probs_b)[None, :])[..., None, None]
+    p = p * (np.asarray(settings.probs_a)[:, None]
+             * np.asarray(settings.probs_b)[None, :])[..., None, None]
     flat = p.reshape(shape + (-1,))
     flat = flat / flat.sum(axis=-1, keepdims=True)
     tab = rng.multinomial(n, flat)

@@ -14,8 +14,8 @@ one flat batch, processed in chunks of at most ``max_elements`` table entries, s
 stays bounded at any grid step.
 
 Scenarios (:data:`..physics.scenarios.SHADOW_SCENARIOS`); per-end transmittance and noise
-come from :mod:`..physics.scenarios` (§2, §3, §5), with the satellite end's noise from ``sat_background_rate_hz`` /
-``sat_dark_count_rate_hz``:
+come from :mod:`..physics.scenarios` (§2, §3, §5), with the satellite end's noise from
+``sat_background_rate_hz`` / ``sat_dark_count_rate_hz``:
 
 ``single_downlink``  A = satellite (local: ``sat_detector_efficiency``, dark counts only);
                      B = the cell (``downlink_transmittance``, background + dark counts).
@@ -23,11 +23,13 @@ come from :mod:`..physics.scenarios` (§2, §3, §5), with the satellite end's n
                      B = satellite (``uplink_transmittance``, satellite background + dark counts).
 ``double_downlink``  A = the reference station, B = the cell, both downlink ground ends.
 ``swap``             two single downlinks (satellite-reference, satellite-cell) joined by an
-                     entanglement swap of success probability ``swap_probability`` (counts.SwapBudget).
+                     entanglement swap of success probability ``swap_probability``
+                     (counts.SwapBudget).
 ``qber``             the double downlink against the reference with the QKD settings
                      (:meth:`bell.Settings.qkd`): in the shadow where the QBER pooled over the
                      runs is defined and < ``qber_max`` (and, optionally, rests on at least
-                     ``qber_min_key_coincidences`` key-basis coincidences; default 1, the bare definition).
+                     ``qber_min_key_coincidences`` key-basis coincidences; default 1, the bare
+                     definition).
 ``qcs_precision``    clock-sync precision ``t_bin = N_min |v_rad| / (R eta_up c)`` <= target
                      (:func:`scenarios.qcs_time_bin_s`, eta_up the product of the single
                      uplink's two ends, the paper's eta_up), at ``t``.

@@ -17,10 +17,18 @@ import numpy as np
 from ..earth.geometry import ecef_to_geodetic, enu_basis, geodetic_to_ecef
 from ..physics import channel, scenarios
 from ..physics.bell import Settings
-from ..physics.scenarios import (CONSTELLATION, DOUBLE_DOWNLINK, QBER, SHADOW_SCENARIOS,
-                                 SINGLE_DOWNLINK, SUBSATELLITE, SWAP, is_qcs)
 from ..physics.noise import noise_rate_hz
 from ..physics.rates import SwapBudget, coincidence_rates, swap_pair_law
+from ..physics.scenarios import (
+    CONSTELLATION,
+    DOUBLE_DOWNLINK,
+    QBER,
+    SHADOW_SCENARIOS,
+    SINGLE_DOWNLINK,
+    SUBSATELLITE,
+    SWAP,
+    is_qcs,
+)
 from .params import GroundEnd, ShadowParams
 
 
@@ -45,9 +53,11 @@ def zenith(el, end: GroundEnd):
 
 def _hw_of(hw: channel.Hardware, end: GroundEnd) -> channel.Hardware:
     """The hardware of a link to ground end ``end`` (its telescope and detector efficiency)."""
-    if hw.telescope_radius_m == end.telescope_radius_m and hw.detector_efficiency == end.detector_efficiency:
+    if hw.telescope_radius_m == end.telescope_radius_m \
+            and hw.detector_efficiency == end.detector_efficiency:
         return hw
-    return replace(hw, telescope_radius_m=end.telescope_radius_m, detector_efficiency=end.detector_efficiency)
+    return replace(hw, telescope_radius_m=end.telescope_radius_m,
+                   detector_efficiency=end.detector_efficiency)
 
 
 def _per_run(x, n_runs):
@@ -64,15 +74,15 @@ class Ends:
     rr0: np.ndarray | None = None          # (B,) range rate at t, m/s
     ref_range_m: np.ndarray | None = None
     ref_zenith_rad: np.ndarray | None = None
-    swap_probability: np.ndarray | None = None         # (B,) swap probability (constellation routes)
+    swap_probability: np.ndarray | None = None  # (B,) swap probability (constellation routes)
 
     def __len__(self):
         return self.cell_range_m.shape[0]
 
 
 def _sat_local(p: ShadowParams):
-    return p.hardware.sat_detector_efficiency, float(noise_rate_hz(p.sat_background_rate_hz, p.sat_dark_count_rate_hz,
-                                                     receives=False))
+    return p.hardware.sat_detector_efficiency, float(noise_rate_hz(p.sat_background_rate_hz,
+                                                     p.sat_dark_count_rate_hz, receives=False))
 
 
 def _sat_receive_noise(p: ShadowParams):
@@ -101,15 +111,17 @@ def scenario_budget(scenario, p: ShadowParams, ends: Ends, ref_end: GroundEnd | 
     rr, zr = ends.ref_range_m, ends.ref_zenith_rad
     hw_ref = _hw_of(p.hardware, ref_end)
     if scenario in (DOUBLE_DOWNLINK, QBER):
-        b = scenarios.double_downlink(rr, zr, rc, zc, hw, ref_end.background_rate_hz, g.background_rate_hz,
-                                      ref_end.dark_count_rate_hz, g.dark_count_rate_hz)
+        b = scenarios.double_downlink(rr, zr, rc, zc, hw, ref_end.background_rate_hz,
+                                      g.background_rate_hz, ref_end.dark_count_rate_hz,
+                                      g.dark_count_rate_hz)
         if hw_ref is not hw:
             b = b._replace(eta_a=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
         return b
     if scenario in (SWAP, CONSTELLATION):
-        swap_probability = p.swap_probability if ends.swap_probability is None else np.asarray(ends.swap_probability, float)[:, None]
+        swap_probability = (p.swap_probability if ends.swap_probability is None
+                            else np.asarray(ends.swap_probability, float)[:, None])
         b = scenarios.swap(rr, zr, rc, zc, swap_probability, hw, ref_end.background_rate_hz,
-                                        g.background_rate_hz, ref_end.dark_count_rate_hz, g.dark_count_rate_hz)
+                           g.background_rate_hz, ref_end.dark_count_rate_hz, g.dark_count_rate_hz)
         a = b.a._replace(noise_a_hz=sat_local)
         if hw_ref is not hw:
             a = a._replace(eta_b=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
@@ -152,8 +164,8 @@ def pass_probability_bound(scenario, p: ShadowParams, budget):
     settings = settings_of(scenario, p)
     w = np.asarray(settings.probs_a)[:, None] * np.asarray(settings.probs_b)[None, :]
     if isinstance(budget, SwapBudget):
-        mu_a, mu_b, _ = swap_pair_law(budget, p.t_acq_s, p.hardware.source_rate_hz, p.coincidence_window_s,
-                                      p.accidental_model)
+        mu_a, mu_b, _ = swap_pair_law(budget, p.t_acq_s, p.hardware.source_rate_hz,
+                                      p.coincidence_window_s, p.accidental_model)
         mu = np.minimum(mu_a, mu_b)
         poisson = False
     else:

@@ -1,4 +1,5 @@
-"""The constellation's shadow: single downlinks joined by inter-satellite links (docs/physics.md §5.5)."""
+"""The constellation's shadow: single downlinks joined by inter-satellite links
+(docs/physics.md §5.5)."""
 
 from __future__ import annotations
 

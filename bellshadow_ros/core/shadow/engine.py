@@ -13,7 +13,8 @@ from .snapshot import satellite_shadows
 
 
 def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid: Grid,
-                    params: ShadowParams = ShadowParams(), reference=SUBSATELLITE) -> list:
+                    params: ShadowParams = ShadowParams(),  # noqa: B008
+                    reference=SUBSATELLITE) -> list:
     """Shadows of ``scenario`` for every satellite at one instant: a list of :class:`.Shadow`.
 
     ``sat_pos`` / ``sat_vel``: (n_sat, 3) ECEF m and m/s at ``unix_ns``; ``reference``: a
@@ -41,7 +42,8 @@ def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, gri
 
 
 def compute_shadow(rng, scenario, satellite_id, sat_pos, sat_vel, unix_ns, grid,
-                   params: ShadowParams = ShadowParams(), reference=SUBSATELLITE) -> Shadow:
+                   params: ShadowParams = ShadowParams(),  # noqa: B008
+                   reference=SUBSATELLITE) -> Shadow:
     """One satellite's shadow (see :func:`compute_shadows`)."""
     return compute_shadows(rng, scenario, [satellite_id], sat_pos, sat_vel, unix_ns, grid,
                            params, reference)[0]

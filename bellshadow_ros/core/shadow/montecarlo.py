@@ -12,13 +12,28 @@ import numpy as np
 
 from ..earth.geometry import enu_basis
 from ..physics import scenarios
-from ..physics.scenarios import (QBER, QCS_PRECISION, REFERENCED, SINGLE_UPLINK, is_qcs,
-                                 verdict_n_sigma)
 from ..physics.bell import bell_test
 from ..physics.rates import SwapBudget
+from ..physics.scenarios import (
+    QBER,
+    QCS_PRECISION,
+    REFERENCED,
+    SINGLE_UPLINK,
+    is_qcs,
+    verdict_n_sigma,
+)
 from ..physics.tables import sample_swap_tables, sample_tables
-from .budget import (Ends, scenario_budget, budget_runs, budget_upper, pair_geometry, pass_probability_bound,
-                     run_offsets, settings_of, zenith)
+from .budget import (
+    Ends,
+    budget_runs,
+    budget_upper,
+    pair_geometry,
+    pass_probability_bound,
+    run_offsets,
+    scenario_budget,
+    settings_of,
+    zenith,
+)
 from .params import ShadowParams
 
 
@@ -39,8 +54,8 @@ def _test(rng, scenario, p: ShadowParams, budget):
 
 
 def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
-    """Prescreen (:func:`pass_probability_bound` < ``p.skip_below_probability``: not sampled), then the
-    Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries."""
+    """Prescreen (:func:`pass_probability_bound` < ``p.skip_below_probability``: not sampled),
+    then the Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries."""
     B = len(ends)
     out = {k: np.full(B, np.nan) for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run")}
     out["n_undefined"] = np.full(B, -1, dtype=np.int64)

@@ -17,7 +17,6 @@ import numpy as np
 from ..procs import die_with_parent
 from .montecarlo import evaluate_pairs
 
-
 _POOLS = {}
 
 

@@ -46,8 +46,9 @@ class ShadowParams:
     """Everything a shadow depends on besides geometry; SI units.
 
     ``hardware``: satellite side and source (its ground ``telescope_radius_m`` and
-    ``detector_efficiency`` are replaced by each ground end's); ``ground``: the grid cells' :class:`GroundEnd`; ``sat_background_rate_hz`` /
-    ``sat_dark_count_rate_hz``: noise at the satellite's receiving telescope / detectors.
+    ``detector_efficiency`` are replaced by each ground end's); ``ground``: the grid cells'
+    :class:`GroundEnd`; ``sat_background_rate_hz`` / ``sat_dark_count_rate_hz``: noise at the
+    satellite's receiving telescope / detectors.
     ``settings`` None: :meth:`Settings.chsh` (``qber`` always uses :meth:`Settings.qkd`).
     ``max_elements``: bound on table entries (cells x runs x table size) held at once.
     ``skip_below_probability``: pairs whose chance of passing is provably below it are not sampled

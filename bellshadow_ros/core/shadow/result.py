@@ -19,7 +19,8 @@ class Shadow:
     (pooled, NaN where no key-basis coincidence or no key settings), ``coincidences_per_run``,
     ``passed`` the scenario's verdict (the Bell test, or QBER / precision), ``t_bin_s`` for the
     QCS scenarios, ``sampled`` False where the cell was not sampled because it provably could
-    not pass (``ShadowParams.skip_below_probability``).  ``reference``: (id, latitude_deg, longitude_deg) or None.
+    not pass (``ShadowParams.skip_below_probability``).  ``reference``: (id, latitude_deg,
+    longitude_deg) or None.
     """
 
     scenario: str

@@ -11,8 +11,8 @@ from .montecarlo import evaluate_pairs
 from .params import GroundEnd, ShadowParams
 
 
-def pair_series(rng, scenario, sat_pos, sat_vel, station_b, params: ShadowParams = ShadowParams(),
-                station_a=None):
+def pair_series(rng, scenario, sat_pos, sat_vel, station_b,
+                params: ShadowParams = ShadowParams(), station_a=None):  # noqa: B008
     """Bell test of one satellite with a station (pair) at every instant of a series.
 
     ``sat_pos`` / ``sat_vel`` (n_t, 3): the satellite at each instant (e.g.

@@ -6,9 +6,14 @@ from __future__ import annotations
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 
-from bellshadow_msgs.msg import (Ephemeris, GroundStation as GroundStationMsg,
-                                 GroundStationArray, LinkGeometry, LinkGeometryArray,
-                                 SatelliteState)
+from bellshadow_msgs.msg import (
+    Ephemeris,
+    GroundStationArray,
+    LinkGeometry,
+    LinkGeometryArray,
+    SatelliteState,
+)
+from bellshadow_msgs.msg import GroundStation as GroundStationMsg
 
 from ...core.earth.orbits import ConstellationState
 from ...core.earth.stations import GroundStation, StationError, station_from_dict

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
 from ...core.config import ConfigError, load_config
 from ...core.graph.schedule import schedule_from_config

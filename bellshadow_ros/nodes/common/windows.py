@@ -100,7 +100,8 @@ def check_clicks(m: DetectorClicks, link_id: str, end: str, n_settings: int, t_a
 
 
 def counts_msg(link_id, scenario, source, start_ns, end_ns, window_index, sequence, settings,
-               table, singles_a, singles_b, accidentals_expected, coincidence_window_s) -> CoincidenceCounts:
+               table, singles_a, singles_b, accidentals_expected,
+               coincidence_window_s) -> CoincidenceCounts:
     m = CoincidenceCounts()
     m.header.stamp = time_msg(end_ns)
     m.link_id, m.scenario, m.source = link_id, scenario, source
@@ -124,7 +125,8 @@ def check_counts(m: CoincidenceCounts, link_id: str, t_acq_ns: int, epoch_ns: in
                  max_entries: int) -> str:
     """Why a CoincidenceCounts message cannot be used ("" when it can)."""
     if len(m.counts) > max_entries:
-        return f"{len(m.counts)} counts in one window, more than max_clicks_per_window={max_entries}"
+        return (f"{len(m.counts)} counts in one window, more than "
+                f"max_clicks_per_window={max_entries}")
     why = _check_window(m, link_id, t_acq_ns, epoch_ns)
     if why:
         return why
@@ -132,7 +134,8 @@ def check_counts(m: CoincidenceCounts, link_id: str, t_acq_ns: int, epoch_ns: in
     if na < 1 or nb < 1:
         return "n_settings_a and n_settings_b must be >= 1"
     if len(m.counts) != na * nb * 4:
-        return f"counts has {len(m.counts)} entries, n_settings_a * n_settings_b * 4 = {na * nb * 4}"
+        return (f"counts has {len(m.counts)} entries, "
+                f"n_settings_a * n_settings_b * 4 = {na * nb * 4}")
     if len(m.setting_angles_a_deg) != na or len(m.setting_angles_b_deg) != nb:
         return "setting_angles_a_deg / setting_angles_b_deg lengths differ from n_settings_a/b"
     angles = list(m.setting_angles_a_deg) + list(m.setting_angles_b_deg)

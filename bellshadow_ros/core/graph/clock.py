@@ -1,0 +1,51 @@
+"""Sim time of the graph: a wall clock scaled by ``time_scale``, and the publication steps due.
+
+The ephemeris node owns sim time; this is its arithmetic, without ROS.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..units import NS_PER_S
+
+
+class SimClock:
+    """Integer ns since the Unix epoch, starting at ``start_ns`` and running ``time_scale`` sim
+    seconds per wall second (``wall``: a monotonic clock in seconds)."""
+
+    def __init__(self, start_ns: int, time_scale: float, wall=time.monotonic):
+        self._wall = wall
+        self._wall0 = wall()
+        self._sim0_ns = int(start_ns)
+        self.time_scale = float(time_scale)
+
+    def now_ns(self) -> int:
+        return self._sim0_ns + int((self._wall() - self._wall0) * self.time_scale * NS_PER_S)
+
+    def set_time_scale(self, time_scale: float) -> None:
+        """Change the scale from now on; sim time stays continuous."""
+        now = self.now_ns()
+        self._wall0, self._sim0_ns, self.time_scale = self._wall(), now, float(time_scale)
+
+
+class Publications:
+    """Stamps of a publication every ``step_ns`` from ``first_ns``: :meth:`due` gives those that
+    sim time has reached, at most ``max_per_call``, and skips the rest when it cannot keep up
+    (counted in ``skipped``)."""
+
+    def __init__(self, first_ns: int, max_per_call: int = 4):
+        self.next_ns = int(first_ns)
+        self.max_per_call = int(max_per_call)
+        self.skipped = 0
+
+    def due(self, now_ns: int, step_ns: int) -> list:
+        out = []
+        while self.next_ns <= now_ns and len(out) < self.max_per_call:
+            out.append(self.next_ns)
+            self.next_ns += step_ns
+        if self.next_ns <= now_ns:                 # cannot keep up: skip ahead, and say so
+            behind = (now_ns - self.next_ns) // step_ns + 1
+            self.skipped += int(behind)
+            self.next_ns += behind * step_ns
+        return out
