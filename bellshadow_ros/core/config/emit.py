@@ -14,7 +14,7 @@ from typing import Literal, get_args, get_origin
 import yaml
 from pydantic import BaseModel
 
-from .fields import is_path, item_model, unwrap, value_range
+from ..fields import is_path, item_model, unwrap, value_range
 from .schema import Config
 
 _WIDTH = 99

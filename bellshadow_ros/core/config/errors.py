@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
-from .fields import item_model
+from ..fields import item_model
 
 
 class ConfigError(ValueError):

@@ -9,8 +9,9 @@ from typing import Annotated, Any
 import yaml
 from pydantic import TypeAdapter, ValidationError
 
+from ..earth.stations import StationError, station_from_dict
+from ..fields import item_model, unwrap
 from .errors import ConfigError, first_error
-from .fields import item_model, unwrap
 from .schema import Config, Station
 
 
@@ -35,7 +36,6 @@ def _validate(model, data, path: str, base_dir: str, prefix: str = "") -> dict:
 
 
 def _validate_stations(items, path: str, defaults: dict) -> list[dict]:
-    from ..earth.stations import StationError, station_from_dict  # it imports this package
     if items is None:
         items = []
     if not isinstance(items, list):

@@ -12,49 +12,16 @@ from typing import Optional
 from pydantic import Field, create_model
 
 from ..earth.grid import GRID_KINDS
+from ..earth.stations import STATION_REQUIRED, Station
+from ..fields import Choice, Flag, Key, Number, PathText, Section, Text, Whole
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
-from .fields import Choice, Flag, Key, Number, PathText, Section, Text, Whole
 
 #: Where the rerun_recorder node sends its recording (``viz/sinks.py`` implements them).
 RECORDER_MODES = ("auto", "spawn", "connect", "serve", "save")
 #: Synthetic constellation patterns (``core/earth/orbits.py``: polar_ring, walker).
 SYNTHETIC_KINDS = ("polar_ring", "walker_delta", "walker_star")
-#: The keys a ground station must give itself (``station_defaults`` cannot fill them).
-STATION_REQUIRED = ("id", "latitude_deg", "longitude_deg")
-#: A station id (it becomes part of topic names); ``station_from_dict`` enforces it.
-STATION_ID_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,62}$"
-
-
-class Station(Section):
-    """One optical ground station: the GroundStation message, field for field."""
-
-    id: Text = Key(..., "unique id, letters, digits and _ (starts with a letter, at most 63 "
-                        "characters: it becomes part of topic names)", examples=["nyc"],
-                   json_schema_extra={"pattern": STATION_ID_PATTERN})
-    latitude_deg: Number(-90.0, 90.0) = Key(..., "WGS84 geodetic latitude, north [deg]",
-                                            examples=[40.7128])
-    longitude_deg: Number(-180.0, 180.0) = Key(..., "WGS84 longitude, east [deg]",
-                                               examples=[-74.006])
-    height_m: Number(-500.0, 10000.0) = Key(0.0, "height above the WGS84 ellipsoid [m]")
-    telescope_radius_m: Number(1e-3, 10.0) = Key(0.60, "telescope aperture radius (paper: "
-                                                       "0.60) [m]")
-    detector_efficiency: Number(0.0, 1.0) = Key(0.5, "detector efficiency (paper kappa_gs: 0.5)")
-    background_rate_hz: Number(0.0, 1e9) = Key(1e3, "background click rate at the telescope "
-                                                    "(paper: 1e3..1e5) [Hz]")
-    dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the detectors (paper: "
-                                                    "1e2..1e4) [Hz]")
-    elevation_mask_deg: Number(-5.0, 90.0) = Key(0.0, "links below this elevation are not "
-                                                      "visible [deg]")
-    setting_angles_deg: Optional[list[Number()]] = Key(
-        None, "analyser angles; default: the Bell party B set [deg]")
-    setting_probabilities: Optional[list[Number(0.0, 1.0)]] = Key(
-        None, "probability of each setting angle, summing to 1; default: uniform")
-    hardware_in_the_loop: Flag = Key(False, "the station publishes its own clicks (real "
-                                            "hardware) instead of the graph emulating them")
-
-
 #: ``station_defaults``: every station key but the required ones, same types and defaults.
 StationDefaults = create_model(
     "StationDefaults", __base__=Section,

@@ -12,16 +12,49 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass, field
+from typing import Optional
 
 import numpy as np
 
-from ..config.fields import field_range
-from ..config.schema import STATION_ID_PATTERN
-from ..config.schema import Station as StationSchema
+from ..fields import Flag, Key, Number, Section, Text, field_range
 from .geometry import enu_basis, geodetic_to_ecef
 
 #: Default analyser angles of a ground station: the CHSH party B set, degrees.
 DEFAULT_SETTING_ANGLES_DEG = (-22.5, 22.5)
+
+#: The keys a ground station must give itself (``station_defaults`` cannot fill them).
+STATION_REQUIRED = ("id", "latitude_deg", "longitude_deg")
+#: A station id (it becomes part of topic names); ``station_from_dict`` enforces it.
+STATION_ID_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,62}$"
+
+
+class Station(Section):
+    """One optical ground station: the GroundStation message, field for field."""
+
+    id: Text = Key(..., "unique id, letters, digits and _ (starts with a letter, at most 63 "
+                        "characters: it becomes part of topic names)", examples=["nyc"],
+                   json_schema_extra={"pattern": STATION_ID_PATTERN})
+    latitude_deg: Number(-90.0, 90.0) = Key(..., "WGS84 geodetic latitude, north [deg]",
+                                            examples=[40.7128])
+    longitude_deg: Number(-180.0, 180.0) = Key(..., "WGS84 longitude, east [deg]",
+                                               examples=[-74.006])
+    height_m: Number(-500.0, 10000.0) = Key(0.0, "height above the WGS84 ellipsoid [m]")
+    telescope_radius_m: Number(1e-3, 10.0) = Key(0.60, "telescope aperture radius (paper: "
+                                                       "0.60) [m]")
+    detector_efficiency: Number(0.0, 1.0) = Key(0.5, "detector efficiency (paper kappa_gs: 0.5)")
+    background_rate_hz: Number(0.0, 1e9) = Key(1e3, "background click rate at the telescope "
+                                                    "(paper: 1e3..1e5) [Hz]")
+    dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the detectors (paper: "
+                                                    "1e2..1e4) [Hz]")
+    elevation_mask_deg: Number(-5.0, 90.0) = Key(0.0, "links below this elevation are not "
+                                                      "visible [deg]")
+    setting_angles_deg: Optional[list[Number()]] = Key(
+        None, "analyser angles; default: the Bell party B set [deg]")
+    setting_probabilities: Optional[list[Number(0.0, 1.0)]] = Key(
+        None, "probability of each setting angle, summing to 1; default: uniform")
+    hardware_in_the_loop: Flag = Key(False, "the station publishes its own clicks (real "
+                                            "hardware) instead of the graph emulating them")
+
 
 _ID = re.compile(STATION_ID_PATTERN)
 
@@ -62,8 +95,8 @@ class GroundStation:
 
 
 #: ``(min, max)`` of every scalar number of a station, from the config schema's station model.
-_LIMITS = {name: field_range(StationSchema, name)
-           for name, f in StationSchema.model_fields.items() if f.annotation is float}
+_LIMITS = {name: field_range(Station, name)
+           for name, f in Station.model_fields.items() if f.annotation is float}
 
 
 def station_from_dict(d: dict) -> GroundStation:
