@@ -60,9 +60,10 @@ def ecef_to_geodetic(position_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def up_vector(latitude_rad, longitude_rad) -> np.ndarray:
     """Unit ellipsoid normal (..., 3) in ECEF at a geodetic point: the local "up"."""
-    lat = np.asarray(latitude_rad, float)
-    lon = np.asarray(longitude_rad, float)
-    return np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
+    lat, lon = np.broadcast_arrays(np.asarray(latitude_rad, float),
+                                   np.asarray(longitude_rad, float))
+    cl = np.cos(lat)
+    return np.stack([cl * np.cos(lon), cl * np.sin(lon), np.sin(lat)], axis=-1)
 
 
 def enu_basis(latitude_rad, longitude_rad) -> np.ndarray:
@@ -73,7 +74,7 @@ def enu_basis(latitude_rad, longitude_rad) -> np.ndarray:
     z = np.zeros_like(sl * so)
     east = np.stack([-so + z, co + z, z], axis=-1)
     north = np.stack([-sl * co, -sl * so, cl + z], axis=-1)
-    up = np.stack([cl * co, cl * so, sl + z], axis=-1)
+    up = up_vector(lat, lon)
     return np.stack([east, north, up], axis=-2)
 
 
