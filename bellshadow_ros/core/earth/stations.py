@@ -68,6 +68,10 @@ class StationError(ValueError):
         self.reason = reason
 
 
+def _default(name: str):
+    return Station.model_fields[name].default
+
+
 @dataclass(frozen=True)
 class GroundStation:
     """An optical ground station: position, telescope, detectors, noise and settings."""
@@ -75,15 +79,16 @@ class GroundStation:
     id: str
     latitude_deg: float
     longitude_deg: float
-    height_m: float = 0.0
-    telescope_radius_m: float = 0.60
-    detector_efficiency: float = 0.5
-    background_rate_hz: float = 1e3
-    dark_count_rate_hz: float = 1e2
-    elevation_mask_deg: float = 0.0
+    # defaults: the schema's (:class:`Station`), the one home of every station default
+    height_m: float = _default("height_m")
+    telescope_radius_m: float = _default("telescope_radius_m")
+    detector_efficiency: float = _default("detector_efficiency")
+    background_rate_hz: float = _default("background_rate_hz")
+    dark_count_rate_hz: float = _default("dark_count_rate_hz")
+    elevation_mask_deg: float = _default("elevation_mask_deg")
     setting_angles_deg: tuple = DEFAULT_SETTING_ANGLES_DEG
     setting_probabilities: tuple = field(default=None)
-    hardware_in_the_loop: bool = False
+    hardware_in_the_loop: bool = _default("hardware_in_the_loop")
 
     def __post_init__(self):
         if self.setting_probabilities is None:

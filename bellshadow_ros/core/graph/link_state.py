@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 from ..physics import channel, noise
 from ..physics.rates import LinkBudget, SwapBudget
+from ..physics.scenarios import DOUBLE_DOWNLINK, SINGLE_DOWNLINK, SINGLE_UPLINK, SWAP
 from ..units import SPEED_OF_LIGHT_M_S
 from .plan import LinkSpec
 
@@ -69,28 +70,29 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
     if any(s is None for s in ss):
         return None
     c = SPEED_OF_LIGHT_M_S
-    sat_dark = float(noise.noise_rate_hz(0.0, hw.dark_count_rate_hz, receives=False))
-    if spec.scenario == "single_downlink":
+    sat_dark = float(noise.noise_rate_hz(0.0, hw.sat_dark_count_rate_hz, receives=False))
+    if spec.scenario == SINGLE_DOWNLINK:
         st, s = stations[spec.stations[0]], ss[0]
         budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark, _station_noise(st))
         return WindowLink(budget, 0.0, s.light_time_s, 0.0, s.range_rate_mps / c)
-    if spec.scenario == "single_uplink":
+    if spec.scenario == SINGLE_UPLINK:
         st, s = stations[spec.stations[0]], ss[0]
         hw_st = replace(hw, telescope_radius_m=st.telescope_radius_m,
                         detector_efficiency=st.detector_efficiency)
         zenith = max(0.0, 0.5 * math.pi - s.elevation_rad)
         eta_up = float(channel.uplink_transmittance(s.range_m, zenith, hw_st))
-        noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz, hw.dark_count_rate_hz, True))
+        noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz,
+                                              hw.sat_dark_count_rate_hz, True))
         budget = LinkBudget(eta_up, st.detector_efficiency, noise_sat,
                             _station_noise(st, receives=False))
         return WindowLink(budget, s.light_time_s, 0.0, s.range_rate_mps / c, 0.0)
     sta, stb = stations[spec.stations[0]], stations[spec.stations[1]]
-    if spec.scenario == "double_downlink":
+    if spec.scenario == DOUBLE_DOWNLINK:
         budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, _station_noise(sta),
                             _station_noise(stb))
         return WindowLink(budget, ss[0].light_time_s, ss[1].light_time_s,
                           ss[0].range_rate_mps / c, ss[1].range_rate_mps / c)
-    if spec.scenario == "swap":
+    if spec.scenario == SWAP:
         a = LinkBudget(hw.sat_detector_efficiency, ss[0].eta_total, sat_dark, _station_noise(sta))
         b = LinkBudget(hw.sat_detector_efficiency, ss[1].eta_total, sat_dark, _station_noise(stb))
         return WindowLink(SwapBudget(a, b, swap_probability), ss[0].light_time_s,

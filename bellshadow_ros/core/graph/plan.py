@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..physics.bell import Settings
+from ..physics.scenarios import DOUBLE_DOWNLINK, SINGLE_DOWNLINK, SINGLE_UPLINK, SWAP
 
 MODE_COUNT = "count"
 MODE_CLICK = "click"
@@ -88,21 +89,21 @@ def plan_links(le_cfg: dict, satellites, stations) -> list:
     uplink = set(le_cfg.get("uplink_stations", ()))
     for sat in sats:
         for st in stations:
-            if scen not in ("single_downlink", "single_uplink") and st.id not in uplink:
+            if scen not in (SINGLE_DOWNLINK, SINGLE_UPLINK) and st.id not in uplink:
                 continue
             lid = f"{sat}__{st.id}"
             hw = ("b",) if st.hardware_in_the_loop else ()
             mode = MODE_CLICK if (hw or lid in click) else MODE_COUNT
-            out.append(LinkSpec(lid, "single_uplink" if st.id in uplink else scen, sat,
+            out.append(LinkSpec(lid, SINGLE_UPLINK if st.id in uplink else scen, sat,
                                 (st.id,), mode, hw))
-        for group, key in (("double_downlink", "double_downlink_pairs"), ("swap", "swap_pairs")):
+        for group, key in ((DOUBLE_DOWNLINK, "double_downlink_pairs"), (SWAP, "swap_pairs")):
             for a, b in parse_pairs(le_cfg[key], f"link_emulator.{key}"):
                 if a not in by_id or b not in by_id:
                     continue
                 lid = f"{sat}__{a}__{b}"
                 hw = tuple(e for e, s in (("a", a), ("b", b)) if by_id[s].hardware_in_the_loop)
-                mode = MODE_CLICK if (group != "swap" and (hw or lid in click)) else MODE_COUNT
-                out.append(LinkSpec(lid, group, sat, (a, b), mode, hw if group != "swap" else ()))
+                mode = MODE_CLICK if (group != SWAP and (hw or lid in click)) else MODE_COUNT
+                out.append(LinkSpec(lid, group, sat, (a, b), mode, hw if group != SWAP else ()))
     return out
 
 

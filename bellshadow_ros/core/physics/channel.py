@@ -38,9 +38,10 @@ class Hardware:
     ``telescope_radius_m`` = 60 cm (the transmitter radius is the beam waist w0);
     detector efficiencies ``sat_detector_efficiency``, ``detector_efficiency`` = 0.5; zenith
     atmospheric transmittance ``eta_zenith`` = 0.5; pair rate
-    ``source_rate_hz`` = 1e7; ``background_rate_hz`` (per receiving telescope,
-    paper range 1-100 kHz) and ``dark_count_rate_hz`` (per detector, paper range
-    0.1-10 kHz); coincidence window ``coincidence_window_s`` = 1 ns; satellite altitude
+    ``source_rate_hz`` = 1e7; ``sat_dark_count_rate_hz`` of the satellite's detectors;
+    a ground end's defaults ``background_rate_hz`` (per receiving telescope, paper range
+    1-100 kHz) and ``dark_count_rate_hz`` (per detector, paper range 0.1-10 kHz) where a
+    scenario is given none; coincidence window ``coincidence_window_s`` = 1 ns; satellite altitude
     ``altitude_m`` (informational: geometry comes from elsewhere).
     """
 
@@ -53,6 +54,7 @@ class Hardware:
     source_rate_hz: float = 1e7
     background_rate_hz: float = 1e3
     dark_count_rate_hz: float = 100.0
+    sat_dark_count_rate_hz: float = 100.0
     coincidence_window_s: float = 1e-9
     altitude_m: float = 500e3
     air_mass: str = "secz"
@@ -67,7 +69,8 @@ class Hardware:
             v = getattr(self, name)
             if not (0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("background_rate_hz", "dark_count_rate_hz", "altitude_m"):
+        for name in ("background_rate_hz", "dark_count_rate_hz", "sat_dark_count_rate_hz",
+                     "altitude_m"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
@@ -77,8 +80,7 @@ class Hardware:
 
 
 def hardware_from_config(cfg: dict) -> Hardware:
-    """The :class:`Hardware` of a loaded config's ``hardware`` section (same key names; the
-    satellite's dark counts are the hardware's ``dark_count_rate_hz``)."""
+    """The :class:`Hardware` of a loaded config's ``hardware`` section (same key names)."""
     hw = cfg["hardware"]
     return Hardware(
         wavelength_m=hw["wavelength_m"],
@@ -86,7 +88,7 @@ def hardware_from_config(cfg: dict) -> Hardware:
         sat_detector_efficiency=hw["sat_detector_efficiency"],
         eta_zenith=hw["eta_zenith"],
         source_rate_hz=hw["source_rate_hz"],
-        dark_count_rate_hz=hw["sat_dark_count_rate_hz"],
+        sat_dark_count_rate_hz=hw["sat_dark_count_rate_hz"],
         air_mass=hw["air_mass"],
     )
 

@@ -176,7 +176,7 @@ def pass_probability_bound(scenario, p: ShadowParams, budget):
     mu = np.atleast_2d(mu)
     # a runs axis of length 1 stands for n_runs equal runs
     repeat = int(p.n_runs) if mu.shape[-1] == 1 else 1
-    if scenario == "qber":
+    if scenario == QBER:
         wk = sum(w[i, j] for i, j in settings.key_pairs)
         return np.minimum(1.0, mu.sum(axis=-1) * repeat * wk)
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..earth.geometry import ecef_to_geodetic
 from ..earth.grid import Grid
+from ..physics.scenarios import CONSTELLATION
 from .params import ShadowParams
 
 
@@ -82,7 +83,7 @@ class Shadow:
         NaN for a constellation shadow (several patches: see each of
         ``extra['satellite_shadows']``)."""
         c = self.cells[self.passed]
-        if c.size == 0 or self.scenario == "constellation":
+        if c.size == 0 or self.scenario == CONSTELLATION:
             return float("nan")
         m = (self.grid.unit[c] * self.grid.area_m2[c, None]).sum(axis=0)
         m /= np.linalg.norm(m)
