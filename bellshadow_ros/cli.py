@@ -19,27 +19,30 @@ from .core.config import ConfigError, load_config
 
 
 def _cmd_launch(args) -> int:
-    from .launcher import launch
+    from .launcher import RECORDER, launch, recordings_report
     cfg = load_config(args.config)
     nodes = args.nodes.split(",") if args.nodes else cfg["launch"]["nodes"]
     started = time.time()
-    code = launch(args.config, nodes)
-    rrd = os.path.abspath(cfg["recorder"]["rrd_path"])
-    if "rerun_recorder" in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
-        if os.path.exists(rrd) and os.path.getsize(rrd) > 0 and os.path.getmtime(rrd) >= started:
-            viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
-            print(f"\nRecording: {rrd} ({os.path.getsize(rrd) / 1e6:.1f} MB)\n"
-                  f"Open it with: {viewer} {rrd}", flush=True)
-        else:
-            print(f"\nNo recording at {rrd}: see the rerun_recorder lines above", flush=True)
+    runs = []
+    code = launch(args.config, nodes, restart=args.restart, runs=runs)
+    if RECORDER in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
+        text, any_recording = recordings_report([r for r in runs if r.name == RECORDER],
+                                                started)
+        print(text, flush=True)
+        if not any_recording:
             code = code or 1
     return code
 
 
 def _cmd_check(args) -> int:
     from .core.graph.ephemeris import EphemerisModel
-    cfg = load_config(args.config)
-    model = EphemerisModel.from_config(cfg)
+    try:
+        cfg = load_config(args.config)
+        model = EphemerisModel.from_config(cfg)
+    except ValueError as e:  # ConfigError, and the model's own (OrbitError, StationError...)
+        text = str(e).replace("\r", " ").replace("\n", " ")
+        print(f"bellshadow: {text}", file=sys.stderr)   # one line, exit code 2
+        return 2
     print(f"{cfg['_path']}: ok")
     print(f"  satellites: {len(model.constellation)} ({', '.join(model.constellation.ids[:8])}"
           f"{', ...' if len(model.constellation) > 8 else ''})")
@@ -75,6 +78,9 @@ def main(argv=None) -> int:
     p = sub.add_parser("launch", help="start the node graph from a project YAML")
     p.add_argument("config")
     p.add_argument("--nodes", help="comma-separated node names (default: launch.nodes)")
+    p.add_argument("--restart", choices=("on-failure", "never", "always"),
+                   help="restart policy of every node (default: launch.restart and "
+                        "launch.restart_overrides, on-failure)")
     p.set_defaults(func=_cmd_launch)
     p = sub.add_parser("check", help="validate a project YAML")
     p.add_argument("config")

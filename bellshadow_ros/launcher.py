@@ -1,33 +1,55 @@
-"""Start the graph's nodes as separate processes from one project YAML, as ``ros2 launch`` would.
+"""Start the graph's nodes as separate processes from one project YAML, as ``ros2 launch`` would,
+and supervise them.
 
 Each node runs as ``python -m bellshadow_ros.nodes.<name>_node`` in its own session, with
 ``config_file`` set and (except the clock owner, ephemeris) ``use_sim_time``. Their output is
-forwarded line by line behind ``[name]``. Ctrl-C (SIGINT) or SIGTERM stops them all; when one
-node exits, the others are stopped and the launcher reports which node it was and its code.
+forwarded line by line behind ``[name]``; the launcher's own lines start with ``[launch]``. Ctrl-C
+(SIGINT) or SIGTERM stops them all.
+
+When a node exits, its restart policy (``launch.restart``, ``launch.restart_overrides``,
+``bellshadow launch --restart``) decides (:func:`decide`): ``on-failure`` (the default) restarts
+it after a non-zero exit code or a signal, ``always`` after any exit, ``never`` stops the graph.
+The clock owner's exit with 0 (its sim duration reached) always ends the graph, with code 0;
+exit code 2 (configuration refused) always stops it: a restart would be refused the same way.
+Restarts wait :class:`Backoff` (0.5 s, doubling up to 8 s); a node's 6th exit within 60 s stops
+the graph. A restarted ephemeris resumes sim time where it stopped (:func:`resume_config`), a
+restarted rerun_recorder records to a new file (:func:`recording_path`).
+
+The nodes discover each other on this host only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
+unless the environment sets the range (``SUBNET`` for several hosts) or ``ROS_LOCALHOST_ONLY``.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from dataclasses import dataclass, field
 
-from .core.config import load_config
+import yaml
+
+from .core.config import NODE_NAMES, load_config
+from .core.earth.time import utc_to_unix_ns
 from .core.procs import die_with_parent
 
-#: Nodes the launcher knows, by name: module under bellshadow_ros.nodes.
-NODES = {
-    "ephemeris": "ephemeris_node",
-    "link_emulator": "link_emulator_node",
-    "coincidence": "coincidence_node",
-    "bell_test": "bell_test_node",
-    "shadow": "shadow_node",
-    "rerun_recorder": "rerun_recorder_node",
-}
+#: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
+#: bellshadow_ros.nodes.
+NODES = {name: f"{name}_node" for name in NODE_NAMES}
 CLOCK_OWNER = "ephemeris"
+RECORDER = "rerun_recorder"
+#: Restart policies (the schema's ``launch.restart`` choices).
+RESTART_POLICIES = ("on-failure", "never", "always")
+DEFAULT_RESTART = "on-failure"
+#: Exit code of a node whose configuration was refused at start-up (nodes/common/run.py).
+EXIT_CONFIG_REFUSED = 2
+#: What the clock owner logs right after its sim clock starts (ephemeris_node.py).
+SIM_START_MARK = "sim start "
 
 
 def node_command(name: str, config_path: str, extra_params: dict | None = None) -> list[str]:
@@ -43,25 +65,33 @@ def node_command(name: str, config_path: str, extra_params: dict | None = None) 
     return cmd
 
 
+def discovery_range(environ=None) -> tuple[str, str]:
+    """``(range, why)``: the ROS discovery range the nodes get and where it comes from."""
+    env = os.environ if environ is None else environ
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        return env["ROS_AUTOMATIC_DISCOVERY_RANGE"], "ROS_AUTOMATIC_DISCOVERY_RANGE is set"
+    if env.get("ROS_LOCALHOST_ONLY"):
+        value = env["ROS_LOCALHOST_ONLY"]
+        return ("LOCALHOST" if value == "1" else "SUBNET"), f"ROS_LOCALHOST_ONLY={value} is set"
+    return "LOCALHOST", "the launcher's default"
+
+
 def node_env(environ=None) -> dict:
     """The environment of a node process: this one's, with one BLAS thread per process unless
     set otherwise (the graph's parallelism is its processes; BLAS threads in each of them only
-    oversubscribe the cores: a shadow snapshot measured 0.39 s with them, 0.30 s without)."""
+    oversubscribe the cores: a shadow snapshot measured 0.39 s with them, 0.30 s without), and
+    discovery on this host only unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` or
+    ``ROS_LOCALHOST_ONLY`` is set (a graph on several hosts sets the range to SUBNET)."""
     env = dict(os.environ if environ is None else environ)
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and not env.get("ROS_LOCALHOST_ONLY"):
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     return env
 
 
 def _die_with_parent() -> None:
     """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
     die_with_parent(signal.SIGTERM)
-
-
-def _forward(name: str, stream, out) -> None:
-    for line in iter(stream.readline, ""):
-        out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
-        out.flush()
-    stream.close()
 
 
 def stop_processes(procs: dict, timeout_s: float = 5.0) -> None:
@@ -83,12 +113,389 @@ def stop_processes(procs: dict, timeout_s: float = 5.0) -> None:
                 pass
 
 
-def launch(config_path: str, nodes: list[str] | None = None, out=None,
-           extra_params: dict | None = None) -> int:
-    """Run the graph until a node exits or the launcher is interrupted; return an exit code.
+# ---------------------------------------------------------------------- restart policy
 
-    The code is 0 when the clock owner finished its sim duration or on Ctrl-C, else the exit
-    code of the first node that died (1 if it died by a signal).
+def how_it_ended(returncode: int) -> str:
+    """``exit code 1``, or ``signal 9`` for Popen's -9."""
+    return f"exit code {returncode}" if returncode >= 0 else f"signal {-returncode}"
+
+
+def decide(policy: str, name: str, returncode: int) -> str:
+    """What to do when node ``name`` exited with ``returncode`` under ``policy``: ``finished``
+    (the clock owner ended its sim duration: the graph ends with code 0), ``restart``, or
+    ``stop`` (the graph stops with a non-zero code)."""
+    if policy not in RESTART_POLICIES:
+        raise ValueError(f"restart policy {policy!r} is not one of {', '.join(RESTART_POLICIES)}")
+    if name == CLOCK_OWNER and returncode == 0:
+        return "finished"
+    if returncode == EXIT_CONFIG_REFUSED or policy == "never":
+        return "stop"
+    if policy == "on-failure" and returncode == 0:
+        return "stop"
+    return "restart"
+
+
+@dataclass
+class Backoff:
+    """Delays between the restarts of one node: ``first_s``, doubling up to ``max_s``, counted
+    over the restarts of the last ``window_s`` (a node that has run quietly that long starts
+    again at ``first_s``); once ``limit`` restarts fall within ``window_s``, :meth:`next_delay`
+    gives None: the launcher gives up and stops the graph. Times are monotonic seconds."""
+
+    first_s: float = 0.5
+    max_s: float = 8.0
+    limit: int = 5
+    window_s: float = 60.0
+    restarts: list = field(default_factory=list)
+
+    def recent(self, now: float) -> int:
+        """Restarts within the last ``window_s``."""
+        return sum(1 for t in self.restarts if now - t < self.window_s)
+
+    def next_delay(self, now: float) -> float | None:
+        """The delay before the next restart, or None when the limit is reached."""
+        n = self.recent(now)
+        if n >= self.limit:
+            return None
+        return min(self.max_s, self.first_s * 2.0 ** n)
+
+    def restart(self, now: float) -> float | None:
+        """:meth:`next_delay`, and count the restart when there is one."""
+        delay = self.next_delay(now)
+        if delay is not None:
+            self.restarts.append(now)
+        return delay
+
+
+def restart_policies(cfg: dict, names: list[str], override: str | None = None) -> dict:
+    """The restart policy of every node in ``names``: ``override`` (``--restart``) for all, else
+    ``launch.restart_overrides`` and ``launch.restart`` of ``cfg``."""
+    if override is not None:
+        if override not in RESTART_POLICIES:
+            raise ValueError(f"--restart: {override!r} is not one of "
+                             f"{', '.join(RESTART_POLICIES)}")
+        return {n: override for n in names}
+    launch_cfg = cfg.get("launch", {})
+    default = launch_cfg.get("restart") or DEFAULT_RESTART
+    per_node = launch_cfg.get("restart_overrides") or {}
+    return {n: per_node.get(n) or default for n in names}
+
+
+# ---------------------------------------------------------------------- restarted nodes' inputs
+
+def recording_path(base: str, restarts: int) -> str:
+    """The .rrd of the recorder after ``restarts`` restarts, absolute: ``base`` first, then
+    ``<stem>.1.rrd``, ``<stem>.2.rrd`` ... (a restarted recorder never overwrites a
+    recording)."""
+    base = os.path.abspath(base)
+    if restarts == 0:
+        return base
+    stem, ext = os.path.splitext(base)
+    return f"{stem}.{restarts}{ext or '.rrd'}"
+
+
+def _without_private(node):
+    if isinstance(node, dict):
+        return {k: _without_private(v) for k, v in node.items() if not str(k).startswith("_")}
+    if isinstance(node, list):
+        return [_without_private(v) for v in node]
+    return node
+
+
+def resume_config(cfg: dict, offset_s: int) -> dict:
+    """The configuration of a clock owner restarted ``offset_s`` whole sim seconds after
+    ``time.start_utc``, from ``cfg`` as :func:`load_config` returns it: sim time starts there,
+    every synthetic pattern keeps the original start as its element-set epoch (the same orbits),
+    ``time.duration_s`` is what was left of it (at least 1 ms; 0 stays unbounded), and the
+    stations are inline (paths are absolute already). A YAML mapping, for a file."""
+    out = _without_private(cfg)
+    start_ns = utc_to_unix_ns(cfg["time"]["start_utc"], "time.start_utc")
+    resumed = time.gmtime(start_ns // 1_000_000_000 + int(offset_s))
+    out["time"]["start_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", resumed)
+    duration = cfg["time"]["duration_s"]
+    if duration > 0:
+        out["time"]["duration_s"] = max(duration - offset_s, 1e-3)
+    for spec in out["constellation"]["synthetic"]:
+        if not spec.get("epoch_utc"):
+            spec["epoch_utc"] = cfg["time"]["start_utc"]
+    out["ground_stations_file"] = None
+    return out
+
+
+# ---------------------------------------------------------------------- recordings
+
+def rrd_has_footer(path: str) -> bool:
+    """True when the .rrd ends with Rerun's footer (written when the recorder closes it; a
+    recorder killed before that leaves none)."""
+    with open(path, "rb") as f:
+        f.seek(max(0, os.path.getsize(path) - 64))
+        return b"RRF2FOOT" in f.read()
+
+
+def recordings_report(runs, started: float) -> tuple[str, bool]:
+    """What the recorder's runs left: ``(text, any recording)``. Each run has its own .rrd
+    (a restarted recorder writes a new one); one without a footer was cut short."""
+    viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
+    lines, paths, cut = [], [], []
+    for run in runs:
+        path = run.recording
+        if not (path and os.path.exists(path) and os.path.getsize(path) > 0
+                and os.path.getmtime(path) >= started):
+            lines.append(f"  {path}: none (attempt {run.attempt}; see the rerun_recorder lines "
+                         "above)")
+            continue
+        paths.append(path)
+        size = f"{os.path.getsize(path) / 1e6:.1f} MB"
+        ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
+        if rrd_has_footer(path):
+            state = "complete" if run.returncode == 0 else f"complete (recorder: {ended})"
+        elif run.returncode == 0:
+            state = "no footer although the recorder stopped cleanly: see its lines above"
+            cut.append(path)
+        else:
+            state = f"CUT SHORT: the recorder died ({ended}) before writing the footer"
+            cut.append(path)
+        lines.append(f"  {path} ({size}): {state}")
+    if not paths:
+        return "\n".join(["", "No recording: see the rerun_recorder lines above"] + lines), False
+    if len(runs) == 1 and not cut:
+        return (f"\nRecording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)\n"
+                f"Open it with: {viewer} {paths[0]}"), True
+    text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one file each):"]
+    text += lines
+    text.append(f"Open them with: {viewer} {' '.join(paths)}")
+    text.append("  (each is a recording of its own in the viewer)")
+    if cut:
+        text += [
+            "A recording cut short holds what was written until about a second before the "
+            "recorder died.",
+            f"The viewer and `rerun rrd print FILE` read it as it is (rerun: {viewer});",
+            "`rerun rrd verify FILE` fails on the missing footer, and `rerun rrd merge FILE -o "
+            "FIXED.rrd`",
+            "writes a copy with one. In Python, rerun.chunk.RrdReader(FILE).stream() reads "
+            "both; .store() needs the footer."]
+    return "\n".join(text), True
+
+
+# ---------------------------------------------------------------------- the supervisor
+
+@dataclass
+class NodeRun:
+    """One process of one node: ``attempt`` 1 is the first start. ``returncode`` is None while
+    it runs; ``recording`` is the .rrd of a rerun_recorder run."""
+
+    name: str
+    attempt: int
+    pid: int
+    started: float
+    params: dict
+    recording: str | None = None
+    returncode: int | None = None
+    ended: float | None = None
+    output_closed_at: float | None = None   # monotonic s: its output closed (it had exited)
+    clock_started_at: float | None = None   # monotonic s: the clock owner's sim clock started
+
+
+@dataclass
+class _Node:
+    name: str
+    policy: str
+    backoff: Backoff
+    proc: subprocess.Popen | None = None
+    run: NodeRun | None = None
+    thread: threading.Thread | None = None
+    attempt: int = 0
+    restart_at: float | None = None     # monotonic time of a pending restart
+    delay_s: float = 0.0
+    offset_s: int = 0                   # clock owner: whole sim s after start_utc it began at
+
+
+class _Supervisor:
+    def __init__(self, config_path, cfg, names, out, extra_params, policies, runs, backoff):
+        self.config_path = config_path
+        self.cfg = cfg
+        self.out = out
+        self.extra = {n: dict(p) for n, p in (extra_params or {}).items()}
+        self.runs = runs if runs is not None else []
+        self.nodes = {n: _Node(n, policies[n], backoff()) for n in names}
+        self.env = node_env()
+        self.tmpdir = None
+        clock = self.extra.get(CLOCK_OWNER, {})
+        self.time_scale = float(clock.get("time_scale", cfg["time"]["time_scale"]))
+        self.duration_s = float(clock.get("duration_s", cfg["time"]["duration_s"]))
+        rec = self.extra.get(RECORDER, {})
+        self.rrd_base = str(rec.get("rrd_path", cfg["recorder"]["rrd_path"]))
+
+    def say(self, text: str) -> None:
+        self.out.write(f"[launch] {text}\n")
+        self.out.flush()
+
+    # -------------------------------------------------------------- one start
+    def _forward(self, run: NodeRun, stream) -> None:
+        for line in iter(stream.readline, ""):
+            if run.name == CLOCK_OWNER and run.clock_started_at is None \
+                    and SIM_START_MARK in line:
+                run.clock_started_at = time.monotonic()
+            self.out.write(f"[{run.name}] {line}" if line.endswith("\n")
+                           else f"[{run.name}] {line}\n")
+            self.out.flush()
+        run.output_closed_at = time.monotonic()
+        stream.close()
+
+    def _resume_offset(self, node: _Node, run: NodeRun, ended: float) -> int:
+        """Whole sim seconds after start_utc at which a restarted clock owner begins: the next
+        second after the sim time the dead one had reached. The launcher's estimate: the wall
+        time from its "sim start" log line to its death, times the time scale, plus 0.1 s (the
+        line came 3-80 ms after its clock started here): sim time jumps forward by up to
+        about 1 s + 0.1 s x time scale (a geometry gap the link nodes log once) rather than
+        back."""
+        if run.clock_started_at is None:     # died before its clock started: same start again
+            return node.offset_s
+        reached = node.offset_s + (ended - run.clock_started_at + 0.1) * self.time_scale
+        return int(math.floor(reached)) + 1
+
+    def start(self, node: _Node) -> None:
+        params = dict(self.extra.get(node.name, {}))
+        config_path = self.config_path
+        note = ""
+        if node.name == CLOCK_OWNER and node.attempt > 0:
+            config_path = self._write_resume_config(node)
+            if self.duration_s > 0:
+                params["duration_s"] = max(self.duration_s - node.offset_s, 1e-3)
+            left = (f", {params['duration_s']:g} s of its duration left"
+                    if self.duration_s > 0 else "")
+            note = f": sim time resumes at +{node.offset_s} s{left}"
+        recording = None
+        if node.name == RECORDER:
+            recording = recording_path(self.rrd_base, node.attempt)
+            if node.attempt > 0:
+                params["rrd_path"] = recording
+                note = f": a new recording {recording}"
+        node.attempt += 1
+        proc = subprocess.Popen(node_command(node.name, config_path, params),
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                bufsize=1, start_new_session=True, env=self.env,
+                                preexec_fn=_die_with_parent)
+        node.proc = proc
+        node.restart_at = None
+        node.run = NodeRun(node.name, node.attempt, proc.pid, time.time(), params, recording)
+        self.runs.append(node.run)
+        node.thread = threading.Thread(target=self._forward, args=(node.run, proc.stdout),
+                                       daemon=True)
+        node.thread.start()
+        if node.attempt == 1:
+            self.say(f"started {node.name} (pid {proc.pid}), attempt 1, restart policy "
+                     f"{node.policy}")
+        else:
+            self.say(f"restarted {node.name} (pid {proc.pid}), attempt {node.attempt}, after "
+                     f"{node.delay_s:g} s{note}")
+
+    def _write_resume_config(self, node: _Node) -> str:
+        if self.tmpdir is None:
+            self.tmpdir = tempfile.mkdtemp(prefix="bellshadow-launch-")
+        path = os.path.join(self.tmpdir, f"{CLOCK_OWNER}-attempt-{node.attempt + 1}.yaml")
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(f"# {CLOCK_OWNER} restarted by bellshadow launch from "
+                    f"{self.cfg['_path']}\n")
+            yaml.safe_dump(resume_config(self.cfg, node.offset_s), f, sort_keys=False)
+        return path
+
+    # -------------------------------------------------------------- one exit
+    def on_exit(self, node: _Node, rc: int) -> int | None:
+        """Handle node's exit; None to go on, else the launcher's exit code."""
+        now = time.monotonic()
+        run = node.run
+        node.thread.join(timeout=0.5)        # its last lines, and when its output closed
+        closed = run.output_closed_at
+        ended = min(now, closed) if closed is not None else now
+        run.returncode, run.ended = rc, time.time()
+        node.proc = None
+        who = f"pid {run.pid}, attempt {run.attempt}"
+        what = decide(node.policy, node.name, rc)
+        if what == "finished":
+            self.say(f"{node.name} finished its sim duration: stopping the graph ({who})")
+            return 0
+        verb = "exited" if rc == 0 else "died"
+        head = f"{node.name} {verb} ({how_it_ended(rc)})"
+        code = rc if rc > 0 else 1
+        if what == "stop":
+            if rc == EXIT_CONFIG_REFUSED:
+                why = "its configuration was refused (a restart would be refused too)"
+            elif node.policy == "on-failure" and rc == 0:
+                why = "restart policy on-failure restarts failures only"
+            else:
+                why = f"restart policy {node.policy}"
+            self.say(f"{head}: stopping the graph ({who}; {why})")
+            return code
+        delay = node.backoff.restart(now)
+        if delay is None:
+            b = node.backoff
+            self.say(f"{head}: stopping the graph ({who}; it was restarted {b.limit} times in "
+                     f"the last {b.window_s:g} s, the limit)")
+            return code
+        if node.name == CLOCK_OWNER:
+            node.offset_s = self._resume_offset(node, run, ended)
+        node.delay_s = delay
+        node.restart_at = now + delay
+        b = node.backoff
+        self.say(f"{head}: restarting it in {delay:g} s ({who}; restart {b.recent(now)} of at "
+                 f"most {b.limit} in {b.window_s:g} s)")
+        return None
+
+    # -------------------------------------------------------------- the whole run
+    def run(self, stop: threading.Event, stopped_by: list) -> int:
+        rng, why = discovery_range()
+        hint = ("; set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET for nodes on several hosts"
+                if rng == "LOCALHOST" else "")
+        self.say(f"ROS discovery range {rng} ({why}){hint}")
+        for node in self.nodes.values():
+            self.start(node)
+        while not stop.is_set():
+            now = time.monotonic()
+            for node in self.nodes.values():
+                if node.proc is not None:
+                    rc = node.proc.poll()
+                    if rc is not None:
+                        code = self.on_exit(node, rc)
+                        if code is not None:
+                            return code
+                elif node.restart_at is not None and now >= node.restart_at:
+                    self.start(node)
+            stop.wait(0.1)
+        sig = f" ({signal.Signals(stopped_by[0]).name})" if stopped_by else ""
+        self.say(f"interrupted: stopping the graph{sig}")
+        return 0
+
+    def shutdown(self) -> None:
+        live = {n.name: n.proc for n in self.nodes.values() if n.proc is not None}
+        t0 = time.monotonic()
+        stop_processes(live)
+        for node in self.nodes.values():
+            if node.thread is not None:
+                node.thread.join(timeout=2.0)
+        ends = []
+        for name, proc in live.items():
+            node = self.nodes[name]
+            rc = proc.poll()
+            if node.run is not None and node.run.returncode is None:
+                node.run.returncode, node.run.ended = rc, time.time()
+            ends.append(f"{name} {how_it_ended(rc) if rc is not None else 'still running'}")
+        if ends:
+            self.say(f"stopped in {time.monotonic() - t0:.1f} s: {', '.join(ends)}")
+        if self.tmpdir is not None:
+            shutil.rmtree(self.tmpdir, ignore_errors=True)
+
+
+def launch(config_path: str, nodes: list[str] | None = None, out=None,
+           extra_params: dict | None = None, restart: str | None = None,
+           runs: list | None = None, backoff=Backoff) -> int:
+    """Run the graph until it ends or the launcher is interrupted; return an exit code.
+
+    The code is 0 when the clock owner finished its sim duration or on Ctrl-C/SIGTERM, else
+    the exit code of the node that stopped the graph (1 if it died by a signal or exited 0).
+    ``restart``: one policy for every node (else the config's). ``runs``: a list that gets a
+    :class:`NodeRun` per process started (the recordings, how each ended). ``backoff``: makes
+    each node's :class:`Backoff`.
     """
     out = out or sys.stdout
     cfg = load_config(config_path)
@@ -97,45 +504,21 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
         if n not in NODES:
             raise ValueError(f"{cfg['_path']}: launch.nodes: unknown node {n!r} "
                              f"(known: {', '.join(NODES)})")
-    procs: dict[str, subprocess.Popen] = {}
-    threads = []
+    policies = restart_policies(cfg, names, restart)
+    sup = _Supervisor(config_path, cfg, names, out, extra_params, policies, runs, backoff)
     stop = threading.Event()
+    stopped_by = []
 
     def on_signal(signum, frame):
+        stopped_by.append(signum)
         stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     try:
-        for n in names:
-            p = subprocess.Popen(node_command(n, config_path, (extra_params or {}).get(n)),
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                 bufsize=1, start_new_session=True, env=node_env(),
-                                 preexec_fn=_die_with_parent)
-            procs[n] = p
-            t = threading.Thread(target=_forward, args=(n, p.stdout, out), daemon=True)
-            t.start()
-            threads.append(t)
-            out.write(f"[launch] started {n} (pid {p.pid})\n")
-        out.flush()
-        while not stop.is_set():
-            dead = [(n, p.returncode) for n, p in procs.items() if p.poll() is not None]
-            if dead:
-                n, rc = dead[0]
-                if n == CLOCK_OWNER and rc == 0:
-                    out.write(f"[launch] {n} finished its sim duration: stopping the graph\n")
-                else:
-                    how = f"exit code {rc}" if rc >= 0 else f"signal {-rc}"
-                    out.write(f"[launch] {n} died ({how}): stopping the graph\n")
-                    code = rc if rc > 0 else 1
-                break
-            stop.wait(0.1)
-        else:
-            out.write("[launch] interrupted: stopping the graph\n")
+        code = sup.run(stop, stopped_by)
     finally:
-        stop_processes(procs)
-        for t in threads:
-            t.join(timeout=2.0)
+        sup.shutdown()
         for s, h in old.items():
             signal.signal(s, h)
         out.flush()

@@ -32,9 +32,17 @@ def test_assembly_stride_publishes_a_rolling_test():
 
 def test_assembly_sequence_gap_counts_lost_windows_and_restarts_the_test():
     asm = LinkTestAssembly(n_runs=3)
-    out = feed(asm, [(0, 0), (1, 1), (4, 5), (5, 6), (6, 7)])
+    out = feed(asm, [(0, 0), (1, 1), (5, 5), (6, 6), (7, 7)])
     assert out[2].lost == 3 and asm.windows_lost == 3
-    assert out[-1].ready == (4, 5, 6)        # the test never spans the gap
+    assert out[-1].ready == (5, 6, 7)        # the test never spans the gap
+
+
+def test_assembly_refuses_a_sequence_that_runs_ahead_of_the_window_index():
+    asm = LinkTestAssembly(n_runs=3)
+    feed(asm, [(0, 0), (1, 1)])
+    r = asm.add(2, 9_000_000_000_000_000_000, KEY, 2)
+    assert "jumps further than window 2" in r.refused and asm.windows_lost == 0
+    assert asm.add(2, 2, KEY, 2).ready == (0, 1, 2)   # the real window still counts
 
 
 def test_assembly_refuses_windows_from_the_past_and_sees_restarts():
@@ -80,6 +88,13 @@ def test_pairing_memory_is_bounded_and_losses_are_counted():
     got = p.deliver("a", 20, 15, 20)
     assert got.lost == 5 and p.lost["a"] == 5
     assert "of this end" in p.deliver("a", 19, 16, 19).refused
+
+
+def test_pairing_refuses_a_sequence_that_runs_ahead_of_the_window_index():
+    p = ClickPairing()
+    p.deliver("a", 5, 5, "x")
+    assert "jumps further" in p.deliver("a", 6, 10**18, "y").refused
+    assert p.lost["a"] == 0 and p.deliver("a", 6, 6, "y").refused == ""
 
 
 def test_pairing_sees_a_restarted_end():
@@ -147,3 +162,22 @@ def test_sim_clock_scales_wall_time_and_stays_continuous():
     assert pubs.due(2_500_000_000, 1_000_000_000) == [0, 1_000_000_000, 2_000_000_000]
     assert pubs.due(9_000_000_000, 1_000_000_000) == [3e9, 4e9, 5e9, 6e9]
     assert pubs.skipped == 3 and pubs.next_ns == 10_000_000_000
+
+
+def test_input_checks_name_what_is_wrong():
+    from bellshadow_ros.core.graph.inputs import (
+        HORIZON_S,
+        future_problem,
+        link_problem,
+        merge_stations,
+    )
+    assert link_problem("s1__nyc", "s1", "nyc") == ""
+    assert "end_a 'bad sat'" in link_problem("bad sat__nyc", "bad sat", "nyc")
+    assert "is not s1__nyc" in link_problem("s1__boston", "s1", "nyc")
+    assert "not in the configured constellation" in link_problem("x__nyc", "x", "nyc", {"s1"})
+    now = 10**18
+    assert future_problem(now + int(HORIZON_S * 1e9), now) == ""
+    assert "after sim time" in future_problem(now + int(HORIZON_S * 1e9) + 1, now, "window")
+    assert future_problem(now * 2, 0) == ""            # before sim time starts: believed
+    merged, missing = merge_stations({"nyc": "N", "dc": "D"}, {"nyc": "n2", "x": "X"})
+    assert merged == {"nyc": "n2", "x": "X", "dc": "D"} and missing == ["dc"]

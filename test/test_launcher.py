@@ -86,7 +86,9 @@ def test_ctrl_c_stops_every_node(tmp_path, launched):
 
 
 def test_a_dying_node_is_reported_and_stops_the_graph(tmp_path, launched):
-    launcher = launched(tmp_path, CONFIG)
+    # restart policy never: a death stops the graph (on-failure, the default, restarts the
+    # node: test_faults.py)
+    launcher = launched(tmp_path, dict(CONFIG, launch={"restart": "never"}))
     started = launcher.read_until(r"\[launch\] started ephemeris \(pid (\d+)\)", 30)
     assert started, launcher.lines
     assert launcher.read_until(r"^\[ephemeris\] .*satellites", 30), launcher.lines

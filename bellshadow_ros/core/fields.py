@@ -12,10 +12,14 @@ JSON Schema, and :mod:`.errors` words their violations (``is below the minimum 0
   :data:`PathText` -- a path, made absolute against ``context["base_dir"]`` when given.
 * :class:`Section` -- a mapping of declared keys only; a key set to ``null`` takes its default.
 * :func:`Key` -- a key's default and description (``Field`` with the description second).
+
+Values echoed in messages go through :func:`echo`: a repr of at most :data:`MAX_ECHO`
+characters, so no input makes a long message.
 """
 
 import math
 import os
+import reprlib
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 import annotated_types
@@ -30,24 +34,58 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+#: At most this many characters of an input value are echoed in a message (:func:`echo`).
+MAX_ECHO = 100
+
+_REPR = reprlib.Repr()  # keyword arguments only from Python 3.12
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother = 3, MAX_ECHO, MAX_ECHO
+_REPR.maxtuple = _REPR.maxlist = _REPR.maxdict = _REPR.maxset = _REPR.maxfrozenset = 4
+
+
+def clip(text: str, limit: int = MAX_ECHO) -> str:
+    """``text`` cut to ``limit`` characters, ending in ``...`` when cut."""
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def echo(value, limit: int = MAX_ECHO) -> str:
+    """The repr of an input value for a message: at most ``limit`` characters (``...``)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        if value.bit_length() > 13000:  # over 3900 digits: str() would refuse it
+            return f"{'-' if value < 0 else ''}<a whole number of about " \
+                   f"{int(value.bit_length() * math.log10(2)) + 1} digits>"
+        text = str(value)
+        return f"{text[:20]}... ({len(text.lstrip('-'))} digits)"
+    return clip(_REPR.repr(value), limit)
+
 
 def _fail(kind: str, message: str, **ctx):
     # ctx values are already words: the template only substitutes them.
     raise PydanticCustomError(kind, message, {k: str(v) for k, v in ctx.items()})
 
 
-def _to_number(value, whole: bool = False):
+def _g(x) -> str:
+    return str(x) if isinstance(x, int) else f"{x:g}"
+
+
+def _to_number(value, whole: bool = False, ge=None, le=None):
     if isinstance(value, str):  # YAML 1.1 reads 1.0e7 (no exponent sign) as a string
         try:
             value = float(value)
         except ValueError:
             pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail("number_expected", "expected a number, got {got}", got=repr(value))
-    if whole and not float(value).is_integer():
-        _fail("whole_number_expected", "expected a whole number, got {got}", got=repr(value))
-    if not math.isfinite(value):
-        _fail("finite_number_expected", "{got} is not a finite number", got=repr(value))
+        _fail("number_expected", "expected a number, got {got}", got=echo(value))
+    if isinstance(value, float):
+        if whole and not value.is_integer():
+            _fail("whole_number_expected", "expected a whole number, got {got}", got=echo(value))
+        if not math.isfinite(value):
+            _fail("finite_number_expected", "{got} is not a finite number", got=echo(value))
+    elif not whole and abs(value) > 1e308:   # no float holds it: out of any float range
+        if value > 0 and le is not None:
+            _fail("number_too_large", "{got} is above the maximum {le}", got=echo(value), le=_g(le))
+        if value < 0 and ge is not None:
+            _fail("number_too_small", "{got} is below the minimum {ge}", got=echo(value), ge=_g(ge))
+        _fail("finite_number_expected", "{got} is not a finite number", got=echo(value))
     return value  # pydantic casts it (2 -> 2.0, 3.0 -> 3); range errors show it as written
 
 
@@ -57,13 +95,13 @@ def _to_whole(value):
 
 def _to_flag(value):
     if not isinstance(value, bool):
-        _fail("bool_expected", "expected true or false, got {got}", got=repr(value))
+        _fail("bool_expected", "expected true or false, got {got}", got=echo(value))
     return value
 
 
 def _to_text(value):
     if not isinstance(value, str) or not value:
-        _fail("text_expected", "expected a non-empty string, got {got}", got=repr(value))
+        _fail("text_expected", "expected a non-empty string, got {got}", got=echo(value))
     return value
 
 
@@ -77,7 +115,9 @@ def _resolve(value: str, info: ValidationInfo) -> str:
 def Number(ge: float | None = None, le: float | None = None):
     """A finite real number in ``ge..le`` (either bound may be None)."""
     # The converter last: it runs first, so a range error shows the value it returns.
-    return Annotated[float, Field(ge=ge, le=le), BeforeValidator(_to_number)]
+    def convert(value):
+        return _to_number(value, ge=ge, le=le)
+    return Annotated[float, Field(ge=ge, le=le), BeforeValidator(convert)]
 
 
 def Whole(ge: int | None = None, le: int | None = None):
@@ -90,7 +130,7 @@ def Choice(choices: tuple[str, ...]):
     def check(value):
         _to_text(value)
         if value not in choices:
-            _fail("choice", "{got} is not one of {choices}", got=repr(value),
+            _fail("choice", "{got} is not one of {choices}", got=echo(value),
                   choices=", ".join(choices))
         return value
     return Annotated[Literal[tuple(choices)], BeforeValidator(check)]

@@ -26,10 +26,18 @@ from rclpy.node import Node
 from bellshadow_msgs.msg import BellTest, BellTestArray, CoincidenceCounts
 
 from ..core.graph.assembly import LinkTestAssembly
+from ..core.graph.inputs import future_problem
 from ..core.physics.bell import bell_test
 from . import common
 from .common.convert import time_msg, time_ns
-from .common.diagnostics import OK, WARN, Stats, diagnostic_status, publish_diagnostics
+from .common.diagnostics import (
+    OK,
+    WARN,
+    Stats,
+    diagnostic_status,
+    publish_diagnostics,
+    staleness,
+)
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
@@ -55,8 +63,7 @@ class BellTestNode(Node):
                                                common.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.planner = PlanFollower(self, cfg["link_emulator"], bell["key_settings"], self.stats,
-                                    self._add_link)
+        self.planner = PlanFollower(self, cfg, self.stats, self._add_link)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_array, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -75,6 +82,9 @@ class BellTestNode(Node):
     def _on_counts(self, lid, m):
         why = check_counts(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
                            self.max_entries)
+        if not why:
+            why = future_problem(m.window_end_ns, self.get_clock().now().nanoseconds,
+                                 "window_end_ns")
         if m.link_id != lid and m.link_id not in self.links:
             why = f"unknown link id {m.link_id!r} (on the topic of {lid!r})"
         if not why:
@@ -135,6 +145,7 @@ class BellTestNode(Node):
         lost = sum(a.windows_lost for a in self.links.values())
         values = dict(self.stats.values(), links=len(self.links), windows_lost_total=lost,
                       lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
+                      geometry_age_s=f"{self.planner.geometry_age_s:.1f}",
                       last_window_end_s=(f"{self.last_end_ns / 1e9:.6f}"
                                          if self.last_end_ns is not None else "nan"))
         for lid, a in self.links.items():
@@ -145,6 +156,9 @@ class BellTestNode(Node):
             level, message = WARN, f"{lost} window(s) lost (sequence gaps)"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
+        stale, why = staleness("/links/geometry", self.planner.geometry_age_s)
+        if stale > level:
+            level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "bell_test", level, message, values)],
             self.get_clock().now().to_msg())

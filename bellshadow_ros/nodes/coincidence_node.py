@@ -24,11 +24,19 @@ from rclpy.node import Node
 
 from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks
 
+from ..core.graph.inputs import future_problem
 from ..core.graph.pairing import ClickPairing
 from ..core.graph.plan import MODE_CLICK
 from ..core.graph.window import coincide_window, expected_accidentals
 from . import common
-from .common.diagnostics import OK, WARN, Stats, diagnostic_status, publish_diagnostics
+from .common.diagnostics import (
+    OK,
+    WARN,
+    Stats,
+    diagnostic_status,
+    publish_diagnostics,
+    staleness,
+)
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
@@ -51,8 +59,7 @@ class CoincidenceNode(Node):
         self.last_end_ns = None
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.planner = PlanFollower(self, cfg["link_emulator"], cfg["bell"]["key_settings"],
-                                    self.stats, self._add_link)
+        self.planner = PlanFollower(self, cfg, self.stats, self._add_link)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(f"coincidence window {self.coincidence_window_s:g} s, t_acq "
@@ -76,6 +83,9 @@ class CoincidenceNode(Node):
         n_set = settings.n_a if end == "a" else settings.n_b
         why = check_clicks(m, lid, end, n_set, self.schedule.t_acq_ns, self.schedule.epoch_ns,
                            self.max_clicks)
+        if not why:
+            why = future_problem(m.window_end_ns, self.get_clock().now().nanoseconds,
+                                 "window_end_ns")
         if not why:
             want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
             if tuple(m.setting_angles_deg) != tuple(want):
@@ -130,12 +140,16 @@ class CoincidenceNode(Node):
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")
         values = dict(self.stats.values(), links=len(self.links),
                       pending_windows=sum(len(p.pending) for _, _, p in self.links.values()),
-                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}")
+                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
+                      geometry_age_s=f"{self.planner.geometry_age_s:.1f}")
         level, message = OK, "ok"
         if self.stats.counts.get("click_windows_lost") or self.stats.counts.get("windows_unpaired"):
             level, message = WARN, "click windows lost or unpaired"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
+        stale, why = staleness("/links/geometry", self.planner.geometry_age_s)
+        if stale > level:
+            level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "coincidence", level, message, values)],
             self.get_clock().now().to_msg())

@@ -23,9 +23,10 @@ from bellshadow_msgs.srv import RegisterGroundStation
 from ..core.earth.stations import StationError
 from ..core.graph.clock import Publications, SimClock
 from ..core.graph.ephemeris import EphemerisModel
+from ..core.graph.inputs import MAX_STATIONS
 from . import common
 from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
-from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
+from .common.diagnostics import OK, WARN, clip, diagnostic_status, publish_diagnostics
 from .common.params import float_param, load_node_config
 from .common.run import run
 
@@ -46,6 +47,7 @@ class EphemerisNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.model = EphemerisModel.from_config(cfg)
+        self.configured = set(self.model.registry.ids)   # cannot be removed from outside
         self.done = False
         self.exit_code = 0
         self.clock = SimClock(self.model.start_unix_ns, self.get_parameter("time_scale").value)
@@ -115,14 +117,20 @@ class EphemerisNode(Node):
     def _on_register(self, request, response):
         try:
             if request.action == RegisterGroundStation.Request.JOIN:
+                if len(self.model.registry) >= MAX_STATIONS:
+                    raise StationError("id", f"the registry is full ({MAX_STATIONS} stations)")
                 self.model.registry.join(station_from_msg(request.station))
             elif request.action == RegisterGroundStation.Request.LEAVE:
+                if request.station.id in self.configured:
+                    raise StationError("id", f"station {clip(request.station.id, 64)!r} is "
+                                             "configured: a registration cannot remove it")
                 self.model.registry.leave(request.station.id)
             else:
                 raise StationError("action", f"{request.action} is neither JOIN (0) nor LEAVE (1)")
         except StationError as e:
             response.accepted = False
-            response.reason = f"station.{e.field}: {e.reason}" if e.field != "action" else str(e)
+            response.reason = clip(f"station.{e.field}: {e.reason}" if e.field != "action"
+                                   else str(e))
             self.counts["registrations_refused"] += 1
             self.last_refusal = response.reason
             self.get_logger().warning(f"registration refused: {response.reason}")

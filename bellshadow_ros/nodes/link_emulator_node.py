@@ -35,13 +35,22 @@ from bellshadow_msgs.msg import (
 )
 
 from ..core.config import ConfigError
+from ..core.config.crossref import waiting_stations
+from ..core.graph.inputs import future_problem
 from ..core.graph.link_state import GeometryHistory, window_budget
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs
 from ..core.graph.window import PhysicsParams, click_window, count_window
 from ..core.physics.channel import hardware_from_config
 from . import common
-from .common.convert import samples_from_msg, stations_from_msg
-from .common.diagnostics import OK, WARN, Stats, diagnostic_status, publish_diagnostics
+from .common.convert import configured_inputs, samples_from_msg, stations_from_msg
+from .common.diagnostics import (
+    OK,
+    WARN,
+    Stats,
+    diagnostic_status,
+    publish_diagnostics,
+    staleness,
+)
 from .common.params import comma_list, load_link_config, string_param
 from .common.run import run, shutdown_safe
 from .common.windows import clicks_msg, counts_msg
@@ -80,12 +89,18 @@ class LinkEmulatorNode(Node):
 
         self.stats = Stats(self.get_logger())
         self.planner = LinkPlanner(le, cfg["bell"]["key_settings"])
+        self.satellites, self.configured = configured_inputs(cfg)
+        waiting = waiting_stations(cfg)
+        if waiting:
+            self.get_logger().info(f"config names stations not configured here: {waiting}; "
+                                   "their links start when they register")
         self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.pubs = {}               # topic -> publisher
         self.seq = {}                # (link id, end or "counts") -> next sequence number
         self.last_k = None           # last window index processed
         self.visible_links = 0
+        self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
 
         # keep-all on the reader side: a busy step must not make the reader drop samples
         self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
@@ -109,12 +124,17 @@ class LinkEmulatorNode(Node):
     # ------------------------------------------------------------------ inputs
     @shutdown_safe
     def _on_stations(self, msg) -> None:
-        self.planner.set_stations(stations_from_msg(msg, self.stats.refuse))
+        self.planner.set_stations(stations_from_msg(msg, self.stats.refuse, self.configured))
         self._replan()
 
     @shutdown_safe
     def _on_geometry(self, msg) -> None:
-        stamp, samples = samples_from_msg(msg)
+        self._geometry_heard = time.monotonic()
+        stamp, samples = samples_from_msg(msg, self.stats.refuse, self.satellites)
+        why = future_problem(stamp, self._sim_now_ns(), "geometry stamp")
+        if why:
+            self.stats.refuse("geometry", why)
+            return
         bad = [lid for lid, s in samples.items()
                if not all(math.isfinite(x) for x in s[2:]) or not 0.0 <= s.eta_total <= 1.0]
         for lid in bad:
@@ -240,13 +260,17 @@ class LinkEmulatorNode(Node):
                       links_click_mode=modes.count(MODE_CLICK),
                       links_visible=self.visible_links, satellites=len(self.planner.satellites),
                       stations=len(self.planner.stations), last_window_index=self.last_k,
-                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}")
+                      lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
+                      geometry_age_s=f"{time.monotonic() - self._geometry_heard:.1f}")
         level = OK
         message = "ok"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
         if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
             level, message = WARN, f"falling behind sim time by {lag:.1f} s"
+        stale, why = staleness("/links/geometry", time.monotonic() - self._geometry_heard)
+        if stale > level:
+            level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "link_emulator", level, message, values)],
             self.get_clock().now().to_msg())

@@ -34,10 +34,18 @@ from ..core.config import ConfigError, check_value
 from ..core.earth.grid import GRID_KINDS, make_grid
 from ..core.earth.stations import StationError, StationRegistry, station_from_dict
 from ..core.graph.ephemeris import EphemerisModel
+from ..core.graph.inputs import future_problem
 from ..core.physics.scenarios import REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
 from . import common
 from .common.convert import station_from_msg, time_ns
-from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
+from .common.diagnostics import (
+    OK,
+    WARN,
+    clip,
+    diagnostic_status,
+    publish_diagnostics,
+    staleness,
+)
 from .common.params import (
     float_param,
     int_param,
@@ -88,6 +96,7 @@ class ShadowNode(Node):
             raise ConfigError(f"{path}: shadow.grid_step_deg: {e}") from None
         self._grids = {(self.grid.step_deg, self.grid.kind): self.grid}
         self.model = EphemerisModel.from_config(cfg)
+        self.known_satellites = set(self.model.constellation.ids)
         self.registry = StationRegistry(station_from_dict(d) for d in cfg["ground_stations"])
         self.latest = None          # (unix_ns, ids, pos, vel) of the newest ephemeris
         self._next_ns = None
@@ -95,6 +104,7 @@ class ShadowNode(Node):
                        "service_calls": 0, "service_refusals": 0, "skipped_referenced": 0,
                        "satellites_dropped": 0, "snapshot_errors": 0}
         self.last_wall_s = 0.0
+        self._ephemeris_heard = time.monotonic()    # the last ephemeris (or the start), wall s
         self.last_problem = ""
 
         self.pubs = {x: self.create_publisher(BellShadow, common.topic_shadow(x), common.RELIABLE)
@@ -132,7 +142,14 @@ class ShadowNode(Node):
         self.registry = reg
 
     def _on_ephemeris(self, msg: Ephemeris) -> None:
+        self._ephemeris_heard = time.monotonic()
         ns = time_ns(msg.header.stamp)
+        why = future_problem(ns, self.get_clock().now().nanoseconds, "ephemeris stamp")
+        if why:
+            self.counts["ephemerides_refused"] = self.counts.get("ephemerides_refused", 0) + 1
+            self.last_problem = f"ephemeris refused: {why}"
+            self.get_logger().warning(self.last_problem)
+            return
         ids = [s.id for s in msg.satellites]
         pos = np.array([s.position_ecef_m for s in msg.satellites], float).reshape(-1, 3)
         vel = np.array([s.velocity_ecef_mps for s in msg.satellites], float).reshape(-1, 3)
@@ -141,8 +158,17 @@ class ShadowNode(Node):
         if not ok.all():
             bad = [i for i, k in zip(ids, ok) if not k]
             self.counts["satellites_dropped"] += len(bad)
-            self.last_problem = f"ephemeris at {ns} ns: non-finite state of {bad}; left out"
+            self.last_problem = clip(f"ephemeris at {ns} ns: non-finite state of {bad}; left out")
             self.get_logger().warning(self.last_problem)
+        known = np.array([i in self.known_satellites for i in ids], bool)
+        if not known.all():
+            bad = [i for i, k in zip(ids, known) if not k]
+            self.counts["satellites_dropped"] += len(bad)
+            self.last_problem = clip(f"ephemeris at {ns} ns: {len(bad)} satellite(s) not in the "
+                                     f"configured constellation left out: {bad}")
+            self.get_logger().warning(self.last_problem)
+            ok &= known
+        if not ok.all():
             ids = [i for i, k in zip(ids, ok) if k]
             pos, vel = pos[ok], vel[ok]
         self.latest = (ns, ids, pos, vel)
@@ -253,10 +279,15 @@ class ShadowNode(Node):
     def _publish_diagnostics(self) -> None:
         values = dict(self.counts, scenarios=",".join(self.scenarios),
                       grid_cells=len(self.grid), last_snapshot_wall_s=f"{self.last_wall_s:.3f}",
-                      stations=len(self.registry), last_problem=self.last_problem)
+                      stations=len(self.registry), last_problem=self.last_problem,
+                      ephemeris_age_s=f"{time.monotonic() - self._ephemeris_heard:.1f}")
         level = WARN if self.last_problem else OK
+        message = self.last_problem or "ok"
+        stale, why = staleness(common.TOPIC_EPHEMERIS, time.monotonic() - self._ephemeris_heard)
+        if stale > level:
+            level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [
-            diagnostic_status(self, "shadow", level, self.last_problem or "ok", values)],
+            diagnostic_status(self, "shadow", level, message, values)],
             self.get_clock().now().to_msg())
 
 

@@ -8,7 +8,10 @@ file and the dotted key (``config/default.yaml: ground_stations[2].latitude_deg:
 the maximum 90``).
 
 * :func:`load_config` returns plain dicts with every default filled in, and paths (TLE files,
-  station lists) made absolute relative to the config file.
+  station lists) made absolute relative to the config file. No input hurts it: files are
+  bounded in size, depth and values and YAML aliases are refused (:mod:`.limits`,
+  :mod:`.yamlread`), echoed values are cut short, and the keys that name other things
+  (stations, satellites, nodes) are checked against them (:mod:`.crossref`).
 * :func:`check_value` validates one value against the schema of a dotted key, for requests
   that carry configuration values at run time (the shadow node's ComputeShadow)::
 
@@ -25,9 +28,10 @@ Nothing here imports rclpy or rerun.
 from .emit import defaults_yaml, json_schema, json_schema_text
 from .errors import ConfigError
 from .load import check_value, load_config, read_yaml
-from .schema import RECORDER_MODES, STATION_REQUIRED, Config, Station, StationDefaults
+from .schema import NODE_NAMES, RECORDER_MODES, STATION_REQUIRED, Config, Station, StationDefaults
 
 __all__ = [
-    "Config", "ConfigError", "RECORDER_MODES", "STATION_REQUIRED", "Station", "StationDefaults",
-    "check_value", "defaults_yaml", "json_schema", "json_schema_text", "load_config", "read_yaml",
+    "Config", "ConfigError", "NODE_NAMES", "RECORDER_MODES", "STATION_REQUIRED", "Station",
+    "StationDefaults", "check_value", "defaults_yaml", "json_schema", "json_schema_text",
+    "load_config", "read_yaml",
 ]

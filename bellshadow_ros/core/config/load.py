@@ -1,4 +1,10 @@
-"""Loading a configuration file against the schema, and checking single values."""
+"""Loading a configuration file against the schema, and checking single values.
+
+A file goes through three stages, each refusing with a one-line :class:`ConfigError` that
+starts with the file's path: reading and parsing (:mod:`.yamlread`: size, encoding, aliases,
+depth), the schema (:mod:`.schema`: every key on its own), the cross-references
+(:mod:`.crossref`: keys that name stations, satellites, nodes...).
+"""
 
 from __future__ import annotations
 
@@ -6,26 +12,18 @@ import functools
 import os
 from typing import Annotated, Any
 
-import yaml
 from pydantic import TypeAdapter, ValidationError
 
+from ..earth.orbits import read_text_file
 from ..earth.stations import StationError, station_from_dict
-from ..fields import item_model, unwrap
-from .errors import ConfigError, first_error
+from ..fields import clip, item_model, unwrap
+from .crossref import check_references
+from .errors import ConfigError, first_error, shown_path
+from .limits import MAX_CONFIG_BYTES
 from .schema import Config, Station
+from .yamlread import parse_yaml, read_yaml
 
-
-def read_yaml(path: str):
-    """Parse a YAML file; errors name the file and the line."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            return yaml.safe_load(f)
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark else ""
-        raise ConfigError(f"{path}{line}: not valid YAML: {getattr(e, 'problem', e)}") from None
+__all__ = ["check_value", "load_config", "read_yaml"]
 
 
 def _validate(model, data, path: str, base_dir: str, prefix: str = "") -> dict:
@@ -35,7 +33,7 @@ def _validate(model, data, path: str, base_dir: str, prefix: str = "") -> dict:
         raise ConfigError(f"{path}: {first_error(e, model, prefix)}") from None
 
 
-def _validate_stations(items, path: str, defaults: dict) -> list[dict]:
+def _validate_stations(items, path: str, defaults: dict, base: str) -> list[dict]:
     if items is None:
         items = []
     if not isinstance(items, list):
@@ -48,11 +46,11 @@ def _validate_stations(items, path: str, defaults: dict) -> list[dict]:
         if not isinstance(item, dict):
             raise ConfigError(f"{path}: {key}: expected a mapping, got {type(item).__name__}")
         given = {k: v for k, v in item.items() if v is not None}
-        d = _validate(Station, {**defaults, **given}, path, os.path.dirname(path), key)
+        d = _validate(Station, {**defaults, **given}, path, base, key)
         try:
             station_from_dict(d)
         except StationError as e:
-            raise ConfigError(f"{path}: {key}.{e.field}: {e.reason}") from None
+            raise ConfigError(f"{path}: {key}.{e.field}: {clip(e.reason, 200)}") from None
         d["_source"] = f"{path}: {key}"
         out.append(d)
     return out
@@ -65,27 +63,38 @@ def load_config(path: str) -> dict:
     paths made absolute relative to the file, and ``_path``. Ground stations come from
     ``ground_stations_file`` (a YAML file with a ``ground_stations`` list) followed by the
     inline ``ground_stations``; ``station_defaults`` fill their missing keys, each gets a
-    ``_source``. Station ids must be unique across both.
+    ``_source``. Station ids must be unique across both. Then the keys that name others
+    (stations, satellites, nodes, the grid, the schedule) are checked against them
+    (:func:`.crossref.check_references`).
     """
     path = os.path.abspath(path)
     base = os.path.dirname(path)
     raw = read_yaml(path)
+    where = shown_path(path)   # the path as messages show it
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(raw).__name__}")
+        raise ConfigError(f"{where}: expected a mapping at the top level, got "
+                          f"{type(raw).__name__}")
     raw = dict(raw)
     inline = raw.pop("ground_stations", None)
-    cfg = _validate(Config, raw, path, base)
+    cfg = _validate(Config, raw, where, base)
     defaults = cfg["station_defaults"]
     stations = []
     if cfg["ground_stations_file"]:
         gs_path = cfg["ground_stations_file"]
-        gs_raw = read_yaml(gs_path)
+        try:
+            text = read_text_file(gs_path, MAX_CONFIG_BYTES, ConfigError)
+        except ConfigError as e:   # no file to name in the message: name the key
+            raise ConfigError(f"{where}: ground_stations_file: {e}") from None
+        gs_where = shown_path(gs_path)
+        gs_raw = parse_yaml(text, gs_where)
         if not isinstance(gs_raw, dict) or set(gs_raw) - {"ground_stations"}:
-            raise ConfigError(f"{gs_path}: expected a mapping with the single key ground_stations")
-        stations += _validate_stations(gs_raw.get("ground_stations"), gs_path, defaults)
-    stations += _validate_stations(inline, path, defaults)
+            raise ConfigError(f"{gs_where}: expected a mapping with the single key "
+                              "ground_stations")
+        stations += _validate_stations(gs_raw.get("ground_stations"), gs_where, defaults,
+                                       os.path.dirname(gs_path))
+    stations += _validate_stations(inline, where, defaults, base)
     seen = {}
     for st in stations:
         if st["id"] in seen:
@@ -94,6 +103,7 @@ def load_config(path: str) -> dict:
         seen[st["id"]] = st["_source"]
     cfg["ground_stations"] = stations
     cfg["_path"] = path
+    check_references(cfg, where)
     return cfg
 
 

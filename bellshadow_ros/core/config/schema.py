@@ -7,17 +7,23 @@ its description. Choices that exist elsewhere in the core are imported from ther
 it (:mod:`.emit`).
 """
 
-from typing import Optional
+from typing import Annotated, Optional
 
-from pydantic import Field, create_model
+from pydantic import AfterValidator, Field, create_model
+from pydantic_core import PydanticCustomError
 
 from ..earth.grid import GRID_KINDS
+from ..earth.orbits import ID_PREFIX_PATTERN, OrbitError, check_id_prefix
 from ..earth.stations import STATION_REQUIRED, Station
+from ..earth.time import TimeError, check_ros_time, utc_to_unix_ns
 from ..fields import Choice, Flag, Key, Number, PathText, Section, Text, Whole
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
 
+#: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
+NODE_NAMES = ("ephemeris", "link_emulator", "coincidence", "bell_test", "shadow",
+              "rerun_recorder")
 #: Where the rerun_recorder node sends its recording (``viz/sinks.py`` implements them).
 RECORDER_MODES = ("auto", "spawn", "connect", "serve", "save")
 #: Synthetic constellation patterns (``core/earth/orbits.py``: polar_ring, walker).
@@ -28,6 +34,37 @@ StationDefaults = create_model(
     __doc__="Values of the station keys a ground station leaves out.",
     **{name: (f.annotation, f) for name, f in Station.model_fields.items()
        if name not in STATION_REQUIRED})
+
+
+def _utc(value: str) -> str:
+    try:
+        utc_to_unix_ns(value, "")
+    except TimeError as e:
+        raise PydanticCustomError("utc_time", "{reason}", {"reason": e.reason}) from None
+    return value
+
+
+def _ros_utc(value: str) -> str:
+    try:
+        check_ros_time(utc_to_unix_ns(value, ""), "")
+    except TimeError as e:
+        raise PydanticCustomError("utc_time", "{reason}", {"reason": e.reason}) from None
+    return value
+
+
+def _id_prefix(value: str) -> str:
+    try:
+        return check_id_prefix(value)
+    except OrbitError as e:
+        raise PydanticCustomError("id_prefix", "{reason}",
+                                  {"reason": str(e).split(": ", 1)[1]}) from None
+
+
+#: An ISO 8601 UTC instant; :data:`SimUtc`: one ROS time can carry (1970 .. 2038-01-19).
+Utc = Annotated[Text, AfterValidator(_utc)]
+SimUtc = Annotated[Text, AfterValidator(_ros_utc)]
+#: A synthetic pattern's satellite id prefix (``earth/orbits.py``: ID_PREFIX_PATTERN).
+IdPrefix = Annotated[Text, AfterValidator(_id_prefix)]
 
 
 class Synthetic(Section):
@@ -46,16 +83,17 @@ class Synthetic(Section):
                                                "(walker: of plane 0) [deg]")
     phase_deg: Number(-360.0, 360.0) = Key(0.0, "mean anomaly of the first satellite at the "
                                                 "epoch [deg]")
-    epoch_utc: Optional[Text] = Key(None, "element-set epoch; default: time.start_utc "
+    epoch_utc: Optional[Utc] = Key(None, "element-set epoch; default: time.start_utc "
                                           "[UTC, ISO 8601]")
-    id_prefix: Optional[Text] = Key(None, "satellite ids <prefix>_NN...; default: ring or "
-                                          "walker, then ring<i>, walker<i>")
+    id_prefix: Optional[IdPrefix] = Key(None, "satellite ids <prefix>_NN...; default: ring or "
+                                              "walker, then ring<i>, walker<i>",
+                                        json_schema_extra={"pattern": ID_PREFIX_PATTERN})
 
 
 class Time(Section):
     """Simulated time: the ephemeris node publishes it on /clock."""
 
-    start_utc: Text = Key("2026-06-21T00:00:00Z", "sim time at start [UTC, ISO 8601]")
+    start_utc: SimUtc = Key("2026-06-21T00:00:00Z", "sim time at start [UTC, ISO 8601]")
     time_scale: Number(1e-3, 1e5) = Key(1.0, "sim seconds per wall second")
     duration_s: Number(0.0, 1e9) = Key(0.0, "sim seconds to run; 0: unbounded [s]")
     clock_rate_hz: Number(1.0, 1000.0) = Key(50.0, "/clock publications per wall second [Hz]")
@@ -104,7 +142,34 @@ class Ephemeris(Section):
 class Launch(Section):
     """The launcher: bellshadow launch."""
 
-    nodes: list[Text] = Key(["ephemeris"], "nodes the launcher starts, in order")
+    class RestartOverrides(Section):
+        """Restart policy of single nodes; a node left out (or null) follows launch.restart."""
+
+        ephemeris: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "the clock owner: restarted, it resumes sim time where it stopped")
+        link_emulator: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "null: launch.restart")
+        coincidence: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "null: launch.restart")
+        bell_test: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "null: launch.restart")
+        shadow: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "null: launch.restart")
+        rerun_recorder: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "restarted, it records to a new file: <rrd_path stem>.1.rrd, then .2.rrd")
+
+    nodes: list[Choice(NODE_NAMES)] = Key(["ephemeris"], "nodes the launcher starts, in order "
+                                                         "(at least one, each once)")
+    restart: Choice(("on-failure", "never", "always")) = Key(
+        "on-failure", "when a node exits, restart it (on-failure: after a non-zero exit code "
+                      "or a signal; always: after any exit) or stop the graph (never); the "
+                      "clock owner's exit 0 (its sim duration reached) and exit code 2 "
+                      "(configuration refused) always stop it; restarts wait 0.5 s, doubling "
+                      "up to 8 s, and a node's 6th exit within 60 s stops the graph; "
+                      "bellshadow launch --restart overrides it for every node")
+    restart_overrides: RestartOverrides = Field(
+        default_factory=RestartOverrides, description="restart policy per node, e.g. "
+                                                      "{rerun_recorder: never}")
 
 
 class Bell(Section):

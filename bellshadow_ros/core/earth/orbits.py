@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import stat
 from dataclasses import dataclass
 from datetime import datetime, timezone
 
@@ -28,7 +29,7 @@ from skyfield.framelib import itrs
 from skyfield.sgp4lib import TEME
 
 from .geometry import ecef_to_geodetic
-from .time import parse_utc, timescale
+from .time import TimeError, parse_utc, timescale
 
 #: Earth's gravitational parameter used by SGP4 (WGS72), m^3/s^2.
 MU_WGS72_M3PS2 = 398600.8e9
@@ -40,9 +41,83 @@ SOURCE_SYNTHETIC = 1
 
 _SGP4_EPOCH = datetime(1949, 12, 31, tzinfo=timezone.utc)
 
+#: Largest TLE file read, bytes (about 80 000 satellites in the three-line format).
+MAX_TLE_FILE_BYTES = 16 * 1024 * 1024
+#: Longest name line of a three-line element set, characters (Celestrak's are 24).
+MAX_TLE_NAME = 69
+#: A synthetic pattern's ``id_prefix``: its satellite ids ``<prefix>_NN`` become part of topic
+#: names, like station ids (``stations.STATION_ID_PATTERN``).
+ID_PREFIX_PATTERN = r"^[A-Za-z][A-Za-z0-9_]{0,47}$"
+_ID_PREFIX = re.compile(ID_PREFIX_PATTERN)
+_KINDS = {stat.S_IFDIR: "a directory", stat.S_IFCHR: "a character device",
+          stat.S_IFBLK: "a block device", stat.S_IFIFO: "a pipe", stat.S_IFSOCK: "a socket"}
+
 
 class OrbitError(ValueError):
     """A TLE or a synthetic constellation definition that cannot be used."""
+
+
+def _shown(text: str, limit: int = 80) -> str:
+    """The repr of an input string for a message, cut to ``limit`` characters."""
+    r = repr(text)
+    return r if len(r) <= limit else r[:limit - 3] + "..."
+
+
+def show_path(path: str) -> str:
+    """A file path as a message shows it: as is, or its repr if not printable; a path of more
+    than 200 characters as its first 60 and last 100 (``/a/b...y/z.tle``)."""
+    text = path if path.isprintable() else repr(path)
+    return text if len(text) <= 200 else f"{text[:60]}...{text[-100:]}"
+
+
+def read_text_file(path: str, max_bytes: int, error=OrbitError, what: str = "") -> str:
+    """The text of a regular file of at most ``max_bytes`` bytes, decoded as strict UTF-8.
+
+    Anything else (a missing file, a directory, a device such as /dev/zero, a pipe, a larger
+    file, bytes that are not UTF-8) raises ``error`` with a message that starts with the path:
+    ``x.tle: not UTF-8 text (byte 0xff at offset 3)``. Never blocks on a pipe or reads more
+    than ``max_bytes + 1`` bytes.
+    """
+    shown = show_path(path)
+    cannot = f"{shown}: cannot read {what}:" if what else f"{shown}: cannot read:"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as e:
+        raise error(f"{cannot} {e.strerror}") from None
+    except ValueError as e:  # an embedded NUL
+        raise error(f"{cannot} {e}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = _KINDS.get(stat.S_IFMT(st.st_mode), "a special file")
+            raise error(f"{cannot} {kind}, not a regular file")
+        if st.st_size > max_bytes:
+            raise error(f"{shown}: larger than {max_bytes} bytes")
+        with os.fdopen(fd, "rb") as f:
+            fd = -1
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise error(f"{cannot} {e.strerror}") from None
+    finally:
+        if fd >= 0:
+            os.close(fd)
+    if len(data) > max_bytes:
+        raise error(f"{shown}: larger than {max_bytes} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{shown}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
+                    f"{e.start})") from None
+
+
+def check_id_prefix(prefix: str) -> str:
+    """A synthetic pattern's ``id_prefix``, checked (OrbitError naming ``id_prefix``)."""
+    if not isinstance(prefix, str) or not _ID_PREFIX.match(prefix):
+        shown = _shown(prefix, 60) if isinstance(prefix, str) else type(prefix).__name__
+        raise OrbitError(f"id_prefix: {shown} must start with a letter and use only letters, "
+                         "digits and _ (at most 48 characters): satellite ids become part of "
+                         "topic names")
+    return prefix
 
 
 @dataclass(frozen=True)
@@ -75,23 +150,37 @@ def _tle_checksum(line: str) -> int:
 
 def _check_tle_line(line: str, number: str, where: str) -> None:
     if len(line) < 69 or not line.startswith(number + " "):
-        raise OrbitError(f"{where}: expected TLE line {number} of 69 characters, got {line!r}")
+        raise OrbitError(f"{where}: expected TLE line {number} of 69 characters, got "
+                         f"{_shown(line)} ({len(line)} characters)")
+    bad = next((i for i, c in enumerate(line) if not (c.isascii() and c.isprintable())), None)
+    if bad is not None:
+        raise OrbitError(f"{where}: TLE line {number} has {line[bad]!r} at column {bad + 1}: "
+                         "only printable ASCII is allowed")
     if not line[68].isdigit() or int(line[68]) != _tle_checksum(line):
         raise OrbitError(f"{where}: TLE line {number} checksum is {line[68]!r}, "
                          f"expected {_tle_checksum(line)}")
 
 
+def _name_of(line: str, where: str) -> str:
+    name = line.strip()
+    if name.startswith("0 "):
+        name = name[2:].strip()
+    if len(name) > MAX_TLE_NAME or not name.isprintable():
+        raise OrbitError(f"{where}: expected a name line of at most {MAX_TLE_NAME} printable "
+                         f"characters or TLE line 1, got {_shown(name, 60)}")
+    return name
+
+
 def load_tle_file(path: str) -> list[Satellite]:
     """Read a two- or three-line element file; several satellites per file.
 
-    A satellite's id is its name line (three-line format) or its NORAD number.
-    Raises :class:`OrbitError` naming the file and line for malformed lines.
+    A satellite's id is its name line (three-line format) or its NORAD number. The file must
+    be a regular file of at most :data:`MAX_TLE_FILE_BYTES` bytes of UTF-8 text (element lines:
+    printable ASCII). Raises :class:`OrbitError` naming the file and line for malformed lines.
     """
-    try:
-        with open(path, encoding="ascii", errors="replace") as f:
-            raw = [ln.rstrip("\r\n") for ln in f]
-    except OSError as e:
-        raise OrbitError(f"{path}: cannot read TLE file: {e.strerror}") from None
+    text = read_text_file(path, MAX_TLE_FILE_BYTES, OrbitError, "TLE file")
+    where = show_path(path)
+    raw = [ln.rstrip() for ln in text.removeprefix("\ufeff").split("\n")]
     lines = [(i + 1, ln) for i, ln in enumerate(raw) if ln.strip()]
     sats: list[Satellite] = []
     k = 0
@@ -99,28 +188,29 @@ def load_tle_file(path: str) -> list[Satellite]:
         name = None
         lineno, ln = lines[k]
         if not ln.startswith("1 "):
-            name = ln.strip()
-            if name.startswith("0 "):
-                name = name[2:].strip()
+            name = _name_of(ln, f"{where}:{lineno}")
             k += 1
             if k >= len(lines):
-                raise OrbitError(f"{path}:{lineno}: name line {name!r} has no element lines")
+                raise OrbitError(f"{where}:{lineno}: name line {name!r} has no element lines")
         if k + 1 >= len(lines):
-            raise OrbitError(f"{path}:{lines[k][0]}: TLE line 1 without line 2")
+            raise OrbitError(f"{where}:{lines[k][0]}: TLE line 1 without line 2")
         (n1, l1), (n2, l2) = lines[k], lines[k + 1]
-        _check_tle_line(l1, "1", f"{path}:{n1}")
-        _check_tle_line(l2, "2", f"{path}:{n2}")
+        _check_tle_line(l1, "1", f"{where}:{n1}")
+        _check_tle_line(l2, "2", f"{where}:{n2}")
         if l1[2:7] != l2[2:7]:
-            raise OrbitError(f"{path}:{n2}: line 2 catalogue number {l2[2:7]!r} "
+            raise OrbitError(f"{where}:{n2}: line 2 catalogue number {l2[2:7]!r} "
                              f"differs from line 1's {l1[2:7]!r}")
-        satrec = Satrec.twoline2rv(l1, l2)
+        try:
+            satrec = Satrec.twoline2rv(l1, l2)
+        except (ValueError, TypeError) as e:
+            raise OrbitError(f"{where}:{n1}: SGP4 cannot read the element set: {e}") from None
         if satrec.error:
-            raise OrbitError(f"{path}:{n1}: SGP4 rejects the element set (error {satrec.error})")
+            raise OrbitError(f"{where}:{n1}: SGP4 rejects the element set (error {satrec.error})")
         sat_id = ros_token(name) if name else f"norad_{satrec.satnum}"
         sats.append(Satellite(sat_id, satrec, SOURCE_TLE, os.path.basename(path)))
         k += 2
     if not sats:
-        raise OrbitError(f"{path}: no element sets in file")
+        raise OrbitError(f"{where}: no element sets in file")
     return sats
 
 
@@ -150,6 +240,13 @@ def circular_satrec(satnum: int, epoch: datetime, altitude_m: float, inclination
     return sat
 
 
+def _epoch(epoch_utc: str) -> datetime:
+    try:
+        return parse_utc(epoch_utc, "epoch_utc")
+    except TimeError as e:
+        raise OrbitError(str(e)) from None
+
+
 def polar_ring(n_satellites: int, altitude_m: float, epoch_utc: str,
                inclination_deg: float = 90.0, raan_deg: float = 0.0, phase_deg: float = 0.0,
                id_prefix: str = "ring", first_satnum: int = 90000) -> list[Satellite]:
@@ -159,7 +256,8 @@ def polar_ring(n_satellites: int, altitude_m: float, epoch_utc: str,
     """
     if int(n_satellites) < 1:
         raise OrbitError(f"n_satellites: {n_satellites} must be at least 1")
-    epoch = parse_utc(epoch_utc, "epoch_utc")
+    check_id_prefix(id_prefix)
+    epoch = _epoch(epoch_utc)
     detail = f"polar_ring {n_satellites} @ {altitude_m / 1e3:g} km, i={inclination_deg:g} deg"
     return [
         Satellite(f"{id_prefix}_{k:02d}",
@@ -186,7 +284,8 @@ def walker(pattern: str, total: int, planes: int, phasing: int, altitude_m: floa
         raise OrbitError(f"total/planes: T={total} must be a positive multiple of P={planes}")
     if not 0 <= phasing < planes:
         raise OrbitError(f"phasing: F={phasing} must be in 0..P-1={planes - 1}")
-    epoch = parse_utc(epoch_utc, "epoch_utc")
+    check_id_prefix(id_prefix)
+    epoch = _epoch(epoch_utc)
     spread = 360.0 if pattern == "delta" else 180.0
     per_plane = total // planes
     detail = (f"walker_{pattern} {inclination_deg:g}: {total}/{planes}/{phasing} "

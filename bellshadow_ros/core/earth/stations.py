@@ -125,9 +125,13 @@ def station_from_dict(d: dict) -> GroundStation:
             raise StationError(name, "is required")
     angles = d.get("setting_angles_deg")
     probs = d.get("setting_probabilities")
+    if angles is not None and len(angles) > 16:
+        raise StationError("setting_angles_deg", f"{len(angles)} angles: need 1..16")
+    if probs is not None and len(probs) > 16:
+        raise StationError("setting_probabilities", f"{len(probs)} entries: need 1..16")
     if angles is not None and len(angles) > 0:
         angles = tuple(float(a) for a in angles)
-        if not all(math.isfinite(a) for a in angles) or len(angles) > 16:
+        if not all(math.isfinite(a) for a in angles):
             raise StationError("setting_angles_deg", f"{angles!r}: need 1..16 finite angles")
         kw["setting_angles_deg"] = angles
     n = len(kw.get("setting_angles_deg", DEFAULT_SETTING_ANGLES_DEG))

@@ -4,7 +4,9 @@ A test is ``n_runs`` consecutive windows of one link: consecutive sequence numbe
 indices, and the same analyser settings.  A sequence gap is counted as lost windows and a test
 never spans it; a window index that jumps (the next test block) or a change of settings starts
 a new test; a smaller sequence number on a later window means its publisher restarted, and the
-current test restarts.  A test is ready every ``stride_runs`` runs once ``n_runs`` are held.
+current test restarts.  A sequence number may not run ahead of the window index (more
+windows lost than windows passed: refused).  A test is ready every ``stride_runs`` runs once
+``n_runs`` are held.
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ class LinkTestAssembly:
         if self.last_index is not None and window_index <= self.last_index:
             return Added(refused=f"window from the past: window {window_index} (sequence "
                                  f"{sequence}) after window {self.last_index}")
+        if self.last_seq is not None and sequence - self.last_seq > window_index - self.last_index:
+            return Added(refused=f"sequence {sequence} jumps further than window {window_index}"
+                                 f" (after sequence {self.last_seq}, window {self.last_index}):"
+                                 " more windows lost than windows passed")
         restarted = self.last_seq is not None and sequence <= self.last_seq
         if restarted:
             self.last_seq = None

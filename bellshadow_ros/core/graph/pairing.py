@@ -42,6 +42,12 @@ class ClickPairing:
         if self.last_index[end] is not None and k <= self.last_index[end]:
             return Delivered(refused=f"window from the past: window {k} after window "
                                      f"{self.last_index[end]} of this end")
+        if self.last_seq[end] is not None and \
+                sequence - self.last_seq[end] > k - self.last_index[end]:
+            return Delivered(refused=f"sequence {sequence} jumps further than window {k} "
+                                     f"(after sequence {self.last_seq[end]}, window "
+                                     f"{self.last_index[end]} of this end): more windows lost "
+                                     "than windows passed")
         restarted = self.last_seq[end] is not None and sequence <= self.last_seq[end]
         if restarted:
             self.last_seq[end] = None

@@ -17,6 +17,8 @@ from bellshadow_msgs.msg import GroundStation as GroundStationMsg
 
 from ...core.earth.orbits import ConstellationState
 from ...core.earth.stations import GroundStation, StationError, station_from_dict
+from ...core.graph.ephemeris import satellites_from_config
+from ...core.graph.inputs import link_problem, merge_stations
 from ...core.graph.link_state import LinkSample
 from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
 from ...core.units import NS_PER_S
@@ -60,9 +62,19 @@ def station_from_msg(msg: GroundStationMsg) -> GroundStation:
         "hardware_in_the_loop": msg.hardware_in_the_loop})
 
 
-def stations_from_msg(msg: GroundStationArray, refuse) -> dict:
+def configured_inputs(cfg: dict) -> tuple[set, dict]:
+    """What a node knows from its config about the graph's inputs: the configured satellite
+    ids and the configured stations (``{id: GroundStation}``)."""
+    sats = {s.id for s in satellites_from_config(cfg)}
+    stations = {d["id"]: station_from_dict(d) for d in cfg["ground_stations"]}
+    return sats, stations
+
+
+def stations_from_msg(msg: GroundStationArray, refuse, configured: dict | None = None) -> dict:
     """``{id: GroundStation}`` of a GroundStationArray; each bad entry is refused on its own
-    (``refuse(what, reason)``, e.g. :meth:`.diagnostics.Stats.refuse`) and left out."""
+    (``refuse(what, reason)``, e.g. :meth:`.diagnostics.Stats.refuse`) and left out.  With
+    ``configured`` (the config's stations), a configured station the message lacks is kept
+    and the message refused for it (:func:`~...core.graph.inputs.merge_stations`)."""
     stations = {}
     for s in msg.stations:
         try:
@@ -71,6 +83,11 @@ def stations_from_msg(msg: GroundStationArray, refuse) -> dict:
             refuse("station", f"station {s.id!r}: {e}")
             continue
         stations[st.id] = st
+    if configured:
+        stations, missing = merge_stations(configured, stations)
+        if missing:
+            refuse("stations", f"/ground_stations lacks configured station(s) {missing}: "
+                               "kept (configured stations are not removed from outside)")
     return stations
 
 
@@ -116,13 +133,25 @@ def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
     return msg
 
 
-def samples_from_msg(msg) -> tuple[int, dict]:
-    """``(stamp_ns, {link_id: LinkSample})`` of a LinkGeometryArray (space-ground links only)."""
+def samples_from_msg(msg, refuse=None, satellites=None) -> tuple[int, dict]:
+    """``(stamp_ns, {link_id: LinkSample})`` of a LinkGeometryArray (space-ground links only).
+
+    With ``refuse``, links whose ids cannot be used (:func:`~...core.graph.inputs.link_problem`,
+    against the configured ``satellites`` when given) are refused, one line per message, and
+    left out."""
     stamp = time_ns(msg.header.stamp)
     out = {}
+    bad = []
     for g in msg.links:
         if g.kind != KIND_SPACE_GROUND:
             continue
+        if refuse is not None:
+            why = link_problem(g.link_id, g.end_a, g.end_b, satellites)
+            if why:
+                bad.append(why)
+                continue
         out[g.link_id] = LinkSample(stamp, bool(g.visible), g.range_m, g.range_rate_mps,
                                     g.elevation_rad, g.light_time_s, g.eta_total)
+    if bad:
+        refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
     return stamp, out

@@ -26,26 +26,75 @@ def publish_diagnostics(node, publisher, statuses, stamp) -> None:
     publisher.publish(msg)
 
 
+#: Characters of an input a refusal may echo (the rest is cut, with "...").
+ECHO_MAX = 200
+#: Log lines one cause of refusal may take per period (the others are counted).
+REFUSAL_LOG_LINES = 3
+REFUSAL_LOG_PERIOD_S = 10.0
+
+
+#: Wall seconds without an expected input (geometry, ephemerides) after which a node's
+#: diagnostics say WARN, and ERROR: the input's publisher is probably gone.
+STALE_WARN_S = 5.0
+STALE_ERROR_S = 30.0
+
+
+def staleness(what: str, age_s: float | None) -> tuple[int, str]:
+    """``(level, message)`` of an input last heard ``age_s`` wall seconds ago (None: never):
+    OK, WARN after :data:`STALE_WARN_S`, ERROR after :data:`STALE_ERROR_S`."""
+    if age_s is None or age_s < STALE_WARN_S:
+        return OK, ""
+    level = ERROR if age_s >= STALE_ERROR_S else WARN
+    return level, f"no {what} for {age_s:.0f} s (its publisher may be gone)"
+
+
+def clip(text: str, limit: int = ECHO_MAX) -> str:
+    """``text`` cut to ``limit`` characters, with "..." and the length where it was longer."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 class Stats:
     """Counters a node reports on /diagnostics: totals, per-wall-second rates, refusals."""
 
-    def __init__(self, logger):
-        self._time = time.monotonic
+    def __init__(self, logger, clock=time.monotonic):
+        self._time = clock
         self.logger = logger
         self.counts = collections.Counter()
         self.refused = collections.Counter()
         self.last_refusal = ""
         self._prev = {}
         self._prev_t = self._time()
+        self._logged = {}                # cause -> (last log time, refusals since)
 
     def add(self, key: str, n: int = 1) -> None:
         self.counts[key] += n
 
     def refuse(self, what: str, reason: str) -> None:
-        """Count and log one refused input; ``what`` is a short category (a counter name)."""
+        """Count and log one refused input; ``what`` is a short category (a counter name).
+
+        The reason is cut to :data:`ECHO_MAX` characters.  A cause (``what`` and the reason up
+        to its second ``:``, e.g. the link and the field) is logged at most
+        :data:`REFUSAL_LOG_LINES` times per :data:`REFUSAL_LOG_PERIOD_S`; the next line after a
+        quiet spell says how many were refused without a line."""
+        reason = clip(reason)
         self.refused[what] += 1
         self.last_refusal = f"{what}: {reason}"
-        self.logger.warning(f"refused {what}: {reason}")
+        cause = (what, ":".join(reason.split(":")[:2]))
+        now = self._time()
+        start, lines, quiet = self._logged.get(cause, (now, 0, 0))
+        if now - start >= REFUSAL_LOG_PERIOD_S:
+            start, lines = now, 0
+        if lines < REFUSAL_LOG_LINES:
+            more = f" (and {quiet} more of this cause, not logged)" if quiet else ""
+            self.logger.warning(f"refused {what}: {reason}{more}")
+            lines, quiet = lines + 1, 0
+        else:
+            quiet += 1
+        self._logged[cause] = (start, lines, quiet)
+        if len(self._logged) > 1000:              # bounded: forget the oldest causes
+            for k in list(self._logged)[:500]:
+                del self._logged[k]
 
     def values(self) -> dict:
         now = self._time()

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import time
+
 from bellshadow_msgs.msg import GroundStationArray, LinkGeometryArray
 
-from ...core.graph.links import KIND_SPACE_GROUND
 from ...core.graph.plan import LinkPlanner
-from .convert import stations_from_msg
+from .convert import configured_inputs, samples_from_msg, stations_from_msg
 from .names import TOPIC_GROUND_STATIONS, TOPIC_LINK_GEOMETRY
 from .qos import LATCHED, RELIABLE
 
@@ -15,12 +16,15 @@ class PlanFollower:
     """Follows /links/geometry and /ground_stations and keeps a :class:`LinkPlanner` of every
     satellite's links; calls ``on_link(spec, settings)`` once for each link that appears."""
 
-    def __init__(self, node, le_cfg: dict, key_settings: bool, stats, on_link):
+    def __init__(self, node, cfg: dict, stats, on_link):
         self.logger = node.get_logger()
         self.stats = stats
         self.on_link = on_link
-        self.planner = LinkPlanner(dict(le_cfg, satellite_ids=[]), key_settings)
+        self.planner = LinkPlanner(dict(cfg["link_emulator"], satellite_ids=[]),
+                                   cfg["bell"]["key_settings"])
+        self.satellites, self.configured = configured_inputs(cfg)
         self._seen = set()
+        self._heard = time.monotonic()       # wall time of the last geometry (or the start)
         node.create_subscription(LinkGeometryArray, TOPIC_LINK_GEOMETRY, self._on_geometry,
                                  RELIABLE)
         node.create_subscription(GroundStationArray, TOPIC_GROUND_STATIONS, self._on_stations,
@@ -31,11 +35,18 @@ class PlanFollower:
         return self.planner.plan
 
     def _on_stations(self, msg) -> None:
-        self.planner.set_stations(stations_from_msg(msg, self.stats.refuse))
+        self.planner.set_stations(stations_from_msg(msg, self.stats.refuse, self.configured))
         self._replan()
 
+    @property
+    def geometry_age_s(self) -> float:
+        """Wall seconds since the last /links/geometry (since the start before the first)."""
+        return time.monotonic() - self._heard
+
     def _on_geometry(self, msg) -> None:
-        sats = {g.end_a for g in msg.links if g.kind == KIND_SPACE_GROUND}
+        self._heard = time.monotonic()
+        _, samples = samples_from_msg(msg, self.stats.refuse, self.satellites)
+        sats = {lid.split("__")[0] for lid in samples}
         if sorted(sats) != self.planner.satellites:
             self.planner.set_satellites(sats)
             self._replan()

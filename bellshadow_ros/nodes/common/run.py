@@ -6,6 +6,7 @@ import functools
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -28,23 +29,72 @@ def shutdown_safe(fn):
     return wrapper
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
+class CallbackGuard:
+    """What the spin loop does with an exception out of a callback (one bad message, e.g. a
+    /clock with negative seconds, raises in rclpy's own time source): log it with its type,
+    at most :data:`LOG_LINES` times per :data:`LOG_PERIOD_S` per kind, and count it; the
+    node keeps spinning."""
+
+    LOG_LINES = 3
+    LOG_PERIOD_S = 10.0
+
+    def __init__(self, logger, clock=time.monotonic):
+        self.logger = logger
+        self._time = clock
+        self.count = 0
+        self._seen = {}                   # kind -> (period start, lines, not logged)
+
+    def failed(self, error: Exception) -> None:
+        self.count += 1
+        kind = f"{type(error).__name__}: {str(error)[:80]}"
+        now = self._time()
+        start, lines, quiet = self._seen.get(kind, (now, 0, 0))
+        if now - start >= self.LOG_PERIOD_S:
+            start, lines = now, 0
+        if lines < self.LOG_LINES:
+            more = f" (and {quiet} more, not logged)" if quiet else ""
+            self.logger.error(f"a callback failed and was skipped: {kind}{more}")
+            lines, quiet = lines + 1, 0
+        else:
+            quiet += 1
+        self._seen[kind] = (start, lines, quiet)
+        if len(self._seen) > 100:
+            self._seen.clear()
+
+
+class _StopSignal:
+    """SIGINT and SIGTERM. Before the spin (start-up) they raise KeyboardInterrupt at once; while
+    the node spins the first one only sets :attr:`requested`, and the spin loop ends between two
+    callbacks. Raised inside a callback, KeyboardInterrupt would cut it in the middle, and rclpy
+    logs ``[FATAL] Exception in 'timers' callback`` with a traceback (the EventsExecutor of
+    link_emulator, in the middle of a window). A second signal while a callback hangs raises."""
+
+    def __init__(self):
+        self.spinning = False
+        self.requested = False
+
+    def __call__(self, signum, frame):
+        if self.spinning and not self.requested:
+            self.requested = True
+            return
+        raise KeyboardInterrupt
 
 
 def run(node_class, args=None, executor: str = "single") -> int:
     """Start rclpy, build the node, spin one executor until shutdown or the node is done.
 
-    SIGINT and SIGTERM stop the spin with the context still valid, so ``destroy_node`` can
-    flush and log; a :class:`ConfigError` at start-up is printed and gives exit code 2. A node
-    that sets ``self.done = True`` ends the spin with exit code ``self.exit_code``.
+    SIGINT and SIGTERM stop the spin between two callbacks (:class:`_StopSignal`) with the
+    context still valid, so ``destroy_node`` can flush and log; a :class:`ConfigError` at
+    start-up is printed and gives exit code 2. A node that sets ``self.done = True`` ends the
+    spin with exit code ``self.exit_code``.
     ``executor``: ``"single"`` (SingleThreadedExecutor) or ``"events"`` (rclpy's
     EventsExecutor, several times the message rate for nodes that take thousands of messages a
     second); the environment variable ``BELLSHADOW_EXECUTOR`` overrides it.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    stop = _StopSignal()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
     node = None
     code = 0
     try:
@@ -56,9 +106,16 @@ def run(node_class, args=None, executor: str = "single") -> int:
         else:
             spinner = SingleThreadedExecutor()
         spinner.add_node(node)
-        while rclpy.ok() and not getattr(node, "done", False):
-            spinner.spin_once(timeout_sec=0.1)
-        code = getattr(node, "exit_code", 0)
+        guard = CallbackGuard(node.get_logger())
+        stop.spinning = True
+        while rclpy.ok() and not stop.requested and not getattr(node, "done", False):
+            try:
+                spinner.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as e:            # a callback failed: this node keeps running
+                guard.failed(e)
+        code = 0 if stop.requested else getattr(node, "exit_code", 0)
     except ConfigError as e:
         print(f"[{node_class.__name__}] configuration refused: {e}", file=sys.stderr, flush=True)
         code = 2

@@ -1,0 +1,207 @@
+"""A running graph gets hostile messages from another process (this one) and keeps working.
+
+ephemeris, link_emulator, coincidence and bell_test run in their own processes over a real
+pass of one satellite above New York City (count level) and Boston (click level).  This
+process publishes what a faulty ground station or an attacker on the domain could: each probe
+is refused with a log line naming what was wrong, every node stays alive, and the links go on
+producing verdicts afterwards.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time as TimeMsg
+from linkgraph import write_config
+from rosgraph_msgs.msg import Clock
+from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
+
+from bellshadow_msgs.msg import (
+    BellTest,
+    CoincidenceCounts,
+    GroundStation,
+    GroundStationArray,
+    LinkGeometry,
+    LinkGeometryArray,
+)
+from bellshadow_msgs.srv import RegisterGroundStation
+from bellshadow_ros.core.config import load_config
+from bellshadow_ros.core.graph.schedule import schedule_from_config
+from bellshadow_ros.core.physics.bell import Settings
+from bellshadow_ros.nodes import common
+from bellshadow_ros.nodes.common.convert import time_msg, time_ns
+from bellshadow_ros.nodes.common.windows import counts_msg
+
+NYC, BOS = "ring_00__nyc", "ring_00__boston"
+NODES = ("link_emulator", "coincidence", "bell_test")
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    path = write_config(
+        tmp_path_factory.mktemp("hostile"),
+        time={"start_utc": "2026-06-21T00:02:00Z", "time_scale": 15.0},
+        ground_stations=[{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
+                         {"id": "boston", "latitude_deg": 42.3601, "longitude_deg": -71.0589}],
+        link_emulator={"test_period_s": 10.0, "click_links": [BOS]})
+    procs = {n: NodeProcess(n, path) for n in NODES}
+    node = start_probe("hostile_probe")
+    g = Graph(node, path, procs)
+    try:
+        for p in procs.values():
+            assert p.wait_for_output("t_acq", 30.0), p.output()
+        procs["ephemeris"] = NodeProcess("ephemeris", path)
+        # the pass has begun: both links publish verdicts
+        assert spin_until(node, lambda: g.tests[NYC].msgs and g.tests[BOS].msgs, 90.0), \
+            {n: p.output()[-2000:] for n, p in procs.items()}
+        g.pids = {n: p.pid for n, p in procs.items()}
+        yield g
+    finally:
+        stop_probe(node)
+        for p in procs.values():
+            p.stop()
+
+
+class Graph:
+    def __init__(self, node, path, procs):
+        self.node, self.procs = node, procs
+        self.cfg = load_config(path)
+        self.schedule = schedule_from_config(self.cfg)
+        self.tests = {lid: Inbox(node, BellTest, common.topic_bell(lid), common.STREAM)
+                      for lid in (NYC, BOS)}
+        self.clock = Inbox(node, Clock, common.TOPIC_CLOCK, common.CLOCK)
+        self.pubs = {}
+
+    def pub(self, msg_type, topic, qos=common.STREAM):
+        if topic not in self.pubs:
+            self.pubs[topic] = self.node.create_publisher(msg_type, topic, qos)
+            spin_until(self.node, lambda: self.pubs[topic].get_subscription_count() > 0, 10.0)
+        return self.pubs[topic]
+
+    def now_ns(self) -> int:
+        spin_until(self.node, lambda: self.clock.msgs, 10.0)
+        return time_ns(self.clock.msgs[-1].clock)
+
+    def expect_refusal(self, proc_name, send, phrase):
+        """Send one hostile input; the node logs a refusal naming ``phrase`` and stays alive."""
+        p = self.procs[proc_name]
+        before = p.output().count("refused")
+        send()
+        ok = spin_until(self.node, lambda: p.output().count("refused") > before
+                        and phrase in p.output().split("refused", before + 1)[-1], 30.0)
+        assert ok, f"{phrase!r} not refused by {proc_name}:\n{p.output()[-2000:]}"
+        assert p.alive()
+
+    def verdicts_continue(self, lid, n=2, timeout_s=40.0):
+        """``n`` more verdicts of ``lid`` arrive."""
+        have = len(self.tests[lid].msgs)
+        assert spin_until(self.node, lambda: len(self.tests[lid].msgs) >= have + n, timeout_s), \
+            {k: p.output()[-1500:] for k, p in self.procs.items()}
+
+
+def test_a_negative_clock_kills_no_node(graph):
+    g = graph
+    pub = g.pub(Clock, common.TOPIC_CLOCK, common.CLOCK)
+    for _ in range(3):
+        pub.publish(Clock(clock=TimeMsg(sec=-1, nanosec=0)))
+        spin_until(g.node, lambda: False, 0.2)
+    g.verdicts_continue(NYC)
+    assert all(p.alive() for p in g.procs.values())
+
+
+def test_a_satellite_id_that_is_no_topic_token_is_refused(graph):
+    g = graph
+    pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    msg = LinkGeometryArray(links=[LinkGeometry(link_id="bad sat__nyc", end_a="bad sat",
+                                                end_b="nyc", kind=0, visible=True,
+                                                range_m=6e5, eta_total=0.01)])
+    msg.header.stamp = time_msg(g.now_ns())
+    for name in NODES:
+        g.expect_refusal(name, lambda: pub.publish(msg), "end_a 'bad sat' is not an id")
+
+
+def test_satellites_outside_the_configured_constellation_are_refused(graph):
+    g = graph
+    pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    msg = LinkGeometryArray(links=[
+        LinkGeometry(link_id=f"fake_{i:03d}__nyc", end_a=f"fake_{i:03d}", end_b="nyc", kind=0,
+                     visible=True, range_m=6e5, eta_total=0.01) for i in range(300)])
+    msg.header.stamp = time_msg(g.now_ns())
+    g.expect_refusal("bell_test", lambda: pub.publish(msg), "300 link(s) left out")
+    assert "link fake_" not in g.procs["bell_test"].output()     # no link was planned
+
+
+def test_a_geometry_stamp_a_year_ahead_is_refused_and_links_go_on(graph):
+    g = graph
+    pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    msg = LinkGeometryArray(links=[LinkGeometry(link_id=NYC, end_a="ring_00", end_b="nyc",
+                                                kind=0, visible=True, range_m=6e5,
+                                                eta_total=0.01)])
+    msg.header.stamp = time_msg(g.now_ns() + 365 * 86400 * 10**9)
+    g.expect_refusal("link_emulator", lambda: pub.publish(msg), "geometry stamp")
+    g.verdicts_continue(NYC)
+    g.verdicts_continue(BOS)
+
+
+def counts_window(g, k, seq):
+    st = Settings(angles_a_deg=(0.0, 45.0), angles_b_deg=(0.0, 45.0, -22.5, 22.5),
+                  chsh_a=(0, 1), chsh_b=(2, 3), key_a=(0, 1), key_b=(0, 1))
+    table = np.full((2, 4, 2, 2), 5)
+    return counts_msg(NYC, "single_downlink", "count", g.schedule.start_ns(k),
+                      g.schedule.end_ns(k), k, seq, st, table, 100, 100, 0.0, 1e-9)
+
+
+def test_windows_far_ahead_or_with_huge_sequence_numbers_are_refused(graph):
+    g = graph
+    pub = g.pub(CoincidenceCounts, common.topic_counts(NYC))
+    k_now = g.schedule.index_of(g.now_ns())
+    period = g.schedule.period_windows
+    far = counts_window(g, k_now + 10**6 * period, 10**6)
+    g.expect_refusal("bell_test", lambda: pub.publish(far), "window_end_ns")
+    huge = counts_window(g, k_now + period, 2**63 - 1)
+    g.expect_refusal("bell_test", lambda: pub.publish(huge), "jumps further than window")
+    g.verdicts_continue(NYC)
+    lost = [t.windows_lost for t in g.tests[NYC].msgs[-2:]]
+    assert max(lost) < 1000, lost
+
+
+def test_an_empty_station_list_removes_no_configured_station(graph):
+    g = graph
+    pub = g.pub(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED)
+    for name in ("link_emulator", "bell_test"):
+        g.expect_refusal(name, lambda: pub.publish(GroundStationArray()),
+                         "lacks configured station(s)")
+    g.verdicts_continue(NYC)
+    g.verdicts_continue(BOS)
+
+
+def test_registrations_cannot_remove_configured_stations_nor_echo_huge_inputs(graph):
+    g = graph
+    client = g.node.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(action, station):
+        fut = client.call_async(RegisterGroundStation.Request(action=action, station=station))
+        assert spin_until(g.node, fut.done, 20.0)
+        return fut.result()
+
+    r = call(RegisterGroundStation.Request.LEAVE, GroundStation(id="nyc"))
+    assert not r.accepted and "configured" in r.reason
+    big = GroundStation(id="philly", latitude_deg=39.95, longitude_deg=-75.17,
+                        telescope_radius_m=0.6, detector_efficiency=0.5,
+                        setting_angles_deg=[0.0] * 1_000_000)
+    r = call(RegisterGroundStation.Request.JOIN, big)
+    assert not r.accepted and r.reason.startswith("station.setting_angles_deg")
+    assert len(r.reason) <= 250, len(r.reason)
+    nan = GroundStation(id="philly", latitude_deg=math.nan, longitude_deg=-75.17)
+    r = call(RegisterGroundStation.Request.JOIN, nan)
+    assert not r.accepted and "latitude_deg" in r.reason
+
+
+def test_every_node_is_alive_and_both_links_still_give_verdicts(graph):
+    g = graph
+    g.verdicts_continue(NYC)
+    g.verdicts_continue(BOS)
+    assert {n: p.pid for n, p in g.procs.items() if p.alive()} == g.pids
