@@ -139,6 +139,9 @@ def test_shadows_follow_the_satellite_and_service_computes_on_demand(graph):
                       (dict(scenario="single_downlink", grid_step_deg=0.7), "grid_step_deg")):
         r = call(**kw)
         assert not r.success and r.reason.startswith(field), (kw, r.reason)
+    # a request past the cost cap is refused at once, naming the cells it would take
+    r = call(scenario="single_downlink", grid_step_deg=0.1)
+    assert not r.success and r.reason.startswith("grid_step_deg") and "cells" in r.reason
     assert proc.alive()
 
 

@@ -23,6 +23,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -31,7 +32,8 @@ from bellshadow_msgs.srv import ComputeShadow
 
 from ..core import shadow as sh
 from ..core.config import ConfigError, check_value
-from ..core.earth.grid import GRID_KINDS, make_grid
+from ..core.config.limits import MAX_GRID_CELLS
+from ..core.earth.grid import GRID_KINDS, grid_cells, make_grid
 from ..core.earth.stations import StationError, StationRegistry, station_from_dict
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import future_problem
@@ -94,7 +96,8 @@ class ShadowNode(Node):
                                   self.get_parameter("grid_kind").value)
         except ValueError as e:
             raise ConfigError(f"{path}: shadow.grid_step_deg: {e}") from None
-        self._grids = {(self.grid.step_deg, self.grid.kind): self.grid}
+        self._own_grid = (self.grid.step_deg, self.grid.kind)
+        self._grids = {self._own_grid: self.grid}
         self.model = EphemerisModel.from_config(cfg)
         self.known_satellites = set(self.model.constellation.ids)
         self.registry = StationRegistry(station_from_dict(d) for d in cfg["ground_stations"])
@@ -115,7 +118,10 @@ class ShadowNode(Node):
                                  common.RELIABLE)
         self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
                                  self._on_stations, common.LATCHED)
-        self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute)
+        # on-demand shadows run in their own group (and executor thread): a long request never
+        # holds up the ephemerides, the periodic shadows or the diagnostics
+        self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(
@@ -244,6 +250,13 @@ class ShadowNode(Node):
             key = (float(r.grid_step_deg), grid.kind)
             if key not in self._grids:
                 step = check_value("shadow.grid_step_deg", r.grid_step_deg)
+                cells = grid_cells(step, grid.kind)
+                if cells is not None and cells > MAX_GRID_CELLS:
+                    raise ValueError(f"grid_step_deg: {step:g} deg makes a {grid.kind} grid of "
+                                     f"{cells} cells, more than {MAX_GRID_CELLS}: ask for a "
+                                     "coarser step")
+                while len(self._grids) > 1:          # keep the node's own grid and one more
+                    del self._grids[next(k for k in self._grids if k != self._own_grid)]
                 try:
                     self._grids[key] = make_grid(step, grid.kind)
                 except ValueError as e:
@@ -292,7 +305,7 @@ class ShadowNode(Node):
 
 
 def main(args=None) -> int:
-    return run(ShadowNode, args)
+    return run(ShadowNode, args, executor="multi")
 
 
 if __name__ == "__main__":

@@ -29,8 +29,7 @@ from __future__ import annotations
 import os
 import re
 
-import numpy as np
-
+from ..earth.grid import grid_cells
 from ..earth.stations import STATION_ID_PATTERN
 from ..earth.time import ROS_TIME_MAX_UNIX_S, ROS_TIME_MAX_UTC, utc_to_unix_ns
 from ..fields import echo
@@ -161,18 +160,6 @@ def _schedule(cfg: dict, path: str) -> None:
             raise ConfigError(f"{path}: link_emulator.test_period_s: {period:g} s is shorter "
                               f"than bell.n_runs * bell.t_acq_s = "
                               f"{bell['n_runs'] * bell['t_acq_s']:g} s")
-
-
-def grid_cells(step_deg: float, kind: str) -> int | None:
-    """Cells of ``make_grid(step_deg, kind)``, or None if 180 / step_deg is not whole."""
-    n_lat = 180.0 / step_deg
-    if abs(n_lat - round(n_lat)) > 1e-6:
-        return None
-    n_lat = int(round(n_lat))
-    if kind == "latlon":
-        return n_lat * int(round(360.0 / step_deg))
-    lat_c = -90.0 + step_deg * (np.arange(n_lat) + 0.5)
-    return int(np.maximum(1, np.round(360.0 * np.cos(np.radians(lat_c)) / step_deg)).sum())
 
 
 def _grid(cfg: dict, path: str) -> None:

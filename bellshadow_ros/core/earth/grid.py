@@ -62,6 +62,19 @@ class Grid:
         return float(self.area_m2.sum())
 
 
+def grid_cells(step_deg: float, kind: str) -> int | None:
+    """Cells of ``make_grid(step_deg, kind)`` without making it; None if 180 / step_deg is
+    not whole."""
+    n_lat = 180.0 / step_deg
+    if abs(n_lat - round(n_lat)) > 1e-6:
+        return None
+    n_lat = int(round(n_lat))
+    if kind == "latlon":
+        return n_lat * int(round(360.0 / step_deg))
+    lat_c = -90.0 + step_deg * (np.arange(n_lat) + 0.5)
+    return int(np.maximum(1, np.round(360.0 * np.cos(np.radians(lat_c)) / step_deg)).sum())
+
+
 def make_grid(step_deg: float = 1.0, kind: str = "latlon") -> Grid:
     """A whole-Earth grid of ``kind`` (:data:`GRID_KINDS`) with cells of ``step_deg`` degrees.
 

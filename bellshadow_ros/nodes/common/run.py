@@ -9,7 +9,11 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.signals import SignalHandlerOptions
 
 from ...core.config import ConfigError
@@ -87,9 +91,11 @@ def run(node_class, args=None, executor: str = "single") -> int:
     context still valid, so ``destroy_node`` can flush and log; a :class:`ConfigError` at
     start-up is printed and gives exit code 2. A node that sets ``self.done = True`` ends the
     spin with exit code ``self.exit_code``.
-    ``executor``: ``"single"`` (SingleThreadedExecutor) or ``"events"`` (rclpy's
+    ``executor``: ``"single"`` (SingleThreadedExecutor), ``"events"`` (rclpy's
     EventsExecutor, several times the message rate for nodes that take thousands of messages a
-    second); the environment variable ``BELLSHADOW_EXECUTOR`` overrides it.
+    second) or ``"multi"`` (a MultiThreadedExecutor of two threads, for a node whose long
+    service calls run in their own callback group); the environment variable
+    ``BELLSHADOW_EXECUTOR`` overrides it.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopSignal()
@@ -103,6 +109,8 @@ def run(node_class, args=None, executor: str = "single") -> int:
         if kind == "events":
             from rclpy.experimental import EventsExecutor
             spinner = EventsExecutor()
+        elif kind == "multi":
+            spinner = MultiThreadedExecutor(num_threads=2)
         else:
             spinner = SingleThreadedExecutor()
         spinner.add_node(node)
