@@ -4,11 +4,12 @@
     bellshadow bench soak
 
 Runs the whole graph (``bellshadow launch``: ephemeris, link_emulator, bell_test, shadow,
-rerun_recorder in save mode) on config/default.yaml with the paper's 10-satellite polar ring
-at ``--time-scale``, samples the RSS of every node process every ``--sample-s`` wall seconds
-for ``--minutes``, and prints per process the RSS at the first and last sample and the slope
-of a least-squares line through the samples after the first minute (MB per wall minute;
-target: flat, under 1 MB/min).  Everything runs on this machine, discovery on localhost.
+rerun_recorder in auto mode: save and serve) on config/default.yaml with the paper's
+10-satellite polar ring at ``--time-scale`` (the serve memory limit ``--server-memory-limit``),
+samples the RSS of every node process every ``--sample-s`` wall seconds for ``--minutes``, and
+prints per process the RSS at the first and last sample and the slope of a least-squares line
+through the samples after the first minute (MB per wall minute; target: flat, under 1 MB/min).
+Everything runs on this machine, discovery on localhost.
 """
 
 from __future__ import annotations
@@ -28,13 +29,14 @@ import yaml
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def soak_config(tmp: str, minutes: float, time_scale: float) -> str:
+def soak_config(tmp: str, minutes: float, time_scale: float, memory_limit: str) -> str:
     with open(os.path.join(ROOT, "config", "default.yaml"), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
     cfg["ground_stations_file"] = os.path.join(ROOT, "config", cfg["ground_stations_file"])
     cfg["time"].update(time_scale=time_scale, duration_s=minutes * 60.0 * time_scale + 60.0)
     cfg["constellation"]["synthetic"][0].update(n_satellites=10)
-    cfg["recorder"].update(mode="save", rrd_path=os.path.join(tmp, "soak.rrd"))
+    cfg["recorder"].update(mode="auto", rrd_path=os.path.join(tmp, "soak.rrd"),
+                           server_memory_limit=memory_limit)
     path = os.path.join(tmp, "soak.yaml")
     with open(path, "w", encoding="utf-8") as f:
         yaml.safe_dump(cfg, f)
@@ -60,9 +62,10 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--time-scale", type=float, default=10.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
+    ap.add_argument("--server-memory-limit", default="256MiB")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bellshadow-soak-") as tmp:
-        path = soak_config(tmp, args.minutes, args.time_scale)
+        path = soak_config(tmp, args.minutes, args.time_scale, args.server_memory_limit)
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         log = open(os.path.join(tmp, "launch.log"), "w", encoding="utf-8")
         proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch", path],

@@ -85,7 +85,7 @@ class RerunRecorderNode(Node):
 
     def __init__(self):
         super().__init__("rerun_recorder")
-        cfg = load_node_config(self, "recorder and shadow sections")
+        cfg = self.cfg = load_node_config(self, "recorder and shadow sections")
         rc = cfg["recorder"]
         self.declare_parameter("mode", rc["mode"], string_param(
             "auto | spawn | connect | serve | save (auto: spawn with a display, else save+serve)"))
@@ -149,7 +149,8 @@ class RerunRecorderNode(Node):
             connect_url=self.get_parameter("connect_url").value,
             grpc_port=self.get_parameter("grpc_port").value,
             web_port=self.get_parameter("web_port").value,
-            blueprint=default_blueprint(*look_at))
+            blueprint=default_blueprint(*look_at),
+            server_memory_limit=self.cfg["recorder"]["server_memory_limit"])
 
     # ------------------------------------------------------------------ wiring
     def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:

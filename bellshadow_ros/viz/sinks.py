@@ -123,11 +123,14 @@ class Sinks:
 
 def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
                blueprint=None, application_id: str = "bellshadow",
-               recording_id: str | None = None, batcher_config=None) -> Sinks:
+               recording_id: str | None = None, batcher_config=None,
+               server_memory_limit: str = "256MiB") -> Sinks:
     """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`).
 
-    ``serve`` refuses busy ports (``OSError`` naming the key); ``auto`` takes free ones instead
-    and says so in ``Sinks.notes`` (a leftover viewer must not stop ``make run``).
+    ``server_memory_limit``: what the gRPC server (serve) holds for viewers that connect
+    late (rerun's own default is 1 GiB, which a long run reaches).  ``serve`` refuses busy
+    ports (``OSError`` naming the key); ``auto`` takes free ones instead and says so in
+    ``Sinks.notes`` (a leftover viewer must not stop ``make run``).
     """
     kinds = resolve_mode(mode)
     notes = []
@@ -153,7 +156,8 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
         sinks.append(rr.FileSink(rrd_path))
         out.rrd_path = os.path.abspath(rrd_path)
     if "serve" in kinds:
-        server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=int(grpc_port))
+        server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=int(grpc_port),
+                                   server_memory_limit=server_memory_limit)
         sinks.append(server)
         out.grpc_url = f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"
     if "connect" in kinds:

@@ -245,6 +245,9 @@ class Recorder(Section):
     mcap_path: Optional[Text] = Key(None, "also record the graph's topics to this MCAP file")
     track_s: Number(0.0, 1e6) = Key(5700.0, "sim seconds of past orbit track [s]")
     track_step_s: Number(0.1, 1e5) = Key(30.0, "sim seconds between kept orbit-track points [s]")
+    server_memory_limit: Text = Key("256MiB", "memory the gRPC server (serve) keeps for late "
+                                              "viewers; older data is dropped from it, never "
+                                              "from the .rrd [bytes, e.g. 256MiB, 1GiB]")
 
 
 def _section(model):
