@@ -54,6 +54,36 @@ def clip(text: str, limit: int = ECHO_MAX) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
+class LogLimiter:
+    """Log lines of a repeating cause, at most ``lines`` per ``period_s`` per cause; the next
+    line after a quiet spell says how many were not logged (bounded: at most ``max_causes``
+    causes are remembered)."""
+
+    def __init__(self, lines: int = REFUSAL_LOG_LINES, period_s: float = REFUSAL_LOG_PERIOD_S,
+                 clock=time.monotonic, max_causes: int = 1000):
+        self.lines, self.period_s, self._time = lines, period_s, clock
+        self.max_causes = max_causes
+        self._seen = {}                       # cause -> (period start, lines, not logged)
+
+    def __call__(self, log, cause, text: str) -> bool:
+        """``log(text)`` unless ``cause`` has had its lines this period; True if it logged."""
+        now = self._time()
+        start, lines, quiet = self._seen.get(cause, (now, 0, 0))
+        if now - start >= self.period_s:
+            start, lines = now, 0
+        logged = lines < self.lines
+        if logged:
+            log(text + (f" (and {quiet} more of this cause, not logged)" if quiet else ""))
+            lines, quiet = lines + 1, 0
+        else:
+            quiet += 1
+        self._seen[cause] = (start, lines, quiet)
+        if len(self._seen) > self.max_causes:      # forget the oldest half
+            for k in list(self._seen)[: self.max_causes // 2]:
+                del self._seen[k]
+        return logged
+
+
 class Stats:
     """Counters a node reports on /diagnostics: totals, per-wall-second rates, refusals."""
 
@@ -65,7 +95,7 @@ class Stats:
         self.last_refusal = ""
         self._prev = {}
         self._prev_t = self._time()
-        self._logged = {}                # cause -> (last log time, refusals since)
+        self._limit = LogLimiter(clock=clock)
 
     def add(self, key: str, n: int = 1) -> None:
         self.counts[key] += n
@@ -75,26 +105,12 @@ class Stats:
 
         The reason is cut to :data:`ECHO_MAX` characters.  A cause (``what`` and the reason up
         to its second ``:``, e.g. the link and the field) is logged at most
-        :data:`REFUSAL_LOG_LINES` times per :data:`REFUSAL_LOG_PERIOD_S`; the next line after a
-        quiet spell says how many were refused without a line."""
+        :data:`REFUSAL_LOG_LINES` times per :data:`REFUSAL_LOG_PERIOD_S` (:class:`LogLimiter`)."""
         reason = clip(reason)
         self.refused[what] += 1
         self.last_refusal = f"{what}: {reason}"
-        cause = (what, ":".join(reason.split(":")[:2]))
-        now = self._time()
-        start, lines, quiet = self._logged.get(cause, (now, 0, 0))
-        if now - start >= REFUSAL_LOG_PERIOD_S:
-            start, lines = now, 0
-        if lines < REFUSAL_LOG_LINES:
-            more = f" (and {quiet} more of this cause, not logged)" if quiet else ""
-            self.logger.warning(f"refused {what}: {reason}{more}")
-            lines, quiet = lines + 1, 0
-        else:
-            quiet += 1
-        self._logged[cause] = (start, lines, quiet)
-        if len(self._logged) > 1000:              # bounded: forget the oldest causes
-            for k in list(self._logged)[:500]:
-                del self._logged[k]
+        self._limit(self.logger.warning, (what, ":".join(reason.split(":")[:2])),
+                    f"refused {what}: {reason}")
 
     def values(self) -> dict:
         now = self._time()

@@ -17,6 +17,7 @@ from rclpy.executors import (
 from rclpy.signals import SignalHandlerOptions
 
 from ...core.config import ConfigError
+from .diagnostics import LogLimiter
 
 
 def shutdown_safe(fn):
@@ -35,35 +36,19 @@ def shutdown_safe(fn):
 
 class CallbackGuard:
     """What the spin loop does with an exception out of a callback (one bad message, e.g. a
-    /clock with negative seconds, raises in rclpy's own time source): log it with its type,
-    at most :data:`LOG_LINES` times per :data:`LOG_PERIOD_S` per kind, and count it; the
-    node keeps spinning."""
-
-    LOG_LINES = 3
-    LOG_PERIOD_S = 10.0
+    /clock with negative seconds, raises in rclpy's own time source): count it and log it
+    with its type, a kind at most a few times per period (:class:`.diagnostics.LogLimiter`);
+    the node keeps spinning."""
 
     def __init__(self, logger, clock=time.monotonic):
         self.logger = logger
-        self._time = clock
         self.count = 0
-        self._seen = {}                   # kind -> (period start, lines, not logged)
+        self._limit = LogLimiter(clock=clock, max_causes=100)
 
     def failed(self, error: Exception) -> None:
         self.count += 1
         kind = f"{type(error).__name__}: {str(error)[:80]}"
-        now = self._time()
-        start, lines, quiet = self._seen.get(kind, (now, 0, 0))
-        if now - start >= self.LOG_PERIOD_S:
-            start, lines = now, 0
-        if lines < self.LOG_LINES:
-            more = f" (and {quiet} more, not logged)" if quiet else ""
-            self.logger.error(f"a callback failed and was skipped: {kind}{more}")
-            lines, quiet = lines + 1, 0
-        else:
-            quiet += 1
-        self._seen[kind] = (start, lines, quiet)
-        if len(self._seen) > 100:
-            self._seen.clear()
+        self._limit(self.logger.error, kind, f"a callback failed and was skipped: {kind}")
 
 
 class _StopSignal:
