@@ -181,3 +181,21 @@ def test_input_checks_name_what_is_wrong():
     assert future_problem(now * 2, 0) == ""            # before sim time starts: believed
     merged, missing = merge_stations({"nyc": "N", "dc": "D"}, {"nyc": "n2", "x": "X"})
     assert merged == {"nyc": "n2", "x": "X", "dc": "D"} and missing == ["dc"]
+
+
+def test_schedule_counts_active_windows_between_two_indices():
+    from bellshadow_ros.core.graph.schedule import WindowSchedule
+    periodic = WindowSchedule(0, 1_000_000, n_runs=3, period_windows=10)
+    # active: 0 1 2, 10 11 12, 20 21 22, ...
+    assert [periodic.active_before(k) for k in (0, 2, 3, 9, 10, 11, 25)] == [0, 2, 3, 3, 3, 4, 9]
+    assert periodic.active_between(2, 20) == 3 and periodic.active_between(0, 1) == 0
+    assert WindowSchedule(0, 1_000_000, n_runs=3).active_between(5, 9) == 3
+
+
+def test_assembly_counts_the_windows_of_a_publishers_outage():
+    from bellshadow_ros.core.graph.schedule import WindowSchedule
+    sched = WindowSchedule(0, 1_000_000, n_runs=3, period_windows=10)
+    asm = LinkTestAssembly(n_runs=3, schedule=sched)
+    feed(asm, [(0, 0), (1, 1), (2, 2), (10, 3)])
+    r = asm.add(30, 0, KEY, 30)               # restarted publisher; blocks 11-12, 20-22 missed
+    assert r.restarted and r.lost == 5 and asm.windows_lost == 5

@@ -72,7 +72,7 @@ class BellTestNode(Node):
 
     def _add_link(self, spec, settings):
         lid = spec.link_id
-        self.links[lid] = LinkTestAssembly(self.n_runs, self.stride)
+        self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
                                                     common.STREAM)
         self.create_subscription(CoincidenceCounts, common.topic_counts(lid),

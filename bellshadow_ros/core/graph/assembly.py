@@ -4,9 +4,10 @@ A test is ``n_runs`` consecutive windows of one link: consecutive sequence numbe
 indices, and the same analyser settings.  A sequence gap is counted as lost windows and a test
 never spans it; a window index that jumps (the next test block) or a change of settings starts
 a new test; a smaller sequence number on a later window means its publisher restarted, and the
-current test restarts.  A sequence number may not run ahead of the window index (more
-windows lost than windows passed: refused).  A test is ready every ``stride_runs`` runs once
-``n_runs`` are held.
+current test restarts (with a schedule, the active windows between the last window before
+the restart and the first after it are counted as lost: the outage is visible).  A sequence
+number may not run ahead of the window index (more windows lost than windows passed:
+refused).  A test is ready every ``stride_runs`` runs once ``n_runs`` are held.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ class Added(NamedTuple):
 class LinkTestAssembly:
     """The rolling test of one link: feed windows in arrival order with :meth:`add`."""
 
-    def __init__(self, n_runs: int, stride_runs: int | None = None):
+    def __init__(self, n_runs: int, stride_runs: int | None = None, schedule=None):
         self.n_runs = int(n_runs)
         self.stride_runs = int(stride_runs or n_runs)
         self.runs = collections.deque(maxlen=self.n_runs)
@@ -35,6 +36,7 @@ class LinkTestAssembly:
         self.windows_lost = 0
         self.since_ready = 0
         self.settings_key = None
+        self.schedule = schedule     # WindowSchedule: counts the windows a publisher's outage lost
 
     def _restart(self) -> None:
         self.runs.clear()
@@ -51,10 +53,14 @@ class LinkTestAssembly:
                                  f" (after sequence {self.last_seq}, window {self.last_index}):"
                                  " more windows lost than windows passed")
         restarted = self.last_seq is not None and sequence <= self.last_seq
+        lost = 0
         if restarted:
+            # the publisher restarted: the active windows it did not publish are lost
+            if self.schedule is not None:
+                lost = self.schedule.active_between(self.last_index, window_index)
+                self.windows_lost += lost
             self.last_seq = None
             self._restart()
-        lost = 0
         if self.last_seq is not None and sequence > self.last_seq + 1:
             lost = int(sequence - self.last_seq - 1)
             self.windows_lost += lost

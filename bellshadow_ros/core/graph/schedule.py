@@ -90,6 +90,18 @@ class WindowSchedule:
         """The Bell test a window belongs to (continuous: consecutive blocks of n_runs)."""
         return k // (self.period_windows or self.n_runs)
 
+    def active_before(self, k: int) -> int:
+        """Number of active windows with index in ``[0, k)``."""
+        k = max(int(k), 0)
+        if self.period_windows == 0:
+            return k
+        full, part = divmod(k, self.period_windows)
+        return full * self.n_runs + min(part, self.n_runs)
+
+    def active_between(self, a: int, b: int) -> int:
+        """Number of active windows strictly between window indices ``a`` and ``b``."""
+        return max(0, self.active_before(b) - self.active_before(int(a) + 1))
+
     def next_active(self, k: int) -> int:
         """The first active window index > ``k``."""
         k = max(int(k) + 1, 0)
