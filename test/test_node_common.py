@@ -14,13 +14,10 @@ class Logger:
 def test_a_cause_is_logged_a_few_times_per_period_then_counted():
     now = [0.0]
     limit = LogLimiter(lines=2, period_s=10.0, clock=lambda: now[0])
-    out = []
-    assert [limit(out.append, "c", f"x{i}") for i in range(5)] == [True, True, False, False,
-                                                                   False]
-    assert limit(out.append, "other", "y")               # causes are counted apart
+    assert [limit("c", f"x{i}") for i in range(5)] == ["x0", "x1", None, None, None]
+    assert limit("other", "y") == "y"                     # causes are counted apart
     now[0] = 10.0
-    limit(out.append, "c", "x5")
-    assert out == ["x0", "x1", "y", "x5 (and 3 more of this cause, not logged)"]
+    assert limit("c", "x5") == "x5 (and 3 more of this cause, not logged)"
 
 
 def test_refusals_are_counted_all_and_echo_at_most_200_characters():

@@ -65,15 +65,17 @@ class LogLimiter:
         self.max_causes = max_causes
         self._seen = {}                       # cause -> (period start, lines, not logged)
 
-    def __call__(self, log, cause, text: str) -> bool:
-        """``log(text)`` unless ``cause`` has had its lines this period; True if it logged."""
+    def __call__(self, cause, text: str) -> str | None:
+        """``text`` to log now (with the count of those not logged since), or None when
+        ``cause`` has had its lines this period.  The caller logs it at its own call site: rclpy
+        refuses one call site that logs at two severities."""
         now = self._time()
         start, lines, quiet = self._seen.get(cause, (now, 0, 0))
         if now - start >= self.period_s:
             start, lines = now, 0
-        logged = lines < self.lines
-        if logged:
-            log(text + (f" (and {quiet} more of this cause, not logged)" if quiet else ""))
+        out = None
+        if lines < self.lines:
+            out = text + (f" (and {quiet} more of this cause, not logged)" if quiet else "")
             lines, quiet = lines + 1, 0
         else:
             quiet += 1
@@ -81,7 +83,7 @@ class LogLimiter:
         if len(self._seen) > self.max_causes:      # forget the oldest half
             for k in list(self._seen)[: self.max_causes // 2]:
                 del self._seen[k]
-        return logged
+        return out
 
 
 class Stats:
@@ -109,8 +111,9 @@ class Stats:
         reason = clip(reason)
         self.refused[what] += 1
         self.last_refusal = f"{what}: {reason}"
-        self._limit(self.logger.warning, (what, ":".join(reason.split(":")[:2])),
-                    f"refused {what}: {reason}")
+        line = self._limit((what, ":".join(reason.split(":")[:2])), f"refused {what}: {reason}")
+        if line is not None:
+            self.logger.warning(line)
 
     def values(self) -> dict:
         now = self._time()

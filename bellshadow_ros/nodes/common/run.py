@@ -48,7 +48,9 @@ class CallbackGuard:
     def failed(self, error: Exception) -> None:
         self.count += 1
         kind = f"{type(error).__name__}: {str(error)[:80]}"
-        self._limit(self.logger.error, kind, f"a callback failed and was skipped: {kind}")
+        line = self._limit(kind, f"a callback failed and was skipped: {kind}")
+        if line is not None:
+            self.logger.error(line)
 
 
 class _StopSignal:
