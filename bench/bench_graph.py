@@ -27,7 +27,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.join(ROOT, "test"))
 
-os.environ.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 60))
+from bellshadow_ros.core.procs import session_domain_id  # noqa: E402
+
+os.environ["ROS_DOMAIN_ID"] = session_domain_id()
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import rclpy  # noqa: E402

@@ -18,7 +18,6 @@ Numbers are printed, never judged.
 
 import argparse
 import os
-import random
 import subprocess
 import sys
 import tempfile
@@ -29,8 +28,10 @@ import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
-# Its own DDS domain on localhost, so a running graph neither hears nor disturbs the benchmark.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(102, 200))
+from bellshadow_ros.core.procs import session_domain_id  # noqa: E402
+
+# One DDS domain on localhost: the exported ROS_DOMAIN_ID, or a random one of 1-101.
+os.environ["ROS_DOMAIN_ID"] = session_domain_id()
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 from bellshadow_ros.core.config import load_config  # noqa: E402

@@ -10,7 +10,7 @@ import os
 import yaml
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -28,8 +28,9 @@ def _nodes(context):
 def generate_launch_description():
     default = os.path.join(get_package_share_directory("bellshadow_ros"), "config",
                            "default.yaml")
-    return LaunchDescription([
-        DeclareLaunchArgument("config_file", default_value=default,
-                              description="bellshadow project YAML"),
-        OpaqueFunction(function=_nodes),
-    ])
+    actions = [DeclareLaunchArgument("config_file", default_value=default,
+                                     description="bellshadow project YAML")]
+    if not ({"ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY"} & set(os.environ)):
+        # as bellshadow launch: discovery on this host unless the user chose otherwise
+        actions.append(SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    return LaunchDescription(actions + [OpaqueFunction(function=_nodes)])

@@ -6,14 +6,15 @@ Plain helpers (node processes, probe nodes, ``Inbox``, ``spin_until``, ``free_po
 """
 
 import os
-import random
 
 import pytest
 
-# Every test session gets its own DDS domain on localhost only, so parallel runs on one
-# machine never hear each other. Set before any rclpy import in this process; node
-# processes started by the tests inherit it.
-os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
+from bellshadow_ros.core.procs import session_domain_id
+
+# Every test session runs on one DDS domain on localhost only: the exported ROS_DOMAIN_ID
+# (0-101) when one is set, a random one otherwise, so parallel runs rarely hear each other.
+# Set before any rclpy import in this process; node processes started by the tests inherit it.
+os.environ["ROS_DOMAIN_ID"] = session_domain_id()
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 
