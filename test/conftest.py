@@ -6,6 +6,7 @@ Plain helpers (node processes, probe nodes, ``Inbox``, ``spin_until``, ``free_po
 """
 
 import os
+import signal
 
 import pytest
 
@@ -46,3 +47,20 @@ def probe(request):
 def ros(request):
     """A probe node shared by the tests of one module."""
     yield from _probe(request)
+
+
+@pytest.fixture
+def launched():
+    """``launched(tmp_path, cfg, *args)`` starts `bellshadow launch` on ``cfg`` (a
+    :class:`rosproc.LaunchRun`); whatever a test leaves running is stopped by pid afterwards."""
+    from rosproc import LaunchRun, write_graph_config
+    made = []
+
+    def make(tmp_path, cfg, *args):
+        made.append(LaunchRun(write_graph_config(tmp_path, cfg), *args))
+        return made[-1]
+    yield make
+    for run in made:
+        if run.proc.poll() is None:
+            run.proc.send_signal(signal.SIGINT)
+            run.finish()

@@ -109,3 +109,71 @@ def spin_until(node, predicate, timeout_s: float) -> bool:
 def run_python(code: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=timeout_s)
+
+
+def write_graph_config(tmp_path, cfg) -> str:
+    """``cfg`` as ``tmp_path/graph.yaml``; its path."""
+    import yaml
+    path = tmp_path / "graph.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return str(path)
+
+
+class LaunchRun:
+    """`bellshadow launch CONFIG [args]` in a subprocess (cwd: the config's folder); a thread
+    collects its output lines."""
+
+    def __init__(self, config_path: str, *args):
+        import threading
+        self.proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch",
+                                      config_path, *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     cwd=os.path.dirname(config_path))
+        self.lines = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def wait_line(self, pattern, timeout_s, after=0):
+        """``(index, match)`` of the first line from index ``after`` matching ``pattern``;
+        ``(None, None)`` when none came in time (or the launcher ended)."""
+        import re
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            for i in range(after, len(self.lines)):
+                m = re.search(pattern, self.lines[i])
+                if m:
+                    return i, m
+            if self.proc.poll() is not None and not self.reader.is_alive():
+                return None, None
+            time.sleep(0.05)
+        return None, None
+
+    def read_until(self, pattern, timeout_s):
+        """The first match of ``pattern`` in the output, or None when none came in time."""
+        return self.wait_line(pattern, timeout_s)[1]
+
+    def pids(self) -> dict:
+        """Each node's newest pid, from the launcher's start lines."""
+        import re
+        out = {}
+        for line in list(self.lines):
+            m = re.match(r"\[launch\] (?:re)?started (\w+) \(pid (\d+)\)", line)
+            if m:
+                out[m.group(1)] = int(m.group(2))
+        return out
+
+    def finish(self, timeout_s=30):
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        self.reader.join(timeout=5)
+        return self.proc.returncode
+
+    def text(self) -> str:
+        return "\n".join(self.lines)

@@ -7,7 +7,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 import warnings
@@ -16,6 +15,7 @@ import numpy as np
 import psutil
 import pytest
 import yaml
+from rosproc import write_graph_config
 
 from bellshadow_ros import launcher
 from bellshadow_ros.core.config import load_config
@@ -59,12 +59,6 @@ def graph_config(tmp_path, **sections):
     for key, value in sections.items():
         cfg[key] = dict(cfg.get(key, {}), **value)
     return cfg
-
-
-def write_config(tmp_path, cfg) -> str:
-    path = tmp_path / "graph.yaml"
-    path.write_text(yaml.safe_dump(cfg))
-    return str(path)
 
 
 # ---------------------------------------------------------------------- policies, no processes
@@ -120,11 +114,11 @@ def test_a_node_running_quietly_for_the_window_starts_again_at_the_first_delay()
 
 
 def test_policies_from_the_config_and_the_command_line(tmp_path):
-    cfg = load_config(write_config(tmp_path, graph_config(
+    cfg = load_config(write_graph_config(tmp_path, graph_config(
         tmp_path, launch={"restart": "always", "restart_overrides": {"shadow": "never"}})))
     assert restart_policies(cfg, GRAPH) == dict.fromkeys(GRAPH, "always") | {"shadow": "never"}
     assert restart_policies(cfg, GRAPH, "never") == dict.fromkeys(GRAPH, "never")
-    default = load_config(write_config(tmp_path, graph_config(tmp_path)))
+    default = load_config(write_graph_config(tmp_path, graph_config(tmp_path)))
     assert restart_policies(default, GRAPH) == dict.fromkeys(GRAPH, "on-failure")
 
 
@@ -143,7 +137,7 @@ class _Done(threading.Thread):
 
 
 def _supervisor(tmp_path, policy):
-    cfg = load_config(write_config(tmp_path, graph_config(tmp_path)))
+    cfg = load_config(write_graph_config(tmp_path, graph_config(tmp_path)))
     out = io.StringIO()
     sup = launcher._Supervisor(cfg["_path"], cfg, GRAPH, out, None,
                                dict.fromkeys(GRAPH, policy), [], Backoff)
@@ -210,7 +204,7 @@ def test_a_killed_clock_owner_resumes_after_the_sim_time_it_had_reached(tmp_path
 
 
 def test_the_resumed_config_keeps_the_orbits_and_the_rest_of_the_duration(tmp_path):
-    cfg = load_config(write_config(tmp_path, graph_config(
+    cfg = load_config(write_graph_config(tmp_path, graph_config(
         tmp_path, constellation={"synthetic": [{"kind": "polar_ring", "n_satellites": 2}]})))
     resumed = resume_config(cfg, 125)
     path = tmp_path / "resumed.yaml"
@@ -265,73 +259,6 @@ def test_the_report_says_which_recording_was_cut_short(tmp_path):
 
 
 # ---------------------------------------------------------------------- the graph, processes
-
-class LaunchRun:
-    """`bellshadow launch` in a subprocess (cwd tmp_path); a thread collects its lines."""
-
-    def __init__(self, tmp_path, cfg, *args):
-        path = write_config(tmp_path, cfg)
-        self.proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch", path,
-                                      *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, cwd=str(tmp_path))
-        self.lines = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_line(self, pattern, timeout_s, after=0):
-        """``(index, match)`` of the first line from index ``after`` matching ``pattern``;
-        ``(None, None)`` when none came in time (or the launcher ended)."""
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for i in range(after, len(self.lines)):
-                m = re.search(pattern, self.lines[i])
-                if m:
-                    return i, m
-            if self.proc.poll() is not None and not self.reader.is_alive():
-                return None, None
-            time.sleep(0.05)
-        return None, None
-
-    def pids(self) -> dict:
-        """Each node's newest pid, from the launcher's start lines."""
-        out = {}
-        for line in list(self.lines):
-            m = re.match(r"\[launch\] (?:re)?started (\w+) \(pid (\d+)\)", line)
-            if m:
-                out[m.group(1)] = int(m.group(2))
-        return out
-
-    def finish(self, timeout_s=30):
-        try:
-            self.proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self.reader.join(timeout=5)
-        return self.proc.returncode
-
-    def text(self) -> str:
-        return "\n".join(self.lines)
-
-
-@pytest.fixture
-def launched():
-    """Make launchers; whatever a test leaves running is stopped by pid afterwards."""
-    made = []
-
-    def make(tmp_path, cfg, *args):
-        made.append(LaunchRun(tmp_path, cfg, *args))
-        return made[-1]
-    yield make
-    for run in made:
-        if run.proc.poll() is None:
-            run.proc.send_signal(signal.SIGINT)
-            run.finish()
-
 
 def alive(pid) -> bool:
     try:
