@@ -7,15 +7,17 @@ the Bell-test verdicts the graph computes for its links.
 
 What it does, in the order a real station would:
 
-1. registers itself with ``/ground_stations/register`` (JOIN) as ``hardware_in_the_loop``, so
-   the graph stops emulating its end of its links (``/links/<sat>__<id>/clicks/b``);
+1. registers itself with ``/ground_stations/register`` (JOIN) as ``hardware_in_the_loop``, with
+   its own node name as ``source_node``, so the graph stops emulating its end of its links
+   (``/links/<sat>__<id>/clicks/b``) and takes that end's clicks from this node only; it keeps
+   the token the JOIN returns;
 2. for every acquisition window of the graph's schedule (from the config's ``bell`` and
    ``link_emulator`` sections) in which one of its links is visible, publishes a
    ``DetectorClicks`` message for its end, with its sequence number, window index, light time
    and analyser angles;
 3. prints every ``BellTest`` the graph publishes on ``/links/<link>/bell``;
 4. on exit (after ``--tests`` verdicts, ``--duration-s`` sim seconds, or Ctrl-C) leaves the
-   registry (LEAVE).
+   registry (LEAVE, with the token: nobody else can remove the station).
 
 The clicks: a real station publishes what its time tagger recorded.  This example has no
 telescope, so it stands in for one: it draws its end of each window with the library
@@ -70,7 +72,8 @@ class StationClient(Node):
         d = dict(id=args.id, latitude_deg=args.latitude_deg, longitude_deg=args.longitude_deg,
                  height_m=args.height_m, background_rate_hz=args.background_rate_hz,
                  dark_count_rate_hz=args.dark_count_rate_hz,
-                 setting_angles_deg=args.setting_angles_deg, hardware_in_the_loop=True)
+                 setting_angles_deg=args.setting_angles_deg, hardware_in_the_loop=True,
+                 source_node=self.get_fully_qualified_name())   # the graph takes clicks from us
         self.station = station_from_dict(d)          # refuses bad values before asking the graph
         self.history = em.GeometryHistory(
             600, max_span_ns=int(1e9 / cfg["ephemeris"]["rate_hz"]))   # as the emulator does
@@ -81,6 +84,7 @@ class StationClient(Node):
         self.verdicts = []
         self.done = False
         self.registered = False
+        self.token = ""        # returned by the JOIN; the LEAVE must carry it
         self.client = self.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
         # subscribe to the verdicts of every link this station can have before producing
         # anything: verdict topics are volatile, a reader the graph has not yet discovered
@@ -103,7 +107,8 @@ class StationClient(Node):
             detector_efficiency=st.detector_efficiency, background_rate_hz=st.background_rate_hz,
             dark_count_rate_hz=st.dark_count_rate_hz, elevation_mask_deg=st.elevation_mask_deg,
             setting_angles_deg=list(st.setting_angles_deg),
-            setting_probabilities=list(st.setting_probabilities), hardware_in_the_loop=True))
+            setting_probabilities=list(st.setting_probabilities), hardware_in_the_loop=True,
+            source_node=st.source_node), token=self.token)
         if not self.client.wait_for_service(timeout_sec=30.0):
             raise RuntimeError(f"service {common.SERVICE_REGISTER} not available")
         future = self.client.call_async(req)
@@ -124,7 +129,7 @@ class StationClient(Node):
         r = self.call(RegisterGroundStation.Request.JOIN)
         if not r.accepted:
             raise RuntimeError(f"registration refused: {r.reason}")
-        self.registered = True
+        self.registered, self.token = True, r.token
         print(f"registered {self.station.id} at {self.station.latitude_deg:.4f}, "
               f"{self.station.longitude_deg:.4f} (hardware in the loop)", flush=True)
 

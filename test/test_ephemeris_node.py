@@ -72,8 +72,9 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
 
     assert client.wait_for_service(timeout_sec=10.0)
 
-    def call(action, **fields):
-        req = RegisterGroundStation.Request(action=action, station=GroundStation(**fields))
+    def call(action, token="", **fields):
+        req = RegisterGroundStation.Request(action=action, station=GroundStation(**fields),
+                                            token=token)
         future = client.call_async(req)
         assert spin_until(node, future.done, 10.0)
         return future.result()
@@ -82,7 +83,8 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
                 telescope_radius_m=0.6, detector_efficiency=0.5, background_rate_hz=1e3,
                 dark_count_rate_hz=100.0, setting_angles_deg=[-22.5, 22.5])
     r = call(RegisterGroundStation.Request.JOIN, **good)
-    assert r.accepted and r.reason == ""
+    assert r.accepted and r.reason == "" and r.token
+    token = r.token
     assert spin_until(node, lambda: any(
         "ring_00__tokyo" in [g.link_id for g in m.links] for m in links.msgs[-3:]), 20.0)
     assert spin_until(node, lambda: "tokyo" in [s.id for s in stations.msgs[-1].stations], 10.0)
@@ -107,7 +109,7 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
         return -1
     assert spin_until(node, lambda: refused_count() == 4, 10.0)
 
-    r = call(RegisterGroundStation.Request.LEAVE, id="tokyo")
+    r = call(RegisterGroundStation.Request.LEAVE, id="tokyo", token=token)
     assert r.accepted
     n_before = len(links.msgs)
     assert spin_until(node, lambda: len(links.msgs) > n_before + 1, 20.0)

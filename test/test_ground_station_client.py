@@ -56,7 +56,8 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
         for n, p in procs.items():
             assert p.alive(), p.output()[-2000:]
         assert "registered philly" in out and "left the registry: ok" in out
-        assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0)
+        assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0), \
+            procs["link_emulator"].output()[-3000:]
     finally:
         if client is not None and client.poll() is None:
             client.kill()
@@ -88,7 +89,8 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
     lib.add_station(station_from_dict(dict(STATION, background_rate_hz=1e4,
                                            dark_count_rate_hz=100.0,
                                            setting_angles_deg=[0.0, 45.0, -22.5, 22.5],
-                                           hardware_in_the_loop=True)))
+                                           hardware_in_the_loop=True,
+                                           source_node="/station_philly")))
     assert all(m.source == "click" for m in counts.msgs)
     for m in counts.msgs[:: max(1, len(counts.msgs) // 100)]:
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)

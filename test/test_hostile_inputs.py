@@ -5,6 +5,11 @@ pass of one satellite above New York City (count level) and Boston (click level)
 process publishes what a faulty ground station or an attacker on the domain could: each probe
 is refused with a log line naming what was wrong, every node stays alive, and the links go on
 producing verdicts afterwards.
+
+Two kinds of sender: the probe node ``hostile_probe`` (a node that is no stream's source: its
+windows and clicks must never reach a verdict), and a node of this process that takes the
+ephemeris' or the link emulator's name (a faulty or impostor source: its messages get every
+content check).
 """
 
 from __future__ import annotations
@@ -15,12 +20,14 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time as TimeMsg
 from linkgraph import write_config
+from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
 from bellshadow_msgs.msg import (
     BellTest,
     CoincidenceCounts,
+    DetectorClicks,
     GroundStation,
     GroundStationArray,
     LinkGeometry,
@@ -29,10 +36,10 @@ from bellshadow_msgs.msg import (
 from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.graph.schedule import schedule_from_config
-from bellshadow_ros.core.physics.bell import Settings
+from bellshadow_ros.core.physics.bell import Settings, bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common.convert import time_msg, time_ns
-from bellshadow_ros.nodes.common.windows import counts_msg
+from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg
 
 NYC, BOS = "ring_00__nyc", "ring_00__boston"
 NODES = ("link_emulator", "coincidence", "bell_test")
@@ -48,7 +55,7 @@ def graph(tmp_path_factory):
         link_emulator={"test_period_s": 10.0, "click_links": [BOS]})
     procs = {n: NodeProcess(n, path) for n in NODES}
     node = start_probe("hostile_probe")
-    g = Graph(node, path, procs)
+    g = Graph(node, path, procs, {n: Node(n) for n in ("ephemeris", "link_emulator")})
     try:
         for p in procs.values():
             assert p.wait_for_output("t_acq", 30.0), p.output()
@@ -59,14 +66,16 @@ def graph(tmp_path_factory):
         g.pids = {n: p.pid for n, p in procs.items()}
         yield g
     finally:
+        for n in g.impostor.values():
+            n.destroy_node()
         stop_probe(node)
         for p in procs.values():
             p.stop()
 
 
 class Graph:
-    def __init__(self, node, path, procs):
-        self.node, self.procs = node, procs
+    def __init__(self, node, path, procs, impostor):
+        self.node, self.procs, self.impostor = node, procs, impostor
         self.cfg = load_config(path)
         self.schedule = schedule_from_config(self.cfg)
         self.tests = {lid: Inbox(node, BellTest, common.topic_bell(lid), common.STREAM)
@@ -74,11 +83,18 @@ class Graph:
         self.clock = Inbox(node, Clock, common.TOPIC_CLOCK, common.CLOCK)
         self.pubs = {}
 
-    def pub(self, msg_type, topic, qos=common.STREAM):
+    def pub(self, msg_type, topic, qos=common.STREAM, as_node="ephemeris"):
+        """A publisher of a node named as the topic's source (kept for the module)."""
         if topic not in self.pubs:
-            self.pubs[topic] = self.node.create_publisher(msg_type, topic, qos)
+            self.pubs[topic] = self.impostor[as_node].create_publisher(msg_type, topic, qos)
             spin_until(self.node, lambda: self.pubs[topic].get_subscription_count() > 0, 10.0)
         return self.pubs[topic]
+
+    def intruder(self, msg_type, topic, qos=common.STREAM):
+        """A publisher of the probe node, no stream's source (destroy it after the probe)."""
+        pub = self.node.create_publisher(msg_type, topic, qos)
+        spin_until(self.node, lambda: pub.get_subscription_count() > 0, 10.0)
+        return pub
 
     def now_ns(self) -> int:
         spin_until(self.node, lambda: self.clock.msgs, 10.0)
@@ -155,7 +171,7 @@ def counts_window(g, k, seq):
 
 def test_windows_far_ahead_or_with_huge_sequence_numbers_are_refused(graph):
     g = graph
-    pub = g.pub(CoincidenceCounts, common.topic_counts(NYC))
+    pub = g.pub(CoincidenceCounts, common.topic_counts(NYC), as_node="link_emulator")
     k_now = g.schedule.index_of(g.now_ns())
     period = g.schedule.period_windows
     far = counts_window(g, k_now + 10**6 * period, 10**6)
@@ -165,6 +181,54 @@ def test_windows_far_ahead_or_with_huge_sequence_numbers_are_refused(graph):
     g.verdicts_continue(NYC)
     lost = [t.windows_lost for t in g.tests[NYC].msgs[-2:]]
     assert max(lost) < 1000, lost
+
+
+def forged_window(g, k, seq):
+    """A well-formed counts window of NYC with the correlations of a perfect source (S 2.86)."""
+    st = Settings(angles_a_deg=(0.0, 45.0), angles_b_deg=(0.0, 45.0, -22.5, 22.5),
+                  chsh_a=(0, 1), chsh_b=(2, 3), key_a=(0, 1), key_b=(0, 1))
+    table = np.zeros((2, 4, 2, 2), int)
+    for i, a in enumerate(st.angles_a_deg):
+        for j, b in enumerate(st.angles_b_deg):
+            same = round(50 * (1 - math.cos(math.radians(2 * (a - b)))))
+            table[i, j] = [[same // 2, (100 - same) // 2], [(100 - same) // 2, same // 2]]
+    return counts_msg(NYC, "single_downlink", "count", g.schedule.start_ns(k),
+                      g.schedule.end_ns(k), k, seq, st, table, 100, 100, 0.0, 1e-9), st, table
+
+
+def test_forged_windows_of_another_node_never_reach_a_verdict(graph):
+    g = graph
+    k_next = g.schedule.index_of(g.now_ns()) + g.schedule.period_windows
+    k_next -= k_next % g.schedule.period_windows          # the next test block
+    last_seq = max(m.last_sequence for m in g.tests[NYC].msgs)
+    windows = [forged_window(g, k_next + i, last_seq + 1 + i)
+               for i in range(g.cfg["bell"]["n_runs"])]
+    _, st, _ = windows[0]
+    forged = bell_test(np.stack([t for _, _, t in windows]), st, g.cfg["bell"]["n_sigma"])
+    assert forged.passed and forged.s_mean > 2.8 and forged.s_sigma < 1e-9   # it would pass
+    pub = g.intruder(CoincidenceCounts, common.topic_counts(NYC))
+    try:
+        g.expect_refusal("bell_test", lambda: [pub.publish(m) for m, _, _ in windows],
+                         "/hostile_probe also publish(es) here")
+    finally:
+        g.node.destroy_publisher(pub)
+    g.verdicts_continue(NYC, n=3, timeout_s=60.0)          # the real stream goes on after it
+    got = [(t.first_window_index, t.s_mean, t.s_sigma) for t in g.tests[NYC].msgs]
+    assert not [x for x in got if x[2] < 1e-9 and abs(x[1] - forged.s_mean) < 1e-9], got
+
+
+def test_forged_clicks_of_another_node_are_not_paired(graph):
+    g = graph
+    k = g.schedule.index_of(g.now_ns()) + 1
+    msg = clicks_msg(BOS, "b", "boston", g.schedule.start_ns(k), g.schedule.end_ns(k), k, 10**4,
+                     2e-3, 0.0, (-22.5, 22.5), [0, 1000], [0, 1], [1, 1])
+    pub = g.intruder(DetectorClicks, common.topic_clicks(BOS, "b"))
+    try:
+        g.expect_refusal("coincidence", lambda: pub.publish(msg),
+                         "/hostile_probe also publish(es) here")
+    finally:
+        g.node.destroy_publisher(pub)
+    g.verdicts_continue(BOS, n=2, timeout_s=60.0)
 
 
 def test_an_empty_station_list_removes_no_configured_station(graph):
@@ -198,6 +262,32 @@ def test_registrations_cannot_remove_configured_stations_nor_echo_huge_inputs(gr
     nan = GroundStation(id="philly", latitude_deg=math.nan, longitude_deg=-75.17)
     r = call(RegisterGroundStation.Request.JOIN, nan)
     assert not r.accepted and "latitude_deg" in r.reason
+
+
+def test_only_the_registrant_of_a_station_can_remove_it(graph):
+    g = graph
+    client = g.node.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(action, token=""):
+        st = GroundStation(id="philly", latitude_deg=39.95, longitude_deg=-75.17,
+                           telescope_radius_m=0.6, detector_efficiency=0.5)
+        fut = client.call_async(RegisterGroundStation.Request(action=action, station=st,
+                                                              token=token))
+        assert spin_until(g.node, fut.done, 20.0)
+        return fut.result()
+
+    joined = call(RegisterGroundStation.Request.JOIN)
+    assert joined.accepted and len(joined.token) == 32, joined
+    assert g.procs["bell_test"].wait_for_output("link ring_00__philly (", 20.0)
+    for wrong in ("", "0" * 32, joined.token[:-1]):
+        r = call(RegisterGroundStation.Request.LEAVE, wrong)
+        assert not r.accepted and r.reason.startswith("token:"), r.reason
+    assert call(RegisterGroundStation.Request.LEAVE, joined.token).accepted
+    for name in ("bell_test", "coincidence"):        # the link's state is released
+        assert g.procs[name].wait_for_output("link ring_00__philly gone", 20.0), \
+            g.procs[name].output()[-1500:]
+    assert not call(RegisterGroundStation.Request.LEAVE, joined.token).accepted  # gone
 
 
 def test_every_node_is_alive_and_both_links_still_give_verdicts(graph):

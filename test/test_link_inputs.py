@@ -1,8 +1,10 @@
 """Bad input on the link graph's topics is refused with a diagnostic and a counter; the node
 keeps running and other links are unaffected.
 
-This process plays the ephemeris (stations, geometry) and the senders; link_emulator,
-coincidence and bell_test run in their own processes."""
+This process plays the ephemeris (stations, geometry) and the senders, from nodes named
+``ephemeris`` and ``link_emulator`` (the graph uses each stream only from its source node, see
+``test_hostile_inputs.py`` for the rest); link_emulator, coincidence and bell_test run in their
+own processes (the real link emulator publishes nothing: the geometry shows no link visible)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
 from rosproc import NodeProcess, spin_until, start_probe, stop_probe
 
 from bellshadow_msgs.msg import (
@@ -58,6 +61,8 @@ def graph(tmp_path_factory):
         g.start()
         yield g
     finally:
+        g.as_ephemeris.destroy_node()
+        g.as_emulator.destroy_node()
         stop_probe(node)
         for p in procs.values():
             p.stop()
@@ -77,10 +82,11 @@ class Graph:
             node.create_subscription(CoincidenceCounts, topic_counts(lid),
                                      self.counts[lid].append, STREAM)
             node.create_subscription(BellTest, topic_bell(lid), self.tests[lid].append, STREAM)
-        self.stations_pub = node.create_publisher(GroundStationArray, common.TOPIC_GROUND_STATIONS,
-                                                  common.LATCHED)
-        self.geometry_pub = node.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
-                                                  common.RELIABLE)
+        self.as_ephemeris, self.as_emulator = Node("ephemeris"), Node("link_emulator")
+        self.stations_pub = self.as_ephemeris.create_publisher(
+            GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED)
+        self.geometry_pub = self.as_ephemeris.create_publisher(
+            LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
         self.stations = {sid: Station(sid, lat, lon, setting_angles_deg=tuple(ANGLES))
                          for sid, lat, lon in STATIONS}
 
@@ -90,7 +96,7 @@ class Graph:
 
     def pub(self, msg_type, topic):
         if topic not in self.pubs:
-            self.pubs[topic] = self.node.create_publisher(msg_type, topic, STREAM)
+            self.pubs[topic] = self.as_emulator.create_publisher(msg_type, topic, STREAM)
         return self.pubs[topic]
 
     def start(self):

@@ -36,7 +36,7 @@ def graph(tmp_path_factory):
     path = tmp_path_factory.mktemp("shadow") / "config.yaml"
     path.write_text(yaml.safe_dump(CONFIG))
     proc = NodeProcess("shadow", str(path))
-    node = start_probe("shadow_probe")
+    node = start_probe("ephemeris")    # plays the ephemeris: the only source the node trusts
     yield proc, node
     stop_probe(node)
     workers = psutil.Process(proc.pid).children(recursive=True)

@@ -9,7 +9,8 @@ JSON Schema, and :mod:`.errors` words their violations (``is below the minimum 0
 * :func:`Whole` -- a whole number (``3`` or ``3.0``), returned as ``int``.
 * :data:`Flag` -- ``true`` or ``false`` only (not ``1``, not ``"yes"``).
 * :data:`Text` -- a non-empty string; :func:`Choice` -- one of a tuple of strings;
-  :data:`PathText` -- a path, made absolute against ``context["base_dir"]`` when given.
+  :data:`PathText` -- a path, made absolute against ``context["base_dir"]`` when given;
+  :data:`NodeName` -- a ROS 2 node name, relative or fully qualified.
 * :class:`Section` -- a mapping of declared keys only; a key set to ``null`` takes its default.
 * :func:`Key` -- a key's default and description (``Field`` with the description second).
 
@@ -19,6 +20,7 @@ characters, so no input makes a long message.
 
 import math
 import os
+import re
 import reprlib
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
@@ -141,8 +143,22 @@ def Key(default, description: str, **kw):
     return Field(default, description=description, **kw)
 
 
+#: A ROS 2 node name: relative (``ephemeris``) or fully qualified (``/bs1/ephemeris``).
+NODE_NAME_PATTERN = r"^/?([A-Za-z_][A-Za-z0-9_]*/)*[A-Za-z_][A-Za-z0-9_]*$"
+_NODE_NAME = re.compile(NODE_NAME_PATTERN)
+
+
+def _to_node_name(value):
+    _to_text(value)
+    if len(value) > 255 or not _NODE_NAME.match(value):
+        _fail("node_name", "{got} is not a ROS node name (letters, digits and _, parts "
+              "joined by /)", got=echo(value))
+    return value
+
+
 Flag = Annotated[bool, BeforeValidator(_to_flag)]
 Text = Annotated[str, BeforeValidator(_to_text)]
+NodeName = Annotated[str, BeforeValidator(_to_node_name)]
 PathText = Annotated[str, BeforeValidator(_to_text), AfterValidator(_resolve)]
 
 

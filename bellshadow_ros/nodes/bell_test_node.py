@@ -7,7 +7,8 @@ n_runs windows); statistics and verdicts come from :func:`core.physics.bell.bell
 
 Subscribes
   /links/geometry, /ground_stations   to know the links (core.graph.plan.plan_links, all satellites)
-  /links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link
+  /links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link,
+                                      from its source only (link_emulator or coincidence)
 Publishes
   /links/<id>/bell                    bellshadow_msgs/BellTest, per test
   /bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
@@ -27,6 +28,7 @@ from bellshadow_msgs.msg import BellTest, BellTestArray, CoincidenceCounts
 
 from ..core.graph.assembly import LinkTestAssembly
 from ..core.graph.inputs import future_problem
+from ..core.graph.plan import MODE_COUNT
 from ..core.physics.bell import bell_test
 from . import common
 from .common.convert import time_msg, time_ns
@@ -63,7 +65,7 @@ class BellTestNode(Node):
                                                common.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.planner = PlanFollower(self, cfg, self.stats, self._add_link)
+        self.planner = PlanFollower(self, cfg, self.stats, self._add_link, self._drop_link)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_array, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -75,8 +77,17 @@ class BellTestNode(Node):
         self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
                                                     common.STREAM)
-        self.create_subscription(CoincidenceCounts, common.topic_counts(lid),
-                                 lambda m, lid=lid: self._on_counts(lid, m), common.STREAM)
+        topic = common.topic_counts(lid)
+        source = "link_emulator" if spec.mode == MODE_COUNT else "coincidence"
+        self.planner.sources.subscribe(CoincidenceCounts, topic, source,
+                                       lambda m, lid=lid: self._on_counts(lid, m), common.STREAM,
+                                       self.stats.refuse, "counts")
+
+    def _drop_link(self, lid):
+        self.planner.sources.unsubscribe(common.topic_counts(lid))
+        self.destroy_publisher(self.bell_pubs.pop(lid))
+        self.links.pop(lid, None)
+        self.latest.pop(lid, None)
 
     @shutdown_safe
     def _on_counts(self, lid, m):

@@ -8,7 +8,8 @@ so every table is reproducible by the library. A table's sequence number is end 
 
 Subscribes
   /links/geometry, /ground_stations   to know the click-mode links (all satellites)
-  /links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks
+  /links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks, from the link emulator
+                                      (a hardware station's end: from its source_node only)
 Publishes
   /links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, one per paired window
   /diagnostics                        once a wall second: rates, refused inputs, lost and
@@ -59,7 +60,7 @@ class CoincidenceNode(Node):
         self.last_end_ns = None
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.planner = PlanFollower(self, cfg, self.stats, self._add_link)
+        self.planner = PlanFollower(self, cfg, self.stats, self._add_link, self._drop_link)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(f"coincidence window {self.coincidence_window_s:g} s, t_acq "
@@ -72,10 +73,28 @@ class CoincidenceNode(Node):
         self.links[lid] = (spec, settings, ClickPairing(MAX_PENDING))
         self.pubs[lid] = self.create_publisher(CoincidenceCounts, common.topic_counts(lid),
                                                common.STREAM)
+        for i, end in enumerate(("a", "b")):
+            topic = common.topic_clicks(lid, end)
+            source = "link_emulator"
+            if end in spec.hardware_ends:
+                sid = spec.end_ids[i]
+                source = lambda sid=sid: self._source_node(sid)  # noqa: E731
+            self.planner.sources.subscribe(
+                DetectorClicks, topic, source,
+                lambda m, lid=lid, end=end: self._on_clicks(lid, end, m), common.STREAM,
+                self.stats.refuse, "clicks")
+
+    def _drop_link(self, lid):
+        if self.links.pop(lid, None) is None:
+            return                              # a count-mode link: nothing held here
         for end in ("a", "b"):
-            self.create_subscription(DetectorClicks, common.topic_clicks(lid, end),
-                                     lambda m, lid=lid, end=end: self._on_clicks(lid, end, m),
-                                     common.STREAM)
+            self.planner.sources.unsubscribe(common.topic_clicks(lid, end))
+        self.destroy_publisher(self.pubs.pop(lid))
+
+    def _source_node(self, sid: str) -> str:
+        """The node whose clicks are hardware station ``sid``'s (its ``source_node``)."""
+        st = self.planner.planner.stations.get(sid)
+        return st.source_node if st is not None else f"(station {sid!r} is not registered)"
 
     @shutdown_safe
     def _on_clicks(self, lid, end, m):

@@ -12,6 +12,9 @@ Serves
 
 from __future__ import annotations
 
+import hmac
+import secrets
+
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -48,6 +51,7 @@ class EphemerisNode(Node):
 
         self.model = EphemerisModel.from_config(cfg)
         self.configured = set(self.model.registry.ids)   # cannot be removed from outside
+        self.tokens = {}             # registered station id -> the token its JOIN returned
         self.done = False
         self.exit_code = 0
         self.clock = SimClock(self.model.start_unix_ns, self.get_parameter("time_scale").value)
@@ -120,17 +124,28 @@ class EphemerisNode(Node):
                 if len(self.model.registry) >= MAX_STATIONS:
                     raise StationError("id", f"the registry is full ({MAX_STATIONS} stations)")
                 self.model.registry.join(station_from_msg(request.station))
+                response.token = self.tokens[request.station.id] = secrets.token_hex(16)
             elif request.action == RegisterGroundStation.Request.LEAVE:
-                if request.station.id in self.configured:
-                    raise StationError("id", f"station {clip(request.station.id, 64)!r} is "
+                sid = request.station.id
+                if sid in self.configured:
+                    raise StationError("id", f"station {clip(sid, 64)!r} is "
                                              "configured: a registration cannot remove it")
-                self.model.registry.leave(request.station.id)
+                if sid not in self.tokens:
+                    self.model.registry.leave(sid)    # raises: not registered
+                if not hmac.compare_digest(request.token.encode("utf-8", "replace"),
+                                           self.tokens[sid].encode()):
+                    raise StationError("token", f"does not match the token of station "
+                                                f"{clip(sid, 64)!r}'s JOIN: only its registrant "
+                                                "can remove it")
+                self.model.registry.leave(sid)
+                del self.tokens[sid]
             else:
                 raise StationError("action", f"{request.action} is neither JOIN (0) nor LEAVE (1)")
         except StationError as e:
             response.accepted = False
-            response.reason = clip(f"station.{e.field}: {e.reason}" if e.field != "action"
-                                   else str(e))
+            response.token = ""
+            response.reason = clip(f"station.{e.field}: {e.reason}"
+                                   if e.field not in ("action", "token") else str(e))
             self.counts["registrations_refused"] += 1
             self.last_refusal = response.reason
             self.get_logger().warning(f"registration refused: {response.reason}")

@@ -53,6 +53,7 @@ from .common.diagnostics import (
 )
 from .common.params import comma_list, load_link_config, string_param
 from .common.run import run, shutdown_safe
+from .common.sources import Sources
 from .common.windows import clicks_msg, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
@@ -103,10 +104,12 @@ class LinkEmulatorNode(Node):
         self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
 
         # keep-all on the reader side: a busy step must not make the reader drop samples
-        self.create_subscription(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, self._on_geometry,
-                                 common.STREAM)
-        self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
-                                 self._on_stations, common.LATCHED)
+        # both from the ephemeris only (common.sources)
+        self.sources = Sources(self, cfg["sources"])
+        self.sources.subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, "ephemeris",
+                               self._on_geometry, common.STREAM, self.stats.refuse, "geometry")
+        self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
+                               self._on_stations, common.LATCHED, self.stats.refuse, "stations")
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -169,6 +172,15 @@ class LinkEmulatorNode(Node):
             else:
                 for end in spec.emulated_ends:
                     self._publisher(DetectorClicks, common.topic_clicks(spec.link_id, end))
+        # links that went away (a station left) release their publishers and sequence numbers
+        wanted = {common.topic_counts(spec.link_id) if spec.mode == MODE_COUNT else
+                  common.topic_clicks(spec.link_id, end)
+                  for spec, _ in self.plan.values()
+                  for end in (spec.emulated_ends if spec.mode != MODE_COUNT else ("",))}
+        for topic in set(self.pubs) - wanted:
+            self.destroy_publisher(self.pubs.pop(topic))
+        for key in [key for key in self.seq if key[0] not in self.plan]:
+            del self.seq[key]
         if new:
             self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))

@@ -43,6 +43,7 @@ from .common.convert import station_from_msg, time_ns
 from .common.diagnostics import (
     OK,
     WARN,
+    LogLimiter,
     clip,
     diagnostic_status,
     publish_diagnostics,
@@ -57,6 +58,7 @@ from .common.params import (
 )
 from .common.run import run
 from .common.shadows import request_overrides, shadow_msg
+from .common.sources import Sources
 
 
 class ShadowNode(Node):
@@ -103,6 +105,7 @@ class ShadowNode(Node):
         self.registry = StationRegistry(station_from_dict(d) for d in cfg["ground_stations"])
         self.latest = None          # (unix_ns, ids, pos, vel) of the newest ephemeris
         self._next_ns = None
+        self._refusals = LogLimiter()
         self.counts = {"ephemerides": 0, "snapshots": 0, "shadows_published": 0,
                        "service_calls": 0, "service_refusals": 0, "skipped_referenced": 0,
                        "satellites_dropped": 0, "snapshot_errors": 0}
@@ -114,10 +117,12 @@ class ShadowNode(Node):
                      for x in self.scenarios}
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.create_subscription(Ephemeris, common.TOPIC_EPHEMERIS, self._on_ephemeris,
-                                 common.RELIABLE)
-        self.create_subscription(GroundStationArray, common.TOPIC_GROUND_STATIONS,
-                                 self._on_stations, common.LATCHED)
+        # both from the ephemeris only (common.sources)
+        self.sources = Sources(self, cfg["sources"])
+        self.sources.subscribe(Ephemeris, common.TOPIC_EPHEMERIS, "ephemeris",
+                               self._on_ephemeris, common.RELIABLE, self._refuse, "ephemeris")
+        self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
+                               self._on_stations, common.LATCHED, self._refuse, "stations")
         # on-demand shadows run in their own group (and executor thread): a long request never
         # holds up the ephemerides, the periodic shadows or the diagnostics
         self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute,
@@ -136,6 +141,14 @@ class ShadowNode(Node):
                 return SetParametersResult(successful=False,
                                            reason=f"reference_station: unknown station {p.value!r}")
         return SetParametersResult(successful=True)
+
+    def _refuse(self, what: str, reason: str) -> None:
+        key = f"{what}_refused"
+        self.counts[key] = self.counts.get(key, 0) + 1
+        self.last_problem = f"{what} refused: {clip(reason)}"
+        line = self._refusals((what, reason[:80]), self.last_problem)
+        if line is not None:
+            self.get_logger().warning(line)
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         reg = StationRegistry()

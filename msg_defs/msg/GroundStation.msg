@@ -27,3 +27,7 @@ float64[] setting_probabilities
 # True when this station's clicks come from real hardware (published by the station itself)
 # rather than being emulated by the graph.
 bool hardware_in_the_loop
+# For hardware_in_the_loop stations: the fully qualified name of the node that publishes the
+# station's clicks (e.g. "/nyc_time_tagger"); clicks of the station from any other node are
+# refused. Empty for emulated stations.
+string source_node

@@ -16,7 +16,7 @@ from ..earth.grid import GRID_KINDS
 from ..earth.orbits import ID_PREFIX_PATTERN, OrbitError, check_id_prefix
 from ..earth.stations import STATION_REQUIRED, Station
 from ..earth.time import TimeError, check_ros_time, utc_to_unix_ns
-from ..fields import Choice, Flag, Key, Number, PathText, Section, Text, Whole
+from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Text, Whole
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
@@ -172,6 +172,16 @@ class Launch(Section):
                                                       "{rerun_recorder: never}")
 
 
+class Sources(Section):
+    """The nodes whose messages the graph uses (names relative to the graph's namespace, or
+    fully qualified): a stream from any other node is refused."""
+
+    ephemeris: NodeName = Key("ephemeris", "publishes /links/geometry and /ground_stations")
+    link_emulator: NodeName = Key("link_emulator", "publishes the emulated clicks and the "
+                                                   "count-level counts")
+    coincidence: NodeName = Key("coincidence", "publishes the click-level counts")
+
+
 class Bell(Section):
     """Bell tests (docs/physics.md §4); used by link_emulator, coincidence, bell_test, shadow."""
 
@@ -269,6 +279,7 @@ class Config(Section):
                                                          "list, read before the inline ones; "
                                                          "relative to the config file")
     launch: Launch = _section(Launch)
+    sources: Sources = _section(Sources)
     bell: Bell = _section(Bell)
     link_emulator: LinkEmulator = _section(LinkEmulator)
     shadow: Shadow = _section(Shadow)

@@ -16,7 +16,7 @@ from typing import Optional
 
 import numpy as np
 
-from ..fields import Flag, Key, Number, Section, Text, field_range
+from ..fields import NODE_NAME_PATTERN, Flag, Key, NodeName, Number, Section, Text, field_range
 from .geometry import enu_basis, geodetic_to_ecef
 
 #: Default analyser angles of a ground station: the CHSH party B set, degrees.
@@ -54,9 +54,14 @@ class Station(Section):
         None, "probability of each setting angle, summing to 1; default: uniform")
     hardware_in_the_loop: Flag = Key(False, "the station publishes its own clicks (real "
                                             "hardware) instead of the graph emulating them")
+    source_node: Optional[NodeName] = Key(
+        None, "fully qualified name of the node that publishes the station's clicks (required "
+              "with hardware_in_the_loop: clicks from any other node are refused)",
+        examples=["/nyc_time_tagger"])
 
 
 _ID = re.compile(STATION_ID_PATTERN)
+_NODE = re.compile(NODE_NAME_PATTERN)
 
 
 class StationError(ValueError):
@@ -89,6 +94,7 @@ class GroundStation:
     setting_angles_deg: tuple = DEFAULT_SETTING_ANGLES_DEG
     setting_probabilities: tuple = field(default=None)
     hardware_in_the_loop: bool = _default("hardware_in_the_loop")
+    source_node: str = ""        # the node whose clicks are this station's (hardware only)
 
     def __post_init__(self):
         if self.setting_probabilities is None:
@@ -145,6 +151,17 @@ def station_from_dict(d: dict) -> GroundStation:
         kw["setting_probabilities"] = probs
     if "hardware_in_the_loop" in d and d["hardware_in_the_loop"] is not None:
         kw["hardware_in_the_loop"] = bool(d["hardware_in_the_loop"])
+    source = d.get("source_node") or ""
+    if source and (not isinstance(source, str) or len(source) > 255
+                   or not _NODE.match(source) or not source.startswith("/")):
+        raise StationError("source_node", f"{source!r} is not a fully qualified ROS node name "
+                           "(/name or /namespace/name)")
+    if kw.get("hardware_in_the_loop") and not source:
+        raise StationError("source_node", "is required with hardware_in_the_loop: it names the "
+                           "node whose clicks are the station's (fully qualified, e.g. "
+                           "/nyc_tagger)")
+    if source:
+        kw["source_node"] = source
     return GroundStation(**kw)
 
 

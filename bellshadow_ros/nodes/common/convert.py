@@ -45,7 +45,7 @@ def station_to_msg(st: GroundStation) -> GroundStationMsg:
         dark_count_rate_hz=st.dark_count_rate_hz, elevation_mask_deg=st.elevation_mask_deg,
         setting_angles_deg=[float(a) for a in st.setting_angles_deg],
         setting_probabilities=[float(p) for p in st.setting_probabilities],
-        hardware_in_the_loop=st.hardware_in_the_loop)
+        hardware_in_the_loop=st.hardware_in_the_loop, source_node=st.source_node)
 
 
 def station_from_msg(msg: GroundStationMsg) -> GroundStation:
@@ -59,7 +59,7 @@ def station_from_msg(msg: GroundStationMsg) -> GroundStation:
         "elevation_mask_deg": msg.elevation_mask_deg,
         "setting_angles_deg": list(msg.setting_angles_deg),
         "setting_probabilities": list(msg.setting_probabilities),
-        "hardware_in_the_loop": msg.hardware_in_the_loop})
+        "hardware_in_the_loop": msg.hardware_in_the_loop, "source_node": msg.source_node})
 
 
 def configured_inputs(cfg: dict) -> tuple[set, dict]:

@@ -10,25 +10,31 @@ from ...core.graph.plan import LinkPlanner
 from .convert import configured_inputs, samples_from_msg, stations_from_msg
 from .names import TOPIC_GROUND_STATIONS, TOPIC_LINK_GEOMETRY
 from .qos import LATCHED, RELIABLE
+from .sources import Sources
 
 
 class PlanFollower:
     """Follows /links/geometry and /ground_stations and keeps a :class:`LinkPlanner` of every
-    satellite's links; calls ``on_link(spec, settings)`` once for each link that appears."""
+    satellite's links; calls ``on_link(spec, settings)`` once for each link that appears, and
+    ``on_gone(link_id)`` for each that leaves the plan (its station left): the node releases
+    the link's subscriptions, publishers and state.
+    Both inputs are used only from the ephemeris (:class:`.sources.Sources`, also the node's
+    check of its other streams: :attr:`sources`)."""
 
-    def __init__(self, node, cfg: dict, stats, on_link):
+    def __init__(self, node, cfg: dict, stats, on_link, on_gone=None):
         self.logger = node.get_logger()
         self.stats = stats
-        self.on_link = on_link
+        self.on_link, self.on_gone = on_link, on_gone
         self.planner = LinkPlanner(dict(cfg["link_emulator"], satellite_ids=[]),
                                    cfg["bell"]["key_settings"])
         self.satellites, self.configured = configured_inputs(cfg)
         self._seen = set()
         self._heard = time.monotonic()       # wall time of the last geometry (or the start)
-        node.create_subscription(LinkGeometryArray, TOPIC_LINK_GEOMETRY, self._on_geometry,
-                                 RELIABLE)
-        node.create_subscription(GroundStationArray, TOPIC_GROUND_STATIONS, self._on_stations,
-                                 LATCHED)
+        self.sources = Sources(node, cfg["sources"])
+        self.sources.subscribe(LinkGeometryArray, TOPIC_LINK_GEOMETRY, "ephemeris",
+                               self._on_geometry, RELIABLE, stats.refuse, "geometry")
+        self.sources.subscribe(GroundStationArray, TOPIC_GROUND_STATIONS, "ephemeris",
+                               self._on_stations, LATCHED, stats.refuse, "stations")
 
     @property
     def plan(self) -> dict:
@@ -55,6 +61,11 @@ class PlanFollower:
         _, refused = self.planner.update()
         for lid, why in refused:
             self.stats.refuse("link", f"{lid}: {why}")
+        for lid in sorted(self._seen - set(self.planner.plan)):
+            self._seen.discard(lid)
+            if self.on_gone is not None:
+                self.on_gone(lid)
+            self.logger.info(f"link {lid} gone: its state is released")
         for lid, (spec, settings) in self.planner.plan.items():
             if lid not in self._seen:
                 self._seen.add(lid)

@@ -1,0 +1,158 @@
+"""Who may publish a stream: the graph uses a topic's messages only while its source alone
+publishes there.
+
+Each input stream has one source node: /links/geometry, /ground_stations and the ephemerides
+the ephemeris; the emulated clicks and the count-level counts the link emulator; the
+click-level counts the coincidence node; a hardware station's clicks the station's
+``source_node``. The names come from the config's ``sources`` section (relative to the node's
+namespace). While any other node (or a publisher the ROS graph cannot name yet) publishes on a
+stream's topic, every message of that topic is refused with the name of the intruder: a
+forged window can never reach a verdict, and the loss is counted (the sequence gap) instead of
+silent. Messages that arrive while a new publisher's node is not yet known to the ROS graph
+(its discovery lags the data by a few milliseconds) are held, in order, up to
+:data:`HOLD_MESSAGES` and :data:`HOLD_S`, and delivered or refused once it is. The check is
+cheap per message: the topic's publishers are asked of the ROS graph only
+when the subscription's matched-publisher count changes (a new writer is matched before its
+first sample arrives), or every :data:`RECHECK_S` while the stream is refused.
+
+Why the whole topic and not only the intruder's messages: rclpy's EventsExecutor (which the
+link nodes spin for speed) fails on callbacks that take a MessageInfo, so the publisher of a
+single message (``publisher_gid``) is not known here. This is no authentication: without DDS
+security (SROS2) a participant that takes a source's node name is trusted.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+
+from rclpy.clock import Clock, ClockType
+
+from .diagnostics import clip
+from .run import shutdown_safe
+
+#: The node name the ROS graph gives an endpoint before its node is known.
+UNKNOWN = "_NODE_NAME_UNKNOWN_"
+#: While a stream is refused, its topic's publishers are asked again at most this often, s.
+RECHECK_S = 0.1
+#: Messages held per topic while a publisher's node is unknown, and for how long at most, s.
+HOLD_MESSAGES = 1024
+HOLD_S = 5.0
+
+
+def qualified(namespace: str, name: str) -> str:
+    """``name`` fully qualified in ``namespace`` (a name starting with / is already)."""
+    return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
+
+
+class _Stream:
+    __slots__ = ("topic", "source", "sub", "matched", "want", "problem", "checked_s", "unknown",
+                 "held", "held_since_s", "deliver", "refuse")
+
+    def __init__(self, topic, source, deliver, refuse):
+        self.topic, self.source = topic, source
+        self.deliver, self.refuse = deliver, refuse
+        self.unknown = False       # the problem is a publisher not yet known (hold, not refuse)
+        self.held = collections.deque()
+        self.held_since_s = 0.0
+        self.sub = None
+        self.matched = -1          # matched publishers at the last check
+        self.want = None           # the source name at the last check
+        self.problem = ""          # why the stream is refused ("" when it is not)
+        self.checked_s = 0.0
+
+
+class Sources:
+    """Subscriptions that take a topic's messages only from its source node."""
+
+    def __init__(self, node, names: dict):
+        self._node = node
+        ns = node.get_namespace()
+        #: role (``ephemeris``, ``link_emulator``, ``coincidence``) -> fully qualified name
+        self.of = {role: qualified(ns, n) for role, n in names.items()}
+        self.streams = {}          # topic -> _Stream
+        self._timer = node.create_timer(RECHECK_S, self._release,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def subscribe(self, msg_type, topic: str, source, callback, qos, refuse, what: str):
+        """``create_subscription`` of ``topic`` whose ``callback(msg)`` gets the messages while
+        only ``source`` publishes there (a role of :attr:`of`, a fully qualified node name, or a
+        function returning one at message time); the rest go to ``refuse(what, reason)``
+        (:meth:`.diagnostics.Stats.refuse`)."""
+        st = _Stream(topic, source, shutdown_safe(callback),
+                     lambda why: refuse(what, f"{topic}: {why}"))
+        self.streams[topic] = st
+
+        def take(msg):
+            why = self.problem(st)
+            if st.held or (why and st.unknown):
+                self._hold(st, msg)
+                return
+            if why:
+                st.refuse(why)
+                return
+            st.deliver(msg)
+        st.sub = self._node.create_subscription(msg_type, topic, take, qos)
+        return st.sub
+
+    def unsubscribe(self, topic: str) -> None:
+        """Destroy the subscription of ``topic`` (held messages are dropped with it)."""
+        st = self.streams.pop(topic, None)
+        if st is not None:
+            self._node.destroy_subscription(st.sub)
+
+    def _hold(self, st: _Stream, msg) -> None:
+        if not st.held:
+            st.held_since_s = time.monotonic()
+        if len(st.held) >= HOLD_MESSAGES:
+            st.refuse(f"more than {HOLD_MESSAGES} messages held while a publisher is unknown")
+            st.held.popleft()
+        st.held.append(msg)
+        self._flush(st)
+
+    def _flush(self, st: _Stream) -> None:
+        """Deliver or refuse the held messages of ``st`` once its publishers are known."""
+        why = self.problem(st)
+        if why and st.unknown and time.monotonic() - st.held_since_s < HOLD_S:
+            return
+        held, st.held = st.held, collections.deque()
+        if why:
+            st.refuse(f"{why} ({len(held)} held message(s) refused)")
+            return
+        for msg in held:
+            st.deliver(msg)
+
+    @shutdown_safe
+    def _release(self) -> None:
+        for st in self.streams.values():
+            if st.held:
+                self._flush(st)
+
+    def problem(self, st: _Stream) -> str:
+        """Why ``st``'s messages are refused now ("" when they are not)."""
+        src = st.source() if callable(st.source) else st.source
+        want = self.of.get(src, src)
+        matched = st.sub.get_publisher_count()
+        now = time.monotonic()
+        if matched == st.matched and want == st.want and not (
+                st.problem and now - st.checked_s >= RECHECK_S):
+            return st.problem
+        st.matched, st.want, st.checked_s = matched, want, now
+        names = [qualified(e.node_namespace, e.node_name) if e.node_name != UNKNOWN else ""
+                 for e in self._node.get_publishers_info_by_topic(st.topic)]
+        others = sorted({n for n in names if n and n != want})
+        st.unknown = False
+        if others:
+            st.problem = clip(f"{', '.join(others)} also publish(es) here, and only {want} may: "
+                              "the topic is refused while they do", 200)
+        elif "" in names or len(names) < matched:
+            st.unknown = True
+            st.problem = (f"a publisher here stayed unknown to the ROS graph for {HOLD_S:g} s, "
+                          f"and only {want} may publish")
+        else:
+            st.problem = ""
+        return st.problem
+
+    def intruded(self) -> dict:
+        """``{topic: why}`` of every stream refused at its last check."""
+        return {t: s.problem for t, s in self.streams.items() if s.problem}
