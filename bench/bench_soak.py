@@ -29,13 +29,14 @@ import yaml
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def soak_config(tmp: str, minutes: float, time_scale: float, memory_limit: str) -> str:
+def soak_config(tmp: str, minutes: float, time_scale: float, memory_limit: str,
+                mode: str = "auto") -> str:
     with open(os.path.join(ROOT, "config", "default.yaml"), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
     cfg["ground_stations_file"] = os.path.join(ROOT, "config", cfg["ground_stations_file"])
     cfg["time"].update(time_scale=time_scale, duration_s=minutes * 60.0 * time_scale + 60.0)
     cfg["constellation"]["synthetic"][0].update(n_satellites=10)
-    cfg["recorder"].update(mode="auto", rrd_path=os.path.join(tmp, "soak.rrd"),
+    cfg["recorder"].update(mode=mode, rrd_path=os.path.join(tmp, "soak.rrd"),
                            server_memory_limit=memory_limit)
     path = os.path.join(tmp, "soak.yaml")
     with open(path, "w", encoding="utf-8") as f:
@@ -63,9 +64,12 @@ def main() -> int:
     ap.add_argument("--time-scale", type=float, default=10.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
     ap.add_argument("--server-memory-limit", default="256MiB")
+    ap.add_argument("--recorder-mode", default="auto", choices=("auto", "save", "serve"),
+                    help="where the recorder sends its recording (default auto: save and serve)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bellshadow-soak-") as tmp:
-        path = soak_config(tmp, args.minutes, args.time_scale, args.server_memory_limit)
+        path = soak_config(tmp, args.minutes, args.time_scale, args.server_memory_limit,
+                           args.recorder_mode)
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         log = open(os.path.join(tmp, "launch.log"), "w", encoding="utf-8")
         proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch", path],
@@ -91,7 +95,8 @@ def main() -> int:
                 except subprocess.TimeoutExpired:
                     os.killpg(proc.pid, signal.SIGKILL)
             log.close()
-        print(f"soak: 10-satellite ring, time scale {args.time_scale:g}, "
+        print(f"soak: 10-satellite ring, time scale {args.time_scale:g}, recorder "
+              f"{args.recorder_mode} (server memory limit {args.server_memory_limit}), "
               f"{(time.monotonic() - t0) / 60:.1f} wall min, RSS every {args.sample_s:g} s")
         worst = 0.0
         for name, s in sorted(samples.items()):

@@ -3,6 +3,12 @@
 Starts the same nodes as ``bellshadow launch CONFIG.yaml`` (the config's launch.nodes), each
 in its own process, on a ROS 2 installation (Jazzy or Kilted). Not used by the PyPI set-up,
 which has no ``launch`` package.
+
+Restarts follow the config's ``launch.restart`` / ``launch.restart_overrides`` as far as
+launch_ros can: a node whose policy is not ``never`` is respawned after any exit
+(``respawn``: launch_ros has no on-failure), 0.5 s later, at most 5 times. The ephemeris is
+never respawned here: a respawned one would start sim time again at ``start_utc``; only
+``bellshadow launch`` resumes it where it stopped.
 """
 
 import os
@@ -15,13 +21,23 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 
+def _respawn(launch: dict, name: str) -> bool:
+    if name == "ephemeris":
+        return False
+    policy = (launch.get("restart_overrides") or {}).get(name) or launch.get("restart") \
+        or "on-failure"
+    return policy != "never"
+
+
 def _nodes(context):
     config_file = LaunchConfiguration("config_file").perform(context)
     with open(config_file, encoding="utf-8") as f:
-        names = ((yaml.safe_load(f) or {}).get("launch") or {}).get("nodes") or ["ephemeris"]
+        launch = (yaml.safe_load(f) or {}).get("launch") or {}
+    names = launch.get("nodes") or ["ephemeris"]
     return [Node(package="bellshadow_ros", executable=name, name=name, output="screen",
                  parameters=[{"config_file": config_file,
-                              "use_sim_time": name != "ephemeris"}])
+                              "use_sim_time": name != "ephemeris"}],
+                 respawn=_respawn(launch, name), respawn_delay=0.5, respawn_max_retries=5)
             for name in names]
 
 

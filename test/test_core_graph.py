@@ -37,6 +37,15 @@ def test_assembly_sequence_gap_counts_lost_windows_and_restarts_the_test():
     assert out[-1].ready == (5, 6, 7)        # the test never spans the gap
 
 
+def test_windows_published_before_the_first_one_seen_are_counted_as_lost():
+    asm = LinkTestAssembly(n_runs=2)
+    r = asm.add(40, 7, KEY, 40)                # a restarted (or late) node: 7 windows unseen
+    assert r.lost == r.before_start == 7 and asm.windows_lost == 7 and r.ready is None
+    assert asm.add(41, 8, KEY, 41).ready == (40, 41)
+    assert "larger than its window index" in LinkTestAssembly(2).add(3, 4, KEY, 3).refused
+    assert LinkTestAssembly(2).add(5, 0, KEY, 5).lost == 0     # a stream seen from its start
+
+
 def test_assembly_refuses_a_sequence_that_runs_ahead_of_the_window_index():
     asm = LinkTestAssembly(n_runs=3)
     feed(asm, [(0, 0), (1, 1)])
@@ -47,11 +56,11 @@ def test_assembly_refuses_a_sequence_that_runs_ahead_of_the_window_index():
 
 def test_assembly_refuses_windows_from_the_past_and_sees_restarts():
     asm = LinkTestAssembly(n_runs=2)
-    feed(asm, [(5, 10), (6, 11)])
-    assert "window from the past" in asm.add(6, 12, KEY, 6).refused
-    r = asm.add(7, 0, KEY, 7)                # a later window, a smaller sequence: restarted
+    feed(asm, [(15, 10), (16, 11)])
+    assert "window from the past" in asm.add(16, 12, KEY, 16).refused
+    r = asm.add(17, 0, KEY, 17)              # a later window, a smaller sequence: restarted
     assert r.restarted and not r.lost and r.ready is None
-    assert asm.add(8, 1, KEY, 8).ready == (7, 8)
+    assert asm.add(18, 1, KEY, 18).ready == (17, 18)
 
 
 def test_assembly_settings_change_starts_a_new_test():

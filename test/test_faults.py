@@ -321,6 +321,13 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     text = run.text()
     assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
     assert len(re.findall(r"^\[launch\] restarted ", text, re.M)) == len(GRAPH), text
+    # every outage is counted where it shows: the link emulator's by bell_test (its sequence
+    # went back, the windows it missed are lost), bell_test's own by the restarted bell_test
+    # (windows published before the first it heard), the clock owner's by the link emulator
+    assert re.search(r"^\[bell_test\] .*ring_00__nyc: sequence restarted at window", text, re.M)
+    assert re.search(r"^\[bell_test\] .*ring_00__nyc: \d+ window\(s\) were published before "
+                     r"the first this node heard", text, re.M), text
+    assert re.search(r"^\[link_emulator\] .*geometry gap", text, re.M), text
     assert "Traceback" not in text and "[FATAL]" not in text, text
 
     # Two recordings: the killed recorder's (no footer), the restarted one's (complete).

@@ -290,6 +290,36 @@ def test_only_the_registrant_of_a_station_can_remove_it(graph):
     assert not call(RegisterGroundStation.Request.LEAVE, joined.token).accepted  # gone
 
 
+def test_a_burst_of_a_thousand_registrations_gets_every_reply(graph):
+    g = graph
+    client = g.node.create_client(RegisterGroundStation, common.SERVICE_REGISTER,
+                                  qos_profile=common.SERVICE)
+    assert client.wait_for_service(timeout_sec=10.0)
+    join, leave = RegisterGroundStation.Request.JOIN, RegisterGroundStation.Request.LEAVE
+
+    def station(sid, lat):        # near the south pole: never under the pass of the test
+        return GroundStation(id=sid, latitude_deg=lat, longitude_deg=0.0, telescope_radius_m=0.6,
+                             detector_efficiency=0.5)
+
+    def burst(requests, timeout_s=120.0):
+        futs = [client.call_async(r) for r in requests]
+        assert spin_until(g.node, lambda: all(f.done() for f in futs), timeout_s), \
+            f"{sum(f.done() for f in futs)} of {len(futs)} replies"
+        return [f.result() for f in futs]
+
+    good = [station(f"burst_{i:03d}", -89.0) for i in range(50)]
+    bad = [station(f"bad_{i:03d}", 95.0) for i in range(950)]
+    replies = burst([RegisterGroundStation.Request(action=join, station=s) for s in good + bad])
+    assert all(r.accepted for r in replies[:50]), [r.reason for r in replies[:50]]
+    assert all(not r.accepted and r.reason.startswith("station.latitude_deg")
+               for r in replies[50:])
+    left = burst([RegisterGroundStation.Request(action=leave, station=s, token=r.token)
+                  for s, r in zip(good, replies)])
+    assert all(r.accepted for r in left), [r.reason for r in left if not r.accepted]
+    assert g.procs["bell_test"].wait_for_output("link ring_00__burst_049 gone", 60.0)
+    g.verdicts_continue(NYC)
+
+
 def test_every_node_is_alive_and_both_links_still_give_verdicts(graph):
     g = graph
     g.verdicts_continue(NYC)

@@ -269,7 +269,7 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
     # three good consecutive windows give a test equal to the library's
     tables = []
     for i, k in enumerate((40, 41, 42)):
-        m, table, settings = g.counts_window(k, 10 + i, rng)
+        m, table, settings = g.counts_window(k, i, rng)     # the stream's first windows
         pub.publish(m)
         tables.append(table)
     assert spin_until(g.node, lambda: g.tests[DC], 20.0)
@@ -279,12 +279,12 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
     assert t.passed == bool(ref.passed) and t.first_window_index == 40
 
     # a window from the past (at or before one already seen) is refused
-    m, _, _ = g.counts_window(41, 13, rng)
+    m, _, _ = g.counts_window(41, 3, rng)
     g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
-    m, _, _ = g.counts_window(42, 12, rng)
+    m, _, _ = g.counts_window(42, 2, rng)
     g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
     # a gap in sequence numbers is reported as lost windows, never merged
-    m, _, _ = g.counts_window(50, 20, rng)
+    m, _, _ = g.counts_window(50, 10, rng)
     pub.publish(m)
     assert g.procs["bell_test"].wait_for_output("7 window(s) lost", 20.0)
     assert spin_until(g.node, lambda: int(g.diags.get("bell_test: bell_test", {}).get(

@@ -118,7 +118,14 @@ class BellTestNode(Node):
             self.get_logger().warning(
                 f"{lid}: sequence restarted at window {m.window_index} (sequence "
                 f"{m.sequence}): its publisher restarted; the current test restarts")
-        if added.lost:
+        if added.before_start:
+            self.stats.add("windows_lost", added.lost)
+            self.stats.add("windows_before_start", added.before_start)
+            self.get_logger().warning(
+                f"{lid}: {added.before_start} window(s) were published before the first this "
+                f"node heard (sequence {m.sequence}): it restarted or started late; counted as "
+                "lost")
+        elif added.lost:
             self.stats.add("windows_lost", added.lost)
             self.stats.add("gaps")
             self.get_logger().warning(

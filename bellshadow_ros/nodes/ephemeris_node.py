@@ -70,7 +70,8 @@ class EphemerisNode(Node):
                                                   common.TOPIC_GROUND_STATIONS, common.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
-        self.create_service(RegisterGroundStation, common.SERVICE_REGISTER, self._on_register)
+        self.create_service(RegisterGroundStation, common.SERVICE_REGISTER, self._on_register,
+                            qos_profile=common.SERVICE)
         self.create_timer(1.0 / self.get_parameter("clock_rate_hz").value, self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_stations()

@@ -126,6 +126,7 @@ class ShadowNode(Node):
         # on-demand shadows run in their own group (and executor thread): a long request never
         # holds up the ephemerides, the periodic shadows or the diagnostics
         self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute,
+                            qos_profile=common.SERVICE,
                             callback_group=MutuallyExclusiveCallbackGroup())
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)

@@ -7,7 +7,10 @@ a new test; a smaller sequence number on a later window means its publisher rest
 current test restarts (with a schedule, the active windows between the last window before
 the restart and the first after it are counted as lost: the outage is visible).  A sequence
 number may not run ahead of the window index (more windows lost than windows passed:
-refused).  A test is ready every ``stride_runs`` runs once ``n_runs`` are held.
+refused).  The first window a link's assembly sees with sequence number s > 0 had s windows
+before it that this assembly never saw (its node restarted, or started late): they are
+counted as lost too (``Added.before_start``).  A test is ready every ``stride_runs`` runs once
+``n_runs`` are held.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ class Added(NamedTuple):
     restarted: bool = False    # its publisher restarted (sequence went back)
     lost: int = 0              # windows lost before it (sequence gap)
     ready: tuple | None = None  # the runs of a test that is now complete, oldest first
+    before_start: int = 0      # of ``lost``: windows published before the first one seen
 
 
 class LinkTestAssembly:
@@ -54,6 +58,14 @@ class LinkTestAssembly:
                                  " more windows lost than windows passed")
         restarted = self.last_seq is not None and sequence <= self.last_seq
         lost = 0
+        if self.last_index is None:               # the first window this assembly sees
+            if sequence > window_index:
+                return Added(refused=f"sequence {sequence} is larger than its window index "
+                                     f"{window_index}: more windows than the schedule has")
+            lost = before = int(sequence)
+            self.windows_lost += lost
+        else:
+            before = 0
         if restarted:
             # the publisher restarted: the active windows it did not publish are lost
             if self.schedule is not None:
@@ -77,4 +89,4 @@ class LinkTestAssembly:
         if len(self.runs) == self.n_runs and self.since_ready >= self.stride_runs:
             ready = tuple(self.runs)
             self.since_ready = 0
-        return Added(restarted=restarted, lost=lost, ready=ready)
+        return Added(restarted=restarted, lost=lost, ready=ready, before_start=before)

@@ -2,7 +2,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["CLOCK", "DIAGNOSTICS", "LATCHED", "RELIABLE", "STREAM"]
+__all__ = ["CLOCK", "DIAGNOSTICS", "LATCHED", "RELIABLE", "SERVICE", "STREAM"]
 
 #: Data that must not be lost (ephemerides, geometry, tests, shadows): reliable, volatile.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
@@ -20,5 +20,11 @@ CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: instead of losing windows (a KEEP_LAST history drops bursts of windows under load).
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+#: Services (registration, shadows on demand): a burst of requests is queued, not dropped (the
+#: rclpy default keeps the last 10). A client that sends bursts needs a deep queue for its replies
+#: too: ``create_client(..., qos_profile=SERVICE)``.
+SERVICE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4096,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 #: /diagnostics: the ROS default of a diagnostic publisher (keep last 10).
 DIAGNOSTICS = 10
