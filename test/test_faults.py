@@ -270,6 +270,13 @@ def alive(pid) -> bool:
 #: What each node logs once it is configured (its start-up line).
 READY = {"ephemeris": r"sim start ", "link_emulator": r"share ", "bell_test": r"n_runs ",
          "shadow": r"shadows \[", "rerun_recorder": r"recording to Rerun"}
+#: How bell_test counts the outage of a killed link emulator (its windows' sequence went back:
+#: the active windows it missed are lost) and its own (a restarted bell_test counts the windows
+#: published before the first it heard).
+OUTAGE_SEEN = {
+    "link_emulator": r"^\[bell_test\] .*ring_00__nyc: (sequence restarted|\d+ window\(s\) lost)",
+    "bell_test": r"^\[bell_test\] .*ring_00__nyc: \d+ window\(s\) were published before the "
+                 r"first this node heard"}
 #: The recorder first (its first recording is cut short early), the clock owner last.
 KILL_ORDER = ["rerun_recorder", "link_emulator", "bell_test", "shadow", "ephemeris"]
 
@@ -306,6 +313,9 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
         assert int(m.group(1)) != before[name]
         j, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)
         assert j is not None, run.text()
+        if name in OUTAGE_SEEN:      # the outage is counted downstream: windows lost
+            k, _ = run.wait_line(OUTAGE_SEEN[name], 60, after=i)
+            assert k is not None, (name, run.text())
         now = run.pids()
         for other in GRAPH:
             if other != name:
@@ -321,12 +331,7 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     text = run.text()
     assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
     assert len(re.findall(r"^\[launch\] restarted ", text, re.M)) == len(GRAPH), text
-    # every outage is counted where it shows: the link emulator's by bell_test (its sequence
-    # went back, the windows it missed are lost), bell_test's own by the restarted bell_test
-    # (windows published before the first it heard), the clock owner's by the link emulator
-    assert re.search(r"^\[bell_test\] .*ring_00__nyc: sequence restarted at window", text, re.M)
-    assert re.search(r"^\[bell_test\] .*ring_00__nyc: \d+ window\(s\) were published before "
-                     r"the first this node heard", text, re.M), text
+    # the clock owner's outage is counted by the link emulator (a geometry gap)
     assert re.search(r"^\[link_emulator\] .*geometry gap", text, re.M), text
     assert "Traceback" not in text and "[FATAL]" not in text, text
 

@@ -25,6 +25,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from bellshadow_msgs.msg import (
@@ -46,6 +47,7 @@ from .common.convert import configured_inputs, samples_from_msg, stations_from_m
 from .common.diagnostics import (
     OK,
     WARN,
+    LogLimiter,
     Stats,
     diagnostic_status,
     publish_diagnostics,
@@ -58,6 +60,7 @@ from .common.windows import clicks_msg, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
+READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
 
 
 class LinkEmulatorNode(Node):
@@ -98,6 +101,8 @@ class LinkEmulatorNode(Node):
         self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.pubs = {}               # topic -> publisher
+        self._new_topics = {}        # topic -> wall time it was created, until it has a reader
+        self._unsent = LogLimiter()
         self.seq = {}                # (link id, end or "counts") -> next sequence number
         self.last_k = None           # last window index processed
         self.visible_links = 0
@@ -188,7 +193,19 @@ class LinkEmulatorNode(Node):
     def _publisher(self, msg_type, topic):
         if topic not in self.pubs:
             self.pubs[topic] = self.create_publisher(msg_type, topic, common.STREAM)
+            self._new_topics[topic] = time.monotonic()
         return self.pubs[topic]
+
+    def _waiting_for_readers(self) -> bool:
+        """True while a newly planned link's topic has no reader yet (at most READER_WAIT_S
+        wall seconds): its first windows would go to nobody (the topics are volatile), so the
+        emulation waits and then catches up instead."""
+        now = time.monotonic()
+        for topic, since in list(self._new_topics.items()):
+            pub = self.pubs.get(topic)
+            if pub is None or pub.get_subscription_count() > 0 or now - since > READER_WAIT_S:
+                del self._new_topics[topic]
+        return bool(self._new_topics)
 
     # ------------------------------------------------------------------ windows
     def _sim_now_ns(self) -> int:
@@ -197,6 +214,8 @@ class LinkEmulatorNode(Node):
     @shutdown_safe
     def _step(self) -> None:
         if self.last_k is None or self.history.latest_ns is None or not self.plan:
+            return
+        if self._waiting_for_readers():
             return
         until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
@@ -232,11 +251,11 @@ class LinkEmulatorNode(Node):
             if spec.mode == MODE_COUNT:
                 cw = count_window(self.seed, lid, k, wl, settings, self.phys)
                 seq = self._next_seq(lid, "counts")
-                self.pubs[common.topic_counts(lid)].publish(counts_msg(
-                    lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
-                    cw.singles_a, cw.singles_b, cw.accidentals_expected,
-                    self.phys.coincidence_window_s))
-                self.stats.add("counts_published")
+                if self._send(common.topic_counts(lid), counts_msg(
+                        lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
+                        cw.singles_a, cw.singles_b, cw.accidentals_expected,
+                        self.phys.coincidence_window_s)):
+                    self.stats.add("counts_published")
             else:
                 win = click_window(self.seed, lid, k, wl, settings, self.phys)
                 ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s,
@@ -247,14 +266,31 @@ class LinkEmulatorNode(Node):
                     clicks, angles, lt, lr = ends[end]
                     seq = self._next_seq(lid, end)
                     frame = spec.end_ids[0 if end == "a" else 1]
-                    self.pubs[common.topic_clicks(lid, end)].publish(clicks_msg(
-                        lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
-                        clicks.setting, clicks.outcome))
-                    self.stats.add("clicks_messages_published")
-                    self.stats.add("clicks_published", int(clicks.times_ps.size))
+                    if self._send(common.topic_clicks(lid, end), clicks_msg(
+                            lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
+                            clicks.setting, clicks.outcome)):
+                        self.stats.add("clicks_messages_published")
+                        self.stats.add("clicks_published", int(clicks.times_ps.size))
         self.visible_links = visible
         self.stats.add("windows_emulated")
         self.stats.add("link_windows_emulated", visible)
+
+    def _send(self, topic: str, msg) -> bool:
+        """Publish one window. A publish that fails (a reader killed without leaving keeps a
+        reliable keep-all history full until DDS drops it) counts the window as unsent and the
+        emulation goes on: its sequence number is spent, so readers count the gap as lost."""
+        try:
+            self.pubs[topic].publish(msg)
+            return True
+        except _rclpy.RCLError as e:
+            if not rclpy.ok():
+                raise
+            self.stats.add("windows_unsent")
+            line = self._unsent((topic,), f"{topic}: window {msg.window_index} not sent ({e}); "
+                                          "counted as unsent, its reader sees a gap")
+            if line is not None:
+                self.get_logger().warning(line)
+            return False
 
     def _next_seq(self, lid, end) -> int:
         s = self.seq.get((lid, end), 0)
@@ -278,6 +314,8 @@ class LinkEmulatorNode(Node):
         message = "ok"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
+        if self.stats.counts.get("windows_unsent"):
+            level, message = WARN, "windows not sent (publish failed)"
         if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
             level, message = WARN, f"falling behind sim time by {lag:.1f} s"
         stale, why = staleness("/links/geometry", time.monotonic() - self._geometry_heard)

@@ -124,7 +124,7 @@ class Sources:
 
     @shutdown_safe
     def _release(self) -> None:
-        for st in self.streams.values():
+        for st in list(self.streams.values()):    # a delivery may subscribe to more
             if st.held:
                 self._flush(st)
 
