@@ -21,8 +21,10 @@ unless the environment sets the range (``SUBNET`` for several hosts) or ``ROS_LO
 
 from __future__ import annotations
 
+import glob
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -232,6 +234,33 @@ def rrd_has_footer(path: str) -> bool:
         return b"RRF2FOOT" in f.read()
 
 
+def rrd_parts(path: str) -> list:
+    """``[(file, is_last)]``: a recording's .rrd and its later parts (``<stem>.part2.rrd``...,
+    written when ``recorder.rrd_part_s`` passed), in order."""
+    stem, ext = os.path.splitext(path)
+    found = []
+    for p in glob.glob(glob.escape(stem) + ".part*" + ext):
+        m = re.fullmatch(r"\.part(\d+)", p[len(stem):len(p) - len(ext)])
+        if m:
+            found.append((int(m.group(1)), p))
+    files = [path] + [p for _, p in sorted(found)]
+    return [(f, i == len(files) - 1) for i, f in enumerate(files)]
+
+
+def _report_last(run, path: str, size: str, lines: list, cut: list) -> None:
+    """The line of a run's last (or only) file: complete, or cut short by the recorder's end."""
+    ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
+    if rrd_has_footer(path):
+        state = "complete" if run.returncode == 0 else f"complete (recorder: {ended})"
+    elif run.returncode == 0:
+        state = "no footer although the recorder stopped cleanly: see its lines above"
+        cut.append(path)
+    else:
+        state = f"CUT SHORT: the recorder died ({ended}) before writing the footer"
+        cut.append(path)
+    lines.append(f"  {path} ({size}): {state}")
+
+
 def recordings_report(runs, started: float) -> tuple[str, bool]:
     """What the recorder's runs left: ``(text, any recording)``. Each run has its own .rrd
     (a restarted recorder writes a new one); one without a footer was cut short."""
@@ -244,27 +273,28 @@ def recordings_report(runs, started: float) -> tuple[str, bool]:
             lines.append(f"  {path}: none (attempt {run.attempt}; see the rerun_recorder lines "
                          "above)")
             continue
-        paths.append(path)
-        size = f"{os.path.getsize(path) / 1e6:.1f} MB"
-        ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
-        if rrd_has_footer(path):
-            state = "complete" if run.returncode == 0 else f"complete (recorder: {ended})"
-        elif run.returncode == 0:
-            state = "no footer although the recorder stopped cleanly: see its lines above"
-            cut.append(path)
-        else:
-            state = f"CUT SHORT: the recorder died ({ended}) before writing the footer"
-            cut.append(path)
-        lines.append(f"  {path} ({size}): {state}")
+        for path, last in rrd_parts(path):
+            paths.append(path)
+            size = f"{os.path.getsize(path) / 1e6:.1f} MB"
+            if not last:     # closed when the next part began
+                lines.append(f"  {path} ({size}): complete" if rrd_has_footer(path) else
+                             f"  {path} ({size}): no footer: see the rerun_recorder lines above")
+                continue
+            _report_last(run, path, size, lines, cut)
     if not paths:
         return "\n".join(["", "No recording: see the rerun_recorder lines above"] + lines), False
-    if len(runs) == 1 and not cut:
+    if len(paths) == 1 and not cut:
         return (f"\nRecording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)\n"
                 f"Open it with: {viewer} {paths[0]}"), True
-    text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one file each):"]
+    if len(runs) > 1:
+        text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one "
+                    "recording each):"]
+    else:
+        text = ["", "Recording of this run, in parts (recorder.rrd_part_s):"]
     text += lines
     text.append(f"Open them with: {viewer} {' '.join(paths)}")
-    text.append("  (each is a recording of its own in the viewer)")
+    text.append("  (each run of the recorder is a recording of its own in the viewer; the "
+                "parts of one run open as one)")
     if cut:
         text += [
             "A recording cut short holds what was written until about a second before the "

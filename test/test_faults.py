@@ -258,6 +258,22 @@ def test_the_report_says_which_recording_was_cut_short(tmp_path):
     assert text.splitlines()[1] == f"Recording: {whole} (0.0 MB)"
 
 
+def test_the_report_lists_every_part_of_a_recording_in_order(tmp_path):
+    footer = b"RRF2FOOT\x01\x00\x00\x00"
+    first, second, last = (tmp_path / n for n in ("a.rrd", "a.part2.rrd", "a.part10.rrd"))
+    for f in (first, second):
+        f.write_bytes(b"RRF2" + b"x" * 100 + footer)
+    last.write_bytes(b"RRF2" + b"x" * 100)            # the recorder was killed in part 10
+    (tmp_path / "a.1.rrd").write_bytes(b"RRF2")       # another run's file, not a part
+    runs = [NodeRun("rerun_recorder", 1, 1, 0.0, {}, str(first), returncode=-9)]
+    text, _ = recordings_report(runs, started=0.0)
+    assert "Recording of this run, in parts (recorder.rrd_part_s):" in text
+    assert [line.split(" (")[0].strip() for line in text.splitlines() if line.startswith("  /")] \
+        == [str(first), str(second), str(last)]
+    assert f"{second} (0.0 MB): complete" in text
+    assert f"{last} (0.0 MB): CUT SHORT: the recorder died (signal 9)" in text
+
+
 # ---------------------------------------------------------------------- the graph, processes
 
 def alive(pid) -> bool:

@@ -330,3 +330,44 @@ def test_auto_mode_is_spawn_with_a_display_else_save_and_serve():
     assert resolve_mode("save", {"DISPLAY": ":0"}) == ["save"]
     with pytest.raises(ValueError, match="recorder.mode: 'web' is not one of"):
         resolve_mode("web", {})
+
+
+@pytest.mark.parametrize("mode", ["save", "auto"])
+def test_a_recording_in_parts_closes_each_part_and_reads_back_as_one(tmp_path, monkeypatch,
+                                                                   mode):
+    """recorder.rrd_part_s: each part is a complete .rrd (footer written when the next one
+    begins), opens on its own (the Earth and the stations are logged again into it), and the
+    parts are one recording. In auto mode (save + serve) the file has a stream of its own, so
+    the server goes on untouched."""
+    from rerun.chunk import RrdReader
+
+    from bellshadow_ros.launcher import rrd_has_footer, rrd_parts
+    from bellshadow_ros.viz import SceneRecorder
+    from bellshadow_ros.viz.sinks import open_sinks
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    path = tmp_path / "rec.rrd"
+    sinks = open_sinks(mode, rrd_path=str(path), connect_url="", grpc_port=free_port(),
+                       web_port=free_port())
+    try:
+        scene = SceneRecorder(sinks.rec)
+        scene.start()
+        scene.stations(T0_NS, ["nyc"], [40.7], [-74.0], [0.0])
+        for part in (1, 2, 3):
+            scene.bell_test(T0_NS + part * 10**9, "ring_00__nyc", 2.5, 0.1, 1.0, True, 0.02, 1.0)
+            if part < 3:
+                new = sinks.next_part()
+                scene.restate(sinks.file_rec)
+                assert new == str(tmp_path / f"rec.part{part + 1}.rrd")
+        ids = {r.get_recording_id() for r in sinks.streams}
+        assert len(ids) == 1 and len(sinks.streams) == (1 if mode == "save" else 2)
+    finally:
+        assert sinks.close() == []
+    files = [p for p, _ in rrd_parts(str(path))]
+    assert files == [str(path)] + [str(tmp_path / f"rec.part{k}.rrd") for k in (2, 3)]
+    for f in files:
+        assert rrd_has_footer(f), f
+        store = RrdReader(f).store().stream().collect()
+        for entity in ("/world/stations", "/plots/s/ring_00__nyc/mean"):
+            assert store.reader(index="sim_time", contents=entity).to_arrow_table().num_rows, \
+                (f, entity)

@@ -138,6 +138,9 @@ class RerunRecorderNode(Node):
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         self.create_timer(2.0, self._scan_bell_topics, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        part_s = rc["rrd_part_s"]
+        if part_s > 0 and self.sinks.file_rec is not None:
+            self.create_timer(part_s, self._next_part, clock=wall)
         for note in self.sinks.notes:
             self.get_logger().warning(note)
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"
@@ -230,6 +233,14 @@ class RerunRecorderNode(Node):
                           np.asarray(msg.longitude_deg, float), np.asarray(msg.s_mean, float),
                           np.asarray(msg.in_shadow, bool), np.asarray(msg.visible, bool),
                           msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2)
+
+    def _next_part(self) -> None:
+        """Close the current .rrd part and go on in the next (bounded memory: rerun keeps an
+        index entry per chunk in memory until a file is closed)."""
+        path = self.sinks.next_part()
+        self.scene.restate(self.sinks.file_rec)
+        self.get_logger().info(f"recording part {self.sinks.part}: {path} (the previous part "
+                               "is complete)")
 
     # ------------------------------------------------------------------ diagnostics, stop
     def _publish_diagnostics(self) -> None:

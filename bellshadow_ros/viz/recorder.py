@@ -37,6 +37,7 @@ class SceneRecorder:
         self._last_test_ns: dict[str, int] = {}  # newest test per link, ns
         self._tests_seen: dict[str, collections.OrderedDict] = {}
         self._styled: set[str] = set()
+        self._last_stations = None
         self.counts = collections.Counter()
 
     # ------------------------------------------------------------------ time
@@ -46,8 +47,19 @@ class SceneRecorder:
     def start(self, look_at_deg: tuple | None = None) -> None:
         """Static content: the Earth (city labels near ``look_at_deg`` = (lat, lon) if given)
         and the plot styles of the reference lines."""
+        self._look_at = look_at_deg
         log_earth(self.rec, label_near_deg=look_at_deg)
         plots.log_reference_styles(self.rec)
+
+    def restate(self, rec) -> None:
+        """Log the static content and the latest stations again to ``rec`` (a new .rrd part,
+        so that it opens on its own too)."""
+        log_earth(rec, label_near_deg=getattr(self, "_look_at", None))
+        plots.log_reference_styles(rec)
+        if self._last_stations is not None:
+            unix_ns, ids, lat, lon, h = self._last_stations
+            rec.set_time(TIMELINE, timestamp=np.datetime64(int(unix_ns), "ns"))
+            scene.log_stations(rec, ids, lat, lon, h)
 
     # ------------------------------------------------------------------ satellites
     def ephemeris(self, unix_ns: int, ids, position_ecef_m, latitude_deg,
@@ -89,6 +101,7 @@ class SceneRecorder:
         h = np.asarray(height_m, float)
         self.set_time(unix_ns)
         scene.log_stations(self.rec, list(ids), lat, lon, h)
+        self._last_stations = (int(unix_ns), list(ids), lat, lon, h)
         ecef = geodetic_to_ecef(np.radians(lat), np.radians(lon), h).reshape(-1, 3)
         self._stations_m = dict(zip(list(ids), ecef))
         self.counts["station_updates"] += 1

@@ -74,12 +74,43 @@ def check_port_free(port: int, what: str) -> None:
             raise OSError(f"{what}: cannot listen on {LOOPBACK}:{port}: {e.strerror}") from None
 
 
+class Tee:
+    """Log calls sent to several recording streams of one recording (the network sinks' and
+    the file's, so that the file can be closed and continued in a new part on its own)."""
+
+    def __init__(self, *recs):
+        self.recs = recs
+
+    def log(self, *args, **kwargs):
+        for r in self.recs:
+            r.log(*args, **kwargs)
+
+    def set_time(self, *args, **kwargs):
+        for r in self.recs:
+            r.set_time(*args, **kwargs)
+
+    def send_blueprint(self, *args, **kwargs):
+        for r in self.recs:
+            r.send_blueprint(*args, **kwargs)
+
+
+def part_path(rrd_path: str, part: int) -> str:
+    """``out/x.rrd`` -> ``out/x.part2.rrd`` for part 2 (part 1 is ``rrd_path`` itself)."""
+    stem, ext = os.path.splitext(rrd_path)
+    return rrd_path if part <= 1 else f"{stem}.part{part}{ext or '.rrd'}"
+
+
 @dataclass
 class Sinks:
-    """An open recording and what it streams to. ``close()`` flushes and finalises the .rrd."""
+    """An open recording and what it streams to. ``close()`` flushes and finalises the .rrd;
+    :meth:`next_part` closes it and goes on in the next part."""
 
-    rec: rr.RecordingStream
+    rec: object                 # rr.RecordingStream, or a Tee of the network and file streams
     kinds: list
+    streams: list = field(default_factory=list)   # every rr.RecordingStream, file's last
+    file_rec: rr.RecordingStream | None = None
+    blueprint: object = None
+    part: int = 1
     rrd_path: str | None = None
     grpc_url: str | None = None
     web_url: str | None = None
@@ -96,20 +127,34 @@ class Sinks:
             parts.append(f"gRPC {self.grpc_url}")
         return ", ".join(parts) or ", ".join(self.kinds)
 
+    def next_part(self) -> str | None:
+        """Close the current .rrd (its footer written) and record on in the next part; the
+        path of the new part (None without a file sink)."""
+        if self.file_rec is None:
+            return None
+        self.part += 1
+        path = part_path(self.rrd_path, self.part)
+        self.file_rec.flush(timeout_sec=10.0)
+        self.file_rec.set_sinks(rr.FileSink(path), default_blueprint=self.blueprint)
+        if self.blueprint is not None:
+            self.file_rec.send_blueprint(self.blueprint, make_active=True, make_default=True)
+        return path
+
     def close(self, timeout_s: float = 10.0) -> list[str]:
         """Flush everything, write the .rrd footer, close servers, stop the web-viewer child.
 
         Every step runs even if an earlier one fails; the failures are returned as text.
         """
         problems = []
-        for step in (lambda: self.rec.flush(timeout_sec=timeout_s),
-                     lambda: rerun_bindings.finalize_deferred_sinks(
-                         recording=self.rec.to_native()),
-                     self.rec.disconnect):
-            try:
-                step()
-            except Exception as e:  # noqa: BLE001 - report, then go on closing
-                problems.append(f"{type(e).__name__}: {e}")
+        for rec in self.streams:
+            for step in (lambda: rec.flush(timeout_sec=timeout_s),
+                         lambda: rerun_bindings.finalize_deferred_sinks(
+                             recording=rec.to_native()),
+                         rec.disconnect):
+                try:
+                    step()
+                except Exception as e:  # noqa: BLE001 - report, then go on closing
+                    problems.append(f"{type(e).__name__}: {e}")
         for p in self.children:
             if p.poll() is None:
                 p.terminate()
@@ -149,12 +194,22 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
                     web_port = free
     rec = rr.RecordingStream(application_id, recording_id=recording_id,
                              batcher_config=batcher_config)
-    out = Sinks(rec=rec, kinds=kinds, notes=notes)
+    out = Sinks(rec=rec, kinds=kinds, notes=notes, streams=[rec], blueprint=blueprint)
     sinks = []
     if "save" in kinds:
         os.makedirs(os.path.dirname(os.path.abspath(rrd_path)), exist_ok=True)
-        sinks.append(rr.FileSink(rrd_path))
         out.rrd_path = os.path.abspath(rrd_path)
+        if kinds == ["save"]:
+            sinks.append(rr.FileSink(rrd_path))
+            out.file_rec = rec
+        else:   # the file on a stream of its own (same recording): its parts close alone
+            out.file_rec = rr.RecordingStream(application_id, recording_id=rec.get_recording_id(),
+                                              batcher_config=batcher_config)
+            out.file_rec.set_sinks(rr.FileSink(rrd_path), default_blueprint=blueprint)
+            if blueprint is not None:
+                out.file_rec.send_blueprint(blueprint, make_active=True, make_default=True)
+            out.streams.append(out.file_rec)
+            out.rec = Tee(rec, out.file_rec)
     if "serve" in kinds:
         server = rr.GrpcServerSink(bind_ip=LOOPBACK, port=int(grpc_port),
                                    server_memory_limit=server_memory_limit)
@@ -181,9 +236,10 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
             notes.append(f"a viewer (or something) is already on {url}: connecting to it")
         sinks.append(rr.GrpcSink(url))
         out.grpc_url = url
-    rec.set_sinks(*sinks, default_blueprint=blueprint)
-    if blueprint is not None:
-        rec.send_blueprint(blueprint, make_active=True, make_default=True)
+    if sinks:
+        rec.set_sinks(*sinks, default_blueprint=blueprint)
+        if blueprint is not None:
+            rec.send_blueprint(blueprint, make_active=True, make_default=True)
     if "serve" in kinds:
         cmd = [rerun_cli(), "--web-viewer", "--bind", LOOPBACK, "--web-viewer-port",
                str(int(web_port)), "--hide-welcome-screen", out.grpc_url]

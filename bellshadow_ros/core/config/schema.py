@@ -258,6 +258,11 @@ class Recorder(Section):
     server_memory_limit: Text = Key("256MiB", "memory the gRPC server (serve) keeps for late "
                                               "viewers; older data is dropped from it, never "
                                               "from the .rrd [bytes, e.g. 256MiB, 1GiB]")
+    rrd_part_s: Number(0.0, 1e7) = Key(
+        300.0, "wall seconds per .rrd part: then the recording goes on in <stem>.part2.rrd, "
+               "<stem>.part3.rrd, ... (rerun keeps an index entry per chunk in memory until a "
+               "file is closed; parts bound it); the viewer opens all parts as one recording; "
+               "0: one file [s]")
 
 
 def _section(model):
