@@ -8,7 +8,9 @@ rerun_recorder in auto mode: save and serve) on config/default.yaml with the pap
 10-satellite polar ring at ``--time-scale`` (the serve memory limit ``--server-memory-limit``),
 samples the RSS of every node process every ``--sample-s`` wall seconds for ``--minutes``, and
 prints per process the RSS at the first and last sample and the slope of a least-squares line
-through the samples after the first minute (MB per wall minute; target: flat, under 1 MB/min).
+through the samples after the first minute and over the second half (MB per wall minute;
+target: flat, under 1 MB/min). ``--recorder-mode save | serve`` measures one sink alone; the
+serve buffer first fills up to its limit, so the second half is the steady state.
 Everything runs on this machine, discovery on localhost.
 """
 
@@ -98,16 +100,22 @@ def main() -> int:
         print(f"soak: 10-satellite ring, time scale {args.time_scale:g}, recorder "
               f"{args.recorder_mode} (server memory limit {args.server_memory_limit}), "
               f"{(time.monotonic() - t0) / 60:.1f} wall min, RSS every {args.sample_s:g} s")
-        worst = 0.0
+        worst = worst2 = 0.0
         for name, s in sorted(samples.items()):
             t = np.array([x for x, _ in s])
             m = np.array([y for _, y in s])
             late = t >= min(1.0, t[-1] / 2)
+            half = t >= t[-1] / 2
             slope = float(np.polyfit(t[late], m[late], 1)[0]) if late.sum() >= 3 else float("nan")
+            slope2 = float(np.polyfit(t[half], m[half], 1)[0]) if half.sum() >= 3 else float("nan")
             worst = max(worst, slope) if np.isfinite(slope) else worst
+            worst2 = max(worst2, slope2) if np.isfinite(slope2) else worst2
             print(f"  {name:15s} RSS {m[0]:7.1f} MB -> {m[-1]:7.1f} MB (max {m.max():7.1f}); "
-                  f"slope after the first minute {slope:+.2f} MB/min")
-        print(f"largest slope {worst:+.2f} MB/min (target < 1 MB/min)")
+                  f"slope after the first minute {slope:+.2f} MB/min, over the second half "
+                  f"{slope2:+.2f} MB/min")
+        print(f"largest slope {worst:+.2f} MB/min after the first minute, {worst2:+.2f} MB/min "
+              "over the second half (target < 1 MB/min; the serve buffer fills up to "
+              "--server-memory-limit first)")
     return 0
 
 
