@@ -132,7 +132,7 @@ class EphemerisNode(Node):
                     raise StationError("id", f"station {clip(sid, 64)!r} is "
                                              "configured: a registration cannot remove it")
                 if sid not in self.tokens:
-                    self.model.registry.leave(sid)    # raises: not registered
+                    raise StationError("id", f"station {clip(sid, 64)!r} is not registered")
                 if not hmac.compare_digest(request.token.encode("utf-8", "replace"),
                                            self.tokens[sid].encode()):
                     raise StationError("token", f"does not match the token of station "

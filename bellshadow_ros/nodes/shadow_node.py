@@ -120,7 +120,7 @@ class ShadowNode(Node):
         # both from the ephemeris only (common.sources)
         self.sources = Sources(self, cfg["sources"])
         self.sources.subscribe(Ephemeris, common.TOPIC_EPHEMERIS, "ephemeris",
-                               self._on_ephemeris, common.RELIABLE, self._refuse, "ephemeris")
+                               self._on_ephemeris, common.RELIABLE, self._refuse, "ephemerides")
         self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
                                self._on_stations, common.LATCHED, self._refuse, "stations")
         # on-demand shadows run in their own group (and executor thread): a long request never
@@ -166,9 +166,7 @@ class ShadowNode(Node):
         ns = time_ns(msg.header.stamp)
         why = future_problem(ns, self.get_clock().now().nanoseconds, "ephemeris stamp")
         if why:
-            self.counts["ephemerides_refused"] = self.counts.get("ephemerides_refused", 0) + 1
-            self.last_problem = f"ephemeris refused: {why}"
-            self.get_logger().warning(self.last_problem)
+            self._refuse("ephemerides", why)
             return
         ids = [s.id for s in msg.satellites]
         pos = np.array([s.position_ecef_m for s in msg.satellites], float).reshape(-1, 3)
