@@ -65,7 +65,7 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--time-scale", type=float, default=10.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
-    ap.add_argument("--server-memory-limit", default="256MiB")
+    ap.add_argument("--server-memory-limit", default="64MiB")
     ap.add_argument("--recorder-mode", default="auto", choices=("auto", "save", "serve"),
                     help="where the recorder sends its recording (default auto: save and serve)")
     args = ap.parse_args()

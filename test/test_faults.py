@@ -347,8 +347,10 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     text = run.text()
     assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
     assert len(re.findall(r"^\[launch\] restarted ", text, re.M)) == len(GRAPH), text
-    # the clock owner's outage is counted by the link emulator (a geometry gap)
-    assert re.search(r"^\[link_emulator\] .*geometry gap", text, re.M), text
+    # The clock owner's outage: sim time resumed after the last sample the link emulator had
+    # heard (a gap it logs when the launcher's estimate of the dead clock's reach overshot by
+    # more than a geometry step), never before it.
+    assert not re.search(r"^\[link_emulator\] .*is not after the last", text, re.M), text
     assert "Traceback" not in text and "[FATAL]" not in text, text
 
     # Two recordings: the killed recorder's (no footer), the restarted one's (complete).

@@ -22,6 +22,10 @@ import rerun_bindings
 from ..core.procs import die_with_parent
 
 LOOPBACK = "127.0.0.1"
+#: How often the .rrd's own stream (save + serve) cuts its chunks, s. The file sink keeps an
+#: index entry per chunk until the part is closed; fewer, larger chunks keep that small, and
+#: nobody watches the file live (viewers watch the server's stream, cut at Rerun's 0.2 s).
+FILE_FLUSH_TICK_S = 2.0
 from ..core.config import RECORDER_MODES as MODES  # noqa: E402 - declared in the schema
 
 
@@ -169,11 +173,12 @@ class Sinks:
 def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
                blueprint=None, application_id: str = "bellshadow",
                recording_id: str | None = None, batcher_config=None,
-               server_memory_limit: str = "256MiB") -> Sinks:
+               server_memory_limit: str = "64MiB") -> Sinks:
     """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`).
 
     ``server_memory_limit``: what the gRPC server (serve) holds for viewers that connect
-    late (rerun's own default is 1 GiB, which a long run reaches).  ``serve`` refuses busy
+    late (rerun's own default is 1 GiB, which a long run reaches; the process holds about
+    twice the limit once it is full, then stays flat).  ``serve`` refuses busy
     ports (``OSError`` naming the key); ``auto`` takes free ones instead and says so in
     ``Sinks.notes`` (a leftover viewer must not stop ``make run``).
     """
@@ -203,8 +208,10 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
             sinks.append(rr.FileSink(rrd_path))
             out.file_rec = rec
         else:   # the file on a stream of its own (same recording): its parts close alone
-            out.file_rec = rr.RecordingStream(application_id, recording_id=rec.get_recording_id(),
-                                              batcher_config=batcher_config)
+            out.file_rec = rr.RecordingStream(
+                application_id, recording_id=rec.get_recording_id(),
+                batcher_config=batcher_config or rr.ChunkBatcherConfig(
+                    flush_tick=FILE_FLUSH_TICK_S))
             out.file_rec.set_sinks(rr.FileSink(rrd_path), default_blueprint=blueprint)
             if blueprint is not None:
                 out.file_rec.send_blueprint(blueprint, make_active=True, make_default=True)
