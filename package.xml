@@ -19,8 +19,10 @@
   <exec_depend>python3-pydantic</exec_depend>
   <exec_depend>python3-skyfield-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -31,6 +31,7 @@ setup(
             "bell_test = bellshadow_ros.nodes.bell_test_node:main",
             "shadow = bellshadow_ros.nodes.shadow_node:main",
             "rerun_recorder = bellshadow_ros.nodes.rerun_recorder_node:main",
+            "markers = bellshadow_ros.nodes.markers_node:main",
         ],
     },
 )

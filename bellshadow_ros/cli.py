@@ -2,6 +2,9 @@
 
   bellshadow launch CONFIG.yaml [--nodes a,b]   start the node graph (separate processes)
   bellshadow check CONFIG.yaml                  validate a configuration and summarise it
+  bellshadow params CONFIG.yaml [-o FILE]       the nodes' parameters as a --params-file YAML
+  bellshadow replay BAG CONFIG.yaml             feed a recorded bag back through bell_test,
+                                                shadow and the recorder
   bellshadow bench NAME                         run a benchmark from bench/ (ephemeris, core, ...)
   bellshadow config --defaults                  print every key with its default, as commented YAML
   bellshadow config --json-schema               print the JSON Schema of a configuration file
@@ -24,7 +27,8 @@ def _cmd_launch(args) -> int:
     nodes = args.nodes.split(",") if args.nodes else cfg["launch"]["nodes"]
     started = time.time()
     runs = []
-    code = launch(args.config, nodes, restart=args.restart, runs=runs)
+    code = launch(args.config, nodes, restart=args.restart, runs=runs,
+                  namespace=args.namespace)
     if RECORDER in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
         text, any_recording = recordings_report([r for r in runs if r.name == RECORDER],
                                                 started)
@@ -50,6 +54,39 @@ def _cmd_check(args) -> int:
     print(f"  sim start:  {model.start_utc}, time scale {cfg['time']['time_scale']:g}, "
           f"duration {cfg['time']['duration_s']:g} s")
     return 0
+
+
+def _cmd_params(args) -> int:
+    from .core.config.params import params_file
+    from .launcher import check_namespace
+    cfg = load_config(args.config)
+    nodes = args.nodes.split(",") if args.nodes else None
+    for n in nodes or ():
+        if n not in cfg["launch"]["nodes"] and n not in _node_names():
+            raise ValueError(f"--nodes: unknown node {n!r} (known: {', '.join(_node_names())})")
+    text = params_file(cfg, nodes, check_namespace(args.namespace))
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as f:
+            f.write(text)
+        print(f"wrote {args.output}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    from .replay import REPLAY_NODES, replay
+    nodes = args.nodes.split(",") if args.nodes else list(REPLAY_NODES)
+    for n in nodes:
+        if n not in REPLAY_NODES:
+            raise ValueError(f"--nodes: {n!r} is not replayed to (known: "
+                             f"{', '.join(REPLAY_NODES)})")
+    return replay(args.bag, args.config, nodes, args.time_scale)
+
+
+def _node_names():
+    from .core.config import NODE_NAMES
+    return NODE_NAMES
 
 
 def _cmd_bench(args) -> int:
@@ -81,10 +118,30 @@ def main(argv=None) -> int:
     p.add_argument("--restart", choices=("on-failure", "never", "always"),
                    help="restart policy of every node (default: launch.restart and "
                         "launch.restart_overrides, on-failure)")
+    p.add_argument("--namespace", default="/",
+                   help="ROS namespace of the nodes, their topics, services and sim clock "
+                        "(two graphs in two namespaces share a domain; default: /)")
     p.set_defaults(func=_cmd_launch)
     p = sub.add_parser("check", help="validate a project YAML")
     p.add_argument("config")
     p.set_defaults(func=_cmd_check)
+    p = sub.add_parser("params", help="the nodes' ROS 2 parameters of a project YAML, as a "
+                                      "--params-file YAML")
+    p.add_argument("config")
+    p.add_argument("--nodes", help="comma-separated node names (default: launch.nodes)")
+    p.add_argument("--namespace", default="/", help="the graph's namespace (default: /)")
+    p.add_argument("-o", "--output", help="write it to this file (default: standard output)")
+    p.set_defaults(func=_cmd_params)
+    p = sub.add_parser("replay", help="feed a recorded rosbag2 bag (recorder.bag_path) back "
+                                      "through bell_test, shadow and the recorder")
+    p.add_argument("bag")
+    p.add_argument("config", help="the project YAML of the nodes (its recorder.bag_path, if "
+                                  "set, records the replay)")
+    p.add_argument("--nodes", help="comma-separated, of bell_test, shadow, rerun_recorder "
+                                   "(default: all three)")
+    p.add_argument("--time-scale", type=float, help="sim seconds per wall second (default: "
+                                                    "time.time_scale)")
+    p.set_defaults(func=_cmd_replay)
     p = sub.add_parser("bench", help="run a benchmark script from bench/")
     p.add_argument("name")
     p.add_argument("rest", nargs=argparse.REMAINDER)

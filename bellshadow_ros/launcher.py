@@ -39,6 +39,7 @@ import yaml
 from .core.config import NODE_NAMES, load_config
 from .core.earth.time import utc_to_unix_ns
 from .core.procs import die_with_parent
+from .nodes.common.names import namespace_args
 
 #: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
 #: bellshadow_ros.nodes.
@@ -54,12 +55,29 @@ EXIT_CONFIG_REFUSED = 2
 SIM_START_MARK = "sim start "
 
 
-def node_command(name: str, config_path: str, extra_params: dict | None = None) -> list[str]:
-    """The command line that starts node ``name`` on ``config_path``."""
+#: A ROS 2 namespace: tokens of letters, digits and underscores (not starting with a digit).
+NAMESPACE = re.compile(r"^/?([A-Za-z_][A-Za-z0-9_]*)(/[A-Za-z_][A-Za-z0-9_]*)*/?$")
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` fully qualified (``bs1`` -> ``/bs1``; empty -> ``/``), or ``ValueError``
+    naming what is wrong with it."""
+    if namespace in ("", "/"):
+        return "/"
+    if not NAMESPACE.match(namespace):
+        raise ValueError(f"--namespace {namespace[:100]!r}: not a ROS namespace (tokens of "
+                         "letters, digits and _, separated by /, none starting with a digit)")
+    return "/" + namespace.strip("/")
+
+
+def node_command(name: str, config_path: str, extra_params: dict | None = None,
+                 namespace: str = "/") -> list[str]:
+    """The command line that starts node ``name`` on ``config_path`` in ``namespace``."""
     if name not in NODES:
         raise ValueError(f"unknown node {name!r} (known: {', '.join(NODES)})")
     cmd = [sys.executable, "-m", f"bellshadow_ros.nodes.{NODES[name]}", "--ros-args",
-           "-r", f"__node:={name}", "-p", f"config_file:={os.path.abspath(config_path)}"]
+           "-r", f"__node:={name}", *namespace_args(namespace),
+           "-p", f"config_file:={os.path.abspath(config_path)}"]
     if name != CLOCK_OWNER:
         cmd += ["-p", "use_sim_time:=true"]
     for key, value in (extra_params or {}).items():
@@ -297,7 +315,7 @@ def recordings_report(runs, started: float) -> tuple[str, bool]:
                 "parts of one run open as one)")
     if cut:
         text += [
-            "A recording cut short holds what was written until about a second before the "
+            "A recording cut short holds what was written until a few seconds before the "
             "recorder died.",
             f"The viewer and `rerun rrd print FILE` read it as it is (rerun: {viewer});",
             "`rerun rrd verify FILE` fails on the missing footer, and `rerun rrd merge FILE -o "
@@ -341,8 +359,10 @@ class _Node:
 
 
 class _Supervisor:
-    def __init__(self, config_path, cfg, names, out, extra_params, policies, runs, backoff):
+    def __init__(self, config_path, cfg, names, out, extra_params, policies, runs, backoff,
+                 namespace="/"):
         self.config_path = config_path
+        self.namespace = namespace
         self.cfg = cfg
         self.out = out
         self.extra = {n: dict(p) for n, p in (extra_params or {}).items()}
@@ -351,10 +371,10 @@ class _Supervisor:
         self.env = node_env()
         self.tmpdir = None
         clock = self.extra.get(CLOCK_OWNER, {})
-        self.time_scale = float(clock.get("time_scale", cfg["time"]["time_scale"]))
-        self.duration_s = float(clock.get("duration_s", cfg["time"]["duration_s"]))
+        self.time_scale = float(clock.get("time.time_scale", cfg["time"]["time_scale"]))
+        self.duration_s = float(clock.get("time.duration_s", cfg["time"]["duration_s"]))
         rec = self.extra.get(RECORDER, {})
-        self.rrd_base = str(rec.get("rrd_path", cfg["recorder"]["rrd_path"]))
+        self.rrd_base = str(rec.get("recorder.rrd_path", cfg["recorder"]["rrd_path"]))
 
     def say(self, text: str) -> None:
         self.out.write(f"[launch] {text}\n")
@@ -391,18 +411,23 @@ class _Supervisor:
         if node.name == CLOCK_OWNER and node.attempt > 0:
             config_path = self._write_resume_config(node)
             if self.duration_s > 0:
-                params["duration_s"] = max(self.duration_s - node.offset_s, 1e-3)
-            left = (f", {params['duration_s']:g} s of its duration left"
+                params["time.duration_s"] = max(self.duration_s - node.offset_s, 1e-3)
+            left = (f", {params['time.duration_s']:g} s of its duration left"
                     if self.duration_s > 0 else "")
             note = f": sim time resumes at +{node.offset_s} s{left}"
         recording = None
         if node.name == RECORDER:
             recording = recording_path(self.rrd_base, node.attempt)
             if node.attempt > 0:
-                params["rrd_path"] = recording
+                params["recorder.rrd_path"] = recording
                 note = f": a new recording {recording}"
+                bag = self.extra.get(RECORDER, {}).get("recorder.bag_path",
+                                                       self.cfg["recorder"]["bag_path"])
+                if bag:
+                    params["recorder.bag_path"] = f"{os.path.abspath(bag)}.{node.attempt}"
+                    note += f" and a new bag {params['recorder.bag_path']}"
         node.attempt += 1
-        proc = subprocess.Popen(node_command(node.name, config_path, params),
+        proc = subprocess.Popen(node_command(node.name, config_path, params, self.namespace),
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, start_new_session=True, env=self.env,
                                 preexec_fn=_die_with_parent)
@@ -518,14 +543,15 @@ class _Supervisor:
 
 def launch(config_path: str, nodes: list[str] | None = None, out=None,
            extra_params: dict | None = None, restart: str | None = None,
-           runs: list | None = None, backoff=Backoff) -> int:
+           runs: list | None = None, backoff=Backoff, namespace: str = "/") -> int:
     """Run the graph until it ends or the launcher is interrupted; return an exit code.
 
     The code is 0 when the clock owner finished its sim duration or on Ctrl-C/SIGTERM, else
     the exit code of the node that stopped the graph (1 if it died by a signal or exited 0).
     ``restart``: one policy for every node (else the config's). ``runs``: a list that gets a
     :class:`NodeRun` per process started (the recordings, how each ended). ``backoff``: makes
-    each node's :class:`Backoff`.
+    each node's :class:`Backoff`. ``namespace``: the nodes' namespace, with their topics,
+    services and sim clock in it (two graphs in two namespaces share a domain).
     """
     out = out or sys.stdout
     cfg = load_config(config_path)
@@ -535,7 +561,12 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
             raise ValueError(f"{cfg['_path']}: launch.nodes: unknown node {n!r} "
                              f"(known: {', '.join(NODES)})")
     policies = restart_policies(cfg, names, restart)
-    sup = _Supervisor(config_path, cfg, names, out, extra_params, policies, runs, backoff)
+    namespace = check_namespace(namespace)
+    sup = _Supervisor(config_path, cfg, names, out, extra_params, policies, runs, backoff,
+                      namespace)
+    if namespace != "/":
+        sup.say(f"namespace {namespace}: topics, services and the sim clock under it "
+                f"({namespace}/bell_tests, {namespace}/clock, ...)")
     stop = threading.Event()
     stopped_by = []
 

@@ -113,6 +113,12 @@ def main() -> int:
             print(f"  {name:15s} RSS {m[0]:7.1f} MB -> {m[-1]:7.1f} MB (max {m.max():7.1f}); "
                   f"slope after the first minute {slope:+.2f} MB/min, over the second half "
                   f"{slope2:+.2f} MB/min")
+        print("  RSS at each wall minute, MB:")
+        for name, s in sorted(samples.items()):
+            t = np.array([x for x, _ in s])
+            m = np.array([y for _, y in s])
+            marks = [m[np.argmin(np.abs(t - k))] for k in range(int(t[-1]) + 1)]
+            print(f"    {name:15s} " + " ".join(f"{x:6.1f}" for x in marks))
         print(f"largest slope {worst:+.2f} MB/min after the first minute, {worst2:+.2f} MB/min "
               "over the second half (target < 1 MB/min; the serve buffer fills up to "
               "--server-memory-limit first)")

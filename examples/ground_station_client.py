@@ -52,7 +52,13 @@ from bellshadow_ros.core.earth.stations import station_from_dict
 from bellshadow_ros.core.graph.ephemeris import satellites_from_config
 from bellshadow_ros.core.physics.channel import hardware_from_config
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common import STREAM, TOPIC_BELL_TESTS, topic_bell, topic_clicks
+from bellshadow_ros.nodes.common import (
+    STREAM,
+    TOPIC_BELL_TESTS,
+    namespace_args,
+    topic_bell,
+    topic_clicks,
+)
 from bellshadow_ros.nodes.common.convert import samples_from_msg
 from bellshadow_ros.nodes.common.windows import clicks_msg
 
@@ -61,6 +67,7 @@ class StationClient(Node):
 
     def __init__(self, args):
         super().__init__(f"station_{args.id}",
+                         cli_args=["--ros-args", *namespace_args(args.namespace)],
                          parameter_overrides=[Parameter("use_sim_time", value=True)])
         self.args = args
         cfg = load_config(args.config)
@@ -110,7 +117,8 @@ class StationClient(Node):
             setting_probabilities=list(st.setting_probabilities), hardware_in_the_loop=True,
             source_node=st.source_node), token=self.token)
         if not self.client.wait_for_service(timeout_sec=30.0):
-            raise RuntimeError(f"service {common.SERVICE_REGISTER} not available")
+            name = self.resolve_service_name(common.SERVICE_REGISTER)
+            raise RuntimeError(f"service {name} not available")
         future = self.client.call_async(req)
         rclpy.spin_until_future_complete(self, future, timeout_sec=30.0)
         if not future.done():
@@ -124,7 +132,8 @@ class StationClient(Node):
         while self.summary.get_publisher_count() == 0 and time.monotonic() < deadline:
             rclpy.spin_once(self, timeout_sec=0.05)
         if self.summary.get_publisher_count() == 0:
-            print(f"warning: no bell_test node seen on {TOPIC_BELL_TESTS} after "
+            print(f"warning: no bell_test node seen on "
+                  f"{self.resolve_topic_name(TOPIC_BELL_TESTS)} after "
                   f"{discovery_timeout_s:g} s; registering anyway", flush=True)
         r = self.call(RegisterGroundStation.Request.JOIN)
         if not r.accepted:
@@ -159,8 +168,8 @@ class StationClient(Node):
                                        self.cfg["bell"]["key_settings"])
             self.links[lid] = (spec, settings)
             self.pubs[lid] = self.create_publisher(DetectorClicks, topic_clicks(lid, "b"), STREAM)
-            print(f"link {lid}: publishing {topic_clicks(lid, 'b')}, verdicts from "
-                  f"{topic_bell(lid)}", flush=True)
+            print(f"link {lid}: publishing {self.resolve_topic_name(topic_clicks(lid, 'b'))}, "
+                  f"verdicts from {self.resolve_topic_name(topic_bell(lid))}", flush=True)
 
     def clicks_for_window(self, spec, settings, k, wl):
         """This end's clicks of window k: ``(times_ps, setting, outcome)`` (the stand-in)."""
@@ -215,6 +224,8 @@ def parse_args(argv=None):
     p.add_argument("--setting-angles-deg", type=float, nargs="+",
                    default=[0.0, 45.0, -22.5, 22.5])
     p.add_argument("--tests", type=int, default=0, help="stop after this many verdicts (0: never)")
+    p.add_argument("--namespace", default="/",
+                   help="the graph's namespace (bellshadow launch --namespace; default: /)")
     p.add_argument("--duration-s", type=float, default=0.0,
                    help="stop at this sim time after the schedule's epoch (0: never)")
     return p.parse_args(argv)

@@ -1,4 +1,4 @@
-"""ros2 launch bellshadow_ros bellshadow.launch.py config_file:=/path/to/config.yaml
+"""ros2 launch bellshadow_ros bellshadow.launch.py config_file:=CONFIG.yaml [namespace:=ns]
 
 Starts the same nodes as ``bellshadow launch CONFIG.yaml`` (the config's launch.nodes), each
 in its own process, on a ROS 2 installation (Jazzy or Kilted). Not used by the PyPI set-up,
@@ -9,6 +9,9 @@ launch_ros can: a node whose policy is not ``never`` is respawned after any exit
 (``respawn``: launch_ros has no on-failure), 0.5 s later, at most 5 times. The ephemeris is
 never respawned here: a respawned one would start sim time again at ``start_utc``; only
 ``bellshadow launch`` resumes it where it stopped.
+
+``namespace`` puts the nodes, their topics and services, and their sim clock (``/clock``
+remapped to ``<namespace>/clock``) under one namespace, as ``bellshadow launch --namespace``.
 """
 
 import os
@@ -34,7 +37,10 @@ def _nodes(context):
     with open(config_file, encoding="utf-8") as f:
         launch = (yaml.safe_load(f) or {}).get("launch") or {}
     names = launch.get("nodes") or ["ephemeris"]
+    namespace = LaunchConfiguration("namespace").perform(context).strip("/")
+    remappings = [("/clock", "clock")] if namespace else []
     return [Node(package="bellshadow_ros", executable=name, name=name, output="screen",
+                 namespace=namespace, remappings=remappings,
                  parameters=[{"config_file": config_file,
                               "use_sim_time": name != "ephemeris"}],
                  respawn=_respawn(launch, name), respawn_delay=0.5, respawn_max_retries=5)
@@ -45,7 +51,9 @@ def generate_launch_description():
     default = os.path.join(get_package_share_directory("bellshadow_ros"), "config",
                            "default.yaml")
     actions = [DeclareLaunchArgument("config_file", default_value=default,
-                                     description="bellshadow project YAML")]
+                                     description="bellshadow project YAML"),
+               DeclareLaunchArgument("namespace", default_value="",
+                                     description="namespace of the graph (default: none)")]
     if not ({"ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY"} & set(os.environ)):
         # as bellshadow launch: discovery on this host unless the user chose otherwise
         actions.append(SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))

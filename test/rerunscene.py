@@ -7,12 +7,14 @@ import numpy as np
 import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
 from rosproc import spin_until
 
 from bellshadow_msgs.msg import (
     BellShadow,
     BellTest,
     BellTestArray,
+    CoincidenceCounts,
     Ephemeris,
     GroundStation,
     GroundStationArray,
@@ -69,6 +71,11 @@ def recorder_values(diags):
     return {}
 
 
+def proc_has_bag(proc) -> bool:
+    """Whether the recorder process records a bag (its start-up line says so)."""
+    return proc.wait_for_output("recording to Rerun", 30) and "rosbag2 bag" in proc.output()
+
+
 def publish_everything(node, proc):
     """Publish a known scene; return what was published. Waits for the recorder to log it."""
     pubs = {
@@ -80,6 +87,7 @@ def publish_everything(node, proc):
         "bell": node.create_publisher(BellTestArray, "/bell_tests", common.RELIABLE),
         "shadow": node.create_publisher(BellShadow, "/shadows/single_downlink",
                                         common.RELIABLE),
+        "clock": node.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK),
     }
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
@@ -93,6 +101,7 @@ def publish_everything(node, proc):
     sent = {"eph": [], "bell": []}
     for step in range(N_STEPS):
         t = T0_NS + step * STEP_NS
+        pubs["clock"].publish(Clock(clock=time_msg(t)))
         eph = Ephemeris(satellites=[SatelliteState(
             id=sid, position_ecef_m=sat_position(k, step), latitude_deg=10.0 * k + step,
             longitude_deg=-70.0 + k, altitude_m=500e3) for k, sid in enumerate(SATS)])
@@ -138,6 +147,16 @@ def publish_everything(node, proc):
     bt.header.stamp = time_msg(T0_NS + STEP_NS)
     per_link.publish(bt)
     sent["per_link"] = bt
+    # A per-link counts window: only a bag records it (recorder.bag_path).
+    counts = node.create_publisher(CoincidenceCounts, f"/links/{PER_LINK}/counts",
+                                   common.STREAM)
+    if proc_has_bag(proc):
+        assert spin_until(node, lambda: counts.get_subscription_count() >= 1, 30.0), \
+            proc.output()
+    cc = CoincidenceCounts(link_id=PER_LINK, window_index=7, sequence=0)
+    cc.header.stamp = time_msg(T0_NS + 3 * STEP_NS)
+    counts.publish(cc)
+    sent["counts"] = cc
     pubs["per_link"] = per_link
     expected = 1 + 3 * N_STEPS + 1 + 1
     assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1)) >= expected,

@@ -20,10 +20,12 @@ from bellshadow_ros.launcher import node_command, node_env
 class NodeProcess:
     """One node in its own process; output goes to a temporary file read by :meth:`output`."""
 
-    def __init__(self, name: str, config_path: str, params: dict | None = None):
+    def __init__(self, name: str, config_path: str, params: dict | None = None,
+                 ros_args: list | None = None):
         self.name = name
         self.log = tempfile.NamedTemporaryFile(prefix=f"{name}-", suffix=".log", delete=False)
-        self.proc = subprocess.Popen(node_command(name, config_path, params), stdout=self.log,
+        cmd = node_command(name, config_path, params) + list(ros_args or [])
+        self.proc = subprocess.Popen(cmd, stdout=self.log,
                                      stderr=subprocess.STDOUT, start_new_session=True,
                                      env=node_env())
 

@@ -208,3 +208,25 @@ def test_assembly_counts_the_windows_of_a_publishers_outage():
     feed(asm, [(0, 0), (1, 1), (2, 2), (10, 3)])
     r = asm.add(30, 0, KEY, 30)               # restarted publisher; blocks 11-12, 20-22 missed
     assert r.restarted and r.lost == 5 and asm.windows_lost == 5
+
+
+def test_the_start_gate_waits_for_the_nodes_and_matched_readers_then_its_limit():
+    from bellshadow_ros.core.graph.clock import StartGate
+    t = [0.0]
+    gate = StartGate({"/bell_test", "/link_emulator"}, limit_s=10.0, wall=lambda: t[0])
+    assert not gate.ready({"/bell_test"}, 1, 1)[0]                 # a node not seen yet
+    t[0] = 1.0
+    assert not gate.ready({"/bell_test", "/link_emulator"}, 2, 1)[0]   # a reader unmatched
+    t[0] = 1.2
+    assert not gate.ready({"/bell_test", "/link_emulator"}, 2, 2)[0]   # not stable yet
+    t[0] = 1.8
+    ready, how = gate.ready({"/bell_test", "/link_emulator"}, 2, 2)
+    assert ready and "2 reader(s)" in how
+    # nobody comes: the limit opens it, saying who was missing
+    late = StartGate({"/shadow"}, limit_s=3.0, wall=lambda: t[0])
+    t[0] += 3.0
+    ready, how = late.ready(set(), 0, 0)
+    assert ready and "nodes /shadow not seen" in how
+    # expecting nobody: 2 s at most
+    alone = StartGate(set(), limit_s=10.0, wall=lambda: t[0])
+    assert alone.limit_s == 2.0

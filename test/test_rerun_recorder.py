@@ -20,7 +20,6 @@ from rerunscene import (
 )
 from rosproc import NodeProcess, free_port, spin_until
 
-from bellshadow_ros.nodes import common
 from bellshadow_ros.viz import style
 
 # The probe node ``ros`` (module-scoped) is a fixture in conftest.py; the scene published to
@@ -30,7 +29,7 @@ from bellshadow_ros.viz import style
 @pytest.fixture(scope="module")
 def saved(ros, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("rec")
-    path = make_config(tmp, mcap_path=str(tmp / "run.mcap"))
+    path = make_config(tmp, bag_path=str(tmp / "run_bag"))
     proc = NodeProcess("rerun_recorder", path)
     try:
         sent = publish_everything(ros, proc)
@@ -39,7 +38,7 @@ def saved(ros, tmp_path_factory):
     assert code == 0, proc.output()
     from rerun.chunk import RrdReader
     store = RrdReader(str(tmp / "run.rrd")).store().stream().collect()
-    return sent, store, proc.output(), str(tmp / "run.mcap")
+    return sent, store, proc.output(), str(tmp / "run_bag")
 
 
 def table(store, entity):
@@ -157,30 +156,71 @@ def test_stations_and_static_earth(saved):
     assert "recorder stopped" in out
 
 
-def test_mcap_holds_the_topics_with_their_definitions(saved):
-    """The MCAP file decodes with its own embedded ros2msg schemas (as ros2 bag / Foxglove
-    would) and holds every message the recorder received."""
-    from mcap.reader import make_reader
-    from mcap_ros2.decoder import DecoderFactory
-    sent, _, _, mcap_path = saved
-    by_topic = {}
-    with open(mcap_path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        assert reader.get_header().profile == "ros2"
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
-            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
-            by_topic.setdefault(channel.topic, []).append((schema.name, decoded))
-    assert {t: len(v) for t, v in by_topic.items()} == {
-        common.TOPIC_EPHEMERIS: N_STEPS, common.TOPIC_LINK_GEOMETRY: N_STEPS + 1,
-        common.TOPIC_GROUND_STATIONS: 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1,
-        f"/links/{PER_LINK}/bell": 1}
-    name, eph = by_topic[common.TOPIC_EPHEMERIS][-1]
-    assert name == "bellshadow_msgs/msg/Ephemeris"
+def test_the_bag_reads_back_with_rosbags_in_sim_time(saved):
+    """The rosbag2 bag (MCAP + metadata.yaml) reads back with `rosbags`, a reader this project
+    did not write: every topic, the offered QoS, log times in sim time."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from bellshadow_ros.viz.bag import bag_typestore
+    sent, _, _, bag = saved
+    assert os.path.isfile(os.path.join(bag, "metadata.yaml"))
+    store = bag_typestore()
+    assert store.fielddefs.keys() >= get_typestore(Stores.ROS2_KILTED).fielddefs.keys()
+    by_topic, times = {}, {}
+    with Reader(bag) as reader:
+        assert reader.connections and all(c.msgdef.data for c in reader.connections)
+        qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
+        for conn, log_ns, raw in reader.messages():
+            by_topic.setdefault(conn.topic, []).append(store.deserialize_cdr(raw, conn.msgtype))
+            times.setdefault(conn.topic, []).append(log_ns)
+    counts = {t: len(v) for t, v in by_topic.items()}
+    assert {t: counts.get(t) for t in (
+        "/constellation/ephemeris", "/links/geometry", "/ground_stations", "/bell_tests",
+        "/shadows/single_downlink", f"/links/{PER_LINK}/bell", f"/links/{PER_LINK}/counts",
+        "/clock")} == {
+        "/constellation/ephemeris": N_STEPS, "/links/geometry": N_STEPS + 1,
+        "/ground_stations": 1, "/bell_tests": N_STEPS, "/shadows/single_downlink": 1,
+        f"/links/{PER_LINK}/bell": 1, f"/links/{PER_LINK}/counts": 1,
+        "/clock": counts["/clock"]}
+    # /clock's publishers keep a history of 1: a quick succession may reach a reader as less
+    assert 1 <= counts["/clock"] <= N_STEPS
+    assert counts.get("/diagnostics", 0) >= 1        # the recorder's own, at least
+    assert str(qos["/ground_stations"].durability).endswith("TRANSIENT_LOCAL")
+    assert str(qos[f"/links/{PER_LINK}/counts"].history).endswith("KEEP_ALL")
+    # log times are sim time (the scene's /clock: T0 .. T0 + 3 steps), not wall time
+    for topic, ts in times.items():
+        assert all(T0_NS <= t <= T0_NS + N_STEPS * STEP_NS for t in ts), (topic, ts)
+    eph = by_topic["/constellation/ephemeris"][-1]
     assert [list(s.position_ecef_m) for s in eph.satellites] == \
         [list(s.position_ecef_m) for s in sent["eph"][-1].satellites]
     assert eph.header.stamp.sec == sent["eph"][-1].header.stamp.sec
-    _, shadow = by_topic["/shadows/single_downlink"][0]
-    assert list(shadow.in_shadow) == list(sent["shadow"].in_shadow)
+    assert list(by_topic["/shadows/single_downlink"][0].in_shadow) == \
+        list(sent["shadow"].in_shadow)
+    assert by_topic[f"/links/{PER_LINK}/counts"][0].window_index == 7
+
+
+def test_the_bag_converts_with_reruns_mcap_importer(saved, tmp_path):
+    """Rerun's own MCAP importer (`rerun mcap convert`, ROS 2 reflection) reads the bag's
+    MCAP file: every topic becomes an entity."""
+    import subprocess
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    from bellshadow_ros.viz.sinks import rerun_cli
+    _, _, _, bag = saved
+    mcap = [f for f in os.listdir(bag) if f.endswith(".mcap")]
+    assert len(mcap) == 1
+    out = tmp_path / "bag.rrd"
+    run = subprocess.run([rerun_cli(), "mcap", "convert", os.path.join(bag, mcap[0]),
+                          "-o", str(out)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        entities = set(RrdReader(str(out)).store().stream().collect().schema().entity_paths())
+    for topic in ("/constellation/ephemeris", "/bell_tests", "/clock", f"/links/{PER_LINK}/counts"):
+        assert any(e.startswith(topic) for e in entities), (topic, sorted(entities)[:40])
 
 
 def test_serve_mode_listens_on_loopback_only(ros, tmp_path):

@@ -6,14 +6,18 @@ published every ``bell.publish_stride_runs`` runs (0: every n_runs runs, one tes
 n_runs windows); statistics and verdicts come from :func:`core.physics.bell.bell_test`.
 
 Subscribes
-  /links/geometry, /ground_stations   to know the links (core.graph.plan.plan_links, all satellites)
-  /links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link,
+  links/geometry, ground_stations   to know the links (core.graph.plan.plan_links, all satellites)
+  links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link,
                                       from its source only (link_emulator or coincidence)
 Publishes
-  /links/<id>/bell                    bellshadow_msgs/BellTest, per test
-  /bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
+  links/<id>/bell                    bellshadow_msgs/BellTest, per test
+  bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
                                       wall second
   /diagnostics                        once a wall second
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the bell and sources sections (``bell.n_runs``, ...), read-only;
+``bellshadow params`` writes them as a --params-file.
 """
 
 
@@ -50,7 +54,7 @@ class BellTestNode(Node):
 
     def __init__(self):
         super().__init__("bell_test")
-        cfg, self.schedule = load_link_config(self)
+        cfg, self.schedule = load_link_config(self, "bell_test")
         bell = cfg["bell"]
         self.n_runs = bell["n_runs"]
         self.n_sigma = bell["n_sigma"]
@@ -174,7 +178,8 @@ class BellTestNode(Node):
             level, message = WARN, f"{lost} window(s) lost (sequence gaps)"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
-        stale, why = staleness("/links/geometry", self.planner.geometry_age_s)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
+                               self.planner.geometry_age_s)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

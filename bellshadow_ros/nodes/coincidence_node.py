@@ -7,13 +7,16 @@ hardware_in_the_loop publishes its own end). Both ends of window k are paired by
 so every table is reproducible by the library. A table's sequence number is end a's.
 
 Subscribes
-  /links/geometry, /ground_stations   to know the click-mode links (all satellites)
-  /links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks, from the link emulator
+  links/geometry, ground_stations   to know the click-mode links (all satellites)
+  links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks, from the link emulator
                                       (a hardware station's end: from its source_node only)
 Publishes
-  /links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, one per paired window
+  links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, one per paired window
   /diagnostics                        once a wall second: rates, refused inputs, lost and
                                       unpaired windows, lag behind sim time
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the bell and sources sections and ``seed``, read-only.
 """
 
 
@@ -50,7 +53,7 @@ class CoincidenceNode(Node):
 
     def __init__(self):
         super().__init__("coincidence")
-        cfg, self.schedule = load_link_config(self)
+        cfg, self.schedule = load_link_config(self, "coincidence")
         self.seed = cfg["seed"]
         self.coincidence_window_s = cfg["bell"]["coincidence_window_s"]
         self.max_clicks = cfg["bell"]["max_clicks_per_window"]
@@ -166,7 +169,8 @@ class CoincidenceNode(Node):
             level, message = WARN, "click windows lost or unpaired"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
-        stale, why = staleness("/links/geometry", self.planner.geometry_age_s)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
+                               self.planner.geometry_age_s)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

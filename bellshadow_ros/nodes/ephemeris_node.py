@@ -2,12 +2,17 @@
 
 Publishes
   /clock                     rosgraph_msgs/Clock, sim time (time_scale sim seconds per wall second)
-  /constellation/ephemeris   bellshadow_msgs/Ephemeris, every 1/rate_hz sim seconds
-  /links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris
-  /ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
+  constellation/ephemeris   bellshadow_msgs/Ephemeris, every 1/rate_hz sim seconds
+  links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris
+  ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 Serves
-  /ground_stations/register  bellshadow_msgs/srv/RegisterGroundStation
+  ground_stations/register  bellshadow_msgs/srv/RegisterGroundStation
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the time, ephemeris, links and hardware sections; applied while
+running: ``time.time_scale``, ``time.clock_rate_hz``, ``time.duration_s``; the rest read-only
+(``ephemeris.rate_hz`` too: the link nodes' window span follows it).
 """
 
 from __future__ import annotations
@@ -16,7 +21,6 @@ import hmac
 import secrets
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -24,13 +28,13 @@ from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 
 from ..core.earth.stations import StationError
-from ..core.graph.clock import Publications, SimClock
+from ..core.graph.clock import Publications, SimClock, StartGate
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import MAX_STATIONS
 from . import common
 from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
 from .common.diagnostics import OK, WARN, clip, diagnostic_status, publish_diagnostics
-from .common.params import float_param, load_node_config
+from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
 
@@ -39,22 +43,20 @@ class EphemerisNode(Node):
     def __init__(self):
         super().__init__("ephemeris")
         cfg = load_node_config(self, "constellation, stations, hardware, time")
-        self.declare_parameter("rate_hz", cfg["ephemeris"]["rate_hz"], float_param(
-            "ephemeris and link-geometry publications per sim second", 1e-3, 100.0))
-        self.declare_parameter("time_scale", cfg["time"]["time_scale"], float_param(
-            "sim seconds per wall second (1: real time)", 1e-3, 1e5))
-        self.declare_parameter("clock_rate_hz", cfg["time"]["clock_rate_hz"], float_param(
-            "/clock publications per wall second", 1.0, 1000.0))
-        self.declare_parameter("duration_s", cfg["time"]["duration_s"], float_param(
-            "sim seconds to run before the node exits with code 0; 0: unbounded", 0.0, 1e9))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.params = ConfigParameters(self, cfg, "ephemeris", apply=self._apply_parameter)
+        cfg = self.cfg = self.params.cfg
 
         self.model = EphemerisModel.from_config(cfg)
         self.configured = set(self.model.registry.ids)   # cannot be removed from outside
         self.tokens = {}             # registered station id -> the token its JOIN returned
         self.done = False
         self.exit_code = 0
-        self.clock = SimClock(self.model.start_unix_ns, self.get_parameter("time_scale").value)
+        self.clock = None            # SimClock once the start gate opens
+        ns = self.get_namespace().rstrip("/")
+        expected = {f"{ns}/{n}" for n in cfg["launch"]["nodes"] if n != "ephemeris"}
+        self.gate = StartGate(expected, cfg["time"]["start_wait_s"])
+        if cfg["time"]["start_wait_s"] <= 0:
+            self.clock = SimClock(self.model.start_unix_ns, cfg["time"]["time_scale"])
         self.publications = Publications(self.model.start_unix_ns)
         self.counts = {"ephemerides": 0, "registrations_accepted": 0,
                        "registrations_refused": 0, "skipped_publications": 0}
@@ -72,31 +74,55 @@ class EphemerisNode(Node):
                                               common.DIAGNOSTICS)
         self.create_service(RegisterGroundStation, common.SERVICE_REGISTER, self._on_register,
                             qos_profile=common.SERVICE)
-        self.create_timer(1.0 / self.get_parameter("clock_rate_hz").value, self._tick)
+        self._tick_timer = self.create_timer(1.0 / cfg["time"]["clock_rate_hz"], self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_stations()
+        if self.clock is not None:
+            self._log_start("at once")
+
+    def _log_start(self, how: str) -> None:
         self.get_logger().info(
             f"{len(self.model.constellation)} satellites, {len(self.model.registry)} stations, "
-            f"sim start {self.model.start_utc}, time scale {self.clock.time_scale:g}")
+            f"sim start {self.model.start_utc}, time scale {self.clock.time_scale:g} ({how})")
+
+    def _open_gate(self) -> bool:
+        """Start sim time once the start gate opens (:class:`StartGate`); True when running."""
+        if self.clock is not None:
+            return True
+        topic = self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY)
+        present = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
+        ready, how = self.gate.ready(present, self.count_subscribers(topic),
+                                     self.links_pub.get_subscription_count())
+        if ready:
+            self.clock = SimClock(self.model.start_unix_ns, self.params.cfg["time"]["time_scale"])
+            self._log_start(how)
+        return ready
 
     # ------------------------------------------------------------------ sim time
     def sim_now_ns(self) -> int:
-        return self.clock.now_ns()
+        """Sim time, ns; ``start_utc`` while the start gate is closed."""
+        return self.clock.now_ns() if self.clock is not None else self.model.start_unix_ns
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "time_scale":
-                self.clock.set_time_scale(p.value)
-        return SetParametersResult(successful=True)
+    def _apply_parameter(self, name: str, value) -> None:
+        """A live parameter set (validated): time scale and duration at the next tick, the
+        /clock rate by a new timer."""
+        if name == "time.time_scale" and self.clock is not None:
+            self.clock.set_time_scale(value)
+        elif name == "time.clock_rate_hz":
+            self.destroy_timer(self._tick_timer)
+            self._tick_timer = self.create_timer(1.0 / value, self._tick)
 
     def _tick(self) -> None:
+        if not self._open_gate():       # sim time held at start_utc: /clock says so
+            self.clock_pub.publish(Clock(clock=time_msg(self.sim_now_ns())))
+            return
         now_ns = self.sim_now_ns()
         self.clock_pub.publish(Clock(clock=time_msg(now_ns)))
-        step_ns = int(1e9 / self.get_parameter("rate_hz").value)
+        step_ns = int(1e9 / self.cfg["ephemeris"]["rate_hz"])
         for stamp_ns in self.publications.due(now_ns, step_ns):
             self._publish_state(stamp_ns)
         self.counts["skipped_publications"] = self.publications.skipped
-        duration_s = self.get_parameter("duration_s").value
+        duration_s = self.params.cfg["time"]["duration_s"]
         elapsed_s = (now_ns - self.model.start_unix_ns) / 1e9
         progress_step_s = duration_s / 10 if duration_s > 0 else 60.0
         if elapsed_s >= self._next_progress_s:
@@ -162,10 +188,15 @@ class EphemerisNode(Node):
     def _publish_diagnostics(self) -> None:
         values = dict(self.counts, stations=len(self.model.registry),
                       satellites=len(self.model.constellation),
-                      sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}", time_scale=self.clock.time_scale,
+                      sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}",
+                      time_scale=self.params.cfg["time"]["time_scale"],
+                      sim_time_started=self.clock is not None,
                       last_refusal=self.last_refusal)
         level = WARN if self.counts["skipped_publications"] else OK
         message = ("falling behind: publications skipped" if level else "ok")
+        if self.clock is None:
+            message = (f"sim time held at start for {self.gate.waited_s():.1f} s: waiting for "
+                       "the nodes and the readers of the link geometry")
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "ephemeris", level, message, values)],
             self.get_clock().now().to_msg())

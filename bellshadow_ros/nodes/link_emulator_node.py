@@ -7,13 +7,17 @@ geometry samples around its start, and its generator is derived from (seed, link
 window is reproducible by the library alone.
 
 Subscribes
-  /links/geometry              bellshadow_msgs/LinkGeometryArray
-  /ground_stations             bellshadow_msgs/GroundStationArray (transient local)
+  links/geometry              bellshadow_msgs/LinkGeometryArray
+  ground_stations             bellshadow_msgs/GroundStationArray (transient local)
 Publishes
-  /links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
-  /links/<id>/clicks/<a|b>     bellshadow_msgs/DetectorClicks, click-mode links, per window and
+  links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
+  links/<id>/clicks/<a|b>     bellshadow_msgs/DetectorClicks, click-mode links, per window and
                                emulated end (ends at hardware-in-the-loop stations are not)
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the link_emulator, bell, hardware, ephemeris and sources sections
+and ``seed`` (``link_emulator.satellite_ids``: this emulator's share), read-only.
 """
 
 
@@ -53,7 +57,7 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
-from .common.params import comma_list, load_link_config, string_param
+from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import Sources
 from .common.windows import clicks_msg, counts_msg
@@ -61,23 +65,16 @@ from .common.windows import clicks_msg, counts_msg
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
+#: The node that consumes a link's windows (the launcher's names), by topic kind.
+CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
 
 class LinkEmulatorNode(Node):
 
     def __init__(self):
         super().__init__("link_emulator")
-        cfg, self.schedule = load_link_config(self)
+        cfg, self.schedule = load_link_config(self, "link_emulator")
         le = dict(cfg["link_emulator"])
-        self.declare_parameter("satellite_ids", "", string_param(
-            "comma-separated satellite ids of this emulator's share (empty: config "
-            "link_emulator.satellite_ids; both empty: all)"))
-        self.declare_parameter("click_links", "", string_param(
-            "comma-separated link ids emulated at click level (empty: config "
-            "link_emulator.click_links)"))
-        le["satellite_ids"] = comma_list(self.get_parameter("satellite_ids").value,
-                                         le["satellite_ids"])
-        le["click_links"] = comma_list(self.get_parameter("click_links").value, le["click_links"])
         try:
             for key in ("double_downlink_pairs", "swap_pairs"):
                 parse_pairs(le[key], f"link_emulator.{key}")
@@ -102,6 +99,8 @@ class LinkEmulatorNode(Node):
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.pubs = {}               # topic -> publisher
         self._new_topics = {}        # topic -> wall time it was created, until it has a reader
+        ns = self.get_namespace().rstrip("/")
+        self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
         self._unsent = LogLimiter()
         self.seq = {}                # (link id, end or "counts") -> next sequence number
         self.last_k = None           # last window index processed
@@ -197,15 +196,35 @@ class LinkEmulatorNode(Node):
         return self.pubs[topic]
 
     def _waiting_for_readers(self) -> bool:
-        """True while a newly planned link's topic has no reader yet (at most READER_WAIT_S
+        """True while a newly planned link's topic lacks its consumer (at most READER_WAIT_S
         wall seconds): its first windows would go to nobody (the topics are volatile), so the
-        emulation waits and then catches up instead."""
+        emulation waits and then catches up instead. The consumer is the node that makes the
+        link's tests: bell_test for counts, coincidence for clicks (:data:`CONSUMERS`, in this
+        node's namespace); another reader (a recorder, a user's tool) alone does not end the
+        wait."""
         now = time.monotonic()
         for topic, since in list(self._new_topics.items()):
             pub = self.pubs.get(topic)
-            if pub is None or pub.get_subscription_count() > 0 or now - since > READER_WAIT_S:
-                del self._new_topics[topic]
+            if pub is not None and now - since <= READER_WAIT_S \
+                    and not self._consumer_reads(topic, pub):
+                continue
+            if pub is not None and now - since > READER_WAIT_S:
+                self.get_logger().warning(
+                    f"{self.resolve_topic_name(topic)}: no {self._consumer_of(topic)} read it "
+                    f"after {READER_WAIT_S:g} s; its windows go to the readers there are")
+            del self._new_topics[topic]
         return bool(self._new_topics)
+
+    def _consumer_of(self, topic: str) -> str:
+        return self._consumers["counts" if topic.endswith("/counts") else "clicks"]
+
+    def _consumer_reads(self, topic: str, pub) -> bool:
+        """The consumer subscribes to ``topic`` and the publisher has matched every reader
+        the graph shows (discovery and matching are not one event)."""
+        want = self._consumer_of(topic)
+        infos = self.get_subscriptions_info_by_topic(topic)
+        return any(f"{i.node_namespace.rstrip('/')}/{i.node_name}" == want for i in infos) \
+            and pub.get_subscription_count() >= len(infos)
 
     # ------------------------------------------------------------------ windows
     def _sim_now_ns(self) -> int:
@@ -286,7 +305,8 @@ class LinkEmulatorNode(Node):
             if not rclpy.ok():
                 raise
             self.stats.add("windows_unsent")
-            line = self._unsent((topic,), f"{topic}: window {msg.window_index} not sent ({e}); "
+            line = self._unsent((topic,), f"{self.resolve_topic_name(topic)}: window "
+                                          f"{msg.window_index} not sent ({e}); "
                                           "counted as unsent, its reader sees a gap")
             if line is not None:
                 self.get_logger().warning(line)
@@ -318,7 +338,8 @@ class LinkEmulatorNode(Node):
             level, message = WARN, "windows not sent (publish failed)"
         if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
             level, message = WARN, f"falling behind sim time by {lag:.1f} s"
-        stale, why = staleness("/links/geometry", time.monotonic() - self._geometry_heard)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
+                               time.monotonic() - self._geometry_heard)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

@@ -1,53 +1,62 @@
-"""rerun_recorder: streams the graph to Rerun on the sim-time timeline (and optionally to MCAP).
+"""rerun_recorder: streams the graph to Rerun on the sim-time timeline (and to a rosbag2 bag).
 
 Subscribes
-  /constellation/ephemeris   bellshadow_msgs/Ephemeris
-  /links/geometry            bellshadow_msgs/LinkGeometryArray
-  /ground_stations           bellshadow_msgs/GroundStationArray (transient local)
-  /bell_tests                bellshadow_msgs/BellTestArray
-  /links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
-  /shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
+  constellation/ephemeris   bellshadow_msgs/Ephemeris
+  links/geometry            bellshadow_msgs/LinkGeometryArray
+  ground_stations           bellshadow_msgs/GroundStationArray (transient local)
+  bell_tests                bellshadow_msgs/BellTestArray
+  links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
+  shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
+  with recorder.bag_path, for the bag only: /clock, /diagnostics, links/<id>/counts and
+  links/<id>/clicks/<a|b> (the scan then runs every 0.25 wall s)
 Publishes
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 
-Where the recording goes (config ``recorder.mode``, or parameter ``mode``): spawn | connect |
+Where the recording goes (``recorder.mode``): spawn | connect |
 serve (gRPC + web viewer on 127.0.0.1) | save (.rrd) | auto (spawn with a display, else save +
 serve). The .rrd is flushed and finalised when the node stops (SIGINT). Everything that is drawn
 lives in :mod:`bellshadow_ros.viz`; this node only turns messages into arrays.
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the recorder and shadow sections, read-only.
 """
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as Clock_
 
 from bellshadow_msgs.msg import (
     BellShadow,
     BellTest,
     BellTestArray,
+    CoincidenceCounts,
+    DetectorClicks,
     Ephemeris,
     GroundStationArray,
     LinkGeometryArray,
 )
 
 from ..core.config import ConfigError
+from ..core.earth.time import utc_to_unix_ns
 from ..viz import SceneRecorder
+from ..viz.bag import BagLog, leading_stamp_ns
+from ..viz.bag import qos as bag_qos
 from ..viz.blueprint import default_blueprint
-from ..viz.mcap_log import McapLog
-from ..viz.sinks import MODES, open_sinks
+from ..viz.sinks import open_sinks
 from . import common
 from .common.convert import time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
-from .common.params import int_param, load_node_config, string_param
+from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
-
-def _port(description: str):
-    return int_param(description, 1, 65535, read_only=True)
 _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
 
 
@@ -56,17 +65,21 @@ def _type_name(msg_type) -> str:
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
-def _qos_yaml(qos) -> str:
-    """rosbag2's offered_qos_profiles entry for a subscription's QoS (one profile)."""
-    return ("- history: 1\n"
-            f"  depth: {qos.depth}\n"
-            f"  reliability: {int(qos.reliability)}\n"
-            f"  durability: {int(qos.durability)}\n"
-            "  deadline: {sec: 9223372036, nsec: 854775807}\n"
-            "  lifespan: {sec: 9223372036, nsec: 854775807}\n"
-            "  liveliness: 1\n"
-            "  liveliness_lease_duration: {sec: 9223372036, nsec: 854775807}\n"
-            "  avoid_ros_namespace_conventions: false\n")
+def _offered(qos):
+    """The offered QoS of the graph's publisher of a topic read with ``qos`` (the same
+    profile), as the bag stores it."""
+    return bag_qos(reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
+                   transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                   keep_all=qos.history == HistoryPolicy.KEEP_ALL, depth=qos.depth)
+
+
+#: Per-link topics found by the topic scan: (pattern suffix, type, type name). Every one goes to
+#: the bag; BellTest also to Rerun.
+_LINK_ID = re.compile(r"^[A-Za-z0-9_]{1,200}$")
+MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (4 per link)
+_PER_LINK = {"bell": (BellTest, _BELL_TYPE),
+             "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
+             "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks")}
 
 
 def _look_at(stations) -> tuple:
@@ -85,22 +98,11 @@ class RerunRecorderNode(Node):
 
     def __init__(self):
         super().__init__("rerun_recorder")
-        cfg = self.cfg = load_node_config(self, "recorder and shadow sections")
+        cfg = load_node_config(self, "recorder and shadow sections")
+        self.config = ConfigParameters(self, cfg, "rerun_recorder")
+        cfg = self.cfg = self.config.cfg
         rc = cfg["recorder"]
-        self.declare_parameter("mode", rc["mode"], string_param(
-            "auto | spawn | connect | serve | save (auto: spawn with a display, else save+serve)"))
-        self.declare_parameter("rrd_path", rc["rrd_path"], string_param(".rrd file (save mode)"))
-        self.declare_parameter("connect_url", rc["connect_url"], string_param(
-            "viewer gRPC URL (connect mode), e.g. rerun+http://127.0.0.1:9876/proxy"))
-        self.declare_parameter("grpc_port", rc["grpc_port"], _port(
-            "gRPC port on 127.0.0.1 (serve) or of the spawned viewer (spawn)"))
-        self.declare_parameter("web_port", rc["web_port"], _port(
-            "web viewer HTTP port on 127.0.0.1 (serve)"))
-        self.declare_parameter("mcap_path", rc["mcap_path"] or "", string_param(
-            "also record the graph's topics to this MCAP file; empty: off"))
-        mode = self.get_parameter("mode").value
-        if mode not in MODES:
-            raise ConfigError(f"parameter mode: {mode!r} is not one of {', '.join(MODES)}")
+        mode = rc["mode"]
 
         look_at = _look_at(cfg["ground_stations"])
         try:
@@ -110,10 +112,14 @@ class RerunRecorderNode(Node):
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
-        self.mcap = None
-        mcap_path = self.get_parameter("mcap_path").value
-        if mcap_path:
-            self.mcap = McapLog(mcap_path)
+        self.bag = None
+        self._start_ns = utc_to_unix_ns(cfg["time"]["start_utc"])
+        bag_path = rc["bag_path"]
+        if bag_path:
+            try:
+                self.bag = BagLog(bag_path)
+            except (FileExistsError, FileNotFoundError) as e:
+                raise ConfigError(f"{cfg['_path']}: recorder.bag_path: {e}") from None
 
         self.counts = {"messages": 0, "errors": 0}
         self.last_error = ""
@@ -121,7 +127,7 @@ class RerunRecorderNode(Node):
         self._lags_s = []
         self._busy_s = 0.0
         self._busy_t0 = time.monotonic()
-        self._bell_topics: set[str] = set()
+        self._link_topics: set[str] = set()
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
                         self._on_links)
@@ -135,8 +141,17 @@ class RerunRecorderNode(Node):
                             self._on_shadow)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
+        if self.bag is not None:      # the bag only: the clock and every node's diagnostics
+            # a deep reader queue: /clock is published at clock_rate_hz, its history is 1
+            self._record(Clock_, common.TOPIC_CLOCK,
+                         QoSProfile(depth=1000, reliability=common.CLOCK.reliability,
+                                    durability=common.CLOCK.durability), offered=common.CLOCK)
+            self._record(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
+                         QoSProfile(depth=common.DIAGNOSTICS))
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
-        self.create_timer(2.0, self._scan_bell_topics, clock=wall)
+        # per-link topics appear with their links: scanned often when a bag records them
+        self.create_timer(0.25 if self.bag is not None else 2.0, self._scan_link_topics,
+                          clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         part_s = rc["rrd_part_s"]
         if part_s > 0 and self.sinks.file_rec is not None:
@@ -144,14 +159,14 @@ class RerunRecorderNode(Node):
         for note in self.sinks.notes:
             self.get_logger().warning(note)
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"
-                               + (f"; MCAP {mcap_path}" if mcap_path else ""))
+                               + (f"; rosbag2 bag {self.bag.path}" if self.bag else ""))
 
     def _open_sinks(self, mode, look_at):
         return open_sinks(
-            mode, rrd_path=self.get_parameter("rrd_path").value,
-            connect_url=self.get_parameter("connect_url").value,
-            grpc_port=self.get_parameter("grpc_port").value,
-            web_port=self.get_parameter("web_port").value,
+            mode, rrd_path=self.cfg["recorder"]["rrd_path"],
+            connect_url=self.cfg["recorder"]["connect_url"],
+            grpc_port=self.cfg["recorder"]["grpc_port"],
+            web_port=self.cfg["recorder"]["web_port"],
             blueprint=default_blueprint(*look_at),
             server_memory_limit=self.cfg["recorder"]["server_memory_limit"])
 
@@ -172,20 +187,46 @@ class RerunRecorderNode(Node):
                 self.counts["errors"] += 1
                 self.last_error = f"{topic}: {type(e).__name__}: {e}"
                 self.get_logger().error(f"could not record a message: {self.last_error}")
-        if self.mcap is not None:
-            # A second, raw subscription: the CDR bytes as they came (no re-serialising).
-            self.mcap.add_topic(topic, _type_name(msg_type), _qos_yaml(qos))
-            self.create_subscription(msg_type, topic,
-                                     lambda data, topic=topic: self.mcap.write(topic, data),
-                                     qos, raw=True)
+        self._record(msg_type, topic, qos)
         self.create_subscription(msg_type, topic, callback, qos)
 
-    def _scan_bell_topics(self) -> None:
+    def _record(self, msg_type, topic, qos, offered=None) -> None:
+        """With a bag: a raw subscription of ``topic`` (read with ``qos``; its publishers
+        offer ``offered``, default the same) whose CDR bytes go to the bag as they came (no
+        re-serialising), logged at the sim time they arrived."""
+        if self.bag is None:
+            return
+        fq = self.resolve_topic_name(topic)
+        self.bag.add_topic(fq, _type_name(msg_type), _offered(offered or qos))
+
+        def write(data, fq=fq):
+            try:
+                now = self.get_clock().now().nanoseconds
+                if now <= 0:          # no /clock heard yet: the message's own sim time
+                    now = leading_stamp_ns(data) or self._start_ns
+                self.bag.write(fq, data, now)
+            except Exception as e:  # noqa: BLE001 - reported, the recording goes on
+                self.counts["errors"] += 1
+                self.last_error = f"{fq}: bag: {type(e).__name__}: {e}"
+        self.create_subscription(msg_type, topic, write, qos, raw=True)
+
+    def _scan_link_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
-            if name not in self._bell_topics and common.PER_LINK_BELL.match(name) \
-                    and _BELL_TYPE in types:
-                self._bell_topics.add(name)
-                self._subscribe(BellTest, name, common.RELIABLE, self._on_bell_test)
+            if name in self._link_topics:
+                continue
+            kind = common.per_link_kind(name, self.get_namespace())
+            if kind is None or _PER_LINK[kind][1] not in types:
+                continue
+            if kind != "bell" and self.bag is None:
+                continue
+            self._link_topic(name, kind)
+
+    def _link_topic(self, name: str, kind: str) -> None:
+        self._link_topics.add(name)
+        if kind == "bell":
+            self._subscribe(BellTest, name, common.STREAM, self._on_bell_test)
+        else:
+            self._record(_PER_LINK[kind][0], name, common.STREAM)
 
     def _seen(self, stamp) -> int:
         """Note a message's sim time (the newest one seen)."""
@@ -204,9 +245,25 @@ class RerunRecorderNode(Node):
 
     def _on_links(self, msg: LinkGeometryArray) -> None:
         links = msg.links
+        if self.bag is not None:
+            self._record_links([link.link_id for link in links])
         self.scene.links(self._seen(msg.header.stamp), [link.link_id for link in links],
                          [link.end_a for link in links], [link.end_b for link in links],
                          [bool(link.visible) for link in links])
+
+    def _record_links(self, link_ids) -> None:
+        """With a bag: subscribe to every per-link topic of the links the geometry names, so
+        that the bag has their windows and tests from the first (the topic scan finds the
+        others: links of two stations)."""
+        ns = self.get_namespace()
+        for lid in link_ids:
+            if not _LINK_ID.match(lid) or len(self._link_topics) >= MAX_LINK_TOPICS:
+                continue
+            for rel in (common.topic_counts(lid), common.topic_bell(lid),
+                        common.topic_clicks(lid, "a"), common.topic_clicks(lid, "b")):
+                name = self.resolve_topic_name(rel)
+                if name not in self._link_topics:
+                    self._link_topic(name, common.per_link_kind(name, ns))
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         st = msg.stations
@@ -258,8 +315,8 @@ class RerunRecorderNode(Node):
                       logged_lag_max_topic=max(lags)[1] if lags else "",
                       busy_fraction=f"{busy:.3f}",
                       last_error=self.last_error)
-        if self.mcap is not None:
-            values["mcap_messages"] = self.mcap.count
+        if self.bag is not None:
+            values["bag_messages"] = self.bag.count
         level = WARN if self.counts["errors"] else OK
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "recorder", level,
@@ -267,11 +324,19 @@ class RerunRecorderNode(Node):
             self.get_clock().now().to_msg())
 
     def destroy_node(self):
-        """Flush and finalise the .rrd (and the MCAP file) before the node goes away."""
+        """Flush and finalise the .rrd (and the bag) before the node goes away (a node whose
+        start-up was refused has neither: nothing to close)."""
+        if getattr(self, "sinks", None) is None:
+            super().destroy_node()
+            return
         try:
             problems = self.sinks.close()
-            if self.mcap is not None:
-                self.mcap.close()
+            if getattr(self, "bag", None) is not None:
+                try:
+                    self.bag.close()
+                    self.get_logger().info(f"bag {self.bag.path}: {self.bag.count} messages")
+                except Exception as e:  # noqa: BLE001 - report, then go on closing
+                    problems.append(f"bag: {type(e).__name__}: {e}")
             for p in problems:
                 self.get_logger().error(f"while closing the recording: {p}")
             self.get_logger().info(

@@ -1,19 +1,23 @@
 """shadow: whole-Earth Bell shadows of every satellite, on a sim-time cadence and on demand.
 
 Subscribes
-  /constellation/ephemeris   bellshadow_msgs/Ephemeris (the satellites' states)
-  /ground_stations           bellshadow_msgs/GroundStationArray, transient local (references)
+  constellation/ephemeris   bellshadow_msgs/Ephemeris (the satellites' states)
+  ground_stations           bellshadow_msgs/GroundStationArray, transient local (references)
 Publishes
-  /shadows/<scenario>        bellshadow_msgs/BellShadow, one per satellite (one per instant for
+  shadows/<scenario>        bellshadow_msgs/BellShadow, one per satellite (one per instant for
                              the constellation shadow), for each of ``shadow.scenarios``, at the
                              first ephemeris at least ``period_s`` sim seconds after the last
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 Serves
-  /shadows/compute           bellshadow_msgs/srv/ComputeShadow (scenario + overrides + instant)
+  shadows/compute           bellshadow_msgs/srv/ComputeShadow (scenario + overrides + instant)
 
 The cadence follows the ephemeris stamps (sim time), so the node needs no /clock of its own.
 Every shadow's generator is seeded from (config ``seed``, scenario, instant): the same
 instant and parameters give the same shadow, on the topic and from the service.
+
+Names are relative to the node's namespace (``bellshadow launch --namespace``).
+Parameters: every key of the shadow, bell, hardware and sources sections and ``seed``;
+applied while running: ``shadow.period_s``, ``shadow.reference_station``.
 """
 
 from __future__ import annotations
@@ -22,7 +26,6 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -33,7 +36,7 @@ from bellshadow_msgs.srv import ComputeShadow
 from ..core import shadow as sh
 from ..core.config import ConfigError, check_value
 from ..core.config.limits import MAX_GRID_CELLS
-from ..core.earth.grid import GRID_KINDS, grid_cells, make_grid
+from ..core.earth.grid import grid_cells, make_grid
 from ..core.earth.stations import StationError, StationRegistry, station_from_dict
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import future_problem
@@ -49,13 +52,7 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
-from .common.params import (
-    float_param,
-    int_param,
-    load_node_config,
-    string_array_param,
-    string_param,
-)
+from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 from .common.shadows import request_overrides, shadow_msg
 from .common.sources import Sources
@@ -66,36 +63,15 @@ class ShadowNode(Node):
     def __init__(self):
         super().__init__("shadow")
         cfg = load_node_config(self, "constellation, hardware, bell, shadow")
+        self.config = ConfigParameters(self, cfg, "shadow", check=self._check_parameter)
+        cfg = self.cfg = self.config.cfg
         path = cfg["_path"]
-        self.cfg = cfg
         s = cfg["shadow"]
-        self.declare_parameter("period_s", s["period_s"], float_param(
-            "sim seconds between published shadows", 0.01, 1e6))
-        self.declare_parameter("grid_step_deg", s["grid_step_deg"], float_param(
-            "grid step, degrees (180 / step a whole number)", 0.05, 10.0, read_only=True))
-        self.declare_parameter("grid_kind", s["grid_kind"], string_param(
-            f"grid kind: {', '.join(GRID_KINDS)}"))
-        self.declare_parameter("scenarios", s["scenarios"], string_array_param(
-            f"scenarios published on /shadows/<scenario>: {', '.join(SHADOW_SCENARIOS)}"))
-        self.declare_parameter("reference_station", s["reference_station"], string_param(
-            "reference of double_downlink/swap/qber/constellation: a station id or "
-            f"'{SUBSATELLITE}'", read_only=False))
-        self.declare_parameter("workers", s["workers"], int_param(
-            "processes a snapshot's Monte Carlo runs in (same shadows for any number; 1: this "
-            "process)", 1, 256, read_only=True))
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-
-        self.scenarios = list(self.get_parameter("scenarios").value)
-        bad = [x for x in self.scenarios if x not in SHADOW_SCENARIOS]
-        if bad:
-            raise ConfigError(f"{path}: shadow.scenarios: unknown {bad} "
-                              f"(known: {', '.join(SHADOW_SCENARIOS)})")
-        self.params = sh.ShadowParams.from_config(cfg).with_(
-            workers=int(self.get_parameter("workers").value))
+        self.scenarios = list(s["scenarios"])
+        self.params = sh.ShadowParams.from_config(cfg)
         self.seed = int(cfg["seed"])
         try:
-            self.grid = make_grid(self.get_parameter("grid_step_deg").value,
-                                  self.get_parameter("grid_kind").value)
+            self.grid = make_grid(s["grid_step_deg"], s["grid_kind"])
         except ValueError as e:
             raise ConfigError(f"{path}: shadow.grid_step_deg: {e}") from None
         self._own_grid = (self.grid.step_deg, self.grid.kind)
@@ -132,16 +108,15 @@ class ShadowNode(Node):
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(
             f"shadows {self.scenarios} on a {self.grid.kind} {self.grid.step_deg:g} deg grid "
-            f"({len(self.grid)} cells) every {self.get_parameter('period_s').value:g} sim s")
+            f"({len(self.grid)} cells) every {s['period_s']:g} sim s")
 
     # ------------------------------------------------------------------ inputs
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == "reference_station" and p.value != SUBSATELLITE \
-                    and p.value not in self.registry:
-                return SetParametersResult(successful=False,
-                                           reason=f"reference_station: unknown station {p.value!r}")
-        return SetParametersResult(successful=True)
+    def _check_parameter(self, name: str, value) -> str | None:
+        """Why a live parameter value cannot be taken now (None: it can)."""
+        if name == "shadow.reference_station" and value != SUBSATELLITE \
+                and value not in self.registry:
+            return f"unknown station {clip(str(value), 64)!r} (not configured or registered)"
+        return None
 
     def _refuse(self, what: str, reason: str) -> None:
         key = f"{what}_refused"
@@ -193,10 +168,10 @@ class ShadowNode(Node):
         if not ids:
             return
         if self._next_ns is not None and ns < self._next_ns - int(
-                self.get_parameter("period_s").value * 1e9):
+                self.config.cfg["shadow"]["period_s"] * 1e9):
             self._next_ns = None  # sim time jumped back (restart): start over
         if self._next_ns is None or ns >= self._next_ns:
-            self._next_ns = ns + int(round(self.get_parameter("period_s").value * 1e9))
+            self._next_ns = ns + int(round(self.config.cfg["shadow"]["period_s"] * 1e9))
             self._snapshot(ns, ids, pos, vel)
 
     def _reference(self, ref_id: str):
@@ -214,7 +189,7 @@ class ShadowNode(Node):
 
     def _snapshot(self, ns, ids, pos, vel) -> None:
         t0 = time.monotonic()
-        ref_id = self.get_parameter("reference_station").value
+        ref_id = self.config.cfg["shadow"]["reference_station"]
         for scenario in self.scenarios:
             ref = SUBSATELLITE
             if scenario in REFERENCED:
@@ -274,7 +249,7 @@ class ShadowNode(Node):
                 except ValueError as e:
                     raise ValueError(f"grid_step_deg: {e}") from None
             grid = self._grids[key]
-        ref_id = r.reference_id or self.get_parameter("reference_station").value
+        ref_id = r.reference_id or self.config.cfg["shadow"]["reference_station"]
         ref = SUBSATELLITE
         if r.scenario in REFERENCED:
             try:
@@ -308,7 +283,8 @@ class ShadowNode(Node):
                       ephemeris_age_s=f"{time.monotonic() - self._ephemeris_heard:.1f}")
         level = WARN if self.last_problem else OK
         message = self.last_problem or "ok"
-        stale, why = staleness(common.TOPIC_EPHEMERIS, time.monotonic() - self._ephemeris_heard)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_EPHEMERIS),
+                               time.monotonic() - self._ephemeris_heard)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

@@ -17,7 +17,8 @@ boston)``), instead of a node crashing, hanging or silently ignoring a key:
   names one: that reads the TLE files);
 * ``link_emulator.test_period_s``: room for ``bell.n_runs`` windows of ``bell.t_acq_s``;
 * ``shadow.grid_step_deg``: 180 / step whole, at most :data:`.limits.MAX_GRID_CELLS` cells;
-* ``recorder.rrd_path`` and ``mcap_path``: not a directory.
+* ``recorder.rrd_path``: not a directory (``recorder.bag_path`` must not exist when the
+  recorder starts: it says so then).
 
 The rules restate those of the code that relies on them (``graph/schedule.py``
 ``WindowSchedule.from_config``, ``graph/plan.py`` ``parse_pairs`` and link ids,
@@ -174,11 +175,10 @@ def _grid(cfg: dict, path: str) -> None:
 
 
 def _recorder(cfg: dict, path: str) -> None:
-    for key in ("rrd_path", "mcap_path"):
-        target = cfg["recorder"][key]
-        if target and os.path.isdir(target):
-            raise ConfigError(f"{path}: recorder.{key}: {echo(target)} is a directory: give "
-                              "the path of a file")
+    target = cfg["recorder"]["rrd_path"]
+    if target and os.path.isdir(target):
+        raise ConfigError(f"{path}: recorder.rrd_path: {echo(target)} is a directory: give "
+                          "the path of a file")
 
 
 def check_references(cfg: dict, path: str) -> None:

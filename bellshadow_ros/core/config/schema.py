@@ -23,7 +23,7 @@ from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLIN
 
 #: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
 NODE_NAMES = ("ephemeris", "link_emulator", "coincidence", "bell_test", "shadow",
-              "rerun_recorder")
+              "rerun_recorder", "markers")
 #: Where the rerun_recorder node sends its recording (``viz/sinks.py`` implements them).
 RECORDER_MODES = ("auto", "spawn", "connect", "serve", "save")
 #: Synthetic constellation patterns (``core/earth/orbits.py``: polar_ring, walker).
@@ -97,6 +97,11 @@ class Time(Section):
     time_scale: Number(1e-3, 1e5) = Key(1.0, "sim seconds per wall second")
     duration_s: Number(0.0, 1e9) = Key(0.0, "sim seconds to run; 0: unbounded [s]")
     clock_rate_hz: Number(1.0, 1000.0) = Key(50.0, "/clock publications per wall second [Hz]")
+    start_wait_s: Number(0.0, 600.0) = Key(10.0, "wall seconds sim time may wait at start for "
+                                                 "the other nodes of launch.nodes and the "
+                                                 "readers of the link geometry (2 s at most "
+                                                 "when launch.nodes names no other); 0: starts "
+                                                 "at once [s]")
 
 
 class Constellation(Section):
@@ -157,6 +162,8 @@ class Launch(Section):
             None, "null: launch.restart")
         rerun_recorder: Optional[Choice(("on-failure", "never", "always"))] = Key(
             None, "restarted, it records to a new file: <rrd_path stem>.1.rrd, then .2.rrd")
+        markers: Optional[Choice(("on-failure", "never", "always"))] = Key(
+            None, "null: launch.restart")
 
     nodes: list[Choice(NODE_NAMES)] = Key(["ephemeris"], "nodes the launcher starts, in order "
                                                          "(at least one, each once)")
@@ -252,14 +259,17 @@ class Recorder(Section):
     grpc_port: Whole(1, 65535) = Key(9876, "gRPC port on 127.0.0.1 (serve) or of the spawned "
                                            "viewer (spawn)")
     web_port: Whole(1, 65535) = Key(9090, "web viewer HTTP port on 127.0.0.1 (serve)")
-    mcap_path: Optional[Text] = Key(None, "also record the graph's topics to this MCAP file")
+    bag_path: Optional[Text] = Key(None, "also record the graph to this rosbag2 bag (a "
+                                         "directory that must not exist: MCAP storage and "
+                                         "metadata.yaml, sim time as log time); a restarted "
+                                         "recorder writes <bag_path>.1, .2, ...")
     track_s: Number(0.0, 1e6) = Key(5700.0, "sim seconds of past orbit track [s]")
     track_step_s: Number(0.1, 1e5) = Key(30.0, "sim seconds between kept orbit-track points [s]")
-    server_memory_limit: Text = Key("256MiB", "memory the gRPC server (serve) keeps for late "
-                                              "viewers; older data is dropped from it, never "
-                                              "from the .rrd [bytes, e.g. 256MiB, 1GiB]")
+    server_memory_limit: Text = Key("64MiB", "memory the gRPC server (serve) keeps for late "
+                                             "viewers; older data is dropped from it, never "
+                                             "from the .rrd [bytes, e.g. 64MiB, 1GiB]")
     rrd_part_s: Number(0.0, 1e7) = Key(
-        300.0, "wall seconds per .rrd part: then the recording goes on in <stem>.part2.rrd, "
+        120.0, "wall seconds per .rrd part: then the recording goes on in <stem>.part2.rrd, "
                "<stem>.part3.rrd, ... (rerun keeps an index entry per chunk in memory until a "
                "file is closed; parts bound it); the viewer opens all parts as one recording; "
                "0: one file [s]")

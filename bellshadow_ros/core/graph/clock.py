@@ -49,3 +49,42 @@ class Publications:
             self.skipped += int(behind)
             self.next_ns += behind * step_ns
         return out
+
+
+class StartGate:
+    """When the clock owner may start sim time: once every node it expects (``expected``:
+    fully qualified names, the config's ``launch.nodes`` but itself) is in the graph and the
+    readers of its link geometry have been matched and unchanged for ``stable_s`` wall
+    seconds (discovery of the others is not instant: sim time that runs before they listen is
+    lost to them), or after ``limit_s`` (``short_limit_s`` when it expects nobody).
+    :meth:`ready` is asked with what the graph shows now."""
+
+    def __init__(self, expected, limit_s: float, short_limit_s: float = 2.0,
+                 stable_s: float = 0.5, wall=time.monotonic):
+        self.expected = set(expected)
+        self.limit_s = float(limit_s if self.expected else min(limit_s, short_limit_s))
+        self.stable_s = float(stable_s)
+        self._wall = wall
+        self.t0 = wall()
+        self._last = None
+        self._since = self.t0
+
+    def waited_s(self) -> float:
+        return self._wall() - self.t0
+
+    def ready(self, present, readers: int, matched: int) -> tuple[bool, str]:
+        """``(ready, what it waited for)`` given the node names ``present`` in the graph and
+        the geometry publisher's ``readers`` (as the graph shows them) and ``matched``."""
+        now = self._wall()
+        missing = sorted(self.expected - set(present))
+        state = (tuple(missing), readers, matched)
+        if state != self._last:
+            self._last, self._since = state, now
+        if now - self.t0 >= self.limit_s:
+            what = (f"nodes {', '.join(missing)} not seen" if missing else
+                    f"{readers} reader(s), {matched} matched")
+            return True, f"started after {self.limit_s:g} s without them ({what})"
+        ok = not missing and readers >= 1 and matched >= readers \
+            and now - self._since >= self.stable_s
+        return ok, (f"after {now - self.t0:.1f} s: {readers} reader(s) of the link geometry"
+                    + (f", nodes {', '.join(sorted(self.expected))}" if self.expected else ""))

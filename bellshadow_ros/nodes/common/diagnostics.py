@@ -12,9 +12,11 @@ OK, WARN, ERROR = 0, 1, 2
 
 
 def diagnostic_status(node, name: str, level: int, message: str, values: dict) -> DiagnosticStatus:
-    """A DiagnosticStatus named ``<node>: <name>`` with ``values`` as key-value pairs."""
+    """A DiagnosticStatus named ``<node>: <name>`` (the node's name with its namespace, e.g.
+    ``bs1/bell_test: links``) with ``values`` as key-value pairs."""
     return DiagnosticStatus(
-        level=bytes([level]), name=f"{node.get_name()}: {name}", message=message,
+        level=bytes([level]), name=f"{node.get_fully_qualified_name().lstrip('/')}: {name}",
+        message=message,
         hardware_id=node.get_fully_qualified_name(),
         values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
 

@@ -1,39 +1,79 @@
-"""Topic and service names of the graph, each defined once."""
+"""Topic and service names of the graph, each defined once.
+
+They are relative (ROS 2 name resolution puts them in the node's namespace), so that
+``bellshadow launch CONFIG --namespace bs1`` gives ``/bs1/bell_tests`` and two graphs share a
+domain side by side. Two names stay absolute, as ROS has them: ``/clock`` (rclpy's time source
+subscribes to it; a namespaced graph remaps it with ``-r /clock:=clock``, see
+:func:`namespace_args`) and ``/diagnostics`` (the aggregator's topic; each status names its
+node's fully qualified name).
+"""
 
 import re
 
 __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
-           "TOPIC_LINK_GEOMETRY", "PER_LINK_BELL", "topic_bell", "topic_clicks", "topic_counts",
-           "topic_shadow"]
+           "TOPIC_LINK_GEOMETRY", "namespace_args", "per_link_bell_id", "per_link_kind",
+           "topic_bell",
+           "topic_clicks", "topic_counts", "topic_shadow"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
-TOPIC_EPHEMERIS = "/constellation/ephemeris"
-TOPIC_LINK_GEOMETRY = "/links/geometry"
-TOPIC_GROUND_STATIONS = "/ground_stations"
-SERVICE_REGISTER = "/ground_stations/register"
-TOPIC_BELL_TESTS = "/bell_tests"
-SERVICE_COMPUTE = "/shadows/compute"
-#: A per-link BellTest topic (group 1: the link id).
-PER_LINK_BELL = re.compile(r"^/links/([A-Za-z0-9_]+)/bell$")
+TOPIC_EPHEMERIS = "constellation/ephemeris"
+TOPIC_LINK_GEOMETRY = "links/geometry"
+TOPIC_GROUND_STATIONS = "ground_stations"
+SERVICE_REGISTER = "ground_stations/register"
+TOPIC_BELL_TESTS = "bell_tests"
+SERVICE_COMPUTE = "shadows/compute"
+_PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
+_PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts|clicks)(/[ab])?$")
 
 
 def topic_clicks(link_id: str, end: str) -> str:
     """DetectorClicks of end ``a`` or ``b`` of a link."""
-    return f"/links/{link_id}/clicks/{end}"
+    return f"links/{link_id}/clicks/{end}"
 
 
 def topic_counts(link_id: str) -> str:
     """CoincidenceCounts of a link, one per window."""
-    return f"/links/{link_id}/counts"
+    return f"links/{link_id}/counts"
 
 
 def topic_bell(link_id: str) -> str:
     """BellTest of a link, one per test."""
-    return f"/links/{link_id}/bell"
+    return f"links/{link_id}/bell"
 
 
 def topic_shadow(scenario: str) -> str:
     """BellShadow messages of a scenario."""
-    return f"/shadows/{scenario}"
+    return f"shadows/{scenario}"
+
+
+def per_link_bell_id(topic: str, namespace: str) -> str | None:
+    """The link id of a fully qualified per-link BellTest topic in ``namespace``
+    (``/bs1/links/x__y/bell`` in ``/bs1`` -> ``x__y``), else None."""
+    prefix = namespace.rstrip("/") + "/"
+    if not topic.startswith(prefix):
+        return None
+    m = _PER_LINK_BELL.match(topic[len(prefix):])
+    return m.group(1) if m else None
+
+
+def per_link_kind(topic: str, namespace: str) -> str | None:
+    """``bell``, ``counts`` or ``clicks`` for a fully qualified per-link topic in
+    ``namespace``, else None."""
+    prefix = namespace.rstrip("/") + "/"
+    if not topic.startswith(prefix):
+        return None
+    m = _PER_LINK.match(topic[len(prefix):])
+    if m is None or (m.group(1) == "clicks") != bool(m.group(2)):
+        return None
+    return m.group(1)
+
+
+def namespace_args(namespace: str) -> list[str]:
+    """The ``--ros-args`` that put a node into ``namespace`` with its graph's own sim clock
+    (``/clock`` remapped to ``<namespace>/clock``); none for the root namespace."""
+    ns = "/" + namespace.strip("/")
+    if ns == "/":
+        return []
+    return ["-r", f"__ns:={ns}", "-r", f"{TOPIC_CLOCK}:={TOPIC_CLOCK.lstrip('/')}"]

@@ -79,8 +79,9 @@ class Sources:
         only ``source`` publishes there (a role of :attr:`of`, a fully qualified node name, or a
         function returning one at message time); the rest go to ``refuse(what, reason)``
         (:meth:`.diagnostics.Stats.refuse`)."""
+        fq = self._node.resolve_topic_name(topic)
         st = _Stream(topic, source, shutdown_safe(callback),
-                     lambda why: refuse(what, f"{topic}: {why}"))
+                     lambda why: refuse(what, f"{fq}: {why}"))
         self.streams[topic] = st
 
         def take(msg):

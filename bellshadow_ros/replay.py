@@ -1,0 +1,192 @@
+"""``bellshadow replay BAG CONFIG``: a recorded rosbag2 bag fed back through bell_test, shadow
+and the recorder.
+
+The replay node (``replay``, in this process) publishes the bag's inputs of those nodes (the
+sim clock, the ephemerides, the link geometry, the stations and every link's counts windows),
+as the bytes were recorded, in log-time order, paced at ``time.time_scale`` sim seconds per wall
+second; its outputs (Bell tests, shadows, diagnostics, markers) are left out, so the nodes
+make them anew. The nodes run in their own processes, told that ``replay`` is the source of
+the streams (``sources.*``); bell_test has no randomness, so the replayed windows give the
+recorded verdicts, test by test.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from .core.config import load_config
+from .launcher import node_command, node_env, stop_processes
+
+#: Nodes a replay runs by default; the replay node's name (their streams' source).
+REPLAY_NODES = ("bell_test", "shadow", "rerun_recorder")
+REPLAY_NAME = "replay"
+#: Topics fed back (relative to the namespace; per-link counts by pattern), and what is not.
+INPUTS = ("/clock", "constellation/ephemeris", "links/geometry", "ground_stations")
+_COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts$")
+#: Wall seconds a topic's first message waits for a reader (its node must have planned it).
+READER_WAIT_S = 5.0
+READER_SETTLE_S = 0.3
+
+
+def _relative(topic: str, namespace: str) -> str | None:
+    prefix = namespace.rstrip("/") + "/"
+    return topic[len(prefix):] if topic.startswith(prefix) else None
+
+
+def replayed_topics(topics, namespace: str = "/") -> list[str]:
+    """The topics of a bag a replay publishes (fully qualified), in the order given."""
+    out = []
+    for t in topics:
+        rel = _relative(t, namespace)
+        if t == "/clock" or (rel is not None and (rel in INPUTS or _COUNTS.match(rel))):
+            out.append(t)
+    return out
+
+
+def _pump(name, stream, out):
+    for line in stream:
+        out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
+        out.flush()
+
+
+def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: float | None = None,
+           out=None) -> int:
+    """Replay ``bag_path`` through ``nodes`` configured by ``config_path``; the exit code."""
+    import rclpy
+    from rclpy.node import Node
+    from rosbags.rosbag2 import Reader
+
+    from .nodes import common
+    out = out or sys.stdout
+    cfg = load_config(config_path)
+    scale = float(time_scale or cfg["time"]["time_scale"])
+    if not os.path.isfile(os.path.join(bag_path, "metadata.yaml")):
+        raise ValueError(f"{bag_path}: not a rosbag2 bag (no metadata.yaml)")
+    reader = Reader(bag_path)
+    reader.open()
+    try:
+        conns = [c for c in reader.connections if c.topic in set(replayed_topics(
+            [c.topic for c in reader.connections]))]
+        if not any(c.topic.endswith("/counts") for c in conns):
+            raise ValueError(f"{bag_path}: no links/<id>/counts windows to replay")
+        extra = {f"sources.{role}": REPLAY_NAME
+                 for role in ("ephemeris", "link_emulator", "coincidence")}
+        env = node_env()
+        procs, pumps = {}, []
+        for name in nodes:
+            params = dict(extra) if name != "rerun_recorder" else {}
+            procs[name] = subprocess.Popen(
+                node_command(name, config_path, params), stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, text=True, bufsize=1, env=env,
+                start_new_session=True)
+            pumps.append(threading.Thread(target=_pump, args=(name, procs[name].stdout, out),
+                                          daemon=True))
+            pumps[-1].start()
+            out.write(f"[replay] started {name} (pid {procs[name].pid})\n")
+        stopped = []
+        old = {s: signal.signal(s, lambda *_: stopped.append(1))
+               for s in (signal.SIGINT, signal.SIGTERM)}
+        rclpy.init()
+        node = Node(REPLAY_NAME)
+        try:
+            code = _publish(node, reader, conns, scale, common, out, stopped,
+                            [p for p in procs.values()])
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+            stop_processes(procs)
+            for t in pumps:
+                t.join(timeout=5)
+            for s, h in old.items():
+                signal.signal(s, h)
+        codes = {n: p.returncode for n, p in procs.items()}
+        out.write(f"[replay] stopped: {', '.join(f'{n} exit code {c}' for n, c in codes.items())}"
+                  "\n")
+        return code or next((c for c in codes.values() if c not in (0, None)), 0)
+    finally:
+        reader.close()
+
+
+def _consumer_reads(node, topic: str) -> bool:
+    """Whether the node that uses ``topic`` (bell_test for counts windows; any reader for the
+    rest) subscribes to it: a recorder alone must not start a link's windows."""
+    infos = node.get_subscriptions_info_by_topic(topic)
+    if not topic.endswith("/counts"):
+        return bool(infos)
+    return any(i.node_name == "bell_test" for i in infos)
+
+
+def get_message(type_name: str):
+    """The message class of a ROS type name (``bellshadow_msgs/msg/Ephemeris``)."""
+    import importlib
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _qos_of(topic: str, common):
+    if topic.endswith("/counts"):
+        return common.STREAM
+    if topic == "/clock":
+        return common.CLOCK
+    if topic.endswith("ground_stations"):
+        return common.LATCHED
+    return common.RELIABLE
+
+
+def _publish(node, reader, conns, scale, common, out, stopped, procs) -> int:
+    import rclpy
+
+    pubs = {}
+    for c in conns:
+        pubs[c.topic] = node.create_publisher(get_message(c.msgtype), c.topic,
+                                              _qos_of(c.topic, common))
+    # the nodes subscribe to the state topics at start: wait for them (bounded)
+    deadline = time.monotonic() + 30.0
+    state = [t for t in pubs if not t.endswith("/counts")]
+    while time.monotonic() < deadline and not all(
+            pubs[t].get_subscription_count() > 0 for t in state if t != "/clock"):
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if any(p.poll() is not None for p in procs):
+            out.write("[replay] a node stopped before the replay began\n")
+            return 1
+    waited = set()
+    first_log = last_log = None
+    wall0 = time.monotonic()
+    n = 0
+    for conn, log_ns, raw in reader.messages(connections=conns):
+        if stopped:
+            break
+        if first_log is None:
+            first_log = log_ns
+        last_log = log_ns
+        due = wall0 + (log_ns - first_log) / 1e9 / scale
+        while time.monotonic() < due:
+            rclpy.spin_once(node, timeout_sec=min(0.01, max(due - time.monotonic(), 0)))
+        pub = pubs[conn.topic]
+        if conn.topic not in waited:         # its first message: wait for its consumer
+            waited.add(conn.topic)
+            until = time.monotonic() + READER_WAIT_S
+            while time.monotonic() < until and not (
+                    _consumer_reads(node, conn.topic) and pub.get_subscription_count()
+                    >= len(node.get_subscriptions_info_by_topic(conn.topic))):
+                rclpy.spin_once(node, timeout_sec=0.02)
+            settle = time.monotonic() + READER_SETTLE_S    # the match, both ways
+            while time.monotonic() < settle:
+                rclpy.spin_once(node, timeout_sec=0.02)
+            wall0 += time.monotonic() - due if time.monotonic() > due else 0.0
+        pub.publish(bytes(raw))
+        n += 1
+    # let the nodes finish what they were given (their last tests and shadows)
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end and not stopped:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    span = (last_log - first_log) / 1e9 if first_log is not None else 0.0
+    out.write(f"[replay] published {n} messages on {len(pubs)} topics, {span:g} sim s of the "
+              f"bag at time scale {scale:g}\n")
+    return 0

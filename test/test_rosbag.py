@@ -1,0 +1,113 @@
+"""rosbag2 recording of a live graph (recorder.bag_path), read back with `rosbags` (a reader
+this project did not write), and `bellshadow replay` of that bag reproducing the recorded
+verdicts test by test."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+from rosproc import LaunchRun, write_graph_config
+
+from bellshadow_ros.core.earth.time import utc_to_unix_ns
+from bellshadow_ros.replay import replayed_topics
+
+START = "2026-06-21T00:06:00Z"
+DURATION_S = 300.0
+STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
+            {"id": "boston", "latitude_deg": 42.3601, "longitude_deg": -71.0589}]
+LINKS = ("ring_00__nyc", "ring_00__boston")
+
+
+def config(tmp_path, bag: str, nodes) -> dict:
+    """One satellite passing over NYC and Boston (overhead about 120 sim s after START)."""
+    return {"time": {"start_utc": START, "time_scale": 10.0, "duration_s": DURATION_S},
+            "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1,
+                                             "raan_deg": 197.0, "phase_deg": 12.2,
+                                             "epoch_utc": "2026-06-21T00:00:00Z"}]},
+            "ground_stations": STATIONS,
+            "shadow": {"grid_step_deg": 10.0, "period_s": 60.0},
+            "recorder": {"mode": "save", "rrd_path": str(tmp_path / "out" / "graph.rrd"),
+                         "bag_path": bag},
+            "launch": {"nodes": nodes}}
+
+
+def read_bag(path):
+    from rosbags.rosbag2 import Reader
+
+    from bellshadow_ros.viz.bag import bag_typestore
+    store = bag_typestore()
+    by_topic, times = {}, {}
+    with Reader(path) as reader:
+        for conn, log_ns, raw in reader.messages():
+            by_topic.setdefault(conn.topic, []).append(store.deserialize_cdr(raw, conn.msgtype))
+            times.setdefault(conn.topic, []).append(log_ns)
+    return by_topic, times
+
+
+def verdicts(by_topic) -> dict:
+    """(link, first window, last window) -> (S mean, sigma, passed, runs, undefined runs) of
+    every BellTest."""
+    out = {}
+    for lid in LINKS:
+        for t in by_topic.get(f"/links/{lid}/bell", []):
+            out[(lid, t.first_window_index, t.last_window_index)] = (
+                t.s_mean, t.s_sigma, t.passed, t.n_runs, t.n_undefined_runs, tuple(t.s_per_run))
+    return out
+
+
+def test_a_recorded_bag_reads_back_and_replays_to_the_same_verdicts(tmp_path):
+    rec_dir, rep_dir = tmp_path / "record", tmp_path / "replay"
+    rec_dir.mkdir()
+    rep_dir.mkdir()
+    bag = str(tmp_path / "graph_bag")
+    run = LaunchRun(write_graph_config(rec_dir, config(
+        rec_dir, bag, ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"])))
+    assert run.finish(timeout_s=150) == 0, run.text()
+    assert "[launch] ephemeris finished its sim duration" in run.text(), run.text()
+
+    by_topic, times = read_bag(bag)
+    for topic in ("/clock", "/diagnostics", "/bell_tests", "/shadows/single_downlink",
+                  "/constellation/ephemeris", "/links/geometry", "/ground_stations",
+                  *(f"/links/{lid}/{kind}" for lid in LINKS for kind in ("counts", "bell"))):
+        assert by_topic.get(topic), (topic, sorted(by_topic))
+    # log times are sim time: within the pass, not today's wall clock
+    start = utc_to_unix_ns(START)
+    for topic, ts in times.items():
+        assert all(start <= t <= start + int((DURATION_S + 5) * 1e9) for t in ts), topic
+    clock = [c.clock.sec * 10**9 + c.clock.nanosec for c in by_topic["/clock"]]
+    assert clock == sorted(clock)
+    recorded = verdicts(by_topic)
+    assert len(recorded) >= 4, recorded
+    assert {lid for lid, _, _ in recorded} == set(LINKS)
+    assert set(replayed_topics(by_topic)) >= {"/clock", f"/links/{LINKS[0]}/counts"}
+    assert "/bell_tests" not in replayed_topics(by_topic)
+
+    # the replay, recorded by its own recorder into a second bag
+    bag2 = str(tmp_path / "replay_bag")
+    path2 = write_graph_config(rep_dir, config(rep_dir, bag2, ["bell_test"]))
+    out = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", "replay", bag, path2,
+                          "--nodes", "bell_test,rerun_recorder"], capture_output=True,
+                         text=True, timeout=180)
+    assert out.returncode == 0, out.stdout[-5000:] + out.stderr[-3000:]
+    assert "[replay] published " in out.stdout, out.stdout[-3000:]
+    assert "also publish" not in out.stdout and "Traceback" not in out.stdout, out.stdout
+    replayed = verdicts(read_bag(bag2)[0])
+    # The bag holds what the recorder heard from the moment it subscribed (it starts a few
+    # seconds after the clock): the recorded tests whose windows all are in the bag come back,
+    # value for value; windows_lost is not compared (a replay counts the windows before the
+    # bag's first as lost).
+    first = {lid: min(t.window_index for t in by_topic[f"/links/{lid}/counts"]) for lid in LINKS}
+    whole = {k: v for k, v in recorded.items() if k[1] >= first[k[0]]}
+    assert len(whole) >= 0.8 * len(recorded), (len(whole), len(recorded))
+    missing = sorted(set(whole) - set(replayed))
+    assert not missing, (missing[:5], out.stdout[-3000:])
+    def same(a, b):      # exactly equal; an undefined run's S is NaN in both
+        return a[2:5] == b[2:5] and all(
+            np.array_equal(np.array(x, float), np.array(y, float), equal_nan=True)
+            for x, y in ((a[:2], b[:2]), (a[5], b[5])))
+    differ = [k for k in whole if not same(replayed[k], whole[k])]
+    assert not differ, (differ[:5], [(whole[k][:3], replayed[k][:3]) for k in differ[:5]])
+    assert os.path.isfile(os.path.join(bag2, "metadata.yaml"))
