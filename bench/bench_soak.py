@@ -29,6 +29,8 @@ import psutil
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+from bellshadow_ros.core.procs import session_domain_id  # noqa: E402
 
 
 def soak_config(tmp: str, minutes: float, time_scale: float, memory_limit: str,
@@ -72,7 +74,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bellshadow-soak-") as tmp:
         path = soak_config(tmp, args.minutes, args.time_scale, args.server_memory_limit,
                            args.recorder_mode)
-        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        # one DDS domain on localhost: the exported ROS_DOMAIN_ID, or a random one of 1-101
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   ROS_DOMAIN_ID=session_domain_id())
         log = open(os.path.join(tmp, "launch.log"), "w", encoding="utf-8")
         proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch", path],
                                 stdout=log, stderr=subprocess.STDOUT, env=env,
