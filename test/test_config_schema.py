@@ -128,7 +128,7 @@ def test_check_value_unknown_key():
      "constellation.synthetic[0].kind: required key is missing"),
     ("time: {time_scale: 1.0e9}\n", "time.time_scale: 1000000000.0 is above the maximum 100000"),
     ("time: {scale: 2}\n", "time.scale: unknown key (known: clock_rate_hz, duration_s, "
-                           "start_utc, time_scale)"),
+                           "start_utc, start_wait_s, time_scale)"),
     ("ground_stations_file: nowhere.yaml\n", "nowhere.yaml: cannot read"),
 ])
 def test_config_errors_are_worded(tmp_path, text, message):

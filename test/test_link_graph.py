@@ -8,6 +8,7 @@ levels, and every window the graph publishes equals the library's replay of that
 from __future__ import annotations
 
 import numpy as np
+import yaml
 from linkgraph import Library, write_config
 from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, NodeProcess, spin_until
@@ -25,7 +26,14 @@ LINK = "ring_00__nyc"
 def run_pass(probe, path, nodes, end_s=470.0, during=None):
     """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes.
 
-    The default 470 s covers the rise (horizon) and the zenith (about 420 s after start)."""
+    The default 470 s covers the rise (horizon) and the zenith (about 420 s after start).
+    The config's ``launch.nodes`` names the graph, as a user's would: the ephemeris holds sim
+    time until those nodes listen."""
+    with open(path, encoding="utf-8") as f:
+        cfg = yaml.safe_load(f)
+    cfg.setdefault("launch", {})["nodes"] = ["ephemeris", *nodes]
+    with open(path, "w", encoding="utf-8") as f:
+        yaml.safe_dump(cfg, f)
     procs = {n: NodeProcess(n, path) for n in nodes}
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
@@ -86,7 +94,7 @@ def check_tests_equal_library(tests, counts, lib, missing_ok=1):
 
 
 def test_count_mode_pass_matches_library(probe, tmp_path):
-    path = write_config(tmp_path, time={"time_scale": 100.0})
+    path = write_config(tmp_path, time={"time_scale": 50.0})
     counts, tests, lib, _ = run_pass(probe, path, ["link_emulator", "bell_test"])
     assert len(counts.msgs) > 500 and len(tests.msgs) > 20
     # per-window results equal the library's, window by window
@@ -169,7 +177,7 @@ def test_all_four_scenarios_on_the_live_graph_match_the_library(probe, tmp_path)
                 {"id": "washington_dc", "latitude_deg": 38.9072, "longitude_deg": -77.0369}]
     links = {"ring_00__nyc": "single_downlink", "ring_00__boston": "single_uplink",
              "ring_00__nyc__boston": "double_downlink", "ring_00__nyc__washington_dc": "swap"}
-    path = write_config(tmp_path, ground_stations=stations, time={"time_scale": 60.0},
+    path = write_config(tmp_path, ground_stations=stations, time={"time_scale": 30.0},
                         link_emulator={
         "test_period_s": 10.0, "uplink_stations": ["boston"],
         "double_downlink_pairs": ["nyc:boston"], "swap_pairs": ["nyc:washington_dc"],
