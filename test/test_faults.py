@@ -372,8 +372,10 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     assert cut_sats and cut_sats == sim_times(rrd_store(old_file), "/world/satellites")
     store = RrdReader(new_file).store().stream().collect()   # a footer: store() takes it
     sats = sim_times(store, "/world/satellites")
-    # The restarted ephemeris carried sim time on to the end of the duration ...
-    assert sats[-1] == start_ns + int(450e9), (sats[-1] - start_ns) / 1e9
+    # The restarted ephemeris carried sim time on to the end of the duration (its last
+    # sample, or the one before it when the graph stopped while that one was in flight) ...
+    assert start_ns + int(449e9) <= sats[-1] <= start_ns + int(450e9), \
+        (sats[-1] - start_ns) / 1e9
     # ... and the restarted link_emulator and bell_test still gave Bell tests after that.
     after = start_ns + int(resumed.group(1)) * 10**9
     assert any(t > after for t in sim_times(store, "/plots/s/ring_00__nyc/mean")), text

@@ -110,7 +110,6 @@ def test_two_graphs_in_two_namespaces_share_a_domain_without_crosstalk(tmp_path,
     for ns in ("bs1", "bs2"):
         for node in NODES:
             assert names.get(f"{ns}/{node}") == f"/{ns}/{node}", sorted(names)
-    # the same tests of the same links in both graphs, with their own seeds' values
-    both = sorted(set(tests["bs1"]) & set(tests["bs2"]))
-    assert both
-    assert any(tests["bs1"][k].s_mean != tests["bs2"][k].s_mean for k in both)
+    # each graph's own seed: no S value of one graph's tests is among the other's
+    values = {ns: {t.s_mean for t in tests[ns].values()} for ns in ("bs1", "bs2")}
+    assert values["bs1"] and values["bs2"] and not values["bs1"] & values["bs2"]
