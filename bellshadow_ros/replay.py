@@ -29,8 +29,9 @@ REPLAY_NAME = "replay"
 #: Topics fed back (relative to the namespace; per-link counts by pattern), and what is not.
 INPUTS = ("/clock", "constellation/ephemeris", "links/geometry", "ground_stations")
 _COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts$")
-#: Wall seconds a topic's first message waits for a reader (its node must have planned it).
-READER_WAIT_S = 5.0
+#: Wall seconds a topic's first message waits for a reader (its node must have planned it:
+#: bell_test holds the replay's first messages until it can name their publisher, up to 5 s).
+READER_WAIT_S = 15.0
 READER_SETTLE_S = 0.3
 
 
@@ -119,7 +120,8 @@ def _consumer_reads(node, topic: str) -> bool:
     infos = node.get_subscriptions_info_by_topic(topic)
     if not topic.endswith("/counts"):
         return bool(infos)
-    return any(i.node_name == "bell_test" for i in infos)
+    # a reader whose node the graph cannot name yet may be bell_test
+    return any(i.node_name in ("bell_test", "_NODE_NAME_UNKNOWN_") for i in infos)
 
 
 def get_message(type_name: str):
