@@ -121,7 +121,8 @@ def _consumer_reads(node, topic: str) -> bool:
     if not topic.endswith("/counts"):
         return bool(infos)
     # a reader whose node the graph cannot name yet may be bell_test
-    return any(i.node_name in ("bell_test", "_NODE_NAME_UNKNOWN_") for i in infos)
+    from .nodes.common.sources import UNKNOWN
+    return any(i.node_name in ("bell_test", UNKNOWN) for i in infos)
 
 
 def get_message(type_name: str):

@@ -59,14 +59,12 @@ from .common.diagnostics import (
 )
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
-from .common.sources import Sources
+from .common.sources import UNKNOWN, Sources
 from .common.windows import clicks_msg, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
-#: The name the ROS graph gives an endpoint before its node is known.
-UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
 CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
@@ -227,7 +225,7 @@ class LinkEmulatorNode(Node):
         infos = self.get_subscriptions_info_by_topic(topic)
         names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
         # a reader whose node the graph cannot name yet may be the consumer
-        maybe = want in names or any(i.node_name == UNKNOWN_NODE for i in infos)
+        maybe = want in names or any(i.node_name == UNKNOWN for i in infos)
         return maybe and bool(infos) and pub.get_subscription_count() >= len(infos)
 
     # ------------------------------------------------------------------ windows
