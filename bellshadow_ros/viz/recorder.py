@@ -30,11 +30,13 @@ class SceneRecorder:
         self.track_ns = int(track_s * 1e9)
         self.track_step_ns = max(1, int(track_step_s * 1e9))
         self._tracks: dict[str, collections.deque] = {}
+        self._tracked: set = set()
         self._sat_at: collections.OrderedDict = collections.OrderedDict()  # stamp -> {id: pos}
         self._sat_latest: dict[str, np.ndarray] = {}
         self._stations_m: dict[str, np.ndarray] = {}
         self._verdicts: dict[str, bool] = {}
         self._last_test_ns: dict[str, int] = {}  # newest test per link, ns
+        self._reference_ns = None  # sim time of the last reference-line points
         self._tests_seen: dict[str, collections.OrderedDict] = {}
         self._styled: set[str] = set()
         self._last_stations = None
@@ -60,6 +62,7 @@ class SceneRecorder:
             unix_ns, ids, lat, lon, h = self._last_stations
             rec.set_time(TIMELINE, timestamp=np.datetime64(int(unix_ns), "ns"))
             scene.log_stations(rec, ids, lat, lon, h)
+        self._tracked = set()   # the next update logs the whole tracks (into every stream)
 
     # ------------------------------------------------------------------ satellites
     def ephemeris(self, unix_ns: int, ids, position_ecef_m, latitude_deg,
@@ -74,18 +77,26 @@ class SceneRecorder:
                              f"latitudes, {lon.size} longitudes")
         self.set_time(unix_ns)
         scene.log_satellites(self.rec, ids, pos, lat, lon)
+        grew = False
         for k, sid in enumerate(ids):
             track = self._tracks.setdefault(sid, collections.deque())
             if not track or unix_ns - track[-1][0] >= self.track_step_ns or unix_ns < track[-1][0]:
                 track.append((unix_ns, pos[k], lat[k], lon[k]))
+                grew = True
             while track and unix_ns - track[0][0] > self.track_ns:
                 track.popleft()
         live = [self._tracks[s] for s in ids]
-        scene.log_orbit_tracks(
-            self.rec,
-            [np.vstack([np.array([p for _, p, _, _ in t]), pos[k]]) for k, t in enumerate(live)],
-            [np.vstack([np.array([[la, lo] for _, _, la, lo in t]), [lat[k], lon[k]]])
-             for k, t in enumerate(live)])
+        if grew or set(ids) != self._tracked:
+            # The kept points change every track_step_s: the whole track is logged then only
+            # (it is most of the recording's bytes otherwise), and a two-point head from the
+            # newest kept point to the satellite on every update.
+            self._tracked = set(ids)
+            scene.log_orbit_tracks(
+                self.rec, [np.array([p for _, p, _, _ in t]) for t in live],
+                [np.array([[la, lo] for _, _, la, lo in t]) for t in live])
+        scene.log_orbit_heads(
+            self.rec, [np.stack([t[-1][1], pos[k]]) for k, t in enumerate(live)],
+            [np.array([[t[-1][2], t[-1][3]], [lat[k], lon[k]]]) for k, t in enumerate(live)])
         snapshot = dict(zip(ids, pos))
         self._sat_at[int(unix_ns)] = snapshot
         while len(self._sat_at) > 16:
@@ -161,7 +172,9 @@ class SceneRecorder:
         self.set_time(unix_ns)
         plots.log_bell_test(self.rec, link_id, s_mean, s_sigma, n_sigma, qber,
                             coincidence_rate_hz)
-        plots.log_reference_lines(self.rec)
+        if ns != self._reference_ns:
+            plots.log_reference_lines(self.rec)
+            self._reference_ns = ns
         self.counts["bell_tests"] += 1
         return True
 

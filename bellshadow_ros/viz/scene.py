@@ -46,6 +46,17 @@ def log_orbit_tracks(rec: rr.RecordingStream, tracks_ecef_m, tracks_lat_lon_deg)
             lat_lon=ground, colors=style.SATELLITE[:3] + (170,), radii=rr.Radius.ui_points(1.5)))
 
 
+def log_orbit_heads(rec: rr.RecordingStream, heads_ecef_m, heads_lat_lon_deg) -> None:
+    """The newest piece of each track: from its last kept point to the satellite now, one
+    two-point strip per satellite (ECEF m in, km drawn; [lat, lon] degrees on the map)."""
+    strips = [np.asarray(h, float) * style.SCENE_PER_M for h in heads_ecef_m]
+    rec.log("/world/orbits/heads", rr.LineStrips3D(
+        strips, colors=style.SATELLITE[:3] + (150,), radii=rr.Radius.ui_points(1.0)))
+    ground = [seg for h in heads_lat_lon_deg for seg in split_at_antimeridian(h) if len(seg) > 1]
+    rec.log("/map/ground_tracks/heads", rr.GeoLineStrings(
+        lat_lon=ground, colors=style.SATELLITE[:3] + (170,), radii=rr.Radius.ui_points(1.5)))
+
+
 def log_stations(rec: rr.RecordingStream, ids, latitude_deg, longitude_deg, height_m) -> None:
     """Ground stations: labelled points in 3D and on the map (log again on every change)."""
     lat = np.asarray(latitude_deg, float)
