@@ -36,13 +36,21 @@ from .core.physics.channel import (
 from .core.physics.rates import LinkBudget, SwapBudget, coincidence_rates, expected_visibility
 from .core.physics.scenarios import REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
 from .core.physics.tables import sample_swap_tables, sample_tables
-from .core.shadow import Shadow, ShadowParams, compute_shadows, pair_series, scenario_rng
+from .core.shadow import (
+    Shadow,
+    ShadowParams,
+    compute_shadows,
+    graph_shadows,
+    pair_series,
+    scenario_rng,
+)
 
 __all__ = [
     "BellTest", "ConfigError", "Constellation", "EphemerisModel", "GRID_KINDS", "Grid",
     "GroundStation", "Hardware", "LinkBudget", "REFERENCED", "SHADOW_SCENARIOS", "SUBSATELLITE",
     "Settings", "Shadow", "ShadowParams", "SwapBudget", "bell_test", "coincidence_rates",
-    "compute_shadows", "downlink_transmittance", "scenario_rng", "expected_visibility",
+    "compute_shadows", "downlink_transmittance", "graph_shadows", "scenario_rng",
+    "expected_visibility",
     "hardware_from_config", "ideal_chsh", "load_config", "load_tle_file", "make_grid",
     "pair_series", "pass_series", "polar_ring", "sample_swap_tables", "sample_tables", "scenarios",
     "skyfield_time", "snapshot", "station_from_dict", "timescale", "uplink_transmittance",
@@ -91,9 +99,8 @@ def snapshot(cfg: dict, scenario: str, at, *, satellite_ids=None, reference=None
     grid = grid or make_grid(cfg["shadow"]["grid_step_deg"], cfg["shadow"]["grid_kind"])
     params = params or ShadowParams.from_config(cfg)
     ref = _station(model, reference or cfg["shadow"]["reference_station"])
-    return compute_shadows(scenario_rng(cfg["seed"], ns, scenario), scenario, ids,
-                           state.position_ecef_m[keep], state.velocity_ecef_mps[keep], ns, grid,
-                           params, ref)
+    return graph_shadows(cfg["seed"], scenario, ids, state.position_ecef_m[keep],
+                         state.velocity_ecef_mps[keep], ns, grid, params, ref)
 
 
 def pass_series(cfg: dict, scenario: str, station_b, satellite_id: str, start, duration_s: float,

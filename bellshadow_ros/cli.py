@@ -28,7 +28,7 @@ def _cmd_launch(args) -> int:
     started = time.time()
     runs = []
     code = launch(args.config, nodes, restart=args.restart, runs=runs,
-                  namespace=args.namespace)
+                  namespace=args.namespace, shard=args.shard)
     if RECORDER in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
         text, any_recording = recordings_report([r for r in runs if r.name == RECORDER],
                                                 started)
@@ -121,6 +121,9 @@ def main(argv=None) -> int:
     p.add_argument("--namespace", default="/",
                    help="ROS namespace of the nodes, their topics, services and sim clock "
                         "(two graphs in two namespaces share a domain; default: /)")
+    p.add_argument("--shard", metavar="K/N",
+                   help="this host's share: link_emulator, coincidence, bell_test and shadow "
+                        "own shard K of N of the satellites (default: the config's shard, 1/1)")
     p.set_defaults(func=_cmd_launch)
     p = sub.add_parser("check", help="validate a project YAML")
     p.add_argument("config")

@@ -39,6 +39,7 @@ import yaml
 from .core.config import NODE_NAMES, load_config
 from .core.earth.time import utc_to_unix_ns
 from .core.procs import die_with_parent
+from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
 from .nodes.common.names import namespace_args
 
 #: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
@@ -71,12 +72,17 @@ def check_namespace(namespace: str) -> str:
 
 
 def node_command(name: str, config_path: str, extra_params: dict | None = None,
-                 namespace: str = "/") -> list[str]:
-    """The command line that starts node ``name`` on ``config_path`` in ``namespace``."""
+                 namespace: str = "/", shard: Shard = WHOLE) -> list[str]:
+    """The command line that starts node ``name`` on ``config_path`` in ``namespace``; a node
+    of :data:`SHARDED_NODES` runs as ``shard`` of its kind (``<name>_shard<k>of<N>``)."""
     if name not in NODES:
         raise ValueError(f"unknown node {name!r} (known: {', '.join(NODES)})")
+    ros_name = name
+    if name in SHARDED_NODES and not shard.whole:
+        ros_name = shard_node_name(name, shard)
+        extra_params = dict(extra_params or {}, shard=str(shard))
     cmd = [sys.executable, "-m", f"bellshadow_ros.nodes.{NODES[name]}", "--ros-args",
-           "-r", f"__node:={name}", *namespace_args(namespace),
+           "-r", f"__node:={ros_name}", *namespace_args(namespace),
            "-p", f"config_file:={os.path.abspath(config_path)}"]
     if name != CLOCK_OWNER:
         cmd += ["-p", "use_sim_time:=true"]
@@ -360,9 +366,10 @@ class _Node:
 
 class _Supervisor:
     def __init__(self, config_path, cfg, names, out, extra_params, policies, runs, backoff,
-                 namespace="/"):
+                 namespace="/", shard=WHOLE):
         self.config_path = config_path
         self.namespace = namespace
+        self.shard = shard
         self.cfg = cfg
         self.out = out
         self.extra = {n: dict(p) for n, p in (extra_params or {}).items()}
@@ -427,7 +434,8 @@ class _Supervisor:
                     params["recorder.bag_path"] = f"{os.path.abspath(bag)}.{node.attempt}"
                     note += f" and a new bag {params['recorder.bag_path']}"
         node.attempt += 1
-        proc = subprocess.Popen(node_command(node.name, config_path, params, self.namespace),
+        proc = subprocess.Popen(node_command(node.name, config_path, params, self.namespace,
+                                             self.shard),
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, start_new_session=True, env=self.env,
                                 preexec_fn=_die_with_parent)
@@ -543,7 +551,8 @@ class _Supervisor:
 
 def launch(config_path: str, nodes: list[str] | None = None, out=None,
            extra_params: dict | None = None, restart: str | None = None,
-           runs: list | None = None, backoff=Backoff, namespace: str = "/") -> int:
+           runs: list | None = None, backoff=Backoff, namespace: str = "/",
+           shard: str | None = None) -> int:
     """Run the graph until it ends or the launcher is interrupted; return an exit code.
 
     The code is 0 when the clock owner finished its sim duration or on Ctrl-C/SIGTERM, else
@@ -551,7 +560,10 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
     ``restart``: one policy for every node (else the config's). ``runs``: a list that gets a
     :class:`NodeRun` per process started (the recordings, how each ended). ``backoff``: makes
     each node's :class:`Backoff`. ``namespace``: the nodes' namespace, with their topics,
-    services and sim clock in it (two graphs in two namespaces share a domain).
+    services and sim clock in it (two graphs in two namespaces share a domain). ``shard``:
+    ``k/N`` (default: the config's ``shard``): the link_emulator, coincidence, bell_test and
+    shadow started here own shard k of N of the satellites (``core/shard.py``); the other
+    shards run elsewhere (another host, another launch) on the same domain and namespace.
     """
     out = out or sys.stdout
     cfg = load_config(config_path)
@@ -562,8 +574,15 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
                              f"(known: {', '.join(NODES)})")
     policies = restart_policies(cfg, names, restart)
     namespace = check_namespace(namespace)
+    share = Shard.parse(shard if shard is not None else cfg["shard"],
+                        "--shard" if shard is not None else f"{cfg['_path']}: shard")
     sup = _Supervisor(config_path, cfg, names, out, extra_params, policies, runs, backoff,
-                      namespace)
+                      namespace, share)
+    sharded = [n for n in names if n in SHARDED_NODES]
+    if not share.whole and sharded:
+        sup.say(f"shard {share}: {', '.join(shard_node_name(n, share) for n in sharded)} own "
+                f"satellites {share.index}, {share.index + share.count}, ... of the "
+                "constellation; the other shards must run on this domain and namespace")
     if namespace != "/":
         sup.say(f"namespace {namespace}: topics, services and the sim clock under it "
                 f"({namespace}/bell_tests, {namespace}/clock, ...)")

@@ -41,10 +41,9 @@ def test_snapshot_is_the_shadow_nodes_shadow(repo):
     ns = api.utc_to_unix_ns(at)
     state, _ = model.at_unix_ns(ns)
     nyc = next(s for s in model.registry if s.id == "nyc")
-    b = api.compute_shadows(api.scenario_rng(cfg["seed"], ns, "double_downlink"),
-                            "double_downlink", list(state.ids), state.position_ecef_m,
-                            state.velocity_ecef_mps, ns, grid, api.ShadowParams.from_config(cfg),
-                            nyc)
+    b = api.graph_shadows(cfg["seed"], "double_downlink", list(state.ids),
+                          state.position_ecef_m, state.velocity_ecef_mps, ns, grid,
+                          api.ShadowParams.from_config(cfg), nyc)
     assert len(a) == len(b) == 1 and a[0].reference[0] == "nyc"
     np.testing.assert_array_equal(a[0].passed, b[0].passed)
     np.testing.assert_array_equal(a[0].s_mean, b[0].s_mean)

@@ -43,9 +43,10 @@ from ..core.config import ConfigError
 from ..core.config.crossref import waiting_stations
 from ..core.graph.inputs import future_problem
 from ..core.graph.link_state import GeometryHistory, window_budget
-from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs
+from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
 from ..core.graph.window import PhysicsParams, click_window, count_window
 from ..core.physics.channel import hardware_from_config
+from ..core.shard import is_shard_of
 from . import common
 from .common.convert import configured_inputs, samples_from_msg, stations_from_msg
 from .common.diagnostics import (
@@ -89,7 +90,8 @@ class LinkEmulatorNode(Node):
         self.max_windows = le["max_windows_per_tick"]
 
         self.stats = Stats(self.get_logger())
-        self.planner = LinkPlanner(le, cfg["bell"]["key_settings"])
+        self.share = share_of(cfg, le["satellite_ids"] or None)   # with the config's shard
+        self.planner = LinkPlanner(le, cfg["bell"]["key_settings"], share=self.share)
         self.satellites, self.configured = configured_inputs(cfg)
         waiting = waiting_stations(cfg)
         if waiting:
@@ -120,7 +122,9 @@ class LinkEmulatorNode(Node):
         self.create_timer(0.02, self._step, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(
-            f"share {le['satellite_ids'] or 'all satellites'}, scenario {le['scenario']}, "
+            f"shard {cfg['shard']}, share "
+            f"{sorted(self.share) if self.share is not None else 'all satellites'}, "
+            f"scenario {le['scenario']}, "
             f"t_acq {self.schedule.t_acq_s:g} s, n_runs {self.schedule.n_runs}, "
             f"test period {le['test_period_s']:g} s")
 
@@ -225,7 +229,8 @@ class LinkEmulatorNode(Node):
         infos = self.get_subscriptions_info_by_topic(topic)
         names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
         # a reader whose node the graph cannot name yet may be the consumer
-        maybe = want in names or any(i.node_name == UNKNOWN for i in infos)
+        maybe = any(is_shard_of(n, want) for n in names) or any(i.node_name == UNKNOWN
+                                                               for i in infos)
         return maybe and bool(infos) and pub.get_subscription_count() >= len(infos)
 
     # ------------------------------------------------------------------ windows

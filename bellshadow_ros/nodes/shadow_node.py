@@ -40,7 +40,8 @@ from ..core.earth.grid import grid_cells, make_grid
 from ..core.earth.stations import StationError, StationRegistry, station_from_dict
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import future_problem
-from ..core.physics.scenarios import REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
+from ..core.physics.scenarios import CONSTELLATION, REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
+from ..core.shard import Shard
 from . import common
 from .common.convert import station_from_msg, time_ns
 from .common.diagnostics import (
@@ -78,6 +79,10 @@ class ShadowNode(Node):
         self._grids = {self._own_grid: self.grid}
         self.model = EphemerisModel.from_config(cfg)
         self.known_satellites = set(self.model.constellation.ids)
+        # this node's shard (core/shard.py): its satellites' shadows; the constellation's
+        # shadow and the compute service on shard 1
+        self.shard = Shard.parse(cfg["shard"], f"{path}: shard")
+        self.owned = set(self.shard.satellites(self.model.constellation.ids))
         self.registry = StationRegistry(station_from_dict(d) for d in cfg["ground_stations"])
         self.latest = None          # (unix_ns, ids, pos, vel) of the newest ephemeris
         self._next_ns = None
@@ -101,14 +106,17 @@ class ShadowNode(Node):
                                self._on_stations, common.LATCHED, self._refuse, "stations")
         # on-demand shadows run in their own group (and executor thread): a long request never
         # holds up the ephemerides, the periodic shadows or the diagnostics
-        self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute,
-                            qos_profile=common.SERVICE,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        if self.shard.index == 1:
+            self.create_service(ComputeShadow, common.SERVICE_COMPUTE, self._on_compute,
+                                qos_profile=common.SERVICE,
+                                callback_group=MutuallyExclusiveCallbackGroup())
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(
             f"shadows {self.scenarios} on a {self.grid.kind} {self.grid.step_deg:g} deg grid "
-            f"({len(self.grid)} cells) every {s['period_s']:g} sim s")
+            f"({len(self.grid)} cells) every {s['period_s']:g} sim s"
+            + ("" if self.shard.whole else
+               f", shard {self.shard}: satellites {sorted(self.owned)}"))
 
     # ------------------------------------------------------------------ inputs
     def _check_parameter(self, name: str, value) -> str | None:
@@ -184,8 +192,17 @@ class ShadowNode(Node):
 
     # ------------------------------------------------------------------ shadows
     def _compute(self, scenario, ns, ids, pos, vel, params, grid, ref):
-        rng = sh.scenario_rng(self.seed, ns, scenario)
-        return sh.compute_shadows(rng, scenario, ids, pos, vel, ns, grid, params, ref)
+        return sh.graph_shadows(self.seed, scenario, ids, pos, vel, ns, grid, params, ref)
+
+    def _share(self, scenario, ids, pos, vel):
+        """The satellites of ``scenario``'s snapshot this shard computes: its own (all of
+        them for the constellation's shadow, on shard 1 only)."""
+        if self.shard.whole:
+            return ids, pos, vel
+        if scenario == CONSTELLATION:
+            return (ids, pos, vel) if self.shard.index == 1 else ([], pos[:0], vel[:0])
+        keep = np.array([i in self.owned for i in ids], bool)
+        return [i for i, k in zip(ids, keep) if k], pos[keep], vel[keep]
 
     def _snapshot(self, ns, ids, pos, vel) -> None:
         t0 = time.monotonic()
@@ -201,8 +218,11 @@ class ShadowNode(Node):
                                          "registered; shadow skipped")
                     self.get_logger().warning(self.last_problem)
                     continue
+            mine = self._share(scenario, ids, pos, vel)
+            if not mine[0]:
+                continue
             try:
-                shadows = self._compute(scenario, ns, ids, pos, vel, self.params, self.grid, ref)
+                shadows = self._compute(scenario, ns, *mine, self.params, self.grid, ref)
             except ValueError as e:  # bad input from the graph: say so, keep running
                 self.counts["snapshot_errors"] += 1
                 self.last_problem = f"{scenario} at {ns} ns: {e}"

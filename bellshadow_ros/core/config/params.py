@@ -39,8 +39,9 @@ NODE_SECTIONS = {
     "markers": ("sources",),
 }
 #: Top-level keys a node declares too.
-NODE_TOP_KEYS = {"ephemeris": (), "link_emulator": ("seed",), "coincidence": ("seed",),
-                 "bell_test": (), "shadow": ("seed",), "rerun_recorder": (),
+NODE_TOP_KEYS = {"ephemeris": (), "link_emulator": ("seed", "shard"),
+                 "coincidence": ("seed", "shard"), "bell_test": ("shard",),
+                 "shadow": ("seed", "shard"), "rerun_recorder": (),
                  "markers": ()}
 #: Parameters a node applies while it runs; every other one is read-only (set at start).
 #: ``ephemeris.rate_hz`` is not among them: the link nodes' window span follows it.

@@ -20,6 +20,7 @@ from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Tex
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
+from ..shard import Shard
 
 #: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
 NODE_NAMES = ("ephemeris", "link_emulator", "coincidence", "bell_test", "shadow",
@@ -60,11 +61,21 @@ def _id_prefix(value: str) -> str:
                                   {"reason": str(e).split(": ", 1)[1]}) from None
 
 
+def _shard(value: str) -> str:
+    try:
+        return str(Shard.parse(value, ""))
+    except ValueError as e:
+        raise PydanticCustomError("shard", "{reason}",
+                                  {"reason": str(e).split(": ", 1)[1]}) from None
+
+
 #: An ISO 8601 UTC instant; :data:`SimUtc`: one ROS time can carry (1970 .. 2038-01-19).
 Utc = Annotated[Text, AfterValidator(_utc)]
 SimUtc = Annotated[Text, AfterValidator(_ros_utc)]
 #: A synthetic pattern's satellite id prefix (``earth/orbits.py``: ID_PREFIX_PATTERN).
 IdPrefix = Annotated[Text, AfterValidator(_id_prefix)]
+#: ``k/N``: shard k of N (``core/shard.py``).
+ShardText = Annotated[Text, AfterValidator(_shard)]
 
 
 class Synthetic(Section):
@@ -283,6 +294,11 @@ class Config(Section):
     """A bellshadow project configuration (one YAML file per scenario)."""
 
     seed: Whole(0, 2**63 - 1) = Key(20261212, "seeds every random generator")
+    shard: ShardText = Key("1/1", "this process's share of the satellites, k/N: shard k of N "
+                                  "owns the satellites at positions k-1, k-1+N, ... of the "
+                                  "constellation and their links (link_emulator, coincidence, "
+                                  "bell_test and shadow; bellshadow launch --shard)",
+                           examples=["1/2"])
     time: Time = _section(Time)
     constellation: Constellation = _section(Constellation)
     hardware: Hardware = _section(Hardware)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 
+from ..shard import base_node_name
 from ..units import NS_PER_S
 
 
@@ -76,7 +77,8 @@ class StartGate:
         """``(ready, what it waited for)`` given the node names ``present`` in the graph and
         the geometry publisher's ``readers`` (as the graph shows them) and ``matched``."""
         now = self._wall()
-        missing = sorted(self.expected - set(present))
+        present = set(present) | {base_node_name(n) for n in present}   # a shard is its kind
+        missing = sorted(self.expected - present)
         state = (tuple(missing), readers, matched)
         if state != self._last:
             self._last, self._since = state, now

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from ..physics.bell import Settings
 from ..physics.scenarios import DOUBLE_DOWNLINK, SINGLE_DOWNLINK, SINGLE_UPLINK, SWAP
+from ..shard import Shard
+from .ephemeris import satellites_from_config
 
 MODE_COUNT = "count"
 MODE_CLICK = "click"
@@ -69,7 +71,7 @@ def parse_pairs(pairs, key: str) -> list:
     return out
 
 
-def plan_links(le_cfg: dict, satellites, stations) -> list:
+def plan_links(le_cfg: dict, satellites, stations, share=None) -> list:
     """Every link the emulator share ``le_cfg`` (section ``link_emulator``) emulates.
 
     ``satellites``: satellite ids seen in the geometry; ``stations``: :class:`GroundStation` s.
@@ -78,9 +80,11 @@ def plan_links(le_cfg: dict, satellites, stations) -> list:
     ``scenario`` says); ``double_downlink_pairs`` and ``swap_pairs`` add the two-station
     links (scenario double_downlink / swap: only the pairs).  A link runs in click mode when
     its id is in ``click_links`` or one of its stations is hardware-in-the-loop; swap links
-    always run in count mode (the swap is a count-level model).
+    always run in count mode (the swap is a count-level model). ``share``: the satellite ids
+    planned (a shard's, :func:`share_of`); None: ``satellite_ids``, or all when it is empty.
     """
-    share = set(le_cfg["satellite_ids"]) if le_cfg["satellite_ids"] else None
+    if share is None:
+        share = set(le_cfg["satellite_ids"]) if le_cfg["satellite_ids"] else None
     sats = [s for s in satellites if share is None or s in share]
     by_id = {st.id: st for st in stations}
     click = set(le_cfg["click_links"])
@@ -159,12 +163,14 @@ class LinkPlanner:
     """The link plan of a node, kept up to date as satellites and stations come and go.
 
     ``le_cfg`` is the config's ``link_emulator`` section (its ``satellite_ids`` select the
-    node's share; empty: every satellite).  :meth:`update` replans only when the satellites or
-    the stations changed; ``plan`` maps link id -> ``(LinkSpec, Settings)``.
+    node's share; empty: every satellite); ``share`` (a set of satellite ids) overrides it.
+    :meth:`update` replans only when the satellites or the stations changed; ``plan`` maps
+    link id -> ``(LinkSpec, Settings)``.
     """
 
-    def __init__(self, le_cfg: dict, key_settings: bool = True):
+    def __init__(self, le_cfg: dict, key_settings: bool = True, share=None):
         self.le_cfg = le_cfg
+        self.share = None if share is None else set(share)
         self.key_settings = key_settings
         self.satellites: list = []
         self.stations: dict = {}
@@ -189,7 +195,8 @@ class LinkPlanner:
             return [], []
         self._key = key
         plan, refused = {}, []
-        for spec in plan_links(self.le_cfg, self.satellites, list(self.stations.values())):
+        for spec in plan_links(self.le_cfg, self.satellites, list(self.stations.values()),
+                               self.share):
             try:
                 plan[spec.link_id] = (spec, settings_for(spec, self.stations, self.key_settings))
             except ValueError as e:
@@ -198,3 +205,14 @@ class LinkPlanner:
         self.plan = plan
         self.version += 1
         return new, refused
+
+
+def share_of(cfg: dict, satellite_ids=None):
+    """The satellite ids a node plans: ``satellite_ids`` (None: every satellite) narrowed to
+    the config's ``shard`` (:class:`~..shard.Shard`; its share of the constellation in the
+    config's order); None when that is every satellite."""
+    shard = Shard.parse(cfg["shard"], f"{cfg.get('_path', 'config')}: shard")
+    if shard.whole:
+        return None if satellite_ids is None else set(satellite_ids)
+    owned = shard.satellites([s.id for s in satellites_from_config(cfg)])
+    return {s for s in owned if satellite_ids is None or s in set(satellite_ids)}

@@ -11,12 +11,12 @@
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..earth.time import utc_to_unix_ns
+from ..shard import stable_hash  # noqa: F401 - part of this module's API
 from ..units import NS_PER_S
 
 #: RNG streams of one window: emission (emulator), coincidence search (multi-click outcomes).
@@ -25,11 +25,6 @@ STREAM_COINCIDE = 1
 
 
 
-
-
-def stable_hash(text: str) -> int:
-    """A 64-bit hash of ``text`` that is the same in every process and Python version."""
-    return int.from_bytes(hashlib.blake2b(text.encode("utf-8"), digest_size=8).digest(), "little")
 
 
 def window_rng(seed: int, link_id: str, window_index: int, stream: int = STREAM_EMIT):

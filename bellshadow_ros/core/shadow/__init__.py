@@ -47,10 +47,18 @@ the farthest shadow cell's; 1 for a solid shadow, lower where finite statistics 
 """
 
 from .constellation import connect, constellation_shadow
-from .engine import compute_shadow, compute_shadows, scenario_rng, shadow_instant_seed
+from .engine import (
+    compute_shadow,
+    compute_shadows,
+    graph_shadows,
+    satellite_rng,
+    scenario_rng,
+    shadow_instant_seed,
+)
 from .params import GroundEnd, ShadowParams
 from .result import Shadow
 from .series import pair_series
 
 __all__ = ["GroundEnd", "Shadow", "ShadowParams", "compute_shadow", "compute_shadows",
-           "connect", "constellation_shadow", "pair_series", "scenario_rng", "shadow_instant_seed"]
+           "connect", "constellation_shadow", "pair_series", "scenario_rng", "shadow_instant_seed",
+           "graph_shadows", "satellite_rng"]

@@ -43,17 +43,31 @@ def _evaluate_task(args):
 
 
 def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg,
-                       cell_lon_deg, ref=None, ref_index=None):
+                       cell_lon_deg, ref=None, ref_index=None, groups=None):
     """:func:`evaluate_pairs` in tasks of about ``p.pairs_per_task`` pairs, each with its own
     generator spawned from ``rng``, run in ``p.workers`` processes; same result for any
     number of workers.  Task ``k`` of ``n`` takes every ``n``-th pair from the ``k``-th, so
     every task holds a like share of each satellite's costly and cheap cells; the number of
-    tasks is even, so two workers share them evenly."""
+    tasks is even, so two workers share them evenly.
+
+    ``groups``: ``[(generator, n_pairs), ...]`` covering the pairs in order (one per
+    satellite): each group is cut into tasks on its own, with generators spawned from its
+    own, so a group's draws do not depend on the other groups (``rng`` is then unused).
+    """
     n = sat_pos.shape[0]
-    n_tasks = max(1, -(-n // int(p.pairs_per_task)))
-    n_tasks += n_tasks % 2 if n > n_tasks else 0
-    rngs = rng.spawn(n_tasks)
-    take = [slice(k, None, n_tasks) for k in range(n_tasks)]
+    if groups is None:
+        groups = [(rng, n)]
+    if sum(size for _, size in groups) != n:
+        raise ValueError(f"groups cover {sum(size for _, size in groups)} pairs of {n}")
+    rngs, take = [], []
+    lo = 0
+    for g_rng, size in groups:
+        n_tasks = max(1, -(-size // int(p.pairs_per_task)))
+        n_tasks += n_tasks % 2 if size > n_tasks else 0
+        rngs += g_rng.spawn(n_tasks)
+        take += [slice(lo + k, lo + size, n_tasks) for k in range(n_tasks)]
+        lo += size
+    n_tasks = len(take)
     c = np.ascontiguousarray
     tasks = [(rngs[k], scenario, p, c(sat_pos[sl]), c(sat_vel[sl]), c(cell_pos[sl]),
               c(cell_lat_deg[sl]), c(cell_lon_deg[sl]), ref,
@@ -69,6 +83,8 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
     else:
         results = [_evaluate_task(t) for t in tasks]
     out = {}
+    if not results:
+        return {}
     for key, first in results[0].items():
         arr = np.empty((n,) + first.shape[1:], dtype=first.dtype)
         for sl, r in zip(take, results):

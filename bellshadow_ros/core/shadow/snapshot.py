@@ -18,7 +18,8 @@ def satellite_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, g
                       params: ShadowParams, reference=SUBSATELLITE) -> list:
     """One :class:`Shadow` per satellite (every scenario but the constellation's), from one flat
     batch of all satellites' visible (satellite, cell) pairs; inputs already checked by
-    :func:`.engine.compute_shadows`."""
+    :func:`.engine.compute_shadows`. ``rng``: one generator for the batch, or a list of one per
+    satellite (each satellite's draws are then its own, whatever the others)."""
     per_sat = [visible_cells(grid, sat_pos[k], params.ground.elevation_mask_deg)[0]
                for k in range(len(satellite_ids))]
     sizes = [c.size for c in per_sat]
@@ -30,9 +31,10 @@ def satellite_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, g
         if not isinstance(reference, str):
             refs = [refs[0]] * len(sizes)
         ref_index = sat_idx
+    groups = list(zip(rng, sizes)) if isinstance(rng, (list, tuple)) else None
     res = evaluate_in_tasks(rng, scenario, params, sat_pos[sat_idx], sat_vel[sat_idx],
                             grid.position_m[cells], grid.latitude_deg[cells],
-                            grid.longitude_deg[cells], refs, ref_index)
+                            grid.longitude_deg[cells], refs, ref_index, groups=groups)
     out = []
     lo = 0
     for k, sid in enumerate(satellite_ids):

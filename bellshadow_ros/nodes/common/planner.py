@@ -1,4 +1,5 @@
-"""The link plan of a node that serves every link of the graph (bell_test, coincidence)."""
+"""The link plan of a node that serves every link of the graph, or of its shard (bell_test,
+coincidence)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import time
 
 from bellshadow_msgs.msg import GroundStationArray, LinkGeometryArray
 
-from ...core.graph.plan import LinkPlanner
+from ...core.graph.plan import LinkPlanner, share_of
 from .convert import configured_inputs, samples_from_msg, stations_from_msg
 from .names import TOPIC_GROUND_STATIONS, TOPIC_LINK_GEOMETRY
 from .qos import LATCHED, RELIABLE
@@ -25,8 +26,9 @@ class PlanFollower:
         self.logger = node.get_logger()
         self.stats = stats
         self.on_link, self.on_gone = on_link, on_gone
+        # every satellite's links, or the config's shard of them (core/shard.py)
         self.planner = LinkPlanner(dict(cfg["link_emulator"], satellite_ids=[]),
-                                   cfg["bell"]["key_settings"])
+                                   cfg["bell"]["key_settings"], share=share_of(cfg))
         self.satellites, self.configured = configured_inputs(cfg)
         self._seen = set()
         self._heard = time.monotonic()       # wall time of the last geometry (or the start)

@@ -8,12 +8,13 @@ click-level counts the coincidence node; a hardware station's clicks the station
 namespace). While any other node (or a publisher the ROS graph cannot name yet) publishes on a
 stream's topic, every message of that topic is refused with the name of the intruder: a
 forged window can never reach a verdict, and the loss is counted (the sequence gap) instead of
-silent. Messages that arrive while a new publisher's node is not yet known to the ROS graph
-(its discovery lags the data by a few milliseconds) are held, in order, up to
+silent. A shard of the source (``link_emulator_shard1of2``, ``core/shard.py``) is the source
+of the topics it owns. Messages that arrive while a new publisher's node is not yet known to
+the ROS graph (its discovery lags the data by a few milliseconds) are held, in order, up to
 :data:`HOLD_MESSAGES` and :data:`HOLD_S`, and delivered or refused once it is. The check is
-cheap per message: the topic's publishers are asked of the ROS graph only
-when the subscription's matched-publisher count changes (a new writer is matched before its
-first sample arrives), or every :data:`RECHECK_S` while the stream is refused.
+cheap per message: the topic's publishers are asked of the ROS graph only when the
+subscription's matched-publisher count changes (a new writer is matched before its first sample
+arrives), or every :data:`RECHECK_S` while the stream is refused.
 
 Why the whole topic and not only the intruder's messages: rclpy's EventsExecutor (which the
 link nodes spin for speed) fails on callbacks that take a MessageInfo, so the publisher of a
@@ -28,6 +29,7 @@ import time
 
 from rclpy.clock import Clock, ClockType
 
+from ...core.shard import is_shard_of
 from .diagnostics import clip
 from .run import shutdown_safe
 
@@ -141,9 +143,13 @@ class Sources:
         st.matched, st.want, st.checked_s = matched, want, now
         names = [qualified(e.node_namespace, e.node_name) if e.node_name != UNKNOWN else ""
                  for e in self._node.get_publishers_info_by_topic(st.topic)]
-        others = sorted({n for n in names if n and n != want})
+        others = sorted({n for n in names if n and not is_shard_of(n, want)})
+        shards = sorted({n for n in names if n and n != want and is_shard_of(n, want)})
         st.unknown = False
-        if others:
+        if len(shards) > 1 or (shards and want in names):
+            st.problem = clip(f"{', '.join(shards)} all publish here: one shard owns a "
+                              "topic (do the hosts' shard counts agree?)", 200)
+        elif others:
             st.problem = clip(f"{', '.join(others)} also publish(es) here, and only {want} may: "
                               "the topic is refused while they do", 200)
         elif "" in names or len(names) < matched:

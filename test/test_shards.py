@@ -1,0 +1,182 @@
+"""Shards: N processes of a node kind own disjoint satellites, and the union of their outputs
+is the single-process output (``shard: k/N``, ``bellshadow launch --shard k/N``).
+
+The library part checks the partition and the draws; the graph part runs one graph whole and
+one as two shard launches (two namespaces, one domain) and compares every test, window by
+window, of every link."""
+
+from __future__ import annotations
+
+import copy
+import math
+import signal
+
+import numpy as np
+import pytest
+from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
+
+from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_ros import api
+from bellshadow_ros.core.config import ConfigError, load_config
+from bellshadow_ros.core.earth.stations import station_from_dict
+from bellshadow_ros.core.graph.plan import LinkPlanner, share_of
+from bellshadow_ros.core.shard import Shard, base_node_name, is_shard_of, shard_node_name
+from bellshadow_ros.launcher import node_command
+from bellshadow_ros.nodes import common
+
+START = "2026-06-21T00:05:00Z"
+#: Two satellites 180 deg apart in one plane: ring_00 passes over NYC while ring_01 passes
+#: over NYC's antipode, so each shard has a visible link at the same time.
+STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
+            {"id": "antipode", "latitude_deg": -40.7128, "longitude_deg": 105.994}]
+LINKS = [f"ring_0{i}__{st['id']}" for i in (0, 1) for st in STATIONS]
+DURATION_S = 330.0
+
+
+def config(**extra) -> dict:
+    cfg = {"seed": 777,
+           "time": {"start_utc": START, "time_scale": 10.0, "duration_s": DURATION_S},
+           "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 2,
+                                            "raan_deg": 197.0, "phase_deg": 12.2,
+                                            "epoch_utc": "2026-06-21T00:00:00Z"}]},
+           "ground_stations": STATIONS,
+           "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
+           "link_emulator": {"test_period_s": 10.0},
+           "launch": {"nodes": ["ephemeris", "link_emulator", "bell_test"]}}
+    cfg.update(copy.deepcopy(extra))
+    return cfg
+
+
+def test_shard_text_and_names():
+    assert Shard.parse("2/3") == Shard(2, 3) and str(Shard.parse(" 1 / 2 ")) == "1/2"
+    for bad in ("0/2", "3/2", "1", "a/b", "1/2/3", "", 2):
+        with pytest.raises(ValueError, match="shard"):
+            Shard.parse(bad)
+    assert shard_node_name("bell_test", Shard(2, 3)) == "bell_test_shard2of3"
+    assert shard_node_name("bell_test", Shard()) == "bell_test"
+    assert base_node_name("/bs1/link_emulator_shard1of2") == "/bs1/link_emulator"
+    assert is_shard_of("/link_emulator_shard2of2", "/link_emulator")
+    assert is_shard_of("/link_emulator", "/link_emulator")
+    assert not is_shard_of("/link_emulator_evil", "/link_emulator")
+    assert not is_shard_of("/other_shard1of2", "/link_emulator")
+
+
+def test_a_bad_shard_in_the_config_names_the_key(tmp_path):
+    path = write_graph_config(tmp_path, config(shard="3/2"))
+    with pytest.raises(ConfigError, match=r"shard.*k must be 1..N"):
+        load_config(path)
+
+
+def test_the_shards_partition_the_satellites_and_their_links(tmp_path):
+    cfg = load_config(write_graph_config(tmp_path, config(
+        constellation={"synthetic": [{"kind": "polar_ring", "n_satellites": 7}]})))
+    sats = [f"ring_0{i}" for i in range(7)]
+    stations = {d["id"]: station_from_dict(d) for d in cfg["ground_stations"]}
+    whole = LinkPlanner(cfg["link_emulator"], share=share_of(cfg))
+    whole.set_satellites(sats)
+    whole.set_stations(stations)
+    whole.update()
+    for n in (1, 2, 3, 7):
+        shares, plans = [], []
+        for k in range(1, n + 1):
+            share = share_of(dict(cfg, shard=f"{k}/{n}"))
+            shares.append(set(sats) if share is None else share)
+            p = LinkPlanner(cfg["link_emulator"], share=share)
+            p.set_satellites(sats)
+            p.set_stations(stations)
+            p.update()
+            plans.append(set(p.plan))
+        assert set().union(*shares) == set(sats)
+        assert sum(len(s) for s in shares) == len(sats)           # disjoint
+        assert set().union(*plans) == set(whole.plan)
+        assert sum(len(p) for p in plans) == len(whole.plan)
+        assert max(len(s) for s in shares) - min(len(s) for s in shares) <= 1   # balanced
+    # a satellite_ids share narrowed to the shard
+    assert share_of(dict(cfg, shard="1/2"), ["ring_00", "ring_01"]) == {"ring_00"}
+
+
+def test_a_shard_of_the_satellites_draws_their_shadows_exactly(tmp_path):
+    cfg = load_config(write_graph_config(tmp_path, config(
+        constellation={"synthetic": [{"kind": "polar_ring", "n_satellites": 4}]},
+        shadow={"grid_step_deg": 3.0, "reference_station": "nyc"})))
+    at = "2026-06-21T00:08:00Z"
+    for scenario in ("single_downlink", "double_downlink"):
+        whole = {s.satellite_ids[0]: s for s in api.snapshot(cfg, scenario, at)}
+        assert len(whole) == 4
+        for k in (1, 2):
+            owned = Shard(k, 2).satellites(sorted(whole))
+            for s in api.snapshot(cfg, scenario, at, satellite_ids=owned):
+                w = whole[s.satellite_ids[0]]
+                np.testing.assert_array_equal(s.cells, w.cells)
+                np.testing.assert_array_equal(s.s_mean, w.s_mean)
+                np.testing.assert_array_equal(s.passed, w.passed)
+
+
+# ---------------------------------------------------------------------- the graph
+def _collect(probe, ns):
+    tests = {lid: Inbox(probe, BellTest, f"/{ns}/{common.topic_bell(lid)}", common.STREAM)
+             for lid in LINKS}
+    counts = {lid: Inbox(probe, CoincidenceCounts, f"/{ns}/{common.topic_counts(lid)}",
+                         common.STREAM) for lid in LINKS}
+    return tests, counts
+
+
+def _by_key(inbox, key):
+    return {key(m): m for m in inbox.msgs}
+
+
+def test_two_shards_on_one_domain_give_the_single_process_run(tmp_path, probe):
+    cmd = node_command("link_emulator", "g.yaml", shard=Shard(2, 2))
+    assert "__node:=link_emulator_shard2of2" in cmd and "shard:=2/2" in cmd
+    assert "__node:=ephemeris" in node_command("ephemeris", "g.yaml", shard=Shard(2, 2))
+
+    single = _collect(probe, "single")
+    sharded = _collect(probe, "sharded")
+    path = write_graph_config(tmp_path, config())
+    # shard 2 first: its nodes wait for the sim clock that comes with shard 1's ephemeris
+    runs = [None, None, LaunchRun(path, "--namespace", "sharded", "--nodes",
+                                  "link_emulator,bell_test", "--shard", "2/2")]
+    runs[0] = LaunchRun(path, "--namespace", "single")
+    runs[1] = LaunchRun(path, "--namespace", "sharded", "--shard", "1/2")
+    try:
+        i, _ = runs[1].wait_line(r"^\[launch\] shard 1/2: link_emulator_shard1of2, "
+                                 r"bell_test_shard1of2 own satellites 1, 3, \.\.\.", 30)
+        assert i is not None, runs[1].text()
+        assert spin_until(probe, lambda: runs[0].proc.poll() is not None
+                          and runs[1].proc.poll() is not None, 150), \
+            [r.text()[-3000:] for r in runs]
+    finally:
+        runs[2].proc.send_signal(signal.SIGINT)   # no clock owner here: it runs until stopped
+        for r in runs:
+            r.finish()
+    assert runs[0].proc.returncode == 0 and runs[1].proc.returncode == 0, \
+        [r.text()[-3000:] for r in runs]
+    text2 = runs[2].text()
+    assert "bell_test_shard2of2" in text2 and "refused" not in text2, text2[-3000:]
+
+    compared_tests = compared_windows = 0
+    for lid in LINKS:
+        a = _by_key(single[0][lid], lambda m: (m.first_window_index, m.last_window_index))
+        b = _by_key(sharded[0][lid], lambda m: (m.first_window_index, m.last_window_index))
+        common_keys = sorted(set(a) & set(b))
+        for key in common_keys:
+            ta, tb = a[key], b[key]
+            for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
+                x, y = getattr(ta, f), getattr(tb, f)
+                assert x == y or (math.isnan(x) and math.isnan(y)), (lid, key, f, x, y)
+            assert ta.passed == tb.passed and ta.n_runs == tb.n_runs, (lid, key)
+            compared_tests += 1
+        wa = _by_key(single[1][lid], lambda m: m.window_index)
+        wb = _by_key(sharded[1][lid], lambda m: m.window_index)
+        for k in sorted(set(wa) & set(wb)):
+            assert list(wa[k].counts) == list(wb[k].counts), (lid, k)
+            compared_windows += 1
+        # no test of the single run is missing from the shards' union between their first
+        # and last common test (the two launches start and stop at their own moments)
+        if common_keys:
+            inner = [key for key in a if common_keys[0] <= key <= common_keys[-1]]
+            assert all(key in b for key in inner), (lid, sorted(set(inner) - set(b))[:3])
+    visible = [lid for lid in LINKS if single[0][lid].msgs]
+    assert {"ring_00__nyc", "ring_01__antipode"} <= set(visible), visible
+    assert compared_tests >= 20, compared_tests
+    assert compared_windows >= 600, compared_windows
