@@ -1,0 +1,180 @@
+"""Two hosts, one graph: two network namespaces joined by a veth pair (198.18.0.0/15, created
+here), DDS over UDP between them with discovery opted in (SUBNET). Host A runs the ephemeris
+and link_emulator shard 1/2; host B runs shard 2/2, bell_test and the recorder. Every test
+that host B's bell_test publishes equals the single-host run's (same config, same seed).
+
+The test machine runs as root; if the namespaces cannot be made the test fails with the
+reason (it is never skipped)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
+from test_shards import LINKS, config
+
+from bellshadow_msgs.msg import BellTest
+from bellshadow_ros.nodes import common
+
+#: The collector host B runs: every per-link BellTest as a JSON line.
+COLLECTOR = r"""
+import json, sys, time
+import rclpy
+from rclpy.node import Node
+from bellshadow_msgs.msg import BellTest
+from bellshadow_ros.nodes import common
+rclpy.init()
+node = Node("multi_host_collector")
+out = open(sys.argv[1], "w")
+def keep(m):
+    out.write(json.dumps({"link_id": m.link_id, "first": m.first_window_index,
+                          "last": m.last_window_index, "s_mean": m.s_mean,
+                          "s_sigma": m.s_sigma, "passed": m.passed}) + "\n")
+    out.flush()
+subs = [node.create_subscription(BellTest, common.topic_bell(lid), keep, common.STREAM)
+        for lid in sys.argv[3:]]
+deadline = time.monotonic() + float(sys.argv[2])
+while rclpy.ok() and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.1)
+"""
+
+
+def _ip(*args, netns=None):
+    cmd = ["ip"] + (["netns", "exec", netns, "ip"] if netns else []) + list(args)
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=20)
+    if out.returncode != 0:
+        pytest.fail(f"cannot set up the test network: `{' '.join(cmd)}`: "
+                    f"{out.stderr.strip() or out.stdout.strip()} (this test needs root and "
+                    "ip netns)")
+
+
+@pytest.fixture
+def two_hosts():
+    """Namespaces A and B with a veth pair 198.18.<n>.1/24 <-> .2/24; yields their names and
+    addresses, deleted afterwards (the veth pair goes with them)."""
+    tag = secrets.token_hex(3)
+    subnet = int(tag[:2], 16)
+    hosts = {"a": f"bsmh_a_{tag}", "b": f"bsmh_b_{tag}"}
+    addrs = {"a": f"198.18.{subnet}.1", "b": f"198.18.{subnet}.2"}
+    veth = {"a": f"bsva{tag}", "b": f"bsvb{tag}"}
+    made = []
+    try:
+        for h in hosts.values():
+            _ip("netns", "add", h)
+            made.append(h)
+        _ip("link", "add", veth["a"], "netns", hosts["a"], "type", "veth", "peer", "name",
+            veth["b"], "netns", hosts["b"])
+        for k in ("a", "b"):
+            _ip("link", "set", "lo", "up", netns=hosts[k])
+            _ip("addr", "add", f"{addrs[k]}/24", "dev", veth[k], netns=hosts[k])
+            _ip("link", "set", veth[k], "up", "multicast", "on", netns=hosts[k])
+            # DDS discovery is multicast: its group goes out over the veth
+            _ip("route", "add", "224.0.0.0/4", "dev", veth[k], netns=hosts[k])
+        yield hosts, addrs, veth
+    finally:
+        for h in made:
+            subprocess.run(["ip", "netns", "del", h], capture_output=True, timeout=20)
+
+
+def _env(peer: str) -> dict:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=peer,
+               FASTDDS_BUILTIN_TRANSPORTS="UDPv4")   # over the veth, not shared memory
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+def _in(netns, args, env, out_path):
+    log = open(out_path, "w", encoding="utf-8")
+    return subprocess.Popen(["ip", "netns", "exec", netns, sys.executable, *args], env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log
+
+
+def _stop(proc, timeout_s=30):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, probe, two_hosts):
+    hosts, addrs, veth = two_hosts
+    nodes = ["ephemeris", "link_emulator", "bell_test", "rerun_recorder"]
+    cfg = config(launch={"nodes": nodes},
+                 recorder={"mode": "save", "rrd_path": str(tmp_path / "b.rrd")})
+    path = write_graph_config(tmp_path, cfg)
+
+    # the single-host run, on this host's loopback (the test session's domain)
+    single = {lid: Inbox(probe, BellTest, f"/single/{common.topic_bell(lid)}", common.STREAM)
+              for lid in LINKS}
+    ref = LaunchRun(path, "--namespace", "single", "--nodes", "ephemeris,link_emulator,bell_test")
+
+    py = ["-m", "bellshadow_ros.cli", "launch", path]
+    procs, logs = [], []
+    collected = tmp_path / "b_tests.jsonl"
+    try:
+        # host B first (its nodes wait for the clock from A), then host A
+        for netns, args, peer, name in (
+                (hosts["b"], ["-c", COLLECTOR, str(collected), "150", *LINKS], addrs["a"],
+                 "collector"),
+                (hosts["b"], py + ["--nodes", "bell_test,rerun_recorder"], addrs["a"], "b_whole"),
+                (hosts["b"], py + ["--nodes", "link_emulator", "--shard", "2/2"], addrs["a"],
+                 "b_shard"),
+                (hosts["a"], py + ["--nodes", "ephemeris,link_emulator", "--shard", "1/2"],
+                 addrs["b"], "a")):
+            p, log = _in(netns, args, _env(peer), tmp_path / f"{name}.log")
+            procs.append(p)
+            logs.append(log)
+        host_a = procs[-1]
+        assert spin_until(probe, lambda: host_a.poll() is not None and ref.proc.poll()
+                          is not None, 150), "the runs did not end in 150 s"
+        time.sleep(1.0)   # the last tests on their way from B's bell_test to the collector
+        rx = subprocess.run(["ip", "netns", "exec", hosts["b"], "cat",
+                             f"/sys/class/net/{veth['b']}/statistics/rx_bytes"],
+                            capture_output=True, text=True, timeout=20).stdout.strip()
+    finally:
+        for p in procs:
+            _stop(p)
+        for log in logs:
+            log.close()
+        ref.finish()
+    text = {n: (tmp_path / f"{n}.log").read_text() for n in ("a", "b_whole", "b_shard")}
+    assert host_a.returncode == 0, text["a"][-3000:]
+    assert "sim start" in text["a"] and "[ephemeris]" in text["a"], text["a"][-3000:]
+    # host A's ephemeris saw host B's nodes before it started the clock
+    assert "bell_test" in text["a"] and "without them" not in text["a"], text["a"][-3000:]
+    assert "Recording" in text["b_whole"] or (tmp_path / "b.rrd").exists(), text["b_whole"][-2000:]
+
+    # the graph's traffic went over the veth pair: A's clock, geometry and shard 1's windows
+    assert int(rx or 0) > 200_000, rx
+
+    got = {}
+    for line in collected.read_text().splitlines():
+        m = json.loads(line)
+        got[(m["link_id"], m["first"], m["last"])] = m
+    assert got, "host B's bell_test published no test: " + text["b_whole"][-3000:]
+    want = {(lid, m.first_window_index, m.last_window_index): m
+            for lid, inbox in single.items() for m in inbox.msgs}
+    common_keys = sorted(set(got) & set(want))
+    for key in common_keys:
+        a, b = want[key], got[key]
+        assert a.passed == b["passed"], key
+        for f in ("s_mean", "s_sigma"):
+            x, y = getattr(a, f), b[f]
+            assert x == y or (math.isnan(x) and math.isnan(y)), (key, f, x, y)
+    by_link = {lid: [k for k in common_keys if k[0] == lid] for lid in LINKS}
+    # both shards' links reach host B's verdicts: ring_00's from host A, ring_01's from B
+    print(f"multi-host: {len(common_keys)} tests equal to the single-host run's; host B's "
+          f"veth received {int(rx) / 1e6:.1f} MB")
+    assert len(by_link["ring_00__nyc"]) >= 10 and len(by_link["ring_01__antipode"]) >= 10, \
+        {lid: len(k) for lid, k in by_link.items()}
