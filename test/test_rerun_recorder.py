@@ -377,18 +377,19 @@ def test_a_recording_in_parts_closes_each_part_and_reads_back_as_one(tmp_path, m
                                                                    mode):
     """recorder.rrd_part_s: each part is a complete .rrd (footer written when the next one
     begins), opens on its own (the Earth and the stations are logged again into it), and the
-    parts are one recording. In auto mode (save + serve) the file has a stream of its own, so
-    the server goes on untouched."""
+    parts are one recording, each with the blueprint. In auto mode (save + serve) the file has
+    a stream of its own, so the server goes on untouched."""
     from rerun.chunk import RrdReader
 
     from bellshadow_ros.launcher import rrd_has_footer, rrd_parts
     from bellshadow_ros.viz import SceneRecorder
+    from bellshadow_ros.viz.blueprint import default_blueprint
     from bellshadow_ros.viz.sinks import open_sinks
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     path = tmp_path / "rec.rrd"
     sinks = open_sinks(mode, rrd_path=str(path), connect_url="", grpc_port=free_port(),
-                       web_port=free_port())
+                       web_port=free_port(), blueprint=default_blueprint())
     try:
         scene = SceneRecorder(sinks.rec)
         scene.start()
@@ -407,6 +408,7 @@ def test_a_recording_in_parts_closes_each_part_and_reads_back_as_one(tmp_path, m
     assert files == [str(path)] + [str(tmp_path / f"rec.part{k}.rrd") for k in (2, 3)]
     for f in files:
         assert rrd_has_footer(f), f
+        assert len(RrdReader(f).blueprints()) == 1, f     # each part opens with the layout
         store = RrdReader(f).store().stream().collect()
         for entity in ("/world/stations", "/plots/s/ring_00__nyc/mean"):
             assert store.reader(index="sim_time", contents=entity).to_arrow_table().num_rows, \

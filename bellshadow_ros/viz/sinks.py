@@ -114,6 +114,8 @@ class Sinks:
     streams: list = field(default_factory=list)   # every rr.RecordingStream, file's last
     file_rec: rr.RecordingStream | None = None
     blueprint: object = None
+    application_id: str = "bellshadow"
+    _blueprint_stream: object = None
     part: int = 1
     rrd_path: str | None = None
     grpc_url: str | None = None
@@ -139,10 +141,27 @@ class Sinks:
         self.part += 1
         path = part_path(self.rrd_path, self.part)
         self.file_rec.flush(timeout_sec=10.0)
-        self.file_rec.set_sinks(rr.FileSink(path), default_blueprint=self.blueprint)
-        if self.blueprint is not None:
-            self.file_rec.send_blueprint(self.blueprint, make_active=True, make_default=True)
+        self.file_rec.set_sinks(rr.FileSink(path))
+        self._send_blueprint(self.file_rec)
         return path
+
+    def _send_blueprint(self, rec) -> None:
+        """The blueprint into ``rec``'s sinks, active and default. Rerun's
+        ``send_blueprint`` / ``default_blueprint`` make a blueprint stream of their own every
+        time and keep it (about 1 MB each, measured: a run in .rrd parts grew by that per
+        part), so one blueprint stream is made here and the blueprint logged into it again
+        for each send (rerun-sdk 0.41's own steps, ``rerun.blueprint.api``)."""
+        if self.blueprint is None:
+            return
+        if self._blueprint_stream is None:
+            self._blueprint_stream = rr.RecordingStream._from_native(rerun_bindings.new_blueprint(
+                application_id=self.application_id, make_default=False,
+                make_thread_default=False, default_enabled=True))
+        stream = self._blueprint_stream
+        memory = stream.memory_recording()
+        stream.set_time("blueprint", sequence=0)
+        self.blueprint.to_blueprint()._log_to_stream(stream)
+        rerun_bindings.send_blueprint(memory.storage, True, True, recording=rec.to_native())
 
     def close(self, timeout_s: float = 10.0) -> list[str]:
         """Flush everything, write the .rrd footer, close servers, stop the web-viewer child.
@@ -199,7 +218,8 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
                     web_port = free
     rec = rr.RecordingStream(application_id, recording_id=recording_id,
                              batcher_config=batcher_config)
-    out = Sinks(rec=rec, kinds=kinds, notes=notes, streams=[rec], blueprint=blueprint)
+    out = Sinks(rec=rec, kinds=kinds, notes=notes, streams=[rec], blueprint=blueprint,
+                application_id=application_id)
     sinks = []
     if "save" in kinds:
         os.makedirs(os.path.dirname(os.path.abspath(rrd_path)), exist_ok=True)
@@ -212,9 +232,8 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
                 application_id, recording_id=rec.get_recording_id(),
                 batcher_config=batcher_config or rr.ChunkBatcherConfig(
                     flush_tick=FILE_FLUSH_TICK_S))
-            out.file_rec.set_sinks(rr.FileSink(rrd_path), default_blueprint=blueprint)
-            if blueprint is not None:
-                out.file_rec.send_blueprint(blueprint, make_active=True, make_default=True)
+            out.file_rec.set_sinks(rr.FileSink(rrd_path))
+            out._send_blueprint(out.file_rec)
             out.streams.append(out.file_rec)
             out.rec = Tee(rec, out.file_rec)
     if "serve" in kinds:
@@ -244,9 +263,8 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
         sinks.append(rr.GrpcSink(url))
         out.grpc_url = url
     if sinks:
-        rec.set_sinks(*sinks, default_blueprint=blueprint)
-        if blueprint is not None:
-            rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        rec.set_sinks(*sinks)
+        out._send_blueprint(rec)
     if "serve" in kinds:
         cmd = [rerun_cli(), "--web-viewer", "--bind", LOOPBACK, "--web-viewer-port",
                str(int(web_port)), "--hide-welcome-screen", out.grpc_url]
