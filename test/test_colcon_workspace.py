@@ -1,54 +1,65 @@
-"""Both packages build in an ordinary ROS 2 workspace with colcon, and the messages import
-from the colcon install (colcon from PyPI over the venv's ROS 2 wheels)."""
+"""The README's workspace steps, as written, build both packages with a plain ``colcon build``
+(colcon from PyPI over the venv's ROS 2 wheels as the underlay), on an unmodified copy of the
+repository: colcon stops at the top-level package.xml, and the top-level package builds and
+installs ``msg_defs/`` (bellshadow_msgs) itself (setup.py). The install is then used as a
+user would: ``source install/setup.bash`` and import, round-trip and look up the messages."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
 
-import pytest
 from conftest import REPO
 
 VENV = sys.prefix
 IGNORE = shutil.ignore_patterns(".venv", "build", "install", "log", ".git", "__pycache__",
                                 "*.egg-info", "out", "*.rrd")
+#: The README's workspace steps (the test checks they are still there, word for word).
+CLONE = "mkdir -p ws/src && cd ws/src && git clone <this repo> bellshadow && cd .."
+BUILD = "colcon build && source install/setup.bash"
 
 
-@pytest.mark.skipif(shutil.which("colcon", path=os.path.join(VENV, "bin")) is None,
-                    reason="colcon is not installed in this venv")
-def test_colcon_builds_both_packages_and_messages_import(tmp_path):
-    src = tmp_path / "src"
-    shutil.copytree(REPO, src / "bellshadow_ros", ignore=IGNORE)
-    shutil.move(str(src / "bellshadow_ros" / "msg_defs"), str(src / "bellshadow_msgs"))
+def _readme_steps() -> str:
+    text = open(os.path.join(REPO, "README.md"), encoding="utf-8").read()
+    m = re.search(r"## In a ROS 2 workspace \(colcon\)(.*?)\n## ", text, re.S)
+    assert m, "README has no workspace section"
+    return m.group(1)
+
+
+def test_the_readme_workspace_steps_build_both_packages(tmp_path):
+    steps = _readme_steps()
+    assert CLONE in steps and BUILD in steps, steps
+    ws = tmp_path / "ws"
+    shutil.copytree(REPO, ws / "src" / "bellshadow", ignore=IGNORE)   # the clone, unmodified
+    # the underlay: the venv's ROS 2 wheels stand in for `source /opt/ros/kilted/setup.bash`
     env = dict(os.environ, AMENT_PREFIX_PATH=VENV, CMAKE_PREFIX_PATH=VENV,
                PATH=os.path.join(VENV, "bin") + os.pathsep + os.environ["PATH"])
-    build = subprocess.run(
-        [os.path.join(VENV, "bin", "colcon"), "build", "--executor", "sequential",
-         "--cmake-args", f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"],
-        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
-    assert build.returncode == 0, build.stdout[-4000:] + build.stderr[-4000:]
-    for package in ("bellshadow_msgs", "bellshadow_ros"):
-        assert f"Finished <<< {package}" in build.stdout
-
-    install = tmp_path / "install"
-    site = install / "bellshadow_msgs" / "lib" / "python3.11" / "site-packages"
-    assert (site / "bellshadow_msgs" / "msg" / "_bell_shadow.py").exists()
-    assert (install / "bellshadow_ros" / "lib" / "bellshadow_ros" / "ephemeris").exists()
-    assert (install / "bellshadow_ros" / "share" / "bellshadow_ros" / "package.xml").exists()
-    assert (install / "bellshadow_ros" / "share" / "ament_index" / "resource_index" / "packages"
-            / "bellshadow_ros").exists()
-    code = ("import bellshadow_msgs, sys\n"
-            "from bellshadow_msgs.msg import BellShadow, Ephemeris\n"
-            "from bellshadow_msgs.srv import RegisterGroundStation\n"
-            "from rclpy.serialization import serialize_message, deserialize_message\n"
-            "m = Ephemeris(); m.header.frame_id = 'earth'\n"
-            "back = deserialize_message(serialize_message(m), Ephemeris)\n"
-            "assert back.header.frame_id == 'earth'\n"
-            "print(bellshadow_msgs.__file__)\n")
-    run_env = dict(env, PYTHONPATH=str(site),
-                   LD_LIBRARY_PATH=str(install / "bellshadow_msgs" / "lib") + os.pathsep
-                   + os.environ.get("LD_LIBRARY_PATH", ""))
-    out = subprocess.run([sys.executable, "-c", code], env=run_env, capture_output=True,
-                         text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().startswith(str(site))
+    script = (f"cd {ws} && {BUILD} && python - <<'PY'\n"
+              "import bellshadow_msgs, bellshadow_ros\n"
+              "from ament_index_python.packages import get_package_share_directory\n"
+              "from bellshadow_msgs.msg import BellShadow, Ephemeris\n"
+              "from bellshadow_msgs.srv import RegisterGroundStation\n"
+              "from rclpy.serialization import serialize_message, deserialize_message\n"
+              "m = Ephemeris(); m.header.frame_id = 'earth'\n"
+              "back = deserialize_message(serialize_message(m), Ephemeris)\n"
+              "assert back.header.frame_id == 'earth'\n"
+              "print('msgs', bellshadow_msgs.__file__)\n"
+              "print('share', get_package_share_directory('bellshadow_msgs'))\n"
+              "print('ros', bellshadow_ros.__file__)\n"
+              "PY")
+    out = subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
+    assert "Finished <<< bellshadow_ros" in out.stdout, out.stdout[-3000:]
+    assert "bellshadow_msgs: building" in out.stdout + out.stderr or (
+        ws / "build" / "bellshadow_ros" / "build" / "bellshadow_msgs").exists()
+    install = ws / "install" / "bellshadow_ros"
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines()
+                 if line.split(" ", 1)[0] in ("msgs", "share", "ros"))
+    assert lines["msgs"].startswith(str(install)), lines      # from the workspace, not the venv
+    assert lines["share"] == str(install / "share" / "bellshadow_msgs"), lines
+    assert (install / "share" / "ament_index" / "resource_index" / "packages"
+            / "bellshadow_msgs").exists()
+    assert (install / "lib" / "bellshadow_ros" / "ephemeris").exists()
+    assert (install / "share" / "bellshadow_ros" / "package.xml").exists()
