@@ -47,13 +47,19 @@ def test_the_readme_workspace_steps_build_both_packages(tmp_path):
               "print('msgs', bellshadow_msgs.__file__)\n"
               "print('share', get_package_share_directory('bellshadow_msgs'))\n"
               "print('ros', bellshadow_ros.__file__)\n"
-              "PY")
+              "PY\n"
+              # a node from the install, as `ros2 run bellshadow_ros ephemeris` starts it
+              "timeout -s INT 20 install/bellshadow_ros/lib/bellshadow_ros/ephemeris "
+              "--ros-args -p config_file:=$PWD/src/bellshadow/config/link_graph.yaml "
+              "-p time.duration_s:=1.0; echo ephemeris exited $?")
     out = subprocess.run(["bash", "-c", script], env=env, capture_output=True, text=True,
                          timeout=900)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]
     assert "Finished <<< bellshadow_ros" in out.stdout, out.stdout[-3000:]
     assert "bellshadow_msgs: building" in out.stdout + out.stderr or (
         ws / "build" / "bellshadow_ros" / "build" / "bellshadow_msgs").exists()
+    assert "ephemeris exited 0" in out.stdout and "sim start" in out.stdout + out.stderr, \
+        out.stdout[-3000:] + out.stderr[-3000:]
     install = ws / "install" / "bellshadow_ros"
     lines = dict(line.split(" ", 1) for line in out.stdout.splitlines()
                  if line.split(" ", 1)[0] in ("msgs", "share", "ros"))

@@ -125,34 +125,38 @@ def _by_key(inbox, key):
     return {key(m): m for m in inbox.msgs}
 
 
-def test_two_shards_on_one_domain_give_the_single_process_run(tmp_path, probe):
-    cmd = node_command("link_emulator", "g.yaml", shard=Shard(2, 2))
-    assert "__node:=link_emulator_shard2of2" in cmd and "shard:=2/2" in cmd
-    assert "__node:=ephemeris" in node_command("ephemeris", "g.yaml", shard=Shard(2, 2))
+@pytest.mark.parametrize("n", [2, 3])
+def test_n_shards_on_one_domain_give_the_single_process_run(tmp_path, probe, n):
+    """N = 2: one satellite each; N = 3: the third shard owns nothing (and says so)."""
+    cmd = node_command("link_emulator", "g.yaml", shard=Shard(2, n))
+    assert f"__node:=link_emulator_shard2of{n}" in cmd and f"shard:=2/{n}" in cmd
+    assert "__node:=ephemeris" in node_command("ephemeris", "g.yaml", shard=Shard(2, n))
 
     single = _collect(probe, "single")
     sharded = _collect(probe, "sharded")
     path = write_graph_config(tmp_path, config())
-    # shard 2 first: its nodes wait for the sim clock that comes with shard 1's ephemeris
-    runs = [None, None, LaunchRun(path, "--namespace", "sharded", "--nodes",
-                                  "link_emulator,bell_test", "--shard", "2/2")]
-    runs[0] = LaunchRun(path, "--namespace", "single")
-    runs[1] = LaunchRun(path, "--namespace", "sharded", "--shard", "1/2")
+    # shards 2..N first: their nodes wait for the sim clock that comes with shard 1's ephemeris
+    others = [LaunchRun(path, "--namespace", "sharded", "--nodes", "link_emulator,bell_test",
+                        "--shard", f"{k}/{n}") for k in range(2, n + 1)]
+    runs = [LaunchRun(path, "--namespace", "single"),
+            LaunchRun(path, "--namespace", "sharded", "--shard", f"1/{n}")] + others
     try:
-        i, _ = runs[1].wait_line(r"^\[launch\] shard 1/2: link_emulator_shard1of2, "
-                                 r"bell_test_shard1of2 own satellites 1, 3, \.\.\.", 30)
+        i, _ = runs[1].wait_line(rf"^\[launch\] shard 1/{n}: link_emulator_shard1of{n}, "
+                                 rf"bell_test_shard1of{n} own satellites 1, {1 + n}, \.\.\.", 30)
         assert i is not None, runs[1].text()
         assert spin_until(probe, lambda: runs[0].proc.poll() is not None
                           and runs[1].proc.poll() is not None, 150), \
             [r.text()[-3000:] for r in runs]
     finally:
-        runs[2].proc.send_signal(signal.SIGINT)   # no clock owner here: it runs until stopped
+        for r in others:      # no clock owner there: they run until stopped
+            r.proc.send_signal(signal.SIGINT)
         for r in runs:
             r.finish()
     assert runs[0].proc.returncode == 0 and runs[1].proc.returncode == 0, \
         [r.text()[-3000:] for r in runs]
-    text2 = runs[2].text()
-    assert "bell_test_shard2of2" in text2 and "refused" not in text2, text2[-3000:]
+    for k, r in enumerate(others, start=2):
+        text = r.text()
+        assert f"bell_test_shard{k}of{n}" in text and "refused" not in text, text[-3000:]
 
     compared_tests = compared_windows = 0
     for lid in LINKS:
