@@ -4,20 +4,19 @@ and link_emulator shard 1/2; host B runs shard 2/2, bell_test and the recorder. 
 that host B's bell_test publishes equals the single-host run's (same config, same seed).
 
 The test machine runs as root; if the namespaces cannot be made the test fails with the
-reason (it is never skipped)."""
+reason (it is never skipped). The namespaces: test/netns.py."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
-import secrets
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
+from netns import NetnsError, TwoHosts
 from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
 from test_shards import LINKS, config
 
@@ -47,54 +46,16 @@ while rclpy.ok() and time.monotonic() < deadline:
 """
 
 
-def _ip(*args, netns=None):
-    cmd = ["ip"] + (["netns", "exec", netns, "ip"] if netns else []) + list(args)
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=20)
-    if out.returncode != 0:
-        pytest.fail(f"cannot set up the test network: `{' '.join(cmd)}`: "
-                    f"{out.stderr.strip() or out.stdout.strip()} (this test needs root and "
-                    "ip netns)")
-
-
 @pytest.fixture
 def two_hosts():
-    """Namespaces A and B with a veth pair 198.18.<n>.1/24 <-> .2/24; yields their names and
-    addresses, deleted afterwards (the veth pair goes with them)."""
-    tag = secrets.token_hex(3)
-    subnet = int(tag[:2], 16)
-    hosts = {"a": f"bsmh_a_{tag}", "b": f"bsmh_b_{tag}"}
-    addrs = {"a": f"198.18.{subnet}.1", "b": f"198.18.{subnet}.2"}
-    veth = {"a": f"bsva{tag}", "b": f"bsvb{tag}"}
-    made = []
     try:
-        for h in hosts.values():
-            _ip("netns", "add", h)
-            made.append(h)
-        _ip("link", "add", veth["a"], "netns", hosts["a"], "type", "veth", "peer", "name",
-            veth["b"], "netns", hosts["b"])
-        for k in ("a", "b"):
-            _ip("link", "set", "lo", "up", netns=hosts[k])
-            _ip("addr", "add", f"{addrs[k]}/24", "dev", veth[k], netns=hosts[k])
-            _ip("link", "set", veth[k], "up", "multicast", "on", netns=hosts[k])
-            # DDS discovery is multicast: its group goes out over the veth
-            _ip("route", "add", "224.0.0.0/4", "dev", veth[k], netns=hosts[k])
-        yield hosts, addrs, veth
+        hosts = TwoHosts()
+    except NetnsError as e:
+        pytest.fail(f"cannot set up the test network: {e}")
+    try:
+        yield hosts
     finally:
-        for h in made:
-            subprocess.run(["ip", "netns", "del", h], capture_output=True, timeout=20)
-
-
-def _env(peer: str) -> dict:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", ROS_STATIC_PEERS=peer,
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4")   # over the veth, not shared memory
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
-
-
-def _in(netns, args, env, out_path):
-    log = open(out_path, "w", encoding="utf-8")
-    return subprocess.Popen(["ip", "netns", "exec", netns, sys.executable, *args], env=env,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log
+        hosts.delete()
 
 
 def _stop(proc, timeout_s=30):
@@ -108,7 +69,7 @@ def _stop(proc, timeout_s=30):
 
 
 def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, probe, two_hosts):
-    hosts, addrs, veth = two_hosts
+    net = two_hosts
     nodes = ["ephemeris", "link_emulator", "bell_test", "rerun_recorder"]
     cfg = config(launch={"nodes": nodes},
                  recorder={"mode": "save", "rrd_path": str(tmp_path / "b.rrd")})
@@ -124,24 +85,19 @@ def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, prob
     collected = tmp_path / "b_tests.jsonl"
     try:
         # host B first (its nodes wait for the clock from A), then host A
-        for netns, args, peer, name in (
-                (hosts["b"], ["-c", COLLECTOR, str(collected), "150", *LINKS], addrs["a"],
-                 "collector"),
-                (hosts["b"], py + ["--nodes", "bell_test,rerun_recorder"], addrs["a"], "b_whole"),
-                (hosts["b"], py + ["--nodes", "link_emulator", "--shard", "2/2"], addrs["a"],
-                 "b_shard"),
-                (hosts["a"], py + ["--nodes", "ephemeris,link_emulator", "--shard", "1/2"],
-                 addrs["b"], "a")):
-            p, log = _in(netns, args, _env(peer), tmp_path / f"{name}.log")
+        for host, args, name in (
+                ("b", ["-c", COLLECTOR, str(collected), "150", *LINKS], "collector"),
+                ("b", py + ["--nodes", "bell_test,rerun_recorder"], "b_whole"),
+                ("b", py + ["--nodes", "link_emulator", "--shard", "2/2"], "b_shard"),
+                ("a", py + ["--nodes", "ephemeris,link_emulator", "--shard", "1/2"], "a")):
+            p, log = net.popen(host, args, tmp_path / f"{name}.log")
             procs.append(p)
             logs.append(log)
         host_a = procs[-1]
         assert spin_until(probe, lambda: host_a.poll() is not None and ref.proc.poll()
                           is not None, 150), "the runs did not end in 150 s"
         time.sleep(1.0)   # the last tests on their way from B's bell_test to the collector
-        rx = subprocess.run(["ip", "netns", "exec", hosts["b"], "cat",
-                             f"/sys/class/net/{veth['b']}/statistics/rx_bytes"],
-                            capture_output=True, text=True, timeout=20).stdout.strip()
+        rx = net.rx_bytes("b")
     finally:
         for p in procs:
             _stop(p)
