@@ -39,6 +39,9 @@ sys.path.insert(0, os.path.join(ROOT, "bench"))
 
 from bellshadow_ros.core.procs import session_domain_id  # noqa: E402
 
+#: 100 satellites x 50 stations (count mode, single downlink).
+LINKS = 5000
+
 
 def stations() -> list:
     from bench_graph import RING_STATIONS  # the 20 cities of the graph benchmark
@@ -68,10 +71,11 @@ def bench_config(tmp: str, time_scale: float, wall_s: float) -> str:
 
 
 def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
-    """In this process: listen to /diagnostics until ``n_shards`` bell_test nodes report
-    windows (at most ``max_warmup_s``), then ``wall_s`` more; the real-time factors over
-    those ``wall_s`` and how long the warm-up took (planning 5000 links is the slow part:
-    each is a topic, a publisher and a subscription)."""
+    """In this process: listen to /diagnostics until ``n_shards`` bell_test nodes have all
+    their links (``LINKS / n_shards``) and windows (at most ``max_warmup_s``), then ``wall_s``
+    more; the real-time factors over those ``wall_s`` and how long the warm-up took
+    (planning 5000 links is the slow part: each is a topic, a publisher and a subscription,
+    and a node creating them processes no window meanwhile)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
@@ -92,7 +96,8 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
 
     def working() -> int:
         return sum(1 for who, rows in seen.items() if base_node_name(who) == "bell_test"
-                   and rows[-1][1].get("last_window_end_s", "nan") != "nan")
+                   and rows[-1][1].get("last_window_end_s", "nan") != "nan"
+                   and int(rows[-1][1].get("links", 0)) >= LINKS // n_shards)
     while time.monotonic() - start < max_warmup_s and working() < n_shards:
         rclpy.spin_once(node, timeout_sec=0.1)
     t0 = time.monotonic()
