@@ -60,10 +60,6 @@ class Shard:
         return [s for i, s in enumerate(constellation_ids)
                 if i % self.count == self.index - 1]
 
-    def owns_link(self, link_id: str, owned_satellites) -> bool:
-        """True when ``link_id``'s satellite (its first ``__`` part) is in ``owned_satellites``."""
-        return self.whole or link_id.split("__", 1)[0] in owned_satellites
-
 
 #: The whole: one process owns every satellite.
 WHOLE = Shard()

@@ -214,5 +214,5 @@ def share_of(cfg: dict, satellite_ids=None):
     shard = Shard.parse(cfg["shard"], f"{cfg.get('_path', 'config')}: shard")
     if shard.whole:
         return None if satellite_ids is None else set(satellite_ids)
-    owned = shard.satellites([s.id for s in satellites_from_config(cfg)])
-    return {s for s in owned if satellite_ids is None or s in set(satellite_ids)}
+    owned = set(shard.satellites([s.id for s in satellites_from_config(cfg)]))
+    return owned if satellite_ids is None else owned & set(satellite_ids)
