@@ -115,3 +115,25 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert spin_until(node, lambda: len(links.msgs) > n_before + 1, 20.0)
     assert "ring_00__tokyo" not in [g.link_id for g in links.msgs[-1].links]
     assert proc.alive()
+
+
+def test_a_shard_topic_with_a_reader_gets_only_that_shards_links(graph):
+    """A reader of ``links/geometry/shard2of2`` (a link emulator shard's topic) gets the links
+    of shard 2/2's satellites only, equal to the whole topic's at the same stamp."""
+    proc, node, _ = graph
+    whole = Inbox(node, LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    shard = Inbox(node, LinkGeometryArray, "links/geometry/shard2of2", common.RELIABLE)
+
+    def common_stamps():
+        return sorted({time_ns(m.header.stamp) for m in whole.msgs}
+                      & {time_ns(m.header.stamp) for m in shard.msgs})
+    assert spin_until(node, lambda: len(common_stamps()) >= 2, 30.0), proc.output()
+    stamp = common_stamps()[-1]
+    a = next(m for m in whole.msgs if time_ns(m.header.stamp) == stamp)
+    b = next(m for m in shard.msgs if time_ns(m.header.stamp) == stamp)
+    assert b.header.frame_id == "earth"
+    assert [g.link_id for g in b.links] == [g.link_id for g in a.links
+                                           if g.end_a == "ring_01"] == ["ring_01__nyc"]
+    assert b.links[0] == next(g for g in a.links if g.link_id == "ring_01__nyc")
+    assert "shard 2/2's 1 satellites" in proc.output()
+    assert proc.alive()

@@ -78,19 +78,28 @@ def check_verdicts(tests, lib, need_low=True):
         assert 0.0 <= t.qber < 0.11 and t.n_key > 0
 
 
-def check_tests_equal_library(tests, counts, lib, missing_ok=1):
+def check_tests_equal_library(tests, counts, lib, missing_ok=1, missed_between=None):
+    """Every test whose windows this probe holds equals the library's; at most ``missing_ok``
+    tests lack a window here, or, with ``missed_between=(lo, hi)`` (window indices), any number
+    whose missing windows all lie strictly between lo and hi (where the probe lost them)."""
     by_index = {m.window_index: counts_table(m) for m in counts.msgs}
     _, settings = lib.spec(LINK)
     checked = 0
     for t in tests.msgs:
         idx = range(t.first_window_index, t.last_window_index + 1)
-        if not all(k in by_index for k in idx):
+        missing = [k for k in idx if k not in by_index]
+        if missing:
+            if missed_between is not None:
+                lo, hi = missed_between
+                assert all(lo < k < hi for k in missing), (missing, missed_between)
             continue
         res = bell_test(np.stack([by_index[k] for k in idx]), settings, 1.0, 1e-3)
         np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s)
         assert t.passed == bool(res.passed)
         checked += 1
-    assert checked >= len(tests.msgs) - missing_ok
+    if missed_between is None:
+        assert checked >= len(tests.msgs) - missing_ok
+    assert checked > 0
 
 
 def test_count_mode_pass_matches_library(probe, tmp_path):
@@ -165,7 +174,10 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
     for m in later[:: max(1, len(later) // 60)]:
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
     # tests around the gap may hold windows this probe missed while rediscovering the node
-    check_tests_equal_library(tests, counts, lib, missing_ok=3)
+    # (how many depends on how fast each rediscovers it): only those may go unchecked
+    at = {m.sequence: m.window_index for m in counts.msgs}
+    check_tests_equal_library(tests, counts, lib,
+                              missed_between=(at[gaps[0][0]], at[gaps[0][1]]))
     check_verdicts(after, lib, need_low=False)
 
 

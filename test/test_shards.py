@@ -61,6 +61,25 @@ def test_shard_text_and_names():
     assert not is_shard_of("/other_shard1of2", "/link_emulator")
 
 
+def test_the_geometry_topic_of_a_shard_and_the_subset_of_its_links():
+    from bellshadow_ros.core.graph.links import LinkSet
+    from bellshadow_ros.nodes.common.names import geometry_shard, topic_link_geometry
+    assert topic_link_geometry(Shard(1, 1)) == "links/geometry"
+    assert topic_link_geometry(Shard(2, 3)) == "links/geometry/shard2of3"
+    assert geometry_shard("/bs1/links/geometry/shard2of3", "/bs1") == Shard(2, 3)
+    assert geometry_shard("/links/geometry/shard2of3", "/") == Shard(2, 3)
+    for bad in ("/links/geometry", "/links/geometry/shard4of3", "/links/geometry/shard1of1",
+                "/links/geometry/shard0of2", "/bs2/links/geometry/shard1of2"):
+        assert geometry_shard(bad, "/bs1" if bad.startswith("/bs2") else "/") is None, bad
+    n = 4
+    links = LinkSet([f"s{i}__nyc" for i in range(n)], [f"s{i}" for i in range(n)], ["nyc"] * n,
+                    *(np.arange(n, dtype=float) + k for k in range(10)))
+    part = links.subset(np.array([False, True, False, True]))
+    assert part.link_ids == ["s1__nyc", "s3__nyc"] and part.end_a == ["s1", "s3"]
+    np.testing.assert_array_equal(part.range_m, [2.0, 4.0])
+    np.testing.assert_array_equal(part.eta_total, links.eta_total[[1, 3]])
+
+
 def test_a_bad_shard_in_the_config_names_the_key(tmp_path):
     path = write_graph_config(tmp_path, config(shard="3/2"))
     with pytest.raises(ConfigError, match=r"shard.*k must be 1..N"):

@@ -6,7 +6,8 @@ published every ``bell.publish_stride_runs`` runs (0: every n_runs runs, one tes
 n_runs windows); statistics and verdicts come from :func:`core.physics.bell.bell_test`.
 
 Subscribes
-  links/geometry, ground_stations   to know the links (core.graph.plan.plan_links, all satellites)
+  constellation/ephemeris,          to know the links (core.graph.plan.plan_links, the
+  ground_stations                    shard's satellites)
   links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link,
                                       from its source only (link_emulator or coincidence)
 Publishes
@@ -167,7 +168,7 @@ class BellTestNode(Node):
         lost = sum(a.windows_lost for a in self.links.values())
         values = dict(self.stats.values(), links=len(self.links), windows_lost_total=lost,
                       lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
-                      geometry_age_s=f"{self.planner.geometry_age_s:.1f}",
+                      ephemeris_age_s=f"{self.planner.ephemeris_age_s:.1f}",
                       last_window_end_s=(f"{self.last_end_ns / 1e9:.6f}"
                                          if self.last_end_ns is not None else "nan"))
         for lid, a in self.links.items():
@@ -178,8 +179,8 @@ class BellTestNode(Node):
             level, message = WARN, f"{lost} window(s) lost (sequence gaps)"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
-        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
-                               self.planner.geometry_age_s)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_EPHEMERIS),
+                               self.planner.ephemeris_age_s)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

@@ -7,7 +7,8 @@ hardware_in_the_loop publishes its own end). Both ends of window k are paired by
 so every table is reproducible by the library. A table's sequence number is end a's.
 
 Subscribes
-  links/geometry, ground_stations   to know the click-mode links (all satellites)
+  constellation/ephemeris,          to know the click-mode links (the shard's satellites)
+  ground_stations
   links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks, from the link emulator
                                       (a hardware station's end: from its source_node only)
 Publishes
@@ -163,14 +164,14 @@ class CoincidenceNode(Node):
         values = dict(self.stats.values(), links=len(self.links),
                       pending_windows=sum(len(p.pending) for _, _, p in self.links.values()),
                       lag_behind_sim_time_s=f"{lag:.3f}", sim_time_s=f"{now / 1e9:.3f}",
-                      geometry_age_s=f"{self.planner.geometry_age_s:.1f}")
+                      ephemeris_age_s=f"{self.planner.ephemeris_age_s:.1f}")
         level, message = OK, "ok"
         if self.stats.counts.get("click_windows_lost") or self.stats.counts.get("windows_unpaired"):
             level, message = WARN, "click windows lost or unpaired"
         if self.stats.refused:
             level, message = WARN, f"inputs refused: {self.stats.last_refusal}"
-        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
-                               self.planner.geometry_age_s)
+        stale, why = staleness(self.resolve_topic_name(common.TOPIC_EPHEMERIS),
+                               self.planner.ephemeris_age_s)
         if stale > level:
             level, message = stale, why
         publish_diagnostics(self, self.diag_pub, [

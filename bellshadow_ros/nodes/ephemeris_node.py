@@ -3,7 +3,9 @@
 Publishes
   /clock                     rosgraph_msgs/Clock, sim time (time_scale sim seconds per wall second)
   constellation/ephemeris   bellshadow_msgs/Ephemeris, every 1/rate_hz sim seconds
-  links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris
+  links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris (every link)
+  links/geometry/shard<k>of<N>  the same, only the links shard k/N owns, for each such topic
+                            that has readers (a link emulator shard's; core/shard.py)
   ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 Serves
@@ -19,7 +21,9 @@ from __future__ import annotations
 
 import hmac
 import secrets
+import time
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -31,9 +35,12 @@ from ..core.earth.stations import StationError
 from ..core.graph.clock import Publications, SimClock, StartGate
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import MAX_STATIONS
+from ..core.graph.plan import owned_satellites
+from ..core.shard import WHOLE
 from . import common
 from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
 from .common.diagnostics import OK, WARN, clip, diagnostic_status, publish_diagnostics
+from .common.names import geometry_shard, topic_link_geometry
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
@@ -68,6 +75,10 @@ class EphemerisNode(Node):
                                                    common.RELIABLE)
         self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
                                                common.RELIABLE)
+        # shard -> (publisher, its satellite ids); the whole topic, and each shard topic found
+        # with readers (_follow_shard_readers)
+        self.geometry_pubs = {WHOLE: (self.links_pub, None)}
+        self._shards_looked_s = 0.0
         self.stations_pub = self.create_publisher(GroundStationArray,
                                                   common.TOPIC_GROUND_STATIONS, common.LATCHED)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
@@ -89,14 +100,36 @@ class EphemerisNode(Node):
         """Start sim time once the start gate opens (:class:`StartGate`); True when running."""
         if self.clock is not None:
             return True
-        topic = self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY)
+        self._follow_shard_readers(0.1)
         present = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
-        ready, how = self.gate.ready(present, self.count_subscribers(topic),
-                                     self.links_pub.get_subscription_count())
+        readers = sum(self.count_subscribers(self.resolve_topic_name(topic_link_geometry(s)))
+                      for s in self.geometry_pubs)
+        matched = sum(pub.get_subscription_count() for pub, _ in self.geometry_pubs.values())
+        ready, how = self.gate.ready(present, readers, matched)
         if ready:
             self.clock = SimClock(self.model.start_unix_ns, self.params.cfg["time"]["time_scale"])
             self._log_start(how)
         return ready
+
+    def _follow_shard_readers(self, every_s: float) -> None:
+        """A publisher for each per-shard geometry topic (``links/geometry/shard<k>of<N>``) the
+        graph shows in this namespace (its readers: link emulator shards), looked for at most
+        every ``every_s`` wall seconds."""
+        now = time.monotonic()
+        if now - self._shards_looked_s < every_s:
+            return
+        self._shards_looked_s = now
+        ns = self.get_namespace()
+        for name, _ in self.get_topic_names_and_types():
+            shard = geometry_shard(name, ns)
+            if shard is None or shard in self.geometry_pubs:
+                continue
+            pub = self.create_publisher(LinkGeometryArray, topic_link_geometry(shard),
+                                        common.RELIABLE)
+            owned = owned_satellites(self.cfg, shard)
+            self.geometry_pubs[shard] = (pub, np.array(sorted(owned), dtype=object))
+            self.get_logger().info(f"{self.resolve_topic_name(topic_link_geometry(shard))}: "
+                                   f"geometry of shard {shard}'s {len(owned)} satellites")
 
     # ------------------------------------------------------------------ sim time
     def sim_now_ns(self) -> int:
@@ -138,7 +171,16 @@ class EphemerisNode(Node):
         state, links = self.model.at_unix_ns(unix_ns)
         self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
                                                  unix_ns))
-        self.links_pub.publish(links_msg(links, unix_ns))
+        end_a = None
+        for shard, (pub, owned) in self.geometry_pubs.items():
+            if pub.get_subscription_count() == 0:      # nobody reads it: nothing to convert
+                continue
+            if owned is None:
+                pub.publish(links_msg(links, unix_ns))
+                continue
+            if end_a is None:
+                end_a = np.array(links.end_a, dtype=object)
+            pub.publish(links_msg(links.subset(np.isin(end_a, owned)), unix_ns))
         self.counts["ephemerides"] += 1
 
     # ------------------------------------------------------------------ stations
@@ -186,6 +228,7 @@ class EphemerisNode(Node):
         return response
 
     def _publish_diagnostics(self) -> None:
+        self._follow_shard_readers(1.0)
         values = dict(self.counts, stations=len(self.model.registry),
                       satellites=len(self.model.constellation),
                       sim_time_s=f"{self.sim_now_ns() / 1e9:.3f}",

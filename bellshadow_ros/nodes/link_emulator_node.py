@@ -7,7 +7,8 @@ geometry samples around its start, and its generator is derived from (seed, link
 window is reproducible by the library alone.
 
 Subscribes
-  links/geometry              bellshadow_msgs/LinkGeometryArray
+  links/geometry              bellshadow_msgs/LinkGeometryArray (shard k/N of N > 1:
+                               links/geometry/shard<k>of<N>, only the links it owns)
   ground_stations             bellshadow_msgs/GroundStationArray (transient local)
 Publishes
   links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
@@ -46,7 +47,7 @@ from ..core.graph.link_state import GeometryHistory, window_budget
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
 from ..core.graph.window import PhysicsParams, click_window, count_window
 from ..core.physics.channel import hardware_from_config
-from ..core.shard import is_shard_of
+from ..core.shard import Shard, is_shard_of
 from . import common
 from .common.convert import configured_inputs, samples_from_msg, stations_from_msg
 from .common.diagnostics import (
@@ -58,6 +59,7 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
+from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import UNKNOWN, Sources
@@ -112,7 +114,8 @@ class LinkEmulatorNode(Node):
         # keep-all on the reader side: a busy step must not make the reader drop samples
         # both from the ephemeris only (common.sources)
         self.sources = Sources(self, cfg["sources"])
-        self.sources.subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, "ephemeris",
+        self.geometry_topic = topic_link_geometry(Shard.parse(cfg["shard"]))
+        self.sources.subscribe(LinkGeometryArray, self.geometry_topic, "ephemeris",
                                self._on_geometry, common.STREAM, self.stats.refuse, "geometry")
         self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
                                self._on_stations, common.LATCHED, self.stats.refuse, "stations")
@@ -345,7 +348,7 @@ class LinkEmulatorNode(Node):
             level, message = WARN, "windows not sent (publish failed)"
         if self.last_k is not None and lag > 10 * max(1.0, self.le["test_period_s"]):
             level, message = WARN, f"falling behind sim time by {lag:.1f} s"
-        stale, why = staleness(self.resolve_topic_name(common.TOPIC_LINK_GEOMETRY),
+        stale, why = staleness(self.resolve_topic_name(self.geometry_topic),
                                time.monotonic() - self._geometry_heard)
         if stale > level:
             level, message = stale, why

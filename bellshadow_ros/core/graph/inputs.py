@@ -7,6 +7,7 @@ the same words, and a test can ask without ROS.
 
 from __future__ import annotations
 
+import functools
 import re
 
 from ..earth.stations import STATION_ID_PATTERN
@@ -32,14 +33,28 @@ def link_problem(link_id: str, end_a: str, end_b: str, satellites=None) -> str:
     """Why a space-ground link of a LinkGeometryArray cannot be used ("" when it can):
     both ends must be valid ids, ``link_id`` must be ``<end_a>__<end_b>``, and the satellite
     one of ``satellites`` (the configured constellation) when given."""
+    short = all(isinstance(x, str) and len(x) <= 128 for x in (link_id, end_a, end_b))
+    why = (_known_ids_problem if short else _ids_problem)(link_id, end_a, end_b)
+    if why:
+        return why
+    if satellites is not None and end_a not in satellites:
+        return f"satellite {end_a!r} is not in the configured constellation"
+    return ""
+
+
+def _ids_problem(link_id, end_a, end_b) -> str:
+    """The id part of :func:`link_problem`."""
     for what, x in (("end_a", end_a), ("end_b", end_b)):
         if not valid_id(x):
             return f"{what} {x!r} is not an id (letters, digits and _, starting with a letter)"
     if link_id != f"{end_a}__{end_b}":
         return f"link_id {link_id!r} is not {end_a}__{end_b}"
-    if satellites is not None and end_a not in satellites:
-        return f"satellite {end_a!r} is not in the configured constellation"
     return ""
+
+
+#: :func:`_ids_problem` remembered for short ids (bounded in count and size): a geometry
+#: message repeats the same few thousand ids at every step.
+_known_ids_problem = functools.lru_cache(maxsize=1 << 14)(_ids_problem)
 
 
 def future_problem(stamp_ns: int, now_ns: int, what: str = "stamp") -> str:

@@ -7,7 +7,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -49,6 +49,15 @@ class LinkSet:
 
     def __len__(self):
         return len(self.link_ids)
+
+    def subset(self, keep: np.ndarray) -> "LinkSet":
+        """The links where the boolean array ``keep`` (length n_links) is True, in order."""
+        idx = np.flatnonzero(keep)
+        pick = [self.link_ids, self.end_a, self.end_b]
+        lists = [[x[i] for i in idx] for x in pick]
+        arrays = {f.name: getattr(self, f.name)[idx] for f in fields(self)
+                  if f.name not in ("link_ids", "end_a", "end_b")}
+        return LinkSet(*lists, **arrays)
 
 
 class LinkModel:

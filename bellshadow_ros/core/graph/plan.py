@@ -214,5 +214,10 @@ def share_of(cfg: dict, satellite_ids=None):
     shard = Shard.parse(cfg["shard"], f"{cfg.get('_path', 'config')}: shard")
     if shard.whole:
         return None if satellite_ids is None else set(satellite_ids)
-    owned = set(shard.satellites([s.id for s in satellites_from_config(cfg)]))
+    owned = owned_satellites(cfg, shard)
     return owned if satellite_ids is None else owned & set(satellite_ids)
+
+
+def owned_satellites(cfg: dict, shard: Shard) -> set:
+    """The ids of the config's satellites that ``shard`` owns (:meth:`Shard.satellites`)."""
+    return set(shard.satellites([s.id for s in satellites_from_config(cfg)]))

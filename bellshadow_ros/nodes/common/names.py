@@ -10,11 +10,13 @@ node's fully qualified name).
 
 import re
 
+from ...core.shard import Shard
+
 __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
-           "TOPIC_LINK_GEOMETRY", "namespace_args", "per_link_bell_id", "per_link_kind",
-           "topic_bell",
-           "topic_clicks", "topic_counts", "topic_shadow"]
+           "TOPIC_LINK_GEOMETRY", "geometry_shard", "namespace_args", "per_link_bell_id",
+           "per_link_kind", "topic_bell", "topic_clicks", "topic_counts", "topic_link_geometry",
+           "topic_shadow"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -25,7 +27,29 @@ SERVICE_REGISTER = "ground_stations/register"
 TOPIC_BELL_TESTS = "bell_tests"
 SERVICE_COMPUTE = "shadows/compute"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
+_GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
 _PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts|clicks)(/[ab])?$")
+
+
+def topic_link_geometry(shard: Shard) -> str:
+    """LinkGeometryArray of every link (``links/geometry``, the whole), or of the links shard
+    ``k/N`` owns (``links/geometry/shard<k>of<N>``): a link emulator shard converts only its
+    own share of a large constellation's links. The ephemeris publishes a shard's topic while
+    it has readers (:func:`geometry_shard`)."""
+    if shard.whole:
+        return TOPIC_LINK_GEOMETRY
+    return f"{TOPIC_LINK_GEOMETRY}/shard{shard.index}of{shard.count}"
+
+
+def geometry_shard(topic: str, namespace: str) -> Shard | None:
+    """The shard of a fully qualified per-shard geometry topic in ``namespace``
+    (``/bs1/links/geometry/shard2of3`` in ``/bs1`` -> 2/3), else None."""
+    prefix = namespace.rstrip("/") + "/"
+    m = _GEOMETRY_SHARD.match(topic[len(prefix):]) if topic.startswith(prefix) else None
+    if m is None:
+        return None
+    k, n = int(m.group(1)), int(m.group(2))
+    return Shard(k, n) if 1 <= k <= n and n > 1 else None
 
 
 def topic_clicks(link_id: str, end: str) -> str:

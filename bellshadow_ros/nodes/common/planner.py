@@ -5,18 +5,22 @@ from __future__ import annotations
 
 import time
 
-from bellshadow_msgs.msg import GroundStationArray, LinkGeometryArray
+from bellshadow_msgs.msg import Ephemeris, GroundStationArray
 
+from ...core.graph.inputs import valid_id
 from ...core.graph.plan import LinkPlanner, share_of
-from .convert import configured_inputs, samples_from_msg, stations_from_msg
-from .names import TOPIC_GROUND_STATIONS, TOPIC_LINK_GEOMETRY
+from .convert import configured_inputs, stations_from_msg
+from .diagnostics import clip
+from .names import TOPIC_EPHEMERIS, TOPIC_GROUND_STATIONS
 from .qos import LATCHED, RELIABLE
 from .sources import Sources
 
 
 class PlanFollower:
-    """Follows /links/geometry and /ground_stations and keeps a :class:`LinkPlanner` of every
-    satellite's links; calls ``on_link(spec, settings)`` once for each link that appears, and
+    """Follows the ephemerides and /ground_stations and keeps a :class:`LinkPlanner` of every
+    satellite's links (the satellites of the latest ephemeris, narrowed to the config's
+    constellation and shard: the same links the ephemeris gives geometry for); calls
+    ``on_link(spec, settings)`` once for each link that appears, and
     ``on_gone(link_id)`` for each that leaves the plan (its station left): the node releases
     the link's subscriptions, publishers and state.
     Both inputs are used only from the ephemeris (:class:`.sources.Sources`, also the node's
@@ -31,10 +35,12 @@ class PlanFollower:
                                    cfg["bell"]["key_settings"], share=share_of(cfg))
         self.satellites, self.configured = configured_inputs(cfg)
         self._seen = set()
-        self._heard = time.monotonic()       # wall time of the last geometry (or the start)
+        self._heard = time.monotonic()       # wall time of the last ephemeris (or the start)
+        # the ephemeris (100 satellites: ~15 kB) and not the link geometry (5000 links: ~700 kB
+        # to convert): planning needs only the satellite ids
         self.sources = Sources(node, cfg["sources"])
-        self.sources.subscribe(LinkGeometryArray, TOPIC_LINK_GEOMETRY, "ephemeris",
-                               self._on_geometry, RELIABLE, stats.refuse, "geometry")
+        self.sources.subscribe(Ephemeris, TOPIC_EPHEMERIS, "ephemeris",
+                               self._on_ephemeris, RELIABLE, stats.refuse, "ephemeris")
         self.sources.subscribe(GroundStationArray, TOPIC_GROUND_STATIONS, "ephemeris",
                                self._on_stations, LATCHED, stats.refuse, "stations")
 
@@ -47,14 +53,19 @@ class PlanFollower:
         self._replan()
 
     @property
-    def geometry_age_s(self) -> float:
-        """Wall seconds since the last /links/geometry (since the start before the first)."""
+    def ephemeris_age_s(self) -> float:
+        """Wall seconds since the last ephemeris (since the start before the first)."""
         return time.monotonic() - self._heard
 
-    def _on_geometry(self, msg) -> None:
+    def _on_ephemeris(self, msg) -> None:
         self._heard = time.monotonic()
-        _, samples = samples_from_msg(msg, self.stats.refuse, self.satellites)
-        sats = {lid.split("__")[0] for lid in samples}
+        ids = [s.id for s in msg.satellites]
+        sats = {i for i in ids if valid_id(i) and i in self.satellites}
+        unknown = [i for i in ids if i not in sats]
+        if unknown:
+            self.stats.refuse("ephemeris", f"{len(unknown)} satellite(s) left out, e.g. "
+                                           f"{clip(unknown[0], 64)!r}: not in the configured "
+                                           "constellation")
         if sorted(sats) != self.planner.satellites:
             self.planner.set_satellites(sats)
             self._replan()
