@@ -28,10 +28,12 @@ from bellshadow_msgs.msg import (
     BellTest,
     CoincidenceCounts,
     DetectorClicks,
+    Ephemeris,
     GroundStation,
     GroundStationArray,
     LinkGeometry,
     LinkGeometryArray,
+    SatelliteState,
 )
 from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core.config import load_config
@@ -128,14 +130,22 @@ def test_a_negative_clock_kills_no_node(graph):
 
 
 def test_a_satellite_id_that_is_no_topic_token_is_refused(graph):
+    """In the link geometry (the link emulator's input) and in the ephemerides (which bell_test
+    and coincidence plan their links from)."""
     g = graph
     pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
     msg = LinkGeometryArray(links=[LinkGeometry(link_id="bad sat__nyc", end_a="bad sat",
                                                 end_b="nyc", kind=0, visible=True,
                                                 range_m=6e5, eta_total=0.01)])
     msg.header.stamp = time_msg(g.now_ns())
-    for name in NODES:
-        g.expect_refusal(name, lambda: pub.publish(msg), "end_a 'bad sat' is not an id")
+    g.expect_refusal("link_emulator", lambda: pub.publish(msg), "end_a 'bad sat' is not an id")
+    pub = g.pub(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
+    msg = Ephemeris(satellites=[SatelliteState(id="ring_00"), SatelliteState(id="bad sat")])
+    msg.header.stamp = time_msg(g.now_ns())
+    for name in ("coincidence", "bell_test"):
+        g.expect_refusal(name, lambda: pub.publish(msg), "satellite 'bad sat' is not an id")
+    g.verdicts_continue(NYC)
+    g.verdicts_continue(BOS)
 
 
 def test_satellites_outside_the_configured_constellation_are_refused(graph):
@@ -145,8 +155,16 @@ def test_satellites_outside_the_configured_constellation_are_refused(graph):
         LinkGeometry(link_id=f"fake_{i:03d}__nyc", end_a=f"fake_{i:03d}", end_b="nyc", kind=0,
                      visible=True, range_m=6e5, eta_total=0.01) for i in range(300)])
     msg.header.stamp = time_msg(g.now_ns())
-    g.expect_refusal("bell_test", lambda: pub.publish(msg), "300 link(s) left out")
-    assert "link fake_" not in g.procs["bell_test"].output()     # no link was planned
+    g.expect_refusal("link_emulator", lambda: pub.publish(msg), "300 link(s) left out")
+    # an ephemeris of other satellites only: refused whole, the links stay planned
+    pub = g.pub(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
+    msg = Ephemeris(satellites=[SatelliteState(id=f"fake_{i:03d}") for i in range(300)])
+    msg.header.stamp = time_msg(g.now_ns())
+    g.expect_refusal("bell_test", lambda: pub.publish(msg), "300 satellite(s) left out")
+    for name in NODES:
+        assert "link fake_" not in g.procs[name].output()     # no link was planned
+    assert "gone" not in g.procs["bell_test"].output()        # none was dropped
+    g.verdicts_continue(NYC)
 
 
 def test_a_geometry_stamp_a_year_ahead_is_refused_and_links_go_on(graph):

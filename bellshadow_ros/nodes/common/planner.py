@@ -60,12 +60,17 @@ class PlanFollower:
     def _on_ephemeris(self, msg) -> None:
         self._heard = time.monotonic()
         ids = [s.id for s in msg.satellites]
-        sats = {i for i in ids if valid_id(i) and i in self.satellites}
-        unknown = [i for i in ids if i not in sats]
-        if unknown:
-            self.stats.refuse("ephemeris", f"{len(unknown)} satellite(s) left out, e.g. "
-                                           f"{clip(unknown[0], 64)!r}: not in the configured "
-                                           "constellation")
+        bad = [(i, "is not an id (letters, digits and _, starting with a letter)")
+               if not valid_id(i) else (i, "is not in the configured constellation")
+               for i in ids if not valid_id(i) or i not in self.satellites]
+        if bad:
+            # the ephemeris lists the configured constellation, nothing else: a message that
+            # does not is faulty, and changes no plan
+            self.stats.refuse("ephemeris", f"{len(bad)} satellite(s) left out, e.g. satellite "
+                                           f"{clip(bad[0][0], 64)!r} {bad[0][1]}; the message "
+                                           "changes no link")
+            return
+        sats = set(ids)
         if sorted(sats) != self.planner.satellites:
             self.planner.set_satellites(sats)
             self._replan()
