@@ -21,10 +21,12 @@ from bellshadow_msgs.msg import (
     BellTest,
     CoincidenceCounts,
     DetectorClicks,
+    Ephemeris,
     GroundStation,
     GroundStationArray,
     LinkGeometry,
     LinkGeometryArray,
+    SatelliteState,
 )
 from bellshadow_ros.core import graph as em
 from bellshadow_ros.core.config import load_config
@@ -87,6 +89,8 @@ class Graph:
             GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED)
         self.geometry_pub = self.as_ephemeris.create_publisher(
             LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+        self.ephemeris_pub = self.as_ephemeris.create_publisher(
+            Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
         self.stations = {sid: Station(sid, lat, lon, setting_angles_deg=tuple(ANGLES))
                          for sid, lat, lon in STATIONS}
 
@@ -130,6 +134,10 @@ class Graph:
                                           range_m=math.nan if bad else 6e5, visible=False,
                                           light_time_s=2e-3, eta_total=0.01))
         self.geometry_pub.publish(msg)
+        # as the ephemeris does with every geometry: bell_test and coincidence plan from it
+        eph = Ephemeris(satellites=[SatelliteState(id="ring_00")])
+        eph.header.stamp = msg.header.stamp
+        self.ephemeris_pub.publish(eph)
 
     def refused(self, name):
         d = self.diags.get(f"{name}: {name}", {})

@@ -1,0 +1,92 @@
+"""The law of a CHSH verdict from (lam, c): exact run moments, the normal regime against the
+count sampler's Monte Carlo, and the properties a pass probability must have."""
+
+import numpy as np
+import pytest
+from scipy import optimize, stats
+
+from bellshadow_ros.core.physics.bell import Settings, bell_test
+from bellshadow_ros.core.shadow.passlaw import (
+    mean_inverse_count,
+    pass_probability_monte_carlo,
+    pass_probability_normal,
+    run_moments,
+)
+
+
+@pytest.mark.parametrize("lam", [1e-6, 5e-4, 2e-3, 0.3, 2.0, 17.0, 650.0, 750.0, 4000.0])
+def test_the_mean_inverse_count_equals_the_sum_over_the_poisson_law(lam):
+    n = np.arange(1, int(lam + 40 * np.sqrt(lam) + 60))
+    pmf = stats.poisson.pmf(n, lam)
+    assert float(mean_inverse_count(lam)) == pytest.approx((pmf / n).sum() / pmf.sum(),
+                                                           rel=1e-9)
+
+
+def test_run_moments_equal_the_enumerated_law_of_a_run():
+    lam, c = 2.5, 0.62
+    # one term, E = (X - Y) / (X + Y), X ~ Poisson(lam (1 + c) / 2), Y ~ Poisson(lam (1 - c) / 2)
+    k = np.arange(0, 60)
+    px = stats.poisson.pmf(k, lam * (1 + c) / 2)[:, None]
+    py = stats.poisson.pmf(k, lam * (1 - c) / 2)[None, :]
+    joint = px * py
+    x, y = np.meshgrid(k, k, indexing="ij")
+    defined = (x + y) > 0
+    e = np.where(defined, (x - y) / np.where(defined, x + y, 1), 0.0)
+    p_def_term = joint[defined].sum()
+    mean = (joint * e)[defined].sum() / p_def_term
+    var = (joint * (e - mean) ** 2)[defined].sum() / p_def_term
+    p_def, mu, sigma = run_moments(lam, c)
+    assert float(p_def) == pytest.approx(p_def_term ** 4, rel=1e-12)
+    assert float(mu) == pytest.approx(4 * mean, rel=1e-12)      # E[E | defined] = c exactly
+    assert float(sigma) == pytest.approx(np.sqrt(4 * var), rel=1e-10)
+
+
+def test_pass_probability_is_a_probability_monotone_in_counts_and_correlation():
+    lam = np.geomspace(0.01, 1e5, 400)[:, None]
+    c = np.linspace(0.0, 1.0, 301)[None, :]
+    p = pass_probability_normal(lam, c, 30, 1.0)
+    assert p.shape == (400, 301) and np.all((p >= 0) & (p <= 1))
+    # more coincidences (longer t_acq, a brighter source) never lower it, nor a better source
+    assert np.all(np.diff(p, axis=0)[:, c[0] > 0.5] >= -1e-12)
+    assert np.all(np.diff(p, axis=1) >= -1e-12)
+    # S = 4c on average: no pass without c > 1/2, none without coincidences, sure with many
+    assert np.all(p[:, c[0] <= 0.48] < 1e-6)
+    assert np.all(p[lam[:, 0] < 0.5] < 1e-6)
+    assert float(pass_probability_normal(1e5, 0.7, 30, 1.0)) == pytest.approx(1.0)
+
+
+def test_the_monte_carlo_is_the_shadows_verdict_on_poisson_pair_tables():
+    """The same draws through :func:`bell_test` with full CHSH settings give the same S: the
+    favourable outcome of each term is where S's sign wants it."""
+    rng = np.random.default_rng(3)
+    p, se = pass_probability_monte_carlo(rng, 1e5, 1 / np.sqrt(2), 30, 1.0, 200)
+    assert p == 1.0
+    p, _ = pass_probability_monte_carlo(rng, 1e5, 0.45, 30, 1.0, 200)
+    assert p == 0.0
+    a = pass_probability_monte_carlo(np.random.default_rng(9), 40.0, 0.58, 30, 1.0, 500)
+    b = pass_probability_monte_carlo(np.random.default_rng(9), 40.0, 0.58, 30, 1.0, 500)
+    assert a == b
+    res = bell_test(np.zeros((1, 30, 2, 2, 2), int), Settings.chsh(), 1.0, pairs=True)
+    assert not res.passed[0]
+
+
+@pytest.mark.parametrize("lam,tol", [(1000.0, 0.01), (100.0, 0.015), (30.0, 0.03)])
+def test_the_normal_regime_agrees_with_the_count_sampler_to_its_stated_accuracy(lam, tol):
+    """Its error, measured by bench/bench_passlaw.py, is about 0.2 / sqrt(lam)."""
+    rng = np.random.default_rng(int(lam))
+    for target in (0.1, 0.5, 0.9):
+        c = optimize.brentq(lambda c, t=target: float(
+            pass_probability_normal(lam, c, 30, 1.0)) - t, 0.3, 0.99)
+        p, se = pass_probability_monte_carlo(rng, lam, c, 30, 1.0, 6000)
+        assert abs(p - target) < tol + 4 * se, (lam, target, c, p, se)
+
+
+def test_bad_parameters_are_refused_with_their_name():
+    with pytest.raises(ValueError, match="lam"):
+        pass_probability_normal(-1.0, 0.5, 30, 1.0)
+    with pytest.raises(ValueError, match="c must"):
+        pass_probability_normal(10.0, 1.5, 30, 1.0)
+    with pytest.raises(ValueError, match="n_runs"):
+        pass_probability_normal(10.0, 0.5, 1, 1.0)
+    with pytest.raises(ValueError, match="n_sigma"):
+        pass_probability_normal(10.0, 0.5, 30, float("nan"))
