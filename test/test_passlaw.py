@@ -7,7 +7,11 @@ from scipy import optimize, stats
 
 from bellshadow_ros.core.physics.bell import Settings, bell_test
 from bellshadow_ros.core.shadow.passlaw import (
+    LAM_NORMAL,
+    PassTable,
+    correlator_of,
     mean_inverse_count,
+    pass_probability,
     pass_probability_monte_carlo,
     pass_probability_normal,
     run_moments,
@@ -90,3 +94,47 @@ def test_bad_parameters_are_refused_with_their_name():
         pass_probability_normal(10.0, 0.5, 1, 1.0)
     with pytest.raises(ValueError, match="n_sigma"):
         pass_probability_normal(10.0, 0.5, 30, float("nan"))
+
+
+@pytest.fixture(scope="module")
+def small_table():
+    """A coarse table (5 runs, 1500 tests a node): seconds to build; the default's grid is finer."""
+    return PassTable.build(np.random.default_rng(21), 5, 1.0, n_tests=1500, n_lam=7,
+                           nc_step=0.5)
+
+
+def test_the_noncentrality_grid_maps_back_to_correlators_exactly():
+    for lam in (0.5, 3.0, 100.0, 5000.0):
+        nc = np.linspace(-3.0, 15.0, 13)
+        _, mu, sigma = run_moments(lam, correlator_of(lam, nc, 30))
+        np.testing.assert_allclose((mu - 2.0) * np.sqrt(30) / sigma, nc, atol=1e-9)
+
+
+def test_the_table_gives_the_count_samplers_law_where_the_normal_regime_does_not(small_table):
+    """At a few coincidences per setting pair and run (a shadow's edge) the table agrees with
+    fresh Monte Carlo within its accuracy; the normal regime errs by more in sum."""
+    rng = np.random.default_rng(22)
+    err_table, err_normal = [], []
+    for lam in (7.0, 15.0, 40.0):
+        for target in (0.2, 0.5, 0.8):
+            c = optimize.brentq(lambda c, t=target: float(
+                pass_probability(lam, c, small_table)) - t, 0.0, 0.99999)
+            p, se = pass_probability_monte_carlo(rng, lam, c, 5, 1.0, 8000)
+            assert abs(p - target) < 0.03 + 4 * se, (lam, target, c, p, se)
+            err_table.append(abs(p - target))
+            err_normal.append(abs(p - float(pass_probability_normal(lam, c, 5, 1.0))))
+    assert sum(err_table) < sum(err_normal), (err_table, err_normal)
+
+
+def test_table_probabilities_are_probabilities_monotone_in_counts_and_correlation(small_table):
+    lam = np.geomspace(0.05, 5e3, 200)[:, None]
+    c = np.linspace(0.0, 1.0, 201)[None, :]
+    p = pass_probability(lam, c, small_table)
+    assert np.all((p >= 0) & (p <= 1))
+    assert np.all(np.diff(p, axis=1) >= -1e-12)
+    # in lam across the table's rows: monotone up to the table's own Monte Carlo noise (its
+    # rows are independent estimates; measured here: at most 3e-4 against)
+    assert np.all(np.diff(p[lam[:, 0] < LAM_NORMAL], axis=0)[:, c[0] > 0.5] >= -1e-3)
+    # no "no pass below c = 1/2" here: with 5 runs of a few coincidences the strict rule still
+    # passes about 2 % of the tests at c = 0.45 (lam ~ 5; the Monte Carlo agrees)
+    assert np.all(p[:, c[0] <= 0.2] < 1e-3)

@@ -16,11 +16,15 @@ Exact here: a term is defined with probability ``1 - exp(-lam)``; given that, ``
 Approximate: :func:`pass_probability_normal` takes a defined run's ``S`` as normal, so that
 ``(S_mean - 2) / (s_sigma / sqrt(n_runs))`` is a noncentral t; how close that is to the Monte
 Carlo (:func:`pass_probability_monte_carlo`, the law of the count sampler itself) is measured
-by ``bench/bench_passlaw.py`` and asserted in ``test/test_passlaw.py``.
+by ``bench/bench_passlaw.py`` and asserted in ``test/test_passlaw.py``. Its error is about
+``0.2 / sqrt(lam)``, too large at a shadow's edge (a few coincidences per setting pair and
+run), so :class:`PassTable` tabulates ``P(pass | every run defined)`` by Monte Carlo below
+:data:`LAM_NORMAL`, over ``(ln lam, noncentrality)``, the coordinates in which it is smooth.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -130,3 +134,113 @@ def _check(n_runs, n_sigma) -> int:
     if not (np.isfinite(n_sigma) and n_sigma >= 0):
         raise ValueError("n_sigma must be a finite number >= 0")
     return int(n_runs)
+
+
+#: Coincidences per setting pair and run from which :func:`pass_probability` uses the normal
+#: regime (error below about 0.007 there); below it, the table of :class:`PassTable`.
+LAM_NORMAL = 1000.0
+
+
+def correlator_of(lam, nc, n_runs: int):
+    """The correlator ``c`` at which a run of ``lam`` coincidences per setting pair has
+    noncentrality ``nc = (4 c - 2) sqrt(n_runs) / sigma_run`` (the inverse, in closed form, of
+    the monotone map of :func:`run_moments`); in [-1, 1)."""
+    a = np.asarray(nc, float) * 2.0 * np.sqrt(mean_inverse_count(lam)) / np.sqrt(n_runs)
+    c = (8.0 + np.sign(a) * np.abs(a) * np.sqrt(12.0 + a * a)) / (16.0 + a * a)
+    return np.clip(c, -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class PassTable:
+    """``P(pass | every run defined)`` on a grid of ``ln lam`` (rows) and noncentrality
+    (columns), each entry from ``n_tests`` Monte Carlo tests of the shadows' verdict
+    (:func:`..physics.bell.bell_test`) on pair tables drawn given that every term is defined;
+    its standard error is at most ``0.5 / sqrt(n_tests)``. Build with :meth:`build`."""
+
+    n_runs: int
+    n_sigma: float
+    n_tests: int
+    log_lam: np.ndarray
+    nc: np.ndarray
+    p: np.ndarray
+
+    @classmethod
+    def build(cls, rng, n_runs: int, n_sigma: float, n_tests: int = 4000,
+              lam_min: float = 0.5, lam_max: float = LAM_NORMAL, n_lam: int = 25,
+              nc_step: float = 0.25, progress=None) -> "PassTable":
+        """Tabulate from ``rng``; ``progress(done, total)`` after each row if given."""
+        n = _check(n_runs, n_sigma)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError("rng must be a numpy.random.Generator")
+        q = n_sigma * np.sqrt(n)
+        log_lam = np.linspace(np.log(lam_min), np.log(lam_max), n_lam)
+        nc = np.arange(q - 8.0, q + 10.0 + nc_step / 2, nc_step)
+        p = np.empty((n_lam, nc.size))
+        for i, ll in enumerate(log_lam):
+            lam = float(np.exp(ll))
+            for j, c in enumerate(correlator_of(lam, nc, n)):
+                p[i, j] = _defined_pass_frequency(rng, lam, float(c), n, n_sigma, n_tests)
+            p[i] = np.maximum.accumulate(p[i])     # monotone in nc, as the law is
+            if progress is not None:
+                progress(i + 1, n_lam)
+        for a in (log_lam, nc, p):
+            a.flags.writeable = False
+        return cls(n, float(n_sigma), int(n_tests), log_lam, nc, p)
+
+    def defined_pass_probability(self, lam, nc):
+        """Bilinear interpolation of the table (edges held: below ``lam_min`` the first row,
+        0 left of the grid, 1 right of it)."""
+        ll = np.clip(np.log(np.asarray(lam, float)), self.log_lam[0], self.log_lam[-1])
+        x = np.asarray(nc, float)
+        fi = np.interp(ll, self.log_lam, np.arange(self.log_lam.size))
+        i0 = np.minimum(fi.astype(int), self.log_lam.size - 2)
+        w = fi - i0
+        out = np.empty(np.broadcast(ll, x).shape)
+        lo = _interp_rows(self.nc, self.p, i0, x)
+        hi = _interp_rows(self.nc, self.p, i0 + 1, x)
+        out[...] = (1.0 - w) * lo + w * hi
+        return out
+
+
+def _interp_rows(grid, table, rows, x):
+    """Linear interpolation of ``table[rows]`` at ``x`` along ``grid`` (0 left, 1 right)."""
+    rows, x = np.broadcast_arrays(rows, x)
+    f = np.clip((x - grid[0]) / (grid[1] - grid[0]), 0.0, grid.size - 1.0)
+    j0 = np.minimum(f.astype(int), grid.size - 2)
+    t = f - j0
+    v = (1.0 - t) * table[rows, j0] + t * table[rows, j0 + 1]
+    return np.where(x < grid[0], 0.0, np.where(x > grid[-1], 1.0, v))
+
+
+def _defined_pass_frequency(rng, lam, c, n_runs, n_sigma, n_tests):
+    """Pass frequency of ``n_tests`` tests given that every term of every run is defined:
+    ``N ~ Poisson(lam)`` given ``N >= 1``, the favourable outcomes ``X ~ Binomial(N, (1+c)/2)``
+    (the law of two Poisson halves given their sum)."""
+    from ..physics.bell import Settings, bell_test
+    shape = (n_tests, n_runs, 2, 2)
+    n = rng.poisson(lam, size=shape)
+    zero = n == 0
+    while zero.any():                     # zero-truncated: redraw the empty terms
+        n[zero] = rng.poisson(lam, size=int(zero.sum()))
+        zero = n == 0
+    x = rng.binomial(n, (1.0 + c) / 2.0)
+    sign = np.array([[-1, -1], [1, -1]])
+    eq = np.where(sign > 0, x, n - x)
+    res = bell_test(np.stack((eq, n - eq), axis=-1), Settings.chsh(), n_sigma, pairs=True)
+    return float(res.passed.mean())
+
+
+def pass_probability(lam, c, table: PassTable):
+    """P(pass) of cells with ``lam`` coincidences per setting pair and run and correlator
+    ``c`` (arrays broadcast), for the table's ``n_runs`` and ``n_sigma``: ``p_defined^n_runs``
+    times the table below :data:`LAM_NORMAL`, the normal regime above it."""
+    n, k = table.n_runs, table.n_sigma
+    lam = np.asarray(lam, float)
+    p_def, mu, sigma = run_moments(lam, c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nc = (mu - 2.0) * np.sqrt(n) / sigma
+    nc = np.where(sigma > 0, nc, np.where(mu >= 2.0, np.inf, -np.inf))
+    grid, tail = noncentral_tail(n, k)
+    normal = np.interp(nc, grid, tail, left=0.0, right=1.0)
+    tab = table.defined_pass_probability(lam, np.clip(nc, -1e6, 1e6))
+    return np.clip(p_def ** n * np.where(lam >= LAM_NORMAL, normal, tab), 0.0, 1.0)
