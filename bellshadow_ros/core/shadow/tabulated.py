@@ -1,0 +1,68 @@
+"""A cell's CHSH pass probability from its link budget, without drawing its tables.
+
+:func:`chsh_term_parameters` turns a :class:`~..physics.rates.LinkBudget` into the two numbers
+that fix a verdict's law (:mod:`.passlaw`): ``lam``, the expected coincidences of each CHSH
+setting pair per run, and ``c``, each term's expected correlator. The rates are those the
+count sampler draws from (:func:`~..physics.rates.coincidence_rates`; per setting pair
+``p_a p_b (T + A) t_acq`` coincidences, correlator ``V e T / (T + A)``), so the law is the
+Monte Carlo engine's. :func:`chsh_pass_probability` averages each over the test's runs (the
+geometry moves little in ``n_runs t_acq``) and reads :func:`.passlaw.pass_probability`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..physics.bell import correlation
+from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates
+from .params import ShadowParams
+from .passlaw import PassTable, pass_probability
+
+
+def chsh_terms(settings) -> tuple[float, float]:
+    """``(w, e)``: the share of coincidences each CHSH setting pair gets (``p_a p_b``) and
+    each term's unit-visibility correlator signed as it enters S; ``ValueError`` when the four
+    terms differ (non-uniform setting choice, other angles): their law then needs all four."""
+    (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
+    pairs = ((a1, b1), (a1, b2), (a2, b1), (a2, b2))
+    signs = settings.chsh_sign * np.array([1.0, 1.0, -1.0, 1.0])
+    e = correlation(settings, 1.0)
+    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
+    w = np.array([pa[i] * pb[j] for i, j in pairs])
+    ee = np.array([s * e[i, j] for s, (i, j) in zip(signs, pairs)])
+    if np.ptp(w) > 1e-12 or np.ptp(ee) > 1e-12:
+        raise ValueError("the tabulated pass probability needs four alike CHSH terms (uniform "
+                         f"setting choice, ideal angles); got shares {w.round(6).tolist()} and "
+                         f"correlators {ee.round(6).tolist()}")
+    return float(w[0]), float(ee[0])
+
+
+def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams):
+    """``(lam, c)`` of each CHSH term for a single link's budget (arrays of its shape)."""
+    if isinstance(budget, SwapBudget):
+        raise ValueError("a swap's tables are not Poisson per cell: its pass probability "
+                         "is not tabulated here")
+    w, e = chsh_terms(settings)
+    r = coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
+                          p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+    total = np.asarray(r.true_hz + r.accidental_hz, float)
+    lam = w * total * p.t_acq_s
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.where(total > 0, np.asarray(budget.visibility) * e * r.true_hz
+                     / np.where(total > 0, total, 1.0), 0.0)
+    return lam, c
+
+
+def chsh_pass_probability(budget: LinkBudget, settings, p: ShadowParams, table: PassTable):
+    """P(pass) of each link of a per-run budget (arrays (..., n_runs)): ``lam`` and ``c``
+    averaged over the runs, then :func:`.passlaw.pass_probability`."""
+    if (table.n_runs, table.n_sigma) != (int(p.n_runs), float(p.n_sigma)):
+        raise ValueError(f"the table is for n_runs {table.n_runs}, n_sigma {table.n_sigma:g}; "
+                         f"the shadow asks {p.n_runs}, {p.n_sigma:g}")
+    lam, c = chsh_term_parameters(budget, settings, p)
+    lam = np.asarray(lam, float)
+    c = np.broadcast_to(c, lam.shape)
+    out = np.zeros(lam.shape[:-1])
+    some = lam.mean(axis=-1) > 0
+    out[some] = pass_probability(lam.mean(axis=-1)[some], c.mean(axis=-1)[some], table)
+    return out
