@@ -8,15 +8,17 @@ import pytest
 from scipy import stats
 
 from bellshadow_ros.core.physics.bell import Settings
-from bellshadow_ros.core.physics.scenarios import DOUBLE_DOWNLINK, SINGLE_DOWNLINK, SWAP
+from bellshadow_ros.core.physics.scenarios import DOUBLE_DOWNLINK, QBER, SINGLE_DOWNLINK, SWAP
 from bellshadow_ros.core.shadow.budget import Ends, budget_runs, scenario_budget
 from bellshadow_ros.core.shadow.montecarlo import sample_and_test
 from bellshadow_ros.core.shadow.params import GroundEnd, ShadowParams
 from bellshadow_ros.core.shadow.passlaw import PassTable
 from bellshadow_ros.core.shadow.tabulated import (
+    _errors_allowed,
     chsh_pass_probability,
     chsh_term_parameters,
     chsh_terms,
+    qber_pass_probability,
 )
 
 N_RUNS = 5
@@ -96,3 +98,29 @@ def test_a_table_for_other_runs_is_refused(table):
     b = budget_runs(scenario_budget(SINGLE_DOWNLINK, p, ends, None), np.arange(3), N_RUNS + 1)
     with pytest.raises(ValueError, match="n_runs 5"):
         chsh_pass_probability(b, p.bell_settings, p, table)
+
+
+QBER_CASES = [(700, 30.0, QUIET, 0.11, 1), (700, 30.0, QUIET, 0.11, 25),
+              (500, 20.0, NOISY, 0.11, 1), (500, 20.0, NOISY, 0.2, 100)]
+
+
+@pytest.mark.parametrize("cell_km,zen_deg,ref_end,qber_max,min_key", QBER_CASES)
+def test_a_cells_exact_qber_pass_probability_is_its_monte_carlo_pass_frequency(
+        cell_km, zen_deg, ref_end, qber_max, min_key):
+    p = ShadowParams(n_runs=N_RUNS, qber_max=qber_max, qber_min_key_coincidences=min_key) \
+        .with_(background_rate_hz=ref_end.background_rate_hz)
+    ends, _ = _cell(QBER, p, cell_km, zen_deg, (cell_km, zen_deg, ref_end))
+    b2 = scenario_budget(QBER, p, ends, ref_end)
+    prob = qber_pass_probability(budget_runs(b2, np.arange(COPIES), N_RUNS), Settings.qkd(), p)
+    mc = sample_and_test(np.random.default_rng(cell_km + min_key), QBER, p, ends, ref_end)
+    with np.errstate(invalid="ignore"):         # the QBER verdict of montecarlo.evaluate_pairs
+        passed = np.isfinite(mc["qber"]) & (mc["qber"] < qber_max) & (mc["n_key"] >= min_key)
+    f = passed.mean()
+    assert np.ptp(prob) == 0 and 0.0 <= prob[0] <= 1.0
+    assert abs(prob[0] - f) < 4 * np.sqrt(max(f * (1 - f), 1 / COPIES) / COPIES), (prob[0], f)
+
+
+def test_the_qber_threshold_is_strict_as_the_verdicts_division():
+    m = np.arange(1, 2000)
+    k = _errors_allowed(m, 0.11)
+    assert np.all(k / m < 0.11) and np.all((k + 1) / m >= 0.11)

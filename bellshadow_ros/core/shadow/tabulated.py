@@ -12,6 +12,7 @@ geometry moves little in ``n_runs t_acq``) and reads :func:`.passlaw.pass_probab
 from __future__ import annotations
 
 import numpy as np
+from scipy import stats
 
 from ..physics.bell import correlation
 from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates
@@ -66,3 +67,65 @@ def chsh_pass_probability(budget: LinkBudget, settings, p: ShadowParams, table: 
     some = lam.mean(axis=-1) > 0
     out[some] = pass_probability(lam.mean(axis=-1)[some], c.mean(axis=-1)[some], table)
     return out
+
+
+def qber_terms(settings) -> tuple[np.ndarray, np.ndarray]:
+    """``(w, e)`` of each key-basis setting pair: its share of the coincidences (``p_a p_b``)
+    and its unit-visibility correlator (-1: equal angles, opposite outcomes)."""
+    pairs = settings.key_pairs
+    if not pairs:
+        raise ValueError("the settings have no key-basis pair: no QBER")
+    e = correlation(settings, 1.0)
+    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
+    return (np.array([pa[i] * pb[j] for i, j in pairs]),
+            np.array([e[i, j] for i, j in pairs]))
+
+
+def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
+    """P(QBER verdict) of each link of a per-run budget (arrays (..., n_runs)), exactly.
+
+    The verdict pools the key-basis coincidences of all runs: ``n_key >= max(1,
+    qber_min_key_coincidences)`` and ``n_err / n_key < qber_max``. Every key cell is Poisson,
+    so ``n_key ~ Poisson(L)`` and, given ``n_key``, ``n_err ~ Binomial(n_key, q)`` with ``L``
+    the summed means and ``q`` their error share (``(1 + V e T / (T + A)) / 2`` per cell);
+    the sum over ``n_key`` is taken over ``L +- 12 sqrt(L)``.
+    """
+    if isinstance(budget, SwapBudget):
+        raise ValueError("a swap's tables are not Poisson per cell: its QBER law is not "
+                         "computed here")
+    w, e = qber_terms(settings)
+    r = coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
+                          p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+    total = np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s
+    v_true = np.asarray(budget.visibility) * np.asarray(r.true_hz, float) * p.t_acq_s
+    lam_key = (w.sum() * total).sum(axis=-1)                          # (...,)
+    lam_err = (0.5 * (w.sum() * total + (w * e).sum() * v_true)).sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = np.where(lam_key > 0, lam_err / np.where(lam_key > 0, lam_key, 1.0), 0.0)
+    m0 = max(1, int(p.qber_min_key_coincidences))
+    out = np.zeros(lam_key.shape)
+    flat_l, flat_q, flat_o = lam_key.reshape(-1), q.reshape(-1), out.reshape(-1)
+    width = np.ceil(12.0 * np.sqrt(flat_l) + 12.0)
+    # cells of similar count ranges together: one (cells, m) array per group
+    group = np.ceil(np.log2(width)).astype(int)
+    for g in np.unique(group):
+        idx = np.flatnonzero(group == g)
+        span = int(2 ** g) * 2 + 1
+        lo = np.maximum(m0, np.floor(flat_l[idx] - 2 ** g)).astype(np.int64)
+        m = lo[:, None] + np.arange(span)[None, :]
+        k = _errors_allowed(m, p.qber_max)
+        prob = stats.poisson.pmf(m, flat_l[idx, None]) * \
+            stats.binom.cdf(k, m, flat_q[idx, None])
+        flat_o[idx] = prob.sum(axis=1)
+    return np.clip(out, 0.0, 1.0)
+
+
+def _errors_allowed(m, qber_max):
+    """The largest error count ``k`` with ``k / m < qber_max`` in floating point, as the
+    verdict compares them (-1 where none is)."""
+    m = np.asarray(m)
+    k = np.floor(qber_max * m).astype(np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k = np.where(k / np.maximum(m, 1) < qber_max, k, k - 1)
+        k = np.where((k + 1) / np.maximum(m, 1) < qber_max, k + 1, k)
+    return k
