@@ -91,8 +91,11 @@ def publish_everything(node, proc):
     }
     diags = []
     node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
-    assert spin_until(node, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()),
-                      30.0), proc.output()
+    # with a bag the recorder reads each topic twice (the bag's raw reader, then the scene's
+    # or the time source's): the topics are volatile, so publish once both are matched
+    readers = 2 if proc_has_bag(proc) else 1
+    assert spin_until(node, lambda: all(p.get_subscription_count() >= readers
+                                        for p in pubs.values()), 30.0), proc.output()
 
     st = GroundStationArray(stations=[GroundStation(id=i, latitude_deg=la, longitude_deg=lo,
                                                     height_m=h) for i, la, lo, h in STATIONS])
@@ -141,7 +144,8 @@ def publish_everything(node, proc):
     # A per-link topic, found by the recorder's topic scan (every 2 s), for a link that is not
     # in the geometry (so the verdict colours above stay as they are).
     per_link = node.create_publisher(BellTest, f"/links/{PER_LINK}/bell", common.RELIABLE)
-    assert spin_until(node, lambda: per_link.get_subscription_count() >= 1, 30.0), proc.output()
+    assert spin_until(node, lambda: per_link.get_subscription_count() >= readers, 30.0), \
+        proc.output()
     bt = BellTest(link_id=PER_LINK, scenario="single_downlink", n_runs=30, s_mean=2.61,
                   s_sigma=0.04, n_sigma=3.0, passed=True, qber=0.02, coincidence_rate_hz=321.0)
     bt.header.stamp = time_msg(T0_NS + STEP_NS)
