@@ -33,6 +33,13 @@ _COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts$")
 #: bell_test holds the replay's first messages until it can name their publisher, up to 5 s).
 READER_WAIT_S = 15.0
 READER_SETTLE_S = 0.3
+#: Who reads each replayed state topic (of the nodes a replay starts): the replay begins once
+#: each of them subscribes. bell_test plans its links from the ephemerides and stations; a
+#: first ephemeris heard only by the recorder would leave bell_test without links while the
+#: replay waits for it on the first windows.
+STATE_READERS = {"constellation/ephemeris": ("bell_test", "shadow", "rerun_recorder"),
+                 "links/geometry": ("rerun_recorder",),
+                 "ground_stations": ("bell_test", "shadow", "rerun_recorder")}
 
 
 def _relative(topic: str, namespace: str) -> str | None:
@@ -97,7 +104,7 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
         node = Node(REPLAY_NAME)
         try:
             code = _publish(node, reader, conns, scale, common, out, stopped,
-                            [p for p in procs.values()])
+                            [p for p in procs.values()], started=tuple(procs))
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
@@ -142,18 +149,32 @@ def _qos_of(topic: str, common):
     return common.RELIABLE
 
 
-def _publish(node, reader, conns, scale, common, out, stopped, procs) -> int:
+def _state_readers_ready(node, pubs, started) -> bool:
+    """Every started node that reads a state topic subscribes to it, and the publisher has
+    matched every reader the graph shows (:data:`STATE_READERS`)."""
+    ns = node.get_namespace()
+    for topic, pub in pubs.items():
+        if topic == "/clock" or topic.endswith("/counts"):
+            continue
+        rel = _relative(topic, ns)
+        want = set(STATE_READERS.get(rel, ())) & set(started)
+        infos = node.get_subscriptions_info_by_topic(topic)
+        names = {i.node_name for i in infos}
+        if not infos or not want <= names or pub.get_subscription_count() < len(infos):
+            return False
+    return True
+
+
+def _publish(node, reader, conns, scale, common, out, stopped, procs, started=()) -> int:
     import rclpy
 
     pubs = {}
     for c in conns:
         pubs[c.topic] = node.create_publisher(get_message(c.msgtype), c.topic,
                                               _qos_of(c.topic, common))
-    # the nodes subscribe to the state topics at start: wait for them (bounded)
+    # the nodes subscribe to the state topics at start: wait for those that read each (bounded)
     deadline = time.monotonic() + 30.0
-    state = [t for t in pubs if not t.endswith("/counts")]
-    while time.monotonic() < deadline and not all(
-            pubs[t].get_subscription_count() > 0 for t in state if t != "/clock"):
+    while time.monotonic() < deadline and not _state_readers_ready(node, pubs, started):
         rclpy.spin_once(node, timeout_sec=0.05)
         if any(p.poll() is not None for p in procs):
             out.write("[replay] a node stopped before the replay began\n")
