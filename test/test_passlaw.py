@@ -76,7 +76,8 @@ def test_the_monte_carlo_is_the_shadows_verdict_on_poisson_pair_tables():
 
 @pytest.mark.parametrize("lam,tol", [(1000.0, 0.01), (100.0, 0.015), (30.0, 0.03)])
 def test_the_normal_regime_agrees_with_the_count_sampler_to_its_stated_accuracy(lam, tol):
-    """Its error, measured by bench/bench_passlaw.py, is about 0.2 / sqrt(lam)."""
+    """Its error, measured by bench/bench_passlaw.py: at most 0.01 at 30 to 100, 0.003 from
+    1000 on."""
     rng = np.random.default_rng(int(lam))
     for target in (0.1, 0.5, 0.9):
         c = optimize.brentq(lambda c, t=target: float(

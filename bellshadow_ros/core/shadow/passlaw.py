@@ -16,9 +16,9 @@ Exact here: a term is defined with probability ``1 - exp(-lam)``; given that, ``
 Approximate: :func:`pass_probability_normal` takes a defined run's ``S`` as normal, so that
 ``(S_mean - 2) / (s_sigma / sqrt(n_runs))`` is a noncentral t; how close that is to the Monte
 Carlo (:func:`pass_probability_monte_carlo`, the law of the count sampler itself) is measured
-by ``bench/bench_passlaw.py`` and asserted in ``test/test_passlaw.py``. Its error is about
-``0.2 / sqrt(lam)``, too large at a shadow's edge (a few coincidences per setting pair and
-run), so :class:`PassTable` tabulates ``P(pass | every run defined)`` by Monte Carlo below
+by ``bench/bench_passlaw.py`` and asserted in ``test/test_passlaw.py``. Its error, up to 0.03
+at ``lam`` = 5 to 10, is too large at a shadow's edge (a few coincidences per setting pair
+and run), so :class:`PassTable` tabulates ``P(pass | every run defined)`` by Monte Carlo below
 :data:`LAM_NORMAL`, over ``(ln lam, noncentrality)``, the coordinates in which it is smooth.
 """
 
@@ -73,8 +73,9 @@ def pass_probability_normal(lam, c, n_runs: int, n_sigma: float):
     (interpolated in a table of :func:`noncentral_tail`). Arrays broadcast; values in [0, 1].
 
     Against the count sampler's own law (:func:`pass_probability_monte_carlo`) the error is
-    about ``0.2 / sqrt(lam)`` (``bench/bench_passlaw.py``): 0.006 at ``lam = 1000``
-    coincidences per setting pair and run, 0.03 at 30, 0.08 at 5.
+    (``bench/bench_passlaw.py``, 20000 tests a point, 30 runs, 1 sigma) at most 0.03 at
+    ``lam`` = 5 to 10 coincidences per setting pair and run, 0.01 at 30 to 100, 0.005 at 300,
+    0.003 at 1000 and above.
     """
     n = _check(n_runs, n_sigma)
     p_def, mu, sigma = run_moments(lam, c)
