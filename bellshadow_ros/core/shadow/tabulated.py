@@ -20,17 +20,33 @@ from .params import ShadowParams
 from .passlaw import PassTable, pass_probability
 
 
+def _pair_terms(settings, pairs):
+    """``(w, e)`` of setting pairs ``[(i, j), ...]``: each pair's share of the coincidences
+    (``p_a p_b``) and its unit-visibility correlator."""
+    e = correlation(settings, 1.0)
+    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
+    return (np.array([pa[i] * pb[j] for i, j in pairs]),
+            np.array([e[i, j] for i, j in pairs]))
+
+
+def _rates(budget, p: ShadowParams, what: str):
+    """The count sampler's true and accidental rates of a single link's budget (a swap's
+    tables are not Poisson per cell: refused, naming ``what``)."""
+    if isinstance(budget, SwapBudget):
+        raise ValueError(f"a swap's tables are not Poisson per cell: its {what} is not "
+                         "computed here")
+    return coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
+                             p.hardware.source_rate_hz, p.coincidence_window_s,
+                             p.accidental_model)
+
+
 def chsh_terms(settings) -> tuple[float, float]:
     """``(w, e)``: the share of coincidences each CHSH setting pair gets (``p_a p_b``) and
     each term's unit-visibility correlator signed as it enters S; ``ValueError`` when the four
     terms differ (non-uniform setting choice, other angles): their law then needs all four."""
     (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
-    pairs = ((a1, b1), (a1, b2), (a2, b1), (a2, b2))
-    signs = settings.chsh_sign * np.array([1.0, 1.0, -1.0, 1.0])
-    e = correlation(settings, 1.0)
-    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
-    w = np.array([pa[i] * pb[j] for i, j in pairs])
-    ee = np.array([s * e[i, j] for s, (i, j) in zip(signs, pairs)])
+    w, e = _pair_terms(settings, ((a1, b1), (a1, b2), (a2, b1), (a2, b2)))
+    ee = settings.chsh_sign * np.array([1.0, 1.0, -1.0, 1.0]) * e
     if np.ptp(w) > 1e-12 or np.ptp(ee) > 1e-12:
         raise ValueError("the tabulated pass probability needs four alike CHSH terms (uniform "
                          f"setting choice, ideal angles); got shares {w.round(6).tolist()} and "
@@ -40,12 +56,8 @@ def chsh_terms(settings) -> tuple[float, float]:
 
 def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams):
     """``(lam, c)`` of each CHSH term for a single link's budget (arrays of its shape)."""
-    if isinstance(budget, SwapBudget):
-        raise ValueError("a swap's tables are not Poisson per cell: its pass probability "
-                         "is not tabulated here")
+    r = _rates(budget, p, "pass probability")
     w, e = chsh_terms(settings)
-    r = coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
-                          p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
     total = np.asarray(r.true_hz + r.accidental_hz, float)
     lam = w * total * p.t_acq_s
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -72,13 +84,9 @@ def chsh_pass_probability(budget: LinkBudget, settings, p: ShadowParams, table: 
 def qber_terms(settings) -> tuple[np.ndarray, np.ndarray]:
     """``(w, e)`` of each key-basis setting pair: its share of the coincidences (``p_a p_b``)
     and its unit-visibility correlator (-1: equal angles, opposite outcomes)."""
-    pairs = settings.key_pairs
-    if not pairs:
+    if not settings.key_pairs:
         raise ValueError("the settings have no key-basis pair: no QBER")
-    e = correlation(settings, 1.0)
-    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
-    return (np.array([pa[i] * pb[j] for i, j in pairs]),
-            np.array([e[i, j] for i, j in pairs]))
+    return _pair_terms(settings, settings.key_pairs)
 
 
 def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
@@ -90,12 +98,8 @@ def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
     the summed means and ``q`` their error share (``(1 + V e T / (T + A)) / 2`` per cell);
     the sum over ``n_key`` is taken over ``L +- 12 sqrt(L)``.
     """
-    if isinstance(budget, SwapBudget):
-        raise ValueError("a swap's tables are not Poisson per cell: its QBER law is not "
-                         "computed here")
+    r = _rates(budget, p, "QBER law")
     w, e = qber_terms(settings)
-    r = coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
-                          p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
     total = np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s
     v_true = np.asarray(budget.visibility) * np.asarray(r.true_hz, float) * p.t_acq_s
     lam_key = (w.sum() * total).sum(axis=-1)                          # (...,)

@@ -60,14 +60,14 @@ class PlanFollower:
     def _on_ephemeris(self, msg) -> None:
         self._heard = time.monotonic()
         ids = [s.id for s in msg.satellites]
-        bad = [(i, "is not an id (letters, digits and _, starting with a letter)")
-               if not valid_id(i) else (i, "is not in the configured constellation")
-               for i in ids if not valid_id(i) or i not in self.satellites]
+        bad = [i for i in ids if i not in self.satellites]
         if bad:
             # the ephemeris lists the configured constellation, nothing else: a message that
             # does not is faulty, and changes no plan
+            why = ("is not an id (letters, digits and _, starting with a letter)"
+                   if not valid_id(bad[0]) else "is not in the configured constellation")
             self.stats.refuse("ephemeris", f"{len(bad)} satellite(s) left out, e.g. satellite "
-                                           f"{clip(bad[0][0], 64)!r} {bad[0][1]}; the message "
+                                           f"{clip(bad[0], 64)!r} {why}; the message "
                                            "changes no link")
             return
         sats = set(ids)
