@@ -177,3 +177,51 @@ def test_with_the_ephemeris_node_in_another_process(tmp_path):
         stop_probe(node)
         assert ephem.stop() == 0, ephem.output()
         assert shadow.stop() == 0, shadow.output()
+
+
+def test_the_tabulated_engine_publishes_each_cells_pass_probability(tmp_path):
+    """``shadow.engine: tabulated``: each message carries its cells' pass probabilities and the
+    expected shadow area, and equals the library's shadows of that state (same seeds)."""
+    from bellshadow_ros.core.config import load_config
+    from bellshadow_ros.core.earth.grid import make_grid
+    from bellshadow_ros.core.shadow import ShadowParams
+    from bellshadow_ros.core.shadow.engine import graph_shadows
+    cfg = dict(CONFIG, station_defaults={"background_rate_hz": 1e3, "dark_count_rate_hz": 100.0},
+               shadow=dict(CONFIG["shadow"], scenarios=["single_downlink", "qber"],
+                           engine="tabulated", workers=1))
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    proc = NodeProcess("shadow", str(path))
+    node = start_probe("ephemeris")
+    got = {"single_downlink": [], "qber": []}
+    try:
+        for sc in got:
+            node.create_subscription(BellShadow, f"/shadows/{sc}", got[sc].append,
+                                     common.RELIABLE)
+        pub = node.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
+        assert spin_until(node, lambda: pub.get_subscription_count() > 0, 20.0), proc.output()
+        sats = polar_ring(1, 500e3, START)
+        st = Constellation(sats).at(timescale().utc(2026, 6, 21, 0, 0, 600.0))
+        ns = START_NS + 600 * 10**9
+        pub.publish(ephemeris_msg(st, sats, ns))
+        assert spin_until(node, lambda: all(got.values()), 60.0), proc.output()
+        loaded = load_config(str(path))
+        for sc, msgs in got.items():
+            msg = msgs[0]
+            q = np.asarray(msg.pass_probability)
+            n = len(msg.latitude_deg)
+            assert msg.engine == "tabulated" and q.size == n > 1000
+            assert np.all((q >= 0) & (q <= 1)) and 0 < q.mean() < 1
+            a = np.asarray(msg.cell_area_m2)
+            assert msg.expected_shadow_area_m2 == pytest.approx(a @ q, rel=1e-9)
+            assert msg.expected_shadow_area_sd_m2 == pytest.approx(
+                np.sqrt((a * a) @ (q * (1 - q))), rel=1e-9)
+            assert np.isnan(msg.s_mean).all() and all(v == -1 for v in msg.n_undefined_runs)
+            lib = graph_shadows(loaded["seed"], sc, ["ring_00"], st.position_ecef_m,
+                                st.velocity_ecef_mps, ns, make_grid(1.0),
+                                ShadowParams.from_config(loaded))[0]
+            np.testing.assert_allclose(q, lib.pass_probability, rtol=0, atol=1e-12)
+            assert list(msg.in_shadow) == lib.passed.tolist()
+    finally:
+        stop_probe(node)
+        assert proc.stop() == 0, proc.output()

@@ -289,7 +289,9 @@ class RerunRecorderNode(Node):
                           list(msg.satellite_ids), np.asarray(msg.latitude_deg, float),
                           np.asarray(msg.longitude_deg, float), np.asarray(msg.s_mean, float),
                           np.asarray(msg.in_shadow, bool), np.asarray(msg.visible, bool),
-                          msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2)
+                          msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2,
+                          np.asarray(msg.pass_probability, float),
+                          msg.expected_shadow_area_m2, msg.expected_shadow_area_sd_m2)
 
     def _next_part(self) -> None:
         """Close the current .rrd part and go on in the next (bounded memory: rerun keeps an

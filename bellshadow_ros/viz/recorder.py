@@ -184,11 +184,25 @@ class SceneRecorder:
     # ------------------------------------------------------------------ shadows
     def shadow(self, unix_ns: int, scenario: str, satellite_ids, latitude_deg, longitude_deg,
                s_mean, in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
-               visibility_area_m2: float) -> None:
-        """One Bell shadow (replaces the previous one of the same scenario and satellite).
+               visibility_area_m2: float, pass_probability=None,
+               expected_shadow_area_m2: float = float("nan"),
+               expected_shadow_area_sd_m2: float = float("nan")) -> None:
+        """One Bell shadow (replaces the previous one of the same scenario and satellite);
+        ``pass_probability`` (per cell, or None / empty) adds its colour map and the expected
+        area (:func:`.shadows.log_pass_probability`).
 
-        Raises ``ValueError`` naming the field when the per-cell arrays differ in length.
+        Raises ``ValueError`` naming the field when the per-cell arrays differ in length, or
+        a pass probability lies outside [0, 1].
         """
+        if pass_probability is not None and np.size(pass_probability) == 0:
+            pass_probability = None
+        if pass_probability is not None:
+            q = np.asarray(pass_probability, float)
+            if np.size(q) != np.size(latitude_deg):
+                raise ValueError(f"BellShadow.pass_probability: {q.size} values for "
+                                 f"{np.size(latitude_deg)} cells")
+            if not np.all((q >= 0) & (q <= 1)):
+                raise ValueError("BellShadow.pass_probability: values outside [0, 1]")
         n = np.size(latitude_deg)
         for name, arr in (("longitude_deg", longitude_deg), ("s_mean", s_mean),
                           ("in_shadow", in_shadow), ("visible", visible)):
@@ -197,5 +211,6 @@ class SceneRecorder:
         self.set_time(unix_ns)
         shadows.log_shadow(self.rec, scenario, shadows.shadow_key(satellite_ids), latitude_deg,
                            longitude_deg, s_mean, in_shadow, visible, grid_step_deg,
-                           shadow_area_m2, visibility_area_m2)
+                           shadow_area_m2, visibility_area_m2, pass_probability,
+                           expected_shadow_area_m2, expected_shadow_area_sd_m2)
         self.counts["shadows"] += 1

@@ -64,10 +64,15 @@ def shadow_key(satellite_ids) -> str:
 
 def log_shadow(rec: rr.RecordingStream, scenario: str, key: str, latitude_deg, longitude_deg,
                s_mean, in_shadow, visible, grid_step_deg: float, shadow_area_m2: float,
-               visibility_area_m2: float) -> None:
+               visibility_area_m2: float, pass_probability=None,
+               expected_shadow_area_m2: float = float("nan"),
+               expected_shadow_area_sd_m2: float = float("nan")) -> None:
     """One Bell shadow of ``key`` (:func:`shadow_key`): every listed cell as a point coloured
     by :func:`style.shadow_cell_colors` (globe and map), the visibility-shadow outline, and the
-    two areas (km^2) as plot scalars. Replaces the previous shadow of the same scenario and key."""
+    two areas (km^2) as plot scalars. Replaces the previous shadow of the same scenario and key.
+    With ``pass_probability`` (one per cell, the tabulated engine), also the cells coloured by
+    it (:func:`style.probability_colors`, entity ``.../pass_probability``) and the expected
+    shadow area with its +-1 sd band as plot scalars."""
     lat = np.asarray(latitude_deg, float)
     lon = np.asarray(longitude_deg, float)
     colors = style.shadow_cell_colors(s_mean, in_shadow)
@@ -91,3 +96,23 @@ def log_shadow(rec: rr.RecordingStream, scenario: str, key: str, latitude_deg, l
         lat_lon=segments, colors=style.OUTLINE_MAP, radii=rr.Radius.ui_points(2.0)))
     rec.log(f"/plots/shadow_area/{scenario}/{key}/visibility", rr.Scalars(visibility_area_m2 / 1e6))
     rec.log(f"/plots/shadow_area/{scenario}/{key}/shadow", rr.Scalars(shadow_area_m2 / 1e6))
+    if pass_probability is not None and np.size(pass_probability) == lat.size and lat.size:
+        log_pass_probability(rec, scenario, key, lat, lon, pass_probability, cell_radius_m,
+                             expected_shadow_area_m2, expected_shadow_area_sd_m2)
+
+
+def log_pass_probability(rec: rr.RecordingStream, scenario: str, key: str, lat, lon,
+                         pass_probability, cell_radius_m: float, expected_m2: float,
+                         sd_m2: float) -> None:
+    """A shadow's pass-probability colour map (globe and map) and its expected area (km^2,
+    with the +-1 sd band) under ``/plots/shadow_area/<scenario>/<key>/expected*``."""
+    colors = style.probability_colors(pass_probability)
+    rec.log(f"/world/shadows/{scenario}/{key}/pass_probability", rr.Points3D(
+        surface_points_km(lat, lon, 17e3), colors=colors,
+        radii=cell_radius_m * style.SCENE_PER_M))
+    rec.log(f"/map/shadows/{scenario}/{key}/pass_probability", rr.GeoPoints(
+        lat_lon=np.column_stack([lat, lon]).reshape(-1, 2), colors=colors, radii=cell_radius_m))
+    base = f"/plots/shadow_area/{scenario}/{key}"
+    rec.log(f"{base}/expected", rr.Scalars(expected_m2 / 1e6))
+    rec.log(f"{base}/expected_lower", rr.Scalars((expected_m2 - sd_m2) / 1e6))
+    rec.log(f"{base}/expected_upper", rr.Scalars((expected_m2 + sd_m2) / 1e6))

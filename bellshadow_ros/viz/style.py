@@ -58,6 +58,26 @@ def shadow_cell_colors(s_mean, in_shadow) -> np.ndarray:
     return out
 
 
+#: Pass-probability colour map: stops of viridis at P = 0, 0.25, 0.5, 0.75, 1 (RGB).
+PROBABILITY_STOPS = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98],
+                              [253, 231, 37]], float)
+#: Alpha of a cell of pass probability 0 (faint) and 1 (opaque).
+PROBABILITY_ALPHA = (60, 255)
+
+
+def probability_colors(pass_probability) -> np.ndarray:
+    """RGBA (n, 4) uint8 per cell from its pass probability: viridis from 0 (violet, faint) to
+    1 (yellow, opaque); NaN as 0."""
+    q = np.clip(np.nan_to_num(np.asarray(pass_probability, float), nan=0.0), 0.0, 1.0)
+    x = np.linspace(0.0, 1.0, PROBABILITY_STOPS.shape[0])
+    out = np.empty((q.size, 4), np.uint8)
+    for k in range(3):
+        out[:, k] = np.round(np.interp(q, x, PROBABILITY_STOPS[:, k])).astype(np.uint8)
+    lo, hi = PROBABILITY_ALPHA
+    out[:, 3] = np.round(lo + q * (hi - lo)).astype(np.uint8)
+    return out
+
+
 def series_color(key: str) -> tuple:
     """A stable, distinct-enough colour for a series name (same name, same colour)."""
     h = (sum((i + 1) * ord(c) for i, c in enumerate(key)) * 0.6180339887) % 1.0

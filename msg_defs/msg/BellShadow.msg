@@ -54,3 +54,16 @@ float64 edge_density
 # Accidental model ("physical" or "paper") and swap success probability used (0..1).
 string accidental_model
 float64 swap_probability
+
+# --- added by the exact pass-probability engine (docs/physics.md §4.1) ---
+# Shadow engine: "monte_carlo" (every cell's tables drawn and tested) or "tabulated" (every
+# cell's verdict drawn from its exact pass probability: s_mean, s_sigma and qber are then NaN,
+# n_undefined_runs -1, and coincidences are expected values).
+string engine
+# Per cell (same length as latitude_deg; empty when the engine gives none: the Monte Carlo, and
+# swap and constellation shadows): probability that the cell's test passes, 0..1.
+float64[] pass_probability
+# Expected Bell-shadow area (sum of cell area x pass probability) and its standard deviation
+# (cells drawn independently), square metres; NaN when pass_probability is empty.
+float64 expected_shadow_area_m2
+float64 expected_shadow_area_sd_m2

@@ -20,6 +20,7 @@ from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Tex
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
+from ..shadow.params import ENGINES, MONTE_CARLO
 from ..shard import Shard
 
 #: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
@@ -258,6 +259,9 @@ class Shadow(Section):
                                                  "its own generator")
     workers: Whole(1, 256) = Key(1, "processes a snapshot's tasks run in (same shadows for any "
                                     "number)")
+    engine: Choice(ENGINES) = Key(MONTE_CARLO, "monte_carlo: draw and test every cell's tables; "
+                                  "tabulated: draw each cell's verdict from its exact pass "
+                                  "probability (same law, no S per cell, expected shadow area)")
 
 
 class Recorder(Section):

@@ -20,10 +20,11 @@ of the WGS84 ellipsoid's area), so the areas of a whole grid add up to the Earth
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 
 import numpy as np
 
-from .geometry import enu_basis, geodetic_to_ecef
+from .geometry import enu_basis, geodetic_to_ecef, up_vector
 
 #: Radius of the sphere with the WGS84 ellipsoid's surface area, metres.
 AUTHALIC_RADIUS_M = 6371007.1809
@@ -57,6 +58,13 @@ class Grid:
         return enu_basis(np.radians(self.latitude_deg[cells]),
                          np.radians(self.longitude_deg[cells]))
 
+    @cached_property
+    def up(self) -> np.ndarray:
+        """Unit ellipsoid normals (n, 3) of every cell (computed once, read-only)."""
+        u = up_vector(np.radians(self.latitude_deg), np.radians(self.longitude_deg))
+        u.flags.writeable = False
+        return u
+
     @property
     def total_area_m2(self) -> float:
         return float(self.area_m2.sum())
@@ -73,6 +81,13 @@ def grid_cells(step_deg: float, kind: str) -> int | None:
         return n_lat * int(round(360.0 / step_deg))
     lat_c = -90.0 + step_deg * (np.arange(n_lat) + 0.5)
     return int(np.maximum(1, np.round(360.0 * np.cos(np.radians(lat_c)) / step_deg)).sum())
+
+
+@lru_cache(maxsize=4)
+def shared_grid(step_deg: float, kind: str) -> Grid:
+    """:func:`make_grid` made once per process and kept (worker processes rebuild a grid from
+    its step and kind instead of receiving it)."""
+    return make_grid(step_deg, kind)
 
 
 def make_grid(step_deg: float = 1.0, kind: str = "latlon") -> Grid:

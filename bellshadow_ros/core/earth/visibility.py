@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csgraph
 
-from .geometry import WGS84_B_M, ecef_to_geodetic, line_of_sight_clear, up_vector
+from .geometry import WGS84_B_M, ecef_to_geodetic, line_of_sight_clear
 from .grid import Grid
 
 
@@ -25,9 +25,18 @@ def visible_cells(grid: Grid, sat_pos, mask_deg=0.0):
     sat_pos = np.asarray(sat_pos, float)
     _, _, alt = ecef_to_geodetic(sat_pos)
     s = sat_pos / np.linalg.norm(sat_pos)
-    cand = np.flatnonzero(grid.unit @ s >= np.cos(max_central_angle_rad(alt, mask_deg)))
+    gamma = float(max_central_angle_rad(alt, mask_deg))
+    # only the latitude bands the cap can reach (cells are stored band after band, south to
+    # north; geodetic and geocentric latitudes differ by < 0.2 deg: 1 deg of margin)
+    lat_c = np.degrees(np.arcsin(np.clip(s[2], -1.0, 1.0)))
+    reach = np.degrees(gamma) + 1.0 + grid.step_deg
+    band_lat = grid.latitude_deg[grid.band_start]
+    k0, k1 = np.searchsorted(band_lat, [lat_c - reach, lat_c + reach])
+    lo = int(grid.band_start[k0]) if k0 < band_lat.size else len(grid)
+    hi = int(grid.band_start[k1]) if k1 < band_lat.size else len(grid)
+    cand = lo + np.flatnonzero(grid.unit[lo:hi] @ s >= np.cos(gamma))
     d = sat_pos[None, :] - grid.position_m[cand]
-    up = up_vector(np.radians(grid.latitude_deg[cand]), np.radians(grid.longitude_deg[cand]))
+    up = grid.up[cand]
     el = np.arcsin(np.clip(np.sum(d * up, axis=-1) / np.linalg.norm(d, axis=-1), -1, 1))
     keep = el >= np.radians(mask_deg)
     return cand[keep], el[keep]

@@ -34,14 +34,15 @@ from .params import GroundEnd, ShadowParams
 
 def pair_geometry(sat_pos, sat_vel, g_pos, g_enu, dt_s):
     """Range (m), elevation (rad) and range rate (m/s), each (B, K), of satellites moving in a
-    straight line ``sat_pos + sat_vel * dt_s[k]`` seen from ground points (B, 3)."""
+    straight line ``sat_pos + sat_vel * dt_s[k]`` seen from ground points (B, 3); ``g_enu``:
+    their east-north-up bases (B, 3, 3) or up vectors (B, 3)."""
+    g_enu = np.asarray(g_enu)
+    up = g_enu[:, 2, :] if g_enu.ndim == 3 else g_enu
     p = sat_pos[:, None, :] + sat_vel[:, None, :] * np.asarray(dt_s)[None, :, None]
     d = p - g_pos[:, None, :]
-    rng_m = np.linalg.norm(d, axis=-1)
-    u = d / rng_m[..., None]
-    up = g_enu[:, 2, :]
-    el = np.arcsin(np.clip(np.einsum("bkj,bj->bk", u, up), -1.0, 1.0))
-    rr = np.einsum("bkj,bj->bk", u, sat_vel)
+    rng_m = np.sqrt(np.einsum("bkj,bkj->bk", d, d))
+    el = np.arcsin(np.clip(np.einsum("bkj,bj->bk", d, up) / rng_m, -1.0, 1.0))
+    rr = np.einsum("bkj,bj->bk", d, sat_vel) / rng_m
     return rng_m, el, rr
 
 

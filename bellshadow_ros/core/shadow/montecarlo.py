@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..earth.geometry import enu_basis
+from ..earth.geometry import up_vector
 from ..physics import scenarios
 from ..physics.bell import bell_test
 from ..physics.rates import SwapBudget
@@ -34,7 +34,8 @@ from .budget import (
     settings_of,
     zenith,
 )
-from .params import ShadowParams
+from .params import TABULATED, ShadowParams
+from .tabulated import tabulated_cells
 
 
 def _test(rng, scenario, p: ShadowParams, budget):
@@ -55,7 +56,9 @@ def _test(rng, scenario, p: ShadowParams, budget):
 
 def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
     """Prescreen (:func:`pass_probability_bound` < ``p.skip_below_probability``: not sampled),
-    then the Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries."""
+    then the Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries;
+    with the tabulated engine (single links), each cell's verdict drawn from its pass
+    probability instead (:func:`tabulated_verdicts`)."""
     B = len(ends)
     out = {k: np.full(B, np.nan) for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run")}
     out["n_undefined"] = np.full(B, -1, dtype=np.int64)
@@ -70,6 +73,11 @@ def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
     bound = pass_probability_bound(scenario, p, budget_upper(b2))
     sampled = bound >= p.skip_below_probability
     idx = np.flatnonzero(sampled)
+    out["pass_probability"] = np.full(B, np.nan)
+    if p.engine == TABULATED and not isinstance(b2, SwapBudget):
+        out["pass_probability"][:] = 0.0
+        tabulated_verdicts(rng, scenario, p, b2, idx, out)
+        idx = idx[:0]
     for lo in range(0, idx.size, chunk):
         sel = idx[lo:lo + chunk]
         t = _test(rng, scenario, p, budget_runs(b2, sel, n))
@@ -81,6 +89,22 @@ def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
     out["sampled"] = sampled
     out["pass_bound"] = bound
     return out
+
+
+def tabulated_verdicts(rng, scenario, p: ShadowParams, b2, idx, out):
+    """The tabulated engine on cells ``idx`` of the (B, 2) budget ``b2``: each cell's pass
+    probability (:func:`.tabulated.tabulated_cells`, into ``out["pass_probability"]``), its
+    verdict a Bernoulli draw of it (one uniform per cell, from ``rng``), and its expected
+    coincidences per run; S, its sigma, the QBER and the undefined runs are not drawn (NaN,
+    -1)."""
+    n_sigma = verdict_n_sigma(scenario, p.n_sigma)
+    chunk = 1 << 16
+    for lo in range(0, idx.size, chunk):
+        sel = idx[lo:lo + chunk]
+        prob, coinc = tabulated_cells(scenario, p, budget_runs(b2, sel, 2), n_sigma)
+        out["pass_probability"][sel] = prob
+        out["coincidences_per_run"][sel] = coinc
+        out["passed_test"][sel] = rng.random(sel.size) < prob
 
 
 def qcs_precision_s(budget_at_t, range_rate_mps, p: ShadowParams):
@@ -115,8 +139,8 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
     step = 1 << 15
     for lo in range(0, B, step):
         sl = slice(lo, min(B, lo + step))
-        enu = enu_basis(np.radians(cell_lat_deg[sl]), np.radians(cell_lon_deg[sl]))
-        rng_m, el, rr = pair_geometry(sat_pos[sl], sat_vel[sl], cell_pos[sl], enu, dts)
+        up = up_vector(np.radians(cell_lat_deg[sl]), np.radians(cell_lon_deg[sl]))
+        rng_m, el, rr = pair_geometry(sat_pos[sl], sat_vel[sl], cell_pos[sl], up, dts)
         c_rng[sl], c_zen[sl] = rng_m[:, 1:], zenith(el[:, 1:], p.ground)
         rr0[sl] = rr[:, 0]
         if needs_ref:
@@ -133,7 +157,7 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
     out = sample_and_test(rng, scenario, p, ends, ref_end)
     passed = out["passed_test"]
     out["t_bin_s"] = np.full(B, np.nan)
-    if scenario == QBER:
+    if scenario == QBER and p.engine != TABULATED:
         with np.errstate(invalid="ignore"):
             passed = np.isfinite(out["qber"]) & (out["qber"] < p.qber_max) \
                 & (out["n_key"] >= p.qber_min_key_coincidences)
@@ -143,6 +167,9 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
         out["t_bin_s"] = tb
         precise = scenarios.qcs_precision_mask(tb, p.qcs_target_s)
         passed = precise if scenario == QCS_PRECISION else precise & passed
+        prob = out["pass_probability"]
+        out["pass_probability"] = (precise.astype(float) if scenario == QCS_PRECISION else
+                                   np.where(precise | np.isnan(prob), prob, 0.0))
     out["passed"] = passed
     return out
 

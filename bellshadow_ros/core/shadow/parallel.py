@@ -14,8 +14,11 @@ from multiprocessing import get_context
 
 import numpy as np
 
+from ..physics.scenarios import verdict_n_sigma
 from ..procs import die_with_parent
 from .montecarlo import evaluate_pairs
+from .params import TABULATED
+from .passlaw import table_for
 
 _POOLS = {}
 
@@ -55,6 +58,8 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
     own, so a group's draws do not depend on the other groups (``rng`` is then unused).
     """
     n = sat_pos.shape[0]
+    if p.engine == TABULATED and n:
+        table_for(int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))  # built once, here
     if groups is None:
         groups = [(rng, n)]
     if sum(size for _, size in groups) != n:
@@ -74,12 +79,7 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
               None if ref_index is None else c(ref_index[sl]))
              for k, sl in enumerate(take)]
     if int(p.workers) > 1 and n_tasks > 1:
-        try:
-            results = _run_tasks(tasks, int(p.workers))
-        except BrokenProcessPool as e:
-            _POOLS.pop(int(p.workers) - 1, None)
-            raise RuntimeError(f"a shadow worker process died ({e}); the pool is restarted "
-                               "on the next call") from e
+        results = run_tasks(_evaluate_task, tasks, int(p.workers))
     else:
         results = [_evaluate_task(t) for t in tasks]
     out = {}
@@ -93,19 +93,30 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
     return out
 
 
-def _run_tasks(tasks, workers):
-    """Results of ``tasks`` in order: ``workers - 1`` pool processes take tasks from the end
-    while this process works through them from the start, until they meet."""
+def run_tasks(fn, tasks, workers):
+    """``[fn(t) for t in tasks]``, in order: ``workers - 1`` pool processes take tasks from the
+    end while this process works through them from the start, until they meet (``fn``: a
+    module-level function). A worker that dies raises ``RuntimeError``; the pool is then
+    restarted on the next call."""
+    try:
+        return _run_tasks(fn, tasks, workers)
+    except BrokenProcessPool as e:
+        _POOLS.pop(int(workers) - 1, None)
+        raise RuntimeError(f"a shadow worker process died ({e}); the pool is restarted "
+                           "on the next call") from e
+
+
+def _run_tasks(fn, tasks, workers):
     pool = _pool(workers - 1)
     out = [None] * len(tasks)
     pending = {}
     lo, hi = 0, len(tasks) - 1
     while lo <= hi:
         if len(pending) < 2 * (workers - 1):
-            pending[pool.submit(_evaluate_task, tasks[hi])] = hi
+            pending[pool.submit(fn, tasks[hi])] = hi
             hi -= 1
             continue
-        out[lo] = _evaluate_task(tasks[lo])
+        out[lo] = fn(tasks[lo])
         lo += 1
         for f in [f for f in pending if f.done()]:
             out[pending.pop(f)] = f.result()

@@ -28,6 +28,11 @@ class GroundEnd:
         return cls(**{k: get(k) for k in cls.__dataclass_fields__})
 
 
+#: Shadow engines (:attr:`ShadowParams.engine`, docs/physics.md §4.1).
+MONTE_CARLO = "monte_carlo"
+TABULATED = "tabulated"
+ENGINES = (MONTE_CARLO, TABULATED)
+
 #: Quantities a shadow request may set (:meth:`ShadowParams.overridden`), and the config key
 #: whose type and range they take.
 OVERRIDABLE = {
@@ -56,6 +61,10 @@ class ShadowParams:
     ``pairs_per_task``: the (satellite, cell) pairs of a snapshot are evaluated in tasks of
     about this many, each with its own generator spawned from the caller's, so a shadow does
     not depend on ``workers``, the number of processes the tasks run in (1: this one).
+    ``engine``: ``"monte_carlo"`` draws every cell's tables and tests them;
+    ``"tabulated"`` draws each cell's verdict from its exact pass probability
+    (:mod:`.tabulated`; same law, no S per cell); swap and constellation shadows are drawn
+    by the Monte Carlo in both.
     """
 
     hardware: channel.Hardware = channel.Hardware()
@@ -78,6 +87,7 @@ class ShadowParams:
     skip_below_probability: float = 1e-12
     pairs_per_task: int = 4096
     workers: int = 1
+    engine: str = MONTE_CARLO
 
     def __post_init__(self):
         for name in ("t_acq_s", "coincidence_window_s", "qcs_target_s"):
@@ -94,6 +104,15 @@ class ShadowParams:
             raise ValueError(f"n_runs must be a whole number >= 2, got {self.n_runs!r}")
         if self.max_elements < 1:
             raise ValueError("max_elements must be >= 1")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+        if self.engine == TABULATED:
+            from .tabulated import chsh_terms
+            try:
+                chsh_terms(self.bell_settings)
+            except ValueError as e:
+                raise ValueError(f"engine {TABULATED}: {e}; use the {MONTE_CARLO} engine") \
+                    from None
         for name in ("pairs_per_task", "workers"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < 1:
@@ -142,7 +161,7 @@ class ShadowParams:
         b, s = cfg["bell"], cfg["shadow"]
         same = ("swap_probability", "qber_max", "qber_min_key_coincidences", "qcs_n_min",
                 "qcs_target_s", "max_elements", "skip_below_probability", "pairs_per_task",
-                "workers")
+                "workers", "engine")
         return cls(
             hardware=hw, ground=GroundEnd.from_station(sd),
             sat_background_rate_hz=cfg["hardware"]["sat_background_rate_hz"],

@@ -24,8 +24,11 @@ and run), so :class:`PassTable` tabulates ``P(pass | every run defined)`` by Mon
 
 from __future__ import annotations
 
+import logging
+import os
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 from scipy import special, stats
@@ -53,15 +56,43 @@ def mean_inverse_count(lam):
     return np.where(small, series, np.where(big, asym, exact))
 
 
-def run_moments(lam, c):
+@lru_cache(maxsize=1)
+def _inverse_count_table():
+    """``(ln lam, E[1/N | N >= 1])`` on 8192 points from ``lam`` = 1e-3 to 700 (read-only)."""
+    x = np.linspace(np.log(1e-3), np.log(700.0), 8192)
+    y = mean_inverse_count(np.exp(x))
+    for a in (x, y):
+        a.flags.writeable = False
+    return x, y
+
+
+def mean_inverse_count_fast(lam):
+    """:func:`mean_inverse_count` interpolated linearly in ``ln lam`` between 1e-3 and 700
+    (relative error below 1e-6), exact outside; ``lam > 0`` unchecked."""
+    lam = np.asarray(lam, dtype=float)
+    x, y = _inverse_count_table()
+    inside = (lam >= 1e-3) & (lam <= 700.0)
+    if inside.all():
+        return np.interp(np.log(lam), x, y)
+    out = np.empty(lam.shape)
+    out[inside] = np.interp(np.log(lam[inside]), x, y)
+    out[~inside] = mean_inverse_count(lam[~inside])
+    return out
+
+
+def run_moments(lam, c, fast: bool = False):
     """``(p_defined, mean, sigma)`` of one run's S: the probability that all four terms are
-    defined, and the exact mean and standard deviation of S given that (arrays)."""
+    defined, and the exact mean and standard deviation of S given that (arrays); ``fast``:
+    with :func:`mean_inverse_count_fast`."""
     lam = np.asarray(lam, dtype=float)
     c = np.asarray(c, dtype=float)
     if np.any(np.abs(c) > 1) or np.any(~np.isfinite(c)):
         raise ValueError("c must be in [-1, 1]")
     p_defined = (-np.expm1(-lam)) ** 4
-    var = 4.0 * (1.0 - c ** 2) * mean_inverse_count(lam)
+    if fast and np.all(lam > 0):
+        var = 4.0 * (1.0 - c ** 2) * mean_inverse_count_fast(lam)
+    else:
+        var = 4.0 * (1.0 - c ** 2) * mean_inverse_count(lam)
     return p_defined, 4.0 * c, np.sqrt(var)
 
 
@@ -188,6 +219,32 @@ class PassTable:
             a.flags.writeable = False
         return cls(n, float(n_sigma), int(n_tests), log_lam, nc, p)
 
+    def save(self, path) -> None:
+        """Write the table to ``path`` (``.npz``)."""
+        np.savez_compressed(path, n_runs=self.n_runs, n_sigma=self.n_sigma,
+                            n_tests=self.n_tests, log_lam=self.log_lam, nc=self.nc, p=self.p)
+
+    @classmethod
+    def load(cls, path) -> "PassTable":
+        """A table written by :meth:`save`; ``ValueError`` naming ``path`` when it is not one
+        (missing arrays, shapes that disagree, probabilities outside [0, 1])."""
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                t = cls(int(z["n_runs"]), float(z["n_sigma"]), int(z["n_tests"]),
+                        np.array(z["log_lam"], float), np.array(z["nc"], float),
+                        np.array(z["p"], float))
+        except (OSError, KeyError, ValueError) as e:
+            raise ValueError(f"{path}: not a pass-probability table ({e})") from e
+        ok = (t.p.shape == (t.log_lam.size, t.nc.size) and t.log_lam.size >= 2
+              and t.nc.size >= 2 and np.all(np.diff(t.log_lam) > 0)
+              and np.all(np.diff(t.nc) > 0) and np.all((t.p >= 0) & (t.p <= 1)))
+        if not ok:
+            raise ValueError(f"{path}: not a pass-probability table (grid or values out of "
+                             "shape or range)")
+        for a in (t.log_lam, t.nc, t.p):
+            a.flags.writeable = False
+        return t
+
     def defined_pass_probability(self, lam, nc):
         """Bilinear interpolation of the table (edges held: below ``lam_min`` the first row,
         0 left of the grid, 1 right of it)."""
@@ -237,7 +294,7 @@ def pass_probability(lam, c, table: PassTable):
     times the table below :data:`LAM_NORMAL`, the normal regime above it."""
     n, k = table.n_runs, table.n_sigma
     lam = np.asarray(lam, float)
-    p_def, mu, sigma = run_moments(lam, c)
+    p_def, mu, sigma = run_moments(lam, c, fast=True)
     with np.errstate(divide="ignore", invalid="ignore"):
         nc = (mu - 2.0) * np.sqrt(n) / sigma
     nc = np.where(sigma > 0, nc, np.where(mu >= 2.0, np.inf, -np.inf))
@@ -245,3 +302,70 @@ def pass_probability(lam, c, table: PassTable):
     normal = np.interp(nc, grid, tail, left=0.0, right=1.0)
     tab = table.defined_pass_probability(lam, np.clip(nc, -1e6, 1e6))
     return np.clip(p_def ** n * np.where(lam >= LAM_NORMAL, normal, tab), 0.0, 1.0)
+
+
+#: Monte Carlo tests per entry of a table built on demand (:func:`table_for`): its standard
+#: error is at most 0.008. The shipped table (``data/``) has :data:`SHIPPED_N_TESTS`.
+BUILD_N_TESTS = 4000
+SHIPPED_N_TESTS = 8000
+_DATA = Path(__file__).resolve().parent / "data"
+_TABLES: dict = {}
+log = logging.getLogger("bellshadow.passlaw")
+
+
+def table_file_name(n_runs: int, n_sigma: float) -> str:
+    """The file name of the table of ``(n_runs, n_sigma)``, e.g. ``pass_n30_sigma1.npz``."""
+    return f"pass_n{int(n_runs)}_sigma{float(n_sigma):g}.npz"
+
+
+def table_seed(n_runs: int, n_sigma: float) -> np.random.Generator:
+    """The generator a table of ``(n_runs, n_sigma)`` is built from: one per pair, so a
+    table built anywhere is the same table."""
+    return np.random.default_rng(np.random.SeedSequence(
+        [0x7AB1E, int(n_runs), int(round(float(n_sigma) * 1e6))]))
+
+
+def cache_dir() -> Path:
+    """Where tables built on demand are kept: ``$BELLSHADOW_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/bellshadow``, else ``~/.cache/bellshadow``."""
+    env = os.environ.get("BELLSHADOW_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "bellshadow"
+
+
+def table_for(n_runs: int, n_sigma: float) -> PassTable:
+    """The pass table of ``(n_runs, n_sigma)``: the one shipped with the package (30 runs,
+    1 sigma), else one cached by an earlier call, else built now (about 5 s per run of the
+    test on this machine's cores: 2.5 min for 30 runs, from :func:`table_seed`,
+    :data:`BUILD_N_TESTS` tests an entry) and cached (:func:`cache_dir`)."""
+    n = _check(n_runs, n_sigma)
+    key = (n, float(n_sigma))
+    if key in _TABLES:
+        return _TABLES[key]
+    name = table_file_name(*key)
+    for path in (_DATA / name, cache_dir() / name):
+        if path.is_file():
+            try:
+                t = PassTable.load(path)
+            except ValueError as e:
+                log.warning("%s; building it again", e)
+                continue
+            if (t.n_runs, t.n_sigma) == key:
+                _TABLES[key] = t
+                return t
+            log.warning("%s: holds n_runs %d, n_sigma %g; building it again", path,
+                        t.n_runs, t.n_sigma)
+    log.warning("building the pass table of n_runs %d, n_sigma %g (once; it is cached in %s)",
+                n, key[1], cache_dir())
+    t = PassTable.build(table_seed(*key), n, key[1], n_tests=BUILD_N_TESTS)
+    try:
+        cache_dir().mkdir(parents=True, exist_ok=True)
+        tmp = cache_dir() / f".{name}.{os.getpid()}.npz"
+        t.save(tmp)
+        os.replace(tmp, cache_dir() / name)
+    except OSError as e:
+        log.warning("could not cache the pass table in %s (%s)", cache_dir(), e)
+    _TABLES[key] = t
+    return t

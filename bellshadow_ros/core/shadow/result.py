@@ -21,7 +21,9 @@ class Shadow:
     ``passed`` the scenario's verdict (the Bell test, or QBER / precision), ``t_bin_s`` for the
     QCS scenarios, ``sampled`` False where the cell was not sampled because it provably could
     not pass (``ShadowParams.skip_below_probability``).  ``reference``: (id, latitude_deg,
-    longitude_deg) or None.
+    longitude_deg) or None.  ``pass_probability``: each cell's probability of passing, 0..1,
+    from the tabulated engine (None from the Monte Carlo, and for swap and constellation
+    shadows); ``passed`` is then a draw of it.
     """
 
     scenario: str
@@ -40,6 +42,7 @@ class Shadow:
     reference: tuple | None = None
     t_bin_s: np.ndarray | None = None
     sampled: np.ndarray | None = None
+    pass_probability: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
     @property
@@ -67,6 +70,30 @@ class Shadow:
         """Shadow area / visibility-shadow area (NaN when nothing is visible)."""
         v = self.visibility_area_m2
         return self.shadow_area_m2 / v if v > 0 else float("nan")
+
+    @property
+    def expected_shadow_area_m2(self) -> float:
+        """Expected Bell-shadow area, m^2: the sum of cell area times pass probability (NaN
+        without ``pass_probability``)."""
+        if self.pass_probability is None:
+            return float("nan")
+        return float(self.cell_area_m2 @ self.pass_probability)
+
+    @property
+    def expected_shadow_area_sd_m2(self) -> float:
+        """Standard deviation of the shadow area, m^2, cells drawn independently:
+        ``sqrt(sum a^2 P (1 - P))`` (NaN without ``pass_probability``)."""
+        if self.pass_probability is None:
+            return float("nan")
+        q = self.pass_probability
+        return float(np.sqrt((self.cell_area_m2 ** 2) @ (q * (1.0 - q))))
+
+    @property
+    def expected_fraction(self) -> float:
+        """Expected shadow area / visibility-shadow area (NaN when nothing is visible or
+        without ``pass_probability``)."""
+        v = self.visibility_area_m2
+        return self.expected_shadow_area_m2 / v if v > 0 else float("nan")
 
     def centroid_deg(self) -> tuple:
         """Area-weighted centroid (latitude_deg, longitude_deg) of the shadow (NaN if empty)."""
@@ -98,5 +125,7 @@ class Shadow:
         return {"scenario": self.scenario, "satellites": list(self.satellite_ids),
                 "shadow_area_km2": self.shadow_area_m2 / 1e6,
                 "visibility_area_km2": self.visibility_area_m2 / 1e6,
-                "fraction": self.fraction, "edge_density": self.edge_density}
+                "fraction": self.fraction, "edge_density": self.edge_density,
+                "expected_shadow_area_km2": self.expected_shadow_area_m2 / 1e6,
+                "expected_shadow_area_sd_km2": self.expected_shadow_area_sd_m2 / 1e6}
 

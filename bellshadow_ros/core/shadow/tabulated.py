@@ -14,10 +14,11 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from ..physics.bell import correlation
+from ..physics.bell import Settings, correlation
 from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates
+from ..physics.scenarios import QBER
 from .params import ShadowParams
-from .passlaw import PassTable, pass_probability
+from .passlaw import PassTable, pass_probability, table_for
 
 
 def _pair_terms(settings, pairs):
@@ -90,7 +91,9 @@ def qber_terms(settings) -> tuple[np.ndarray, np.ndarray]:
 
 
 def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
-    """P(QBER verdict) of each link of a per-run budget (arrays (..., n_runs)), exactly.
+    """P(QBER verdict) of each link of a per-run budget (arrays (..., k): ``n_runs`` runs, or
+    any ``k`` samples of them, e.g. the first and last run: their mean stands for a run),
+    exactly.
 
     The verdict pools the key-basis coincidences of all runs: ``n_key >= max(1,
     qber_min_key_coincidences)`` and ``n_err / n_key < qber_max``. Every key cell is Poisson,
@@ -102,8 +105,10 @@ def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
     w, e = qber_terms(settings)
     total = np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s
     v_true = np.asarray(budget.visibility) * np.asarray(r.true_hz, float) * p.t_acq_s
-    lam_key = (w.sum() * total).sum(axis=-1)                          # (...,)
-    lam_err = (0.5 * (w.sum() * total + (w * e).sum() * v_true)).sum(axis=-1)
+    # the test's n_runs runs from the budget's (..., k) samples of them (k = n_runs: every run)
+    n = int(p.n_runs)
+    lam_key = (w.sum() * total).mean(axis=-1) * n                      # (...,)
+    lam_err = (0.5 * (w.sum() * total + (w * e).sum() * v_true)).mean(axis=-1) * n
     with np.errstate(invalid="ignore", divide="ignore"):
         q = np.where(lam_key > 0, lam_err / np.where(lam_key > 0, lam_key, 1.0), 0.0)
     m0 = max(1, int(p.qber_min_key_coincidences))
@@ -133,3 +138,19 @@ def _errors_allowed(m, qber_max):
         k = np.where(k / np.maximum(m, 1) < qber_max, k, k - 1)
         k = np.where((k + 1) / np.maximum(m, 1) < qber_max, k + 1, k)
     return k
+
+
+def tabulated_cells(scenario: str, p: ShadowParams, budget, n_sigma: float):
+    """``(pass_probability, coincidences_per_run)`` of cells from their budget at the first
+    and last run (arrays (B, 2)): the QBER verdict's exact law (:func:`qber_pass_probability`)
+    for ``qber``, else the CHSH verdict's from the pass table of ``(n_runs, n_sigma)``
+    (:func:`.passlaw.table_for`); the expected coincidences per run over all settings,
+    averaged over the runs."""
+    if scenario == QBER:
+        prob = qber_pass_probability(budget, Settings.qkd(), p)
+    else:
+        prob = chsh_pass_probability(budget, p.bell_settings, p.with_(n_sigma=n_sigma),
+                                     table_for(int(p.n_runs), float(n_sigma)))
+    r = _rates(budget, p, "coincidences")
+    coinc = (np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s).mean(axis=-1)
+    return prob, coinc

@@ -48,6 +48,11 @@ def shadow_msg(s: Shadow) -> BellShadow:
     msg.edge_density = s.edge_density
     msg.accidental_model = p.accidental_model
     msg.swap_probability = float(p.swap_probability)
+    msg.engine = p.engine
+    if s.pass_probability is not None:
+        msg.pass_probability = np.asarray(s.pass_probability, float)
+    msg.expected_shadow_area_m2 = s.expected_shadow_area_m2
+    msg.expected_shadow_area_sd_m2 = s.expected_shadow_area_sd_m2
     return msg
 
 

@@ -1,0 +1,108 @@
+"""The tabulated engine's snapshot: every satellite's cells, their pass probability, a draw each.
+
+For the scenarios of one link per cell (:data:`SCENARIOS`) no table is drawn, so nothing needs
+the per-run budgets of the Monte Carlo (:mod:`.montecarlo`): each cell's budget is taken once,
+at the middle of the test (``n_runs t_acq / 2`` after the instant; the mean over the runs of
+the Monte Carlo's linear spread, to second order in the satellite's motion), satellite by
+satellite, on the grid's own arrays. Per satellite, in this process or in a worker
+(satellites split in :attr:`ShadowParams.workers` groups; a worker rebuilds the grid from its
+step and kind): visible cells, geometry, budget (:func:`.budget.scenario_budget`), prescreen
+(:func:`.budget.pass_probability_bound`), and the sampled cells' pass probability and
+expected coincidences (:func:`.tabulated.tabulated_cells`). Then in this process each
+satellite's verdicts, one uniform per sampled cell from its own generator, so the shadows do
+not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..earth.grid import Grid, shared_grid
+from ..earth.visibility import visible_cells
+from ..physics.rates import LinkBudget
+from ..physics.scenarios import (
+    DOUBLE_DOWNLINK,
+    QBER,
+    REFERENCED,
+    SINGLE_DOWNLINK,
+    SINGLE_UPLINK,
+    verdict_n_sigma,
+)
+from .budget import Ends, pair_geometry, pass_probability_bound, scenario_budget, zenith
+from .params import ShadowParams
+from .passlaw import table_for
+from .tabulated import tabulated_cells
+
+#: Scenarios this path computes (one Poisson link per cell); the others go through the tasks
+#: of :mod:`.parallel` (swap and constellation by the Monte Carlo, the QCS scenarios with their
+#: precision mask).
+SCENARIOS = (SINGLE_DOWNLINK, SINGLE_UPLINK, DOUBLE_DOWNLINK, QBER)
+
+
+def _rows(b: LinkBudget, idx) -> LinkBudget:
+    """Rows ``idx`` of a budget of (n, 1) arrays (scalars kept)."""
+    return LinkBudget(*(x[idx] if np.ndim(x) == 2 else x for x in b))
+
+
+def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref=None):
+    """One satellite's ``(cells, pass_probability, coincidences_per_run, sampled)`` (arrays
+    over its visible cells); ``ref``: the resolved reference of a referenced scenario."""
+    cells, _ = visible_cells(grid, sat_pos, p.ground.elevation_mask_deg)
+    n = cells.size
+    t_mid = np.array([0.5 * int(p.n_runs) * p.t_acq_s])
+    rng_m, el, _ = pair_geometry(np.broadcast_to(sat_pos, (n, 3)),
+                                 np.broadcast_to(sat_vel, (n, 3)), grid.position_m[cells],
+                                 grid.up[cells], t_mid)
+    ends = Ends(rng_m, zenith(el, p.ground))
+    ref_end = None
+    if scenario in REFERENCED:
+        r_rng, r_el, _ = pair_geometry(sat_pos[None, :], sat_vel[None, :], ref.position_m[None],
+                                       ref.enu[None], t_mid)
+        ends.ref_range_m = np.broadcast_to(r_rng, (n, 1))
+        ends.ref_zenith_rad = np.broadcast_to(zenith(r_el, ref.end), (n, 1))
+        ref_end = ref.end
+    b = scenario_budget(scenario, p, ends, ref_end)
+    sampled = pass_probability_bound(scenario, p, b) >= p.skip_below_probability
+    idx = np.flatnonzero(sampled)
+    prob = np.zeros(n)
+    coinc = np.full(n, np.nan)
+    if idx.size:
+        prob[idx], coinc[idx] = tabulated_cells(scenario, p, _rows(b, idx),
+                                                verdict_n_sigma(scenario, p.n_sigma))
+    return cells, prob, coinc, sampled
+
+
+def _task(args):
+    scenario, p, step_deg, kind, sat_pos, sat_vel, refs = args
+    grid = shared_grid(step_deg, kind)
+    return [satellite_cells(scenario, p, grid, sat_pos[k], sat_vel[k], refs[k])
+            for k in range(sat_pos.shape[0])]
+
+
+def tabulated_satellites(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, refs):
+    """:func:`satellite_cells` of every satellite, in ``p.workers`` processes (groups of
+    satellites, each worker with its own copy of the grid)."""
+    n_sat = sat_pos.shape[0]
+    refs = refs if refs is not None else [None] * n_sat
+    table_for(int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))     # built once, here
+    workers = min(int(p.workers), n_sat)
+    if workers <= 1:
+        return [satellite_cells(scenario, p, grid, sat_pos[k], sat_vel[k], refs[k])
+                for k in range(n_sat)]
+    from .parallel import run_tasks
+    groups = np.array_split(np.arange(n_sat), 2 * workers)
+    tasks = [(scenario, p, grid.step_deg, grid.kind, sat_pos[g], sat_vel[g],
+              [refs[k] for k in g]) for g in groups if g.size]
+    return [r for rs in run_tasks(_task, tasks, workers) for r in rs]
+
+
+def draw_verdicts(rngs, per_sat):
+    """Each satellite's verdicts: one uniform per sampled cell from its own generator, below
+    its pass probability."""
+    out = []
+    for g, (_, prob, _, sampled) in zip(rngs, per_sat):
+        passed = np.zeros(prob.size, bool)
+        idx = np.flatnonzero(sampled)
+        passed[idx] = g.random(idx.size) < prob[idx]
+        out.append(passed)
+    return out
