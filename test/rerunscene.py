@@ -137,7 +137,10 @@ def publish_everything(node, proc):
                     s_sigma=[0.05] * lat.size, visible=[True] * lat.size,
                     in_shadow=in_shadow.tolist(), n_sigma=3.0, n_runs=30, t_acq_s=1e-3,
                     visibility_area_m2=lat.size * 1e10,
-                    shadow_area_m2=float(in_shadow.sum()) * 1e10)
+                    shadow_area_m2=float(in_shadow.sum()) * 1e10, engine="tabulated",
+                    pass_probability=np.linspace(0.0, 1.0, lat.size),
+                    expected_shadow_area_m2=0.5 * lat.size * 1e10,
+                    expected_shadow_area_sd_m2=1e10)
     sh.header.stamp = time_msg(T0_NS + 2 * STEP_NS)
     pubs["shadow"].publish(sh)
     sent["shadow"] = sh

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bellshadow_ros.core import shadow as sh
-from bellshadow_ros.core.earth.geometry import enu_basis, ground_links
+from bellshadow_ros.core.earth.geometry import enu_basis, geodetic_to_ecef, ground_links
 from bellshadow_ros.core.earth.grid import AUTHALIC_RADIUS_M, make_grid, neighbours
 from bellshadow_ros.core.earth.orbits import Constellation, polar_ring, timescale
 from bellshadow_ros.core.earth.stations import GroundStation
@@ -74,6 +74,27 @@ def test_visible_cells_match_brute_force_elevation(sat):
     enu = enu_basis(np.radians(GRID.latitude_deg), np.radians(GRID.longitude_deg))
     g = ground_links(sat[0][None, :], sat[1][None, :], GRID.position_m, enu)
     np.testing.assert_array_equal(cells, np.flatnonzero(g.elevation_rad >= 0))
+
+
+@pytest.mark.parametrize("kind", ["latlon", "equal_area"])
+def test_visible_cells_everywhere_match_brute_force_elevation(kind):
+    """The pre-selection by latitude band and longitude range drops no cell: over the poles,
+    across the antimeridian, from low orbit to geostationary, with and without a mask."""
+    grid = make_grid(2.0, kind)
+    enu = enu_basis(np.radians(grid.latitude_deg), np.radians(grid.longitude_deg))
+    rng = np.random.default_rng(8)
+    points = [(lat, lon) for lat in (-90.0, -89.9, -45.0, 0.0, 60.0, 89.95, 90.0)
+              for lon in (-180.0, -179.9, 0.0, 179.95)]
+    points += [(rng.uniform(-90, 90), rng.uniform(-180, 180)) for _ in range(10)]
+    for lat, lon in points:
+        for alt_m in (300e3, 2000e3, 35786e3):
+            pos = geodetic_to_ecef(np.radians(lat), np.radians(lon), alt_m)
+            g = ground_links(pos[None, :], np.zeros((1, 3)), grid.position_m, enu)
+            for mask_deg in (0.0, 15.0):
+                cells, el = visible_cells(grid, pos, mask_deg)
+                want = np.flatnonzero(g.elevation_rad >= np.radians(mask_deg))
+                np.testing.assert_array_equal(cells, want, err_msg=f"{lat} {lon} {alt_m}")
+                np.testing.assert_allclose(el, g.elevation_rad[want], atol=1e-12)
 
 
 @pytest.mark.parametrize("scenario", ["single_downlink", "single_uplink", "double_downlink",

@@ -139,3 +139,23 @@ def test_table_probabilities_are_probabilities_monotone_in_counts_and_correlatio
     # no "no pass below c = 1/2" here: with 5 runs of a few coincidences the strict rule still
     # passes about 2 % of the tests at c = 0.45 (lam ~ 5; the Monte Carlo agrees)
     assert np.all(p[:, c[0] <= 0.2] < 1e-3)
+
+
+def test_a_table_built_on_demand_is_cached_and_a_broken_cache_rebuilt(tmp_path, monkeypatch,
+                                                                       caplog):
+    from bellshadow_ros.core.shadow import passlaw
+    monkeypatch.setenv("BELLSHADOW_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(passlaw, "BUILD_N_TESTS", 40)
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    first = passlaw.table_for(3, 1.5)
+    path = tmp_path / passlaw.table_file_name(3, 1.5)
+    assert path.is_file() and (first.n_runs, first.n_sigma, first.n_tests) == (3, 1.5, 40)
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    again = passlaw.table_for(3, 1.5)              # read back, not rebuilt: the same entries
+    np.testing.assert_array_equal(again.p, first.p)
+    path.write_bytes(b"not a table")
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    with caplog.at_level("WARNING"):
+        rebuilt = passlaw.table_for(3, 1.5)
+    assert "not a pass-probability table" in caplog.text
+    np.testing.assert_array_equal(rebuilt.p, first.p)     # same seed, same table

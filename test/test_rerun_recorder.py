@@ -146,6 +146,30 @@ def test_shadow_cells_count_and_colours(saved):
     assert ring[:, 1].min() == pytest.approx(-85.5) and ring[:, 1].max() == pytest.approx(-64.5)
 
 
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")
+def test_pass_probability_colour_map_and_expected_area(saved):
+    """A shadow with pass probabilities (the tabulated engine): its cells again, coloured by
+    probability (viridis, fainter where lower), and the expected area with its +-1 sd band."""
+    sent, store, _, _ = saved
+    sh = sent["shadow"]
+    q = np.asarray(sh.pass_probability)
+    for entity, comp in (
+            ("/world/shadows/single_downlink/ring_00/pass_probability", "Points3D"),
+            ("/map/shadows/single_downlink/ring_00/pass_probability", "GeoPoints")):
+        t = table(store, entity)
+        assert col(t, "sim_time") == [T0_NS + 2 * STEP_NS]
+        colors = np.array(col(t, f"{entity}:{comp}:colors")[0], np.uint64)
+        rgba = np.stack([(colors >> s) & 0xFF for s in (24, 16, 8, 0)], axis=1)
+        np.testing.assert_array_equal(rgba, style.probability_colors(q))
+        assert np.all(np.diff(rgba[:, 3].astype(int)) >= 0)       # more opaque as P rises
+    base = "/plots/shadow_area/single_downlink/ring_00"
+    mid = 0.5 * q.size * 1e4
+    for name, km2 in (("expected", mid), ("expected_lower", mid - 1e4),
+                      ("expected_upper", mid + 1e4)):
+        got = col(table(store, f"{base}/{name}"), f"{base}/{name}:Scalars:scalars")[0]
+        assert got[0] == pytest.approx(km2)
+
+
 def test_stations_and_static_earth(saved):
     _, store, out, _ = saved
     t = table(store, "/world/stations")

@@ -53,6 +53,9 @@ CONFIGS = [
     ("qber, asymmetric noise, 5 key coincidences", "qber",
      {"qber_min_key_coincidences": 5, "qber_max": 0.08}, _noisy_reference),
     ("single uplink", "single_uplink", {"sat_background_rate_hz": 1e3}, None),
+    ("swap", "swap", {"swap_probability": 1.0}, None),
+    ("swap, asymmetric noise, 10 ms memory", "swap",
+     {"t_acq_s": 1e-2, "background_rate_hz": 1e4}, _noisy_reference),
 ]
 
 
@@ -102,14 +105,17 @@ def test_the_tabulated_engine_has_the_monte_carlo_engines_law(sat, name, scenari
             assert abs(z) <= 4, (name, lo, hi, a, c, n)
 
 
-def test_swap_shadows_are_drawn_by_the_monte_carlo_in_both_engines(sat):
-    mc = compute_shadow(np.random.default_rng(3), "swap", "sat", sat[0], sat[1], 0, GRID,
-                        ShadowParams(), SUBSATELLITE)
-    tab = compute_shadow(np.random.default_rng(3), "swap", "sat", sat[0], sat[1], 0, GRID,
-                         ShadowParams(engine="tabulated"), SUBSATELLITE)
-    assert tab.pass_probability is None
-    assert np.array_equal(mc.passed, tab.passed)
-    np.testing.assert_array_equal(mc.s_mean, tab.s_mean)
+def test_the_constellation_shadow_runs_in_the_tabulated_engine():
+    """Its routes are swap tests: tabulated too; connectivity is drawn, so the constellation's
+    shadow has no pass probability of its own (each satellite's single shadow has)."""
+    c = Constellation(polar_ring(6, 500e3, "2026-06-21T00:00:00Z"))
+    st = c.at(timescale().utc(2026, 6, 21, 0, 0))
+    p = ShadowParams(engine="tabulated", swap_probability=1.0)
+    out = compute_shadows(np.random.default_rng(2), "constellation", list(st.ids),
+                          st.position_ecef_m, st.velocity_ecef_mps, 0, GRID, p, SUBSATELLITE)[0]
+    assert out.pass_probability is None and 0 < out.fraction < 1
+    singles = out.extra["satellite_shadows"]
+    assert all(s.pass_probability is not None for s in singles)
 
 
 def _cell_probability(sat, lat_deg, lon_deg, **kw):
@@ -182,3 +188,23 @@ def test_worker_processes_do_not_change_the_tabulated_shadows():
         assert np.array_equal(a.cells, b.cells) and np.array_equal(a.passed, b.passed)
         np.testing.assert_array_equal(a.pass_probability, b.pass_probability)
     assert sum(s.passed.sum() for s in one) > 0
+
+
+def test_the_asymptotic_engine_is_the_verdict_of_the_expected_counts(sat):
+    """S = 4 c (2 sqrt 2 V, less the accidentals), sigma from the expected coincidences, the
+    verdict S - n sigma >= 2; no draw (two seeds, one shadow); larger than the finite-statistics
+    shadow, which also needs every run of the test defined."""
+    p = ShadowParams(engine="asymptotic", n_sigma=1.0)
+    a, b = (compute_shadow(np.random.default_rng(k), "single_downlink", "sat", sat[0], sat[1],
+                           0, GRID, p, SUBSATELLITE) for k in (1, 2))
+    assert np.array_equal(a.passed, b.passed) and a.passed.any()
+    ok = np.isfinite(a.s_mean)
+    assert np.all(a.s_mean[ok] <= 2 * np.sqrt(2)) and np.all(a.s_mean[ok] > 2.7)
+    np.testing.assert_array_equal(a.passed, np.nan_to_num(a.s_mean - a.s_sigma, nan=0) >= 2)
+    assert set(np.unique(a.pass_probability)) <= {0.0, 1.0}
+    np.testing.assert_array_equal(a.pass_probability, a.passed)
+    tab = compute_shadow(np.random.default_rng(1), "single_downlink", "sat", sat[0], sat[1], 0,
+                         GRID, ShadowParams(engine="tabulated"), SUBSATELLITE)
+    assert a.fraction > tab.expected_fraction
+    from bellshadow_ros.nodes.common.shadows import shadow_msg
+    assert shadow_msg(a).engine == "asymptotic"

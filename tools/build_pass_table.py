@@ -1,9 +1,11 @@
 """Build the pass-probability table shipped with the package (docs/physics.md 4.1).
 
-    python tools/build_pass_table.py [--n-runs 30] [--n-sigma 1] [--n-tests 8000]
+    python tools/build_pass_table.py [--n-runs 30] [--n-sigma 1] [--n-tests 8000] [--swap]
 
-Writes ``bellshadow_ros/core/shadow/data/pass_n<runs>_sigma<k>.npz`` from the table's own
-seed (:func:`bellshadow_ros.core.shadow.passlaw.table_seed`), so a rebuild gives the same file.
+Writes ``bellshadow_ros/core/shadow/data/pass_n<runs>_sigma<k>.npz`` (``--swap``:
+``swap_n<runs>_sigma<k>.npz``, 3000 tests an entry by default) from the table's own seed
+(:func:`bellshadow_ros.core.shadow.passlaw.table_seed`, ``swaplaw.swap_table_seed``), so a
+rebuild gives the same file.
 """
 
 import argparse
@@ -13,26 +15,34 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bellshadow_ros.core.shadow import passlaw  # noqa: E402
+from bellshadow_ros.core.shadow import passlaw, swaplaw  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n-runs", type=int, default=30)
     ap.add_argument("--n-sigma", type=float, default=1.0)
-    ap.add_argument("--n-tests", type=int, default=passlaw.SHIPPED_N_TESTS)
+    ap.add_argument("--n-tests", type=int, default=None)
+    ap.add_argument("--swap", action="store_true", help="the swap table (swaplaw)")
     a = ap.parse_args()
     t0 = time.perf_counter()
 
     def progress(done, total):
         print(f"row {done}/{total} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    t = passlaw.PassTable.build(passlaw.table_seed(a.n_runs, a.n_sigma), a.n_runs, a.n_sigma,
-                                n_tests=a.n_tests, progress=progress)
-    out = passlaw._DATA / passlaw.table_file_name(a.n_runs, a.n_sigma)
+    if a.swap:
+        t = swaplaw.SwapPassTable.build(swaplaw.swap_table_seed(a.n_runs, a.n_sigma), a.n_runs,
+                                        a.n_sigma, n_tests=a.n_tests or swaplaw.SWAP_N_TESTS,
+                                        progress=progress)
+        out = passlaw._DATA / swaplaw.swap_table_file_name(a.n_runs, a.n_sigma)
+    else:
+        t = passlaw.PassTable.build(passlaw.table_seed(a.n_runs, a.n_sigma), a.n_runs,
+                                    a.n_sigma, n_tests=a.n_tests or passlaw.SHIPPED_N_TESTS,
+                                    progress=progress)
+        out = passlaw._DATA / passlaw.table_file_name(a.n_runs, a.n_sigma)
     out.parent.mkdir(parents=True, exist_ok=True)
     t.save(out)
-    print(f"wrote {out.name}: {t.p.shape[0]} x {t.p.shape[1]} entries, {t.n_tests} tests each, "
-          f"in {time.perf_counter() - t0:.0f} s")
+    print(f"wrote {out.name}: {' x '.join(map(str, t.p.shape))} entries, {t.n_tests} tests "
+          f"each, in {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

@@ -56,9 +56,11 @@ string accidental_model
 float64 swap_probability
 
 # --- added by the exact pass-probability engine (docs/physics.md §4.1) ---
-# Shadow engine: "monte_carlo" (every cell's tables drawn and tested) or "tabulated" (every
+# Shadow engine: "monte_carlo" (every cell's tables drawn and tested), "tabulated" (every
 # cell's verdict drawn from its exact pass probability: s_mean, s_sigma and qber are then NaN,
-# n_undefined_runs -1, and coincidences are expected values).
+# n_undefined_runs -1, and coincidences are expected values) or "asymptotic" (the verdict of
+# the expected counts, no finite statistics: s_mean = 4 c and s_sigma from the expected
+# coincidences, pass_probability 0 or 1).
 string engine
 # Per cell (same length as latitude_deg; empty when the engine gives none: the Monte Carlo, and
 # swap and constellation shadows): probability that the cell's test passes, 0..1.

@@ -261,7 +261,9 @@ class Shadow(Section):
                                     "number)")
     engine: Choice(ENGINES) = Key(MONTE_CARLO, "monte_carlo: draw and test every cell's tables; "
                                   "tabulated: draw each cell's verdict from its exact pass "
-                                  "probability (same law, no S per cell, expected shadow area)")
+                                  "probability (same law, no S per cell, expected shadow area); "
+                                  "asymptotic: the verdict of the expected counts (quick scans, "
+                                  "no finite-statistics law)")
 
 
 class Recorder(Section):

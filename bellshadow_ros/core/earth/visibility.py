@@ -19,6 +19,35 @@ def max_central_angle_rad(altitude_m, elevation_mask_deg=0.0):
         + np.radians(0.5)
 
 
+def _cap_candidates(grid: Grid, s, gamma_rad: float) -> np.ndarray:
+    """Cell indices (sorted) of the grid's cells that may lie within ``gamma_rad`` of the unit
+    vector ``s``: per latitude band (cells stored band after band, south to north, west to
+    east at equal steps) the longitudes the cap reaches, with a margin of 1 deg plus one cell
+    (geodetic and geocentric latitudes differ by < 0.2 deg)."""
+    margin = np.radians(1.0 + grid.step_deg)
+    g = min(np.pi, gamma_rad + margin)
+    lat_s = np.arcsin(np.clip(s[2], -1.0, 1.0))
+    lon_s = np.degrees(np.arctan2(s[1], s[0]))
+    start = grid.band_start
+    n_lon = np.diff(np.append(start, len(grid)))
+    phi = np.radians(grid.latitude_deg[start])
+    keep = np.abs(phi - lat_s) <= g
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (np.cos(g) - np.sin(phi) * np.sin(lat_s)) / (np.cos(phi) * np.cos(lat_s))
+    half = np.where(r <= -1.0, 180.0, np.degrees(np.arccos(np.clip(r, -1.0, 1.0))))
+    half = np.where(np.isfinite(r), half, 180.0)           # a pole: every longitude
+    w = 360.0 / n_lon
+    j0 = np.floor((lon_s - half + 180.0) / w - 0.5).astype(np.int64) - 1
+    m = np.floor((lon_s + half + 180.0) / w - 0.5).astype(np.int64) + 1 - j0 + 1
+    m = np.where(keep, np.minimum(m, n_lon), 0)
+    j0 = np.where(m >= n_lon, 0, j0)
+    total = int(m.sum())
+    band = np.repeat(np.arange(start.size), m)
+    first = np.repeat(np.cumsum(m) - m, m)
+    j = (np.repeat(j0, m) + np.arange(total) - first) % np.repeat(n_lon, m)
+    return np.sort(start[band] + j)
+
+
 def visible_cells(grid: Grid, sat_pos, mask_deg=0.0):
     """Indices of the cells of ``grid`` from which a satellite at ECEF ``sat_pos`` (3,) m is
     at elevation >= ``mask_deg``, and those elevations (rad)."""
@@ -26,21 +55,13 @@ def visible_cells(grid: Grid, sat_pos, mask_deg=0.0):
     _, _, alt = ecef_to_geodetic(sat_pos)
     s = sat_pos / np.linalg.norm(sat_pos)
     gamma = float(max_central_angle_rad(alt, mask_deg))
-    # only the latitude bands the cap can reach (cells are stored band after band, south to
-    # north; geodetic and geocentric latitudes differ by < 0.2 deg: 1 deg of margin)
-    lat_c = np.degrees(np.arcsin(np.clip(s[2], -1.0, 1.0)))
-    reach = np.degrees(gamma) + 1.0 + grid.step_deg
-    band_lat = grid.latitude_deg[grid.band_start]
-    k0, k1 = np.searchsorted(band_lat, [lat_c - reach, lat_c + reach])
-    lo = int(grid.band_start[k0]) if k0 < band_lat.size else len(grid)
-    hi = int(grid.band_start[k1]) if k1 < band_lat.size else len(grid)
-    cand = lo + np.flatnonzero(grid.unit[lo:hi] @ s >= np.cos(gamma))
+    cand = _cap_candidates(grid, s, gamma)
+    cand = cand[grid.unit[cand] @ s >= np.cos(gamma)]
     d = sat_pos[None, :] - grid.position_m[cand]
     up = grid.up[cand]
     el = np.arcsin(np.clip(np.sum(d * up, axis=-1) / np.linalg.norm(d, axis=-1), -1, 1))
     keep = el >= np.radians(mask_deg)
     return cand[keep], el[keep]
-
 
 
 def space_link_graph(sat_pos, margin_m=100e3, max_range_m=np.inf):

@@ -34,8 +34,8 @@ from .budget import (
     settings_of,
     zenith,
 )
-from .params import TABULATED, ShadowParams
-from .tabulated import tabulated_cells
+from .params import ASYMPTOTIC, MONTE_CARLO, ShadowParams
+from .tabulated import asymptotic_cells, tabulated_cells
 
 
 def _test(rng, scenario, p: ShadowParams, budget):
@@ -57,8 +57,8 @@ def _test(rng, scenario, p: ShadowParams, budget):
 def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
     """Prescreen (:func:`pass_probability_bound` < ``p.skip_below_probability``: not sampled),
     then the Monte Carlo over the rest in chunks of at most ``p.max_elements`` table entries;
-    with the tabulated engine (single links), each cell's verdict drawn from its pass
-    probability instead (:func:`tabulated_verdicts`)."""
+    with the tabulated engine, each cell's verdict drawn from its pass probability instead
+    (:func:`tabulated_verdicts`)."""
     B = len(ends)
     out = {k: np.full(B, np.nan) for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run")}
     out["n_undefined"] = np.full(B, -1, dtype=np.int64)
@@ -74,7 +74,7 @@ def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
     sampled = bound >= p.skip_below_probability
     idx = np.flatnonzero(sampled)
     out["pass_probability"] = np.full(B, np.nan)
-    if p.engine == TABULATED and not isinstance(b2, SwapBudget):
+    if p.engine != MONTE_CARLO:
         out["pass_probability"][:] = 0.0
         tabulated_verdicts(rng, scenario, p, b2, idx, out)
         idx = idx[:0]
@@ -92,7 +92,8 @@ def sample_and_test(rng, scenario, p: ShadowParams, ends: Ends, ref_end):
 
 
 def tabulated_verdicts(rng, scenario, p: ShadowParams, b2, idx, out):
-    """The tabulated engine on cells ``idx`` of the (B, 2) budget ``b2``: each cell's pass
+    """The tabulated engine (or the asymptotic: its verdict, S and sigma, no draw) on cells
+    ``idx`` of the (B, 2) budget ``b2``: each cell's pass
     probability (:func:`.tabulated.tabulated_cells`, into ``out["pass_probability"]``), its
     verdict a Bernoulli draw of it (one uniform per cell, from ``rng``), and its expected
     coincidences per run; S, its sigma, the QBER and the undefined runs are not drawn (NaN,
@@ -101,6 +102,13 @@ def tabulated_verdicts(rng, scenario, p: ShadowParams, b2, idx, out):
     chunk = 1 << 16
     for lo in range(0, idx.size, chunk):
         sel = idx[lo:lo + chunk]
+        if p.engine == ASYMPTOTIC:
+            a = asymptotic_cells(scenario, p, budget_runs(b2, sel, 2), n_sigma)
+            out["pass_probability"][sel] = a["passed"]
+            out["passed_test"][sel] = a["passed"]
+            for k in ("s_mean", "s_sigma", "qber", "coincidences_per_run"):
+                out[k][sel] = a[k]
+            continue
         prob, coinc = tabulated_cells(scenario, p, budget_runs(b2, sel, 2), n_sigma)
         out["pass_probability"][sel] = prob
         out["coincidences_per_run"][sel] = coinc
@@ -157,7 +165,7 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
     out = sample_and_test(rng, scenario, p, ends, ref_end)
     passed = out["passed_test"]
     out["t_bin_s"] = np.full(B, np.nan)
-    if scenario == QBER and p.engine != TABULATED:
+    if scenario == QBER and p.engine == MONTE_CARLO:
         with np.errstate(invalid="ignore"):
             passed = np.isfinite(out["qber"]) & (out["qber"] < p.qber_max) \
                 & (out["n_key"] >= p.qber_min_key_coincidences)

@@ -14,11 +14,12 @@ from multiprocessing import get_context
 
 import numpy as np
 
-from ..physics.scenarios import verdict_n_sigma
+from ..physics.scenarios import CONSTELLATION, SWAP, verdict_n_sigma
 from ..procs import die_with_parent
 from .montecarlo import evaluate_pairs
 from .params import TABULATED
 from .passlaw import table_for
+from .swaplaw import swap_table_for
 
 _POOLS = {}
 
@@ -58,8 +59,9 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
     own, so a group's draws do not depend on the other groups (``rng`` is then unused).
     """
     n = sat_pos.shape[0]
-    if p.engine == TABULATED and n:
-        table_for(int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))  # built once, here
+    if p.engine == TABULATED and n:      # built once, here (not in every worker)
+        (swap_table_for if scenario in (SWAP, CONSTELLATION) else table_for)(
+            int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))
     if groups is None:
         groups = [(rng, n)]
     if sum(size for _, size in groups) != n:

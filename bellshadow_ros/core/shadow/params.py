@@ -31,7 +31,8 @@ class GroundEnd:
 #: Shadow engines (:attr:`ShadowParams.engine`, docs/physics.md §4.1).
 MONTE_CARLO = "monte_carlo"
 TABULATED = "tabulated"
-ENGINES = (MONTE_CARLO, TABULATED)
+ASYMPTOTIC = "asymptotic"
+ENGINES = (MONTE_CARLO, TABULATED, ASYMPTOTIC)
 
 #: Quantities a shadow request may set (:meth:`ShadowParams.overridden`), and the config key
 #: whose type and range they take.
@@ -63,8 +64,9 @@ class ShadowParams:
     not depend on ``workers``, the number of processes the tasks run in (1: this one).
     ``engine``: ``"monte_carlo"`` draws every cell's tables and tests them;
     ``"tabulated"`` draws each cell's verdict from its exact pass probability
-    (:mod:`.tabulated`; same law, no S per cell); swap and constellation shadows are drawn
-    by the Monte Carlo in both.
+    (:mod:`.tabulated`; same law, no S per cell); ``"asymptotic"`` gives the verdict of
+    the expected counts (S = 4 c, sigma from the expected coincidences: no finite-statistics
+    law; for quick scans, labelled so in every output).
     """
 
     hardware: channel.Hardware = channel.Hardware()
@@ -106,12 +108,12 @@ class ShadowParams:
             raise ValueError("max_elements must be >= 1")
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
-        if self.engine == TABULATED:
+        if self.engine in (TABULATED, ASYMPTOTIC):
             from .tabulated import chsh_terms
             try:
                 chsh_terms(self.bell_settings)
             except ValueError as e:
-                raise ValueError(f"engine {TABULATED}: {e}; use the {MONTE_CARLO} engine") \
+                raise ValueError(f"engine {self.engine}: {e}; use the {MONTE_CARLO} engine") \
                     from None
         for name in ("pairs_per_task", "workers"):
             v = getattr(self, name)

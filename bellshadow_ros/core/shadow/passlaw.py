@@ -335,37 +335,44 @@ def cache_dir() -> Path:
     return Path(base) / "bellshadow"
 
 
-def table_for(n_runs: int, n_sigma: float) -> PassTable:
-    """The pass table of ``(n_runs, n_sigma)``: the one shipped with the package (30 runs,
-    1 sigma), else one cached by an earlier call, else built now (about 5 s per run of the
-    test on this machine's cores: 2.5 min for 30 runs, from :func:`table_seed`,
-    :data:`BUILD_N_TESTS` tests an entry) and cached (:func:`cache_dir`)."""
-    n = _check(n_runs, n_sigma)
-    key = (n, float(n_sigma))
-    if key in _TABLES:
-        return _TABLES[key]
-    name = table_file_name(*key)
+def provide_table(what: str, cls, name: str, key: tuple, build):
+    """A table of ``cls`` for ``key = (n_runs, n_sigma)``: kept in memory, else the package's
+    (``data/name``), else the cache's (:func:`cache_dir`), else ``build()`` now, cached
+    (written whole, then renamed); ``what`` names it in the log."""
+    if (what, key) in _TABLES:
+        return _TABLES[(what, key)]
     for path in (_DATA / name, cache_dir() / name):
         if path.is_file():
             try:
-                t = PassTable.load(path)
+                t = cls.load(path)
             except ValueError as e:
                 log.warning("%s; building it again", e)
                 continue
             if (t.n_runs, t.n_sigma) == key:
-                _TABLES[key] = t
+                _TABLES[(what, key)] = t
                 return t
             log.warning("%s: holds n_runs %d, n_sigma %g; building it again", path,
                         t.n_runs, t.n_sigma)
-    log.warning("building the pass table of n_runs %d, n_sigma %g (once; it is cached in %s)",
-                n, key[1], cache_dir())
-    t = PassTable.build(table_seed(*key), n, key[1], n_tests=BUILD_N_TESTS)
+    log.warning("building the %s of n_runs %d, n_sigma %g (once; it is cached in %s)", what,
+                key[0], key[1], cache_dir())
+    t = build()
     try:
         cache_dir().mkdir(parents=True, exist_ok=True)
         tmp = cache_dir() / f".{name}.{os.getpid()}.npz"
         t.save(tmp)
         os.replace(tmp, cache_dir() / name)
     except OSError as e:
-        log.warning("could not cache the pass table in %s (%s)", cache_dir(), e)
-    _TABLES[key] = t
+        log.warning("could not cache the %s in %s (%s)", what, cache_dir(), e)
+    _TABLES[(what, key)] = t
     return t
+
+
+def table_for(n_runs: int, n_sigma: float) -> PassTable:
+    """The pass table of ``(n_runs, n_sigma)`` (:func:`provide_table`): shipped for 30 runs at
+    1 sigma, else cached, else built now (about 5 s per run of the test on this machine:
+    2.5 min for 30 runs, from :func:`table_seed`, :data:`BUILD_N_TESTS` tests an entry)."""
+    n = _check(n_runs, n_sigma)
+    key = (n, float(n_sigma))
+    return provide_table("pass table", PassTable, table_file_name(*key), key,
+                         lambda: PassTable.build(table_seed(*key), n, key[1],
+                                                 n_tests=BUILD_N_TESTS))

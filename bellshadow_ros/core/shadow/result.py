@@ -22,8 +22,8 @@ class Shadow:
     QCS scenarios, ``sampled`` False where the cell was not sampled because it provably could
     not pass (``ShadowParams.skip_below_probability``).  ``reference``: (id, latitude_deg,
     longitude_deg) or None.  ``pass_probability``: each cell's probability of passing, 0..1,
-    from the tabulated engine (None from the Monte Carlo, and for swap and constellation
-    shadows); ``passed`` is then a draw of it.
+    from the tabulated engine (``passed`` is then a draw of it; 0 or 1, the verdict, from the
+    asymptotic one; None from the Monte Carlo and for a constellation shadow).
     """
 
     scenario: str

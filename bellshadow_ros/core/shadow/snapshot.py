@@ -7,11 +7,11 @@ import numpy as np
 from ..earth.geometry import ecef_to_geodetic
 from ..earth.grid import Grid
 from ..earth.visibility import visible_cells
-from ..physics.scenarios import REFERENCED, SUBSATELLITE, SWAP, is_qcs
+from ..physics.scenarios import REFERENCED, SUBSATELLITE, is_qcs
 from . import tabulated_snapshot
 from .budget import resolve_reference
 from .parallel import evaluate_in_tasks
-from .params import TABULATED, ShadowParams
+from .params import MONTE_CARLO, ShadowParams
 from .result import Shadow
 
 
@@ -21,7 +21,7 @@ def satellite_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, g
     batch of all satellites' visible (satellite, cell) pairs; inputs already checked by
     :func:`.engine.compute_shadows`. ``rng``: one generator for the batch, or a list of one per
     satellite (each satellite's draws are then its own, whatever the others)."""
-    if params.engine == TABULATED and scenario in tabulated_snapshot.SCENARIOS:
+    if params.engine != MONTE_CARLO and scenario in tabulated_snapshot.SCENARIOS:
         return _tabulated(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid,
                           params, reference)
     per_sat = [visible_cells(grid, sat_pos[k], params.ground.elevation_mask_deg)[0]
@@ -39,7 +39,7 @@ def satellite_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, g
     res = evaluate_in_tasks(rng, scenario, params, sat_pos[sat_idx], sat_vel[sat_idx],
                             grid.position_m[cells], grid.latitude_deg[cells],
                             grid.longitude_deg[cells], refs, ref_index, groups=groups)
-    tabulated = params.engine == TABULATED and scenario != SWAP
+    tabulated = params.engine != MONTE_CARLO
     out = []
     lo = 0
     for k, sid in enumerate(satellite_ids):
@@ -70,7 +70,8 @@ def _references(scenario, reference, sat_pos, params):
 
 def _tabulated(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid, params,
                reference):
-    """:func:`satellite_shadows` with the tabulated engine (:mod:`.tabulated_snapshot`):
+    """:func:`satellite_shadows` with the tabulated or asymptotic engine
+    (:mod:`.tabulated_snapshot`):
     ``rng`` one generator (spawned into one per satellite) or a list of one per satellite."""
     refs = _references(scenario, reference, sat_pos, params)
     per_sat = tabulated_snapshot.tabulated_satellites(scenario, params, grid, sat_pos, sat_vel,
@@ -79,15 +80,15 @@ def _tabulated(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
     verdicts = tabulated_snapshot.draw_verdicts(rngs, per_sat)
     out = []
     for k, sid in enumerate(satellite_ids):
-        cells, prob, coinc, sampled = per_sat[k]
-        n = cells.size
+        c = per_sat[k]
+        n = c["cells"].size
         lat, lon, _ = ecef_to_geodetic(sat_pos[k])
         ref = None if refs is None else (refs[k].id, refs[k].latitude_deg, refs[k].longitude_deg)
-        nan = np.full(n, np.nan)
         out.append(Shadow(
             scenario=scenario, satellite_ids=[sid], unix_ns=int(unix_ns), grid=grid,
-            cells=cells, s_mean=nan, s_sigma=nan.copy(), n_undefined=np.full(n, -1, np.int64),
-            qber=nan.copy(), coincidences_per_run=coinc, passed=verdicts[k], params=params,
+            cells=c["cells"], s_mean=c["s_mean"], s_sigma=c["s_sigma"],
+            n_undefined=np.full(n, -1, np.int64), qber=c["qber"],
+            coincidences_per_run=c["coincidences_per_run"], passed=verdicts[k], params=params,
             subsatellite_deg=(float(np.degrees(lat)), float(np.degrees(lon))), reference=ref,
-            sampled=sampled, pass_probability=prob))
+            sampled=c["sampled"], pass_probability=c["pass_probability"]))
     return out

@@ -15,10 +15,11 @@ import numpy as np
 from scipy import stats
 
 from ..physics.bell import Settings, correlation
-from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates
+from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates, swap_pair_law
 from ..physics.scenarios import QBER
 from .params import ShadowParams
 from .passlaw import PassTable, pass_probability, table_for
+from .swaplaw import swap_pair_coordinate, swap_pass_probability, swap_table_for
 
 
 def _pair_terms(settings, pairs):
@@ -141,11 +142,14 @@ def _errors_allowed(m, qber_max):
 
 
 def tabulated_cells(scenario: str, p: ShadowParams, budget, n_sigma: float):
-    """``(pass_probability, coincidences_per_run)`` of cells from their budget at the first
-    and last run (arrays (B, 2)): the QBER verdict's exact law (:func:`qber_pass_probability`)
-    for ``qber``, else the CHSH verdict's from the pass table of ``(n_runs, n_sigma)``
-    (:func:`.passlaw.table_for`); the expected coincidences per run over all settings,
-    averaged over the runs."""
+    """``(pass_probability, coincidences_per_run)`` of cells from their budget at some of the
+    runs (arrays (B, k), e.g. the first and last, or the middle): the QBER verdict's exact law
+    (:func:`qber_pass_probability`) for ``qber``, a swap's from its own table
+    (:func:`swap_cells`), else the CHSH verdict's from the pass table of ``(n_runs,
+    n_sigma)`` (:func:`.passlaw.table_for`); the expected coincidences per run over all
+    settings, averaged over the runs."""
+    if isinstance(budget, SwapBudget):
+        return swap_cells(budget, p, n_sigma)
     if scenario == QBER:
         prob = qber_pass_probability(budget, Settings.qkd(), p)
     else:
@@ -154,3 +158,70 @@ def tabulated_cells(scenario: str, p: ShadowParams, budget, n_sigma: float):
     r = _rates(budget, p, "coincidences")
     coinc = (np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s).mean(axis=-1)
     return prob, coinc
+
+
+def swap_cells(budget: SwapBudget, p: ShadowParams, n_sigma: float):
+    """``(pass_probability, swapped_pairs_per_run)`` of swap cells (arrays (B, k)): the
+    heralded-pair means of both downlinks and the swapped visibility
+    (:func:`~..physics.rates.swap_pair_law`, averaged over the runs given), read in the swap
+    table of ``(n_runs, n_sigma)`` (:func:`.swaplaw.swap_pass_probability`); the swapped
+    pairs per run ``E[min(N_a, N_b)]`` in the normal approximation
+    (:func:`.swaplaw.swap_pair_coordinate`)."""
+    mu_a, mu_b, v = np.broadcast_arrays(*(np.asarray(x, float) for x in swap_pair_law(
+        budget, p.t_acq_s, p.hardware.source_rate_hz, p.coincidence_window_s,
+        p.accidental_model)))
+    _, e = chsh_terms(p.bell_settings)
+    mu_a, mu_b = mu_a.mean(axis=-1), mu_b.mean(axis=-1)
+    c = np.clip(v.mean(axis=-1) * e, -1.0, 1.0)
+    prob = swap_pass_probability(mu_a, mu_b, c, swap_table_for(int(p.n_runs), float(n_sigma)))
+    lo, hi = np.minimum(mu_a, mu_b), np.maximum(mu_a, mu_b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = np.where(hi > 0, lo / np.where(hi > 0, hi, 1.0), 0.0)
+    return prob, np.where(lo > 0, 4.0 * swap_pair_coordinate(lo, rho), 0.0)
+
+
+def asymptotic_cells(scenario: str, p: ShadowParams, budget, n_sigma: float) -> dict:
+    """The asymptotic verdict of cells (the ``asymptotic`` engine: no finite-statistics law,
+    labelled so in every output), from their budget at some of the runs (arrays (B, k)):
+    ``S = 4 c`` (``2 sqrt 2 V`` at the ideal angles, ``V`` with the accidentals) and a run's
+    ``sigma = 2 sqrt((1 - c^2) / lam)`` from the expected coincidences ``lam`` of a setting
+    pair, passing when ``S - n_sigma sigma >= 2``; ``qber``: the expected QBER below
+    ``qber_max`` on at least ``qber_min_key_coincidences`` expected key coincidences. Returns
+    ``passed``, ``s_mean``, ``s_sigma``, ``qber`` and ``coincidences_per_run`` (B,)."""
+    if isinstance(budget, SwapBudget):
+        mu_a, mu_b, v = np.broadcast_arrays(*(np.asarray(x, float) for x in swap_pair_law(
+            budget, p.t_acq_s, p.hardware.source_rate_hz, p.coincidence_window_s,
+            p.accidental_model)))
+        _, e = chsh_terms(p.bell_settings)
+        lo, hi = np.minimum(mu_a, mu_b).mean(axis=-1), np.maximum(mu_a, mu_b).mean(axis=-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rho = np.where(hi > 0, lo / np.where(hi > 0, hi, 1.0), 0.0)
+        lam = np.where(lo > 0, swap_pair_coordinate(lo, rho), 0.0)
+        c = np.clip(v.mean(axis=-1) * e, -1.0, 1.0)
+        coinc, q = 4.0 * lam, np.full(lam.shape, np.nan)
+    else:
+        lam, c = chsh_term_parameters(budget, p.bell_settings, p)
+        lam, c = np.asarray(lam, float).mean(axis=-1), np.broadcast_to(c, np.shape(lam)).mean(-1)
+        r = _rates(budget, p, "coincidences")
+        coinc = (np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s).mean(axis=-1)
+        q = np.full(lam.shape, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sigma = np.where(lam > 0, 2.0 * np.sqrt((1.0 - c ** 2) / np.where(lam > 0, lam, 1.0)),
+                         np.nan)
+    s = np.where(lam > 0, 4.0 * c, np.nan)
+    with np.errstate(invalid="ignore"):
+        passed = np.nan_to_num(s - n_sigma * sigma, nan=-np.inf) >= 2.0
+    if scenario == QBER:
+        r = _rates(budget, p, "QBER")
+        w, ek = qber_terms(Settings.qkd())
+        total = np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s
+        v_true = np.asarray(budget.visibility) * np.asarray(r.true_hz, float) * p.t_acq_s
+        lam_key = (w.sum() * total).mean(axis=-1) * int(p.n_runs)
+        lam_err = (0.5 * (w.sum() * total + (w * ek).sum() * v_true)).mean(axis=-1) \
+            * int(p.n_runs)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q = np.where(lam_key > 0, lam_err / np.where(lam_key > 0, lam_key, 1.0), np.nan)
+        passed = (np.nan_to_num(q, nan=1.0) < p.qber_max) \
+            & (lam_key >= max(1, int(p.qber_min_key_coincidences)))
+    return {"passed": passed, "s_mean": s, "s_sigma": sigma, "qber": q,
+            "coincidences_per_run": coinc}

@@ -19,34 +19,40 @@ import numpy as np
 
 from ..earth.grid import Grid, shared_grid
 from ..earth.visibility import visible_cells
-from ..physics.rates import LinkBudget
+from ..physics.rates import LinkBudget, SwapBudget
 from ..physics.scenarios import (
     DOUBLE_DOWNLINK,
     QBER,
     REFERENCED,
     SINGLE_DOWNLINK,
     SINGLE_UPLINK,
+    SWAP,
     verdict_n_sigma,
 )
 from .budget import Ends, pair_geometry, pass_probability_bound, scenario_budget, zenith
-from .params import ShadowParams
+from .params import ASYMPTOTIC, TABULATED, ShadowParams
 from .passlaw import table_for
-from .tabulated import tabulated_cells
+from .swaplaw import swap_table_for
+from .tabulated import asymptotic_cells, tabulated_cells
 
-#: Scenarios this path computes (one Poisson link per cell); the others go through the tasks
-#: of :mod:`.parallel` (swap and constellation by the Monte Carlo, the QCS scenarios with their
-#: precision mask).
-SCENARIOS = (SINGLE_DOWNLINK, SINGLE_UPLINK, DOUBLE_DOWNLINK, QBER)
+#: Scenarios this path computes; the others go through the tasks of :mod:`.parallel` (the
+#: constellation's routes, the QCS scenarios with their precision mask).
+SCENARIOS = (SINGLE_DOWNLINK, SINGLE_UPLINK, DOUBLE_DOWNLINK, QBER, SWAP)
 
 
-def _rows(b: LinkBudget, idx) -> LinkBudget:
-    """Rows ``idx`` of a budget of (n, 1) arrays (scalars kept)."""
+def _rows(b, idx):
+    """Rows ``idx`` of a budget of (n, 1) arrays (scalars kept; a swap's two links)."""
+    if isinstance(b, SwapBudget):
+        sp = np.asarray(b.swap_probability)
+        return SwapBudget(_rows(b.a, idx), _rows(b.b, idx), sp[idx] if sp.ndim == 2 else sp)
     return LinkBudget(*(x[idx] if np.ndim(x) == 2 else x for x in b))
 
 
-def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref=None):
-    """One satellite's ``(cells, pass_probability, coincidences_per_run, sampled)`` (arrays
-    over its visible cells); ``ref``: the resolved reference of a referenced scenario."""
+def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref=None) -> dict:
+    """One satellite's ``cells`` (visible), and over them ``pass_probability``,
+    ``coincidences_per_run``, ``sampled``, and (NaN but with the asymptotic engine)
+    ``s_mean``, ``s_sigma``, ``qber``; ``ref``: the resolved reference of a referenced
+    scenario."""
     cells, _ = visible_cells(grid, sat_pos, p.ground.elevation_mask_deg)
     n = cells.size
     t_mid = np.array([0.5 * int(p.n_runs) * p.t_acq_s])
@@ -64,12 +70,21 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
     b = scenario_budget(scenario, p, ends, ref_end)
     sampled = pass_probability_bound(scenario, p, b) >= p.skip_below_probability
     idx = np.flatnonzero(sampled)
-    prob = np.zeros(n)
-    coinc = np.full(n, np.nan)
-    if idx.size:
-        prob[idx], coinc[idx] = tabulated_cells(scenario, p, _rows(b, idx),
-                                                verdict_n_sigma(scenario, p.n_sigma))
-    return cells, prob, coinc, sampled
+    out = {"cells": cells, "sampled": sampled, "pass_probability": np.zeros(n)}
+    for k in ("coincidences_per_run", "s_mean", "s_sigma", "qber"):
+        out[k] = np.full(n, np.nan)
+    if not idx.size:
+        return out
+    n_sigma = verdict_n_sigma(scenario, p.n_sigma)
+    if p.engine == ASYMPTOTIC:
+        a = asymptotic_cells(scenario, p, _rows(b, idx), n_sigma)
+        out["pass_probability"][idx] = a.pop("passed")
+        for k, v in a.items():
+            out[k][idx] = v
+    else:
+        out["pass_probability"][idx], out["coincidences_per_run"][idx] = tabulated_cells(
+            scenario, p, _rows(b, idx), n_sigma)
+    return out
 
 
 def _task(args):
@@ -84,7 +99,9 @@ def tabulated_satellites(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel
     satellites, each worker with its own copy of the grid)."""
     n_sat = sat_pos.shape[0]
     refs = refs if refs is not None else [None] * n_sat
-    table_for(int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))     # built once, here
+    if p.engine == TABULATED:             # built once, here (not in every worker)
+        (swap_table_for if scenario == SWAP else table_for)(int(p.n_runs),
+                                                            verdict_n_sigma(scenario, p.n_sigma))
     workers = min(int(p.workers), n_sat)
     if workers <= 1:
         return [satellite_cells(scenario, p, grid, sat_pos[k], sat_vel[k], refs[k])
@@ -98,11 +115,12 @@ def tabulated_satellites(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel
 
 def draw_verdicts(rngs, per_sat):
     """Each satellite's verdicts: one uniform per sampled cell from its own generator, below
-    its pass probability."""
+    its pass probability (0 or 1 with the asymptotic engine: its verdict)."""
     out = []
-    for g, (_, prob, _, sampled) in zip(rngs, per_sat):
+    for g, c in zip(rngs, per_sat):
+        prob = c["pass_probability"]
         passed = np.zeros(prob.size, bool)
-        idx = np.flatnonzero(sampled)
+        idx = np.flatnonzero(c["sampled"])
         passed[idx] = g.random(idx.size) < prob[idx]
         out.append(passed)
     return out
