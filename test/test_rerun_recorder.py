@@ -154,8 +154,8 @@ def test_pass_probability_colour_map_and_expected_area(saved):
     sh = sent["shadow"]
     q = np.asarray(sh.pass_probability)
     for entity, comp in (
-            ("/world/shadows/single_downlink/ring_00/pass_probability", "Points3D"),
-            ("/map/shadows/single_downlink/ring_00/pass_probability", "GeoPoints")):
+            ("/world/pass_probability/single_downlink/ring_00", "Points3D"),
+            ("/map/pass_probability/single_downlink/ring_00", "GeoPoints")):
         t = table(store, entity)
         assert col(t, "sim_time") == [T0_NS + 2 * STEP_NS]
         colors = np.array(col(t, f"{entity}:{comp}:colors")[0], np.uint64)

@@ -16,7 +16,9 @@ EYE_DISTANCE_RE = 3.2
 def default_blueprint(look_at_lat_deg: float | None = None,
                       look_at_lon_deg: float | None = None) -> rrb.Blueprint:
     """3D globe (ECEF km), camera over (look_at_lat_deg, look_at_lon_deg) if given, | the map
-    over tabs of time series: CHSH S +- n sigma per link, QBER, coincidence rate, shadow area."""
+    over tabs of time series: CHSH S +- n sigma per link, QBER, coincidence rate, shadow area
+    (with the expected area); the globe and the map each with a second tab showing the cells
+    by pass probability instead of by verdict."""
     eye = None
     if look_at_lat_deg is not None and look_at_lon_deg is not None:
         la, lo = math.radians(look_at_lat_deg), math.radians(look_at_lon_deg)
@@ -27,11 +29,23 @@ def default_blueprint(look_at_lat_deg: float | None = None,
                       r * math.sin(la)])
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world", eye_controls=eye),
+            rrb.Tabs(
+                rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world", eye_controls=eye,
+                                  contents=["$origin/**", "- /world/pass_probability/**"]),
+                # the tabulated engine's cells by pass probability, in place of the verdicts
+                rrb.Spatial3DView(name="Pass probability (globe)", origin="/world",
+                                  eye_controls=eye,
+                                  contents=["$origin/**", "- /world/shadows/**"]),
+            ),
             rrb.Vertical(
                 # Cities stay off the map (it centres on what it shows; the tiles name places).
-                rrb.MapView(name="Map", origin="/map", contents=["$origin/**", "- /map/cities"],
-                            zoom=3.0),
+                rrb.Tabs(
+                    rrb.MapView(name="Map", origin="/map", zoom=3.0,
+                                contents=["$origin/**", "- /map/cities",
+                                          "- /map/pass_probability/**"]),
+                    rrb.MapView(name="Pass probability", origin="/map", zoom=3.0,
+                                contents=["$origin/**", "- /map/cities", "- /map/shadows/**"]),
+                ),
                 rrb.Tabs(
                     rrb.TimeSeriesView(name="CHSH S ± nσ", origin="/plots/s"),
                     rrb.TimeSeriesView(name="QBER", origin="/plots/qber"),

@@ -71,8 +71,9 @@ def log_shadow(rec: rr.RecordingStream, scenario: str, key: str, latitude_deg, l
     by :func:`style.shadow_cell_colors` (globe and map), the visibility-shadow outline, and the
     two areas (km^2) as plot scalars. Replaces the previous shadow of the same scenario and key.
     With ``pass_probability`` (one per cell, the tabulated engine), also the cells coloured by
-    it (:func:`style.probability_colors`, entity ``.../pass_probability``) and the expected
-    shadow area with its +-1 sd band as plot scalars."""
+    it (:func:`style.probability_colors`, entities ``/world/pass_probability/<scenario>/<key>``
+    and ``/map/pass_probability/...``: the blueprint's "Pass probability" tabs) and the
+    expected shadow area with its +-1 sd band as plot scalars."""
     lat = np.asarray(latitude_deg, float)
     lon = np.asarray(longitude_deg, float)
     colors = style.shadow_cell_colors(s_mean, in_shadow)
@@ -107,10 +108,10 @@ def log_pass_probability(rec: rr.RecordingStream, scenario: str, key: str, lat, 
     """A shadow's pass-probability colour map (globe and map) and its expected area (km^2,
     with the +-1 sd band) under ``/plots/shadow_area/<scenario>/<key>/expected*``."""
     colors = style.probability_colors(pass_probability)
-    rec.log(f"/world/shadows/{scenario}/{key}/pass_probability", rr.Points3D(
-        surface_points_km(lat, lon, 17e3), colors=colors,
+    rec.log(f"/world/pass_probability/{scenario}/{key}", rr.Points3D(
+        surface_points_km(lat, lon, 15e3), colors=colors,
         radii=cell_radius_m * style.SCENE_PER_M))
-    rec.log(f"/map/shadows/{scenario}/{key}/pass_probability", rr.GeoPoints(
+    rec.log(f"/map/pass_probability/{scenario}/{key}", rr.GeoPoints(
         lat_lon=np.column_stack([lat, lon]).reshape(-1, 2), colors=colors, radii=cell_radius_m))
     base = f"/plots/shadow_area/{scenario}/{key}"
     rec.log(f"{base}/expected", rr.Scalars(expected_m2 / 1e6))
