@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -11,6 +12,20 @@ from bellshadow_msgs.msg import BellShadow
 from ...core.physics.scenarios import verdict_n_sigma
 from ...core.shadow.result import Shadow
 from .convert import EARTH_FRAME, time_msg
+
+
+def _f64(x) -> array.array:
+    """A float64[] field from an array, by one copy of its bytes (not one Python float per
+    element)."""
+    a = array.array("d")
+    a.frombytes(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    return a
+
+
+def _i32(x) -> array.array:
+    a = array.array("i")
+    a.frombytes(np.ascontiguousarray(x, dtype=np.int32).tobytes())
+    return a
 
 
 def shadow_msg(s: Shadow) -> BellShadow:
@@ -28,11 +43,11 @@ def shadow_msg(s: Shadow) -> BellShadow:
         msg.reference_latitude_deg = msg.reference_longitude_deg = float("nan")
     msg.grid_kind = s.grid.kind
     msg.grid_step_deg = float(s.grid.step_deg)
-    msg.latitude_deg = s.latitude_deg.astype(float).tolist()
-    msg.longitude_deg = s.longitude_deg.astype(float).tolist()
-    msg.cell_area_m2 = s.cell_area_m2.astype(float).tolist()
-    msg.s_mean = s.s_mean.astype(float).tolist()
-    msg.s_sigma = s.s_sigma.astype(float).tolist()
+    msg.latitude_deg = _f64(s.latitude_deg)
+    msg.longitude_deg = _f64(s.longitude_deg)
+    msg.cell_area_m2 = _f64(s.cell_area_m2)
+    msg.s_mean = _f64(s.s_mean)
+    msg.s_sigma = _f64(s.s_sigma)
     msg.visible = [True] * s.cells.size
     msg.in_shadow = s.passed.astype(bool).tolist()
     msg.n_sigma = verdict_n_sigma(s.scenario, p.n_sigma)
@@ -41,16 +56,16 @@ def shadow_msg(s: Shadow) -> BellShadow:
     msg.visibility_area_m2 = s.visibility_area_m2
     msg.shadow_area_m2 = s.shadow_area_m2
     msg.subsatellite_latitude_deg, msg.subsatellite_longitude_deg = map(float, s.subsatellite_deg)
-    msg.qber = s.qber.astype(float).tolist()
-    msg.n_undefined_runs = s.n_undefined.astype(np.int32).tolist()
-    msg.t_bin_s = [] if s.t_bin_s is None else s.t_bin_s.astype(float).tolist()
+    msg.qber = _f64(s.qber)
+    msg.n_undefined_runs = _i32(s.n_undefined)
+    msg.t_bin_s = _f64([] if s.t_bin_s is None else s.t_bin_s)
     msg.shadow_fraction = s.fraction
     msg.edge_density = s.edge_density
     msg.accidental_model = p.accidental_model
     msg.swap_probability = float(p.swap_probability)
     msg.engine = p.engine
     if s.pass_probability is not None:
-        msg.pass_probability = np.asarray(s.pass_probability, float)
+        msg.pass_probability = _f64(s.pass_probability)
     msg.expected_shadow_area_m2 = s.expected_shadow_area_m2
     msg.expected_shadow_area_sd_m2 = s.expected_shadow_area_sd_m2
     return msg
