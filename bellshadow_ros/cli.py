@@ -53,7 +53,52 @@ def _cmd_check(args) -> int:
     print(f"  stations:   {len(model.registry)} ({', '.join(model.registry.ids[:8])})")
     print(f"  sim start:  {model.start_utc}, time scale {cfg['time']['time_scale']:g}, "
           f"duration {cfg['time']['duration_s']:g} s")
+    _print_passes(cfg, model)
     return 0
+
+
+#: Passes listed by ``bellshadow check`` for a run without an end: its first day.
+CHECK_UNBOUNDED_S = 86400.0
+#: At most this many satellites x stations are searched for passes (find_events per pair).
+CHECK_MAX_PAIRS = 400
+
+
+def _print_passes(cfg, model) -> None:
+    """Each station's passes in the run (Skyfield's find_events: rise, culmination with its
+    elevation, set) and each double downlink's common windows."""
+    from .core.earth.passes import common_windows, station_passes
+    from .core.graph.plan import parse_pairs
+    span = cfg["time"]["duration_s"] or CHECK_UNBOUNDED_S
+    sats, stations = model.constellation.satellites, list(model.registry)
+    what = "the run" if cfg["time"]["duration_s"] else "the first day (the run has no end)"
+    if len(sats) * len(stations) > CHECK_MAX_PAIRS:
+        print(f"  passes:     not listed ({len(sats)} satellites x {len(stations)} stations; "
+              f"at most {CHECK_MAX_PAIRS} pairs)")
+        return
+    print(f"  passes in {what} ({span:g} s), above each station's elevation mask:")
+    by_station = {}
+    for st in stations:
+        ps = by_station[st.id] = station_passes(sats, st, model.start_utc, span)
+        if not ps:
+            print(f"    {st.id}: none")
+        for p in ps:
+            rise = p.rise_utc if p.rising else f"{p.rise_utc} (under way at the start)"
+            end = p.set_utc if p.setting else f"{p.set_utc} (still up at the end)"
+            print(f"    {st.id}: {p.satellite_id} rises {rise}, culminates {p.culmination_utc} "
+                  f"at {p.max_elevation_deg:.1f} deg, sets {end} ({p.duration_s:.0f} s)")
+    pairs = parse_pairs(cfg["link_emulator"]["double_downlink_pairs"],
+                        "link_emulator.double_downlink_pairs")
+    if pairs:
+        print("  double downlinks, common windows (one satellite above both masks):")
+    for a, b in pairs:
+        if a not in by_station or b not in by_station:
+            print(f"    {a}:{b}: a station registers at run time; not known here")
+            continue
+        ws = common_windows(by_station[a], by_station[b])
+        if not ws:
+            print(f"    {a}:{b}: none")
+        for sat_id, lo, hi in ws:
+            print(f"    {a}:{b}: {sat_id} {lo} to {hi}")
 
 
 def _cmd_params(args) -> int:
