@@ -1,7 +1,8 @@
-"""The ``bellshadow`` command line.
+"""The bellshadow command line.
 
   bellshadow launch CONFIG.yaml [--nodes a,b]   start the node graph (separate processes)
-  bellshadow check CONFIG.yaml                  validate a configuration and summarise it
+  bellshadow check CONFIG.yaml                  validate a configuration, summarise it, and
+                                                list the run's passes over each station
   bellshadow params CONFIG.yaml [-o FILE]       the nodes' parameters as a --params-file YAML
   bellshadow replay BAG CONFIG.yaml             feed a recorded bag back through bell_test,
                                                 shadow and the recorder
@@ -154,8 +155,10 @@ def _cmd_config(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import __version__
     parser = argparse.ArgumentParser(prog="bellshadow", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"bellshadow {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("launch", help="start the node graph from a project YAML")
     p.add_argument("config")
@@ -170,7 +173,7 @@ def main(argv=None) -> int:
                    help="this host's share: link_emulator, coincidence, bell_test and shadow "
                         "own shard K of N of the satellites (default: the config's shard, 1/1)")
     p.set_defaults(func=_cmd_launch)
-    p = sub.add_parser("check", help="validate a project YAML")
+    p = sub.add_parser("check", help="validate a project YAML; list its passes")
     p.add_argument("config")
     p.set_defaults(func=_cmd_check)
     p = sub.add_parser("params", help="the nodes' ROS 2 parameters of a project YAML, as a "

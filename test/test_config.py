@@ -136,3 +136,14 @@ def test_cli_check_refuses_bad_config(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", "check", path],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and f"{path}: colour: unknown key" in proc.stderr
+
+
+def test_cli_says_its_version_and_its_help_is_plain_text():
+    from bellshadow_ros import __version__
+    run = lambda *a: subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", *a],  # noqa
+                                    capture_output=True, text=True, timeout=60)
+    v = run("--version")
+    assert v.returncode == 0 and v.stdout.strip() == f"bellshadow {__version__}"
+    for args in (["--help"], ["check", "--help"], ["launch", "--help"]):
+        h = run(*args)
+        assert h.returncode == 0 and "``" not in h.stdout, args
