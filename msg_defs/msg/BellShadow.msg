@@ -27,6 +27,9 @@ float64[] s_sigma
 bool[] visible
 bool[] in_shadow
 
+# The verdict every cell's test was held to: S_mean - n_sigma * sigma_S >= 2 (standard
+# deviations, dimensionless; 1 for the QCS secure shadow), over n_runs runs (windows) of
+# t_acq_s seconds each.
 float64 n_sigma
 uint32 n_runs
 float64 t_acq_s

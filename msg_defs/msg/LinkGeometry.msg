@@ -1,6 +1,6 @@
 # Geometry and transmittance of one link at header.stamp of the parent array.
 
-# Link id "<end_a>__<end_b>", e.g. "ring-00__nyc".
+# Link id "<end_a>__<end_b>", e.g. "ring_00__nyc".
 string link_id
 # End A (the transmitting end for downlinks: a satellite id) and end B (a station or satellite id).
 string end_a

@@ -1,6 +1,6 @@
 # One satellite's state at header.stamp (in the parent Ephemeris).
 
-# Satellite id, unique in the graph (e.g. "ring-03", or the TLE name).
+# Satellite id, unique in the graph (e.g. "ring_03", or the TLE name).
 string id
 # NORAD catalogue number from the element set (0 for synthetic orbits).
 uint32 norad_id
