@@ -30,13 +30,41 @@ def _cmd_launch(args) -> int:
     runs = []
     code = launch(args.config, nodes, restart=args.restart, runs=runs,
                   namespace=args.namespace, shard=args.shard)
+    recorder_runs = [r for r in runs if r.name == RECORDER]
+    if RECORDER in nodes:
+        _print_summary(recorder_runs, cfg, started, args.summary_json)
     if RECORDER in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
-        text, any_recording = recordings_report([r for r in runs if r.name == RECORDER],
-                                                started)
+        text, any_recording = recordings_report(recorder_runs, started)
         print(text, flush=True)
         if not any_recording:
             code = code or 1
     return code
+
+
+def _print_summary(recorder_runs, cfg, started: float, json_path: str | None) -> None:
+    """The run summary each recorder run wrote (``core/graph/summary.py``): printed as tables,
+    and with ``--summary-json`` written as one JSON (every run's, and the files)."""
+    import json
+
+    from .core.graph.summary import format_summary, summary_path
+    found = []
+    for r in recorder_runs:
+        path = summary_path(r.recording or cfg["recorder"]["rrd_path"])
+        if os.path.exists(path) and os.path.getmtime(path) >= started:
+            with open(path, encoding="utf-8") as f:
+                found.append((path, json.load(f)))
+    if not found:
+        print("\nNo run summary: the recorder wrote none (see its lines above)", flush=True)
+        return
+    for path, d in found:
+        print(f"\nRun summary ({path}):\n{format_summary(d)}", flush=True)
+    if json_path:
+        files = {"recordings": [r.recording for r in recorder_runs if r.recording],
+                 "bag": cfg["recorder"]["bag_path"]}
+        out = dict(found[-1][1], files=files, runs=[d for _, d in found])
+        with open(json_path, "w", encoding="utf-8") as f:
+            json.dump(out, f, indent=1)
+        print(f"summary: {json_path}", flush=True)
 
 
 def _cmd_check(args) -> int:
@@ -172,6 +200,9 @@ def main(argv=None) -> int:
     p.add_argument("--shard", metavar="K/N",
                    help="this host's share: link_emulator, coincidence, bell_test and shadow "
                         "own shard K of N of the satellites (default: the config's shard, 1/1)")
+    p.add_argument("--summary-json", metavar="PATH",
+                   help="also write the end-of-run summary (per link and per shadow "
+                        "scenario, and the files written) to this JSON file")
     p.set_defaults(func=_cmd_launch)
     p = sub.add_parser("check", help="validate a project YAML; list its passes")
     p.add_argument("config")

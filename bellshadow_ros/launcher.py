@@ -285,6 +285,18 @@ def _report_last(run, path: str, size: str, lines: list, cut: list) -> None:
     lines.append(f"  {path} ({size}): {state}")
 
 
+def view_hint(viewer: str, paths: list) -> str:
+    """How to open recordings: the native viewer where there is a display, else the web
+    viewer served on loopback, and the ssh tunnel that reaches it from another machine."""
+    files = " ".join(paths)
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return f"Open {'it' if len(paths) == 1 else 'them'} with: {viewer} {files}"
+    return (f"No display here: serve {'it' if len(paths) == 1 else 'them'} with\n"
+            f"  {viewer} --serve-web --bind 127.0.0.1 {files}\n"
+            "and open http://127.0.0.1:9090 in a browser on this machine, or from another "
+            "one through\n  ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
+
+
 def recordings_report(runs, started: float) -> tuple[str, bool]:
     """What the recorder's runs left: ``(text, any recording)``. Each run has its own .rrd
     (a restarted recorder writes a new one); one without a footer was cut short."""
@@ -309,14 +321,14 @@ def recordings_report(runs, started: float) -> tuple[str, bool]:
         return "\n".join(["", "No recording: see the rerun_recorder lines above"] + lines), False
     if len(paths) == 1 and not cut:
         return (f"\nRecording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)\n"
-                f"Open it with: {viewer} {paths[0]}"), True
+                + view_hint(viewer, paths)), True
     if len(runs) > 1:
         text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one "
                     "recording each):"]
     else:
         text = ["", "Recording of this run, in parts (recorder.rrd_part_s):"]
     text += lines
-    text.append(f"Open them with: {viewer} {' '.join(paths)}")
+    text.append(view_hint(viewer, paths))
     text.append("  (each run of the recorder is a recording of its own in the viewer; the "
                 "parts of one run open as one)")
     if cut:

@@ -4,11 +4,13 @@ verdicts test by test."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 from rosproc import LaunchRun, write_graph_config
 
 from bellshadow_ros.core.earth.time import utc_to_unix_ns
@@ -58,17 +60,58 @@ def verdicts(by_topic) -> dict:
     return out
 
 
+def check_summary(summary, by_topic, text, bag):
+    """The end-of-run summary equals the one recomputed here from the bag: every test the
+    recorder heard (per link and sim time, from the per-link topics and /bell_tests alike), the
+    longest run of consecutive passes, the best S - n sigma, the mean QBER; per scenario the
+    largest summed shadow area of one instant."""
+    tests = {}
+    for t in [t for lid in LINKS for t in by_topic.get(f"/links/{lid}/bell", [])] + [
+            t for a in by_topic["/bell_tests"] for t in a.tests]:
+        ns = t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+        tests.setdefault(t.link_id, {}).setdefault(ns, t)
+    assert set(summary["links"]) == set(tests)
+    for lid, by_t in tests.items():
+        got = summary["links"][lid]
+        order = [by_t[k] for k in sorted(by_t)]
+        assert got["tests"] == len(order) and got["passed"] == sum(t.passed for t in order)
+        longest = run_len = 0
+        for t in order:
+            run_len = run_len + 1 if t.passed else 0
+            longest = max(longest, run_len)
+        assert got["longest_passing_run"] == longest
+        margins = [t.s_mean - t.n_sigma * t.s_sigma for t in order]
+        margins = [m for m in margins if np.isfinite(m)]
+        assert got["best_margin"] == (max(margins) if margins else None)
+        qbers = [t.qber for t in order if np.isfinite(t.qber)]
+        if qbers:
+            assert got["mean_qber"] == pytest.approx(np.mean(qbers), rel=1e-12)
+        row = [x for x in text.splitlines() if x.strip().startswith(lid + " ")]
+        assert row and f"{got['passed']}/{got['tests']}" in row[0].replace(" ", ""), text[-3000:]
+    areas = {}
+    for m in by_topic["/shadows/single_downlink"]:
+        ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        areas[ns] = areas.get(ns, 0.0) + m.shadow_area_m2
+    assert summary["shadows"]["single_downlink"]["peak_area_km2"] == pytest.approx(
+        max(areas.values()) / 1e6, rel=1e-12)
+    assert summary["files"]["bag"] == bag and summary["files"]["recordings"]
+    assert "Run summary (" in text
+
+
 def test_a_recorded_bag_reads_back_and_replays_to_the_same_verdicts(tmp_path):
     rec_dir, rep_dir = tmp_path / "record", tmp_path / "replay"
     rec_dir.mkdir()
     rep_dir.mkdir()
     bag = str(tmp_path / "graph_bag")
+    summary_json = tmp_path / "summary.json"
     run = LaunchRun(write_graph_config(rec_dir, config(
-        rec_dir, bag, ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"])))
+        rec_dir, bag, ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"])),
+        "--summary-json", str(summary_json))
     assert run.finish(timeout_s=150) == 0, run.text()
     assert "[launch] ephemeris finished its sim duration" in run.text(), run.text()
 
     by_topic, times = read_bag(bag)
+    check_summary(json.loads(summary_json.read_text()), by_topic, run.text(), bag)
     for topic in ("/clock", "/diagnostics", "/bell_tests", "/shadows/single_downlink",
                   "/constellation/ephemeris", "/links/geometry", "/ground_stations",
                   *(f"/links/{lid}/{kind}" for lid in LINKS for kind in ("counts", "bell"))):

@@ -46,6 +46,7 @@ from bellshadow_msgs.msg import (
 
 from ..core.config import ConfigError
 from ..core.earth.time import utc_to_unix_ns
+from ..core.graph.summary import RunSummary, summary_path
 from ..viz import SceneRecorder
 from ..viz.bag import BagLog, leading_stamp_ns
 from ..viz.bag import qos as bag_qos
@@ -122,6 +123,7 @@ class RerunRecorderNode(Node):
                 raise ConfigError(f"{cfg['_path']}: recorder.bag_path: {e}") from None
 
         self.counts = {"messages": 0, "errors": 0}
+        self.summary = RunSummary()        # written next to the recording when the node ends
         self.last_error = ""
         self.newest_ns = 0
         self._lags_s = []
@@ -278,6 +280,7 @@ class RerunRecorderNode(Node):
         self.newest_ns = max(self.newest_ns, ns)
         self.scene.bell_test(ns, t.link_id, t.s_mean, t.s_sigma, t.n_sigma, t.passed, t.qber,
                              t.coincidence_rate_hz)
+        self.summary.bell_test(t.link_id, ns, t.passed, t.s_mean, t.s_sigma, t.n_sigma, t.qber)
 
     def _on_bell_tests(self, msg: BellTestArray) -> None:
         self._seen(msg.header.stamp)
@@ -285,13 +288,15 @@ class RerunRecorderNode(Node):
             self._on_bell_test(t, msg.header.stamp)
 
     def _on_shadow(self, msg: BellShadow) -> None:
-        self.scene.shadow(self._seen(msg.header.stamp), msg.scenario or "unnamed",
+        ns = self._seen(msg.header.stamp)
+        self.scene.shadow(ns, msg.scenario or "unnamed",
                           list(msg.satellite_ids), np.asarray(msg.latitude_deg, float),
                           np.asarray(msg.longitude_deg, float), np.asarray(msg.s_mean, float),
                           np.asarray(msg.in_shadow, bool), np.asarray(msg.visible, bool),
                           msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2,
                           np.asarray(msg.pass_probability, float),
                           msg.expected_shadow_area_m2, msg.expected_shadow_area_sd_m2)
+        self.summary.shadow(msg.scenario or "unnamed", ns, msg.shadow_area_m2)
 
     def _next_part(self) -> None:
         """Close the current .rrd part and go on in the next (bounded memory: rerun keeps an
@@ -339,6 +344,12 @@ class RerunRecorderNode(Node):
                     self.get_logger().info(f"bag {self.bag.path}: {self.bag.count} messages")
                 except Exception as e:  # noqa: BLE001 - report, then go on closing
                     problems.append(f"bag: {type(e).__name__}: {e}")
+            try:
+                path = summary_path(self.sinks.rrd_path or self.cfg["recorder"]["rrd_path"])
+                self.summary.write(path)
+                self.get_logger().info(f"run summary: {path}")
+            except (OSError, ValueError) as e:
+                problems.append(f"run summary: {type(e).__name__}: {e}")
             for p in problems:
                 self.get_logger().error(f"while closing the recording: {p}")
             self.get_logger().info(

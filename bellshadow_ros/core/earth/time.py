@@ -54,6 +54,13 @@ def utc_to_unix_ns(text: str, where: str = "time") -> int:
     return int(round(parse_utc(text, where).timestamp())) * NS_PER_S
 
 
+def unix_ns_to_utc(unix_ns: int) -> str:
+    """ISO 8601 UTC of ``unix_ns`` (ns since the Unix epoch), to the millisecond."""
+    ns = int(unix_ns)
+    dt = _UNIX_EPOCH + timedelta(seconds=ns // NS_PER_S, microseconds=(ns % NS_PER_S) // 1000)
+    return dt.strftime("%Y-%m-%dT%H:%M:%S.") + f"{(ns % NS_PER_S) // 1_000_000:03d}Z"
+
+
 def check_ros_time(unix_ns: int, where: str = "time") -> int:
     """``unix_ns`` if ROS time can carry it (:data:`ROS_TIME_MIN_UTC` ..
     :data:`ROS_TIME_MAX_UTC`), else TimeError naming ``where``."""
