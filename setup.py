@@ -62,7 +62,8 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(include=[package_name, package_name + ".*"]),
-    package_data={package_name + ".core.shadow": ["data/*.npz"]},
+    package_data={package_name + ".core.shadow": ["data/*.npz"],
+                  package_name + ".viz": ["data/*.npz"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),

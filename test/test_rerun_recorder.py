@@ -177,7 +177,41 @@ def test_stations_and_static_earth(saved):
     static = store.reader(index=None, contents="/world/earth/**").to_arrow_table()
     labels = static.column("/world/earth/cities:Points3D:labels").to_pylist()[0]
     assert "New York" in labels and "London" in labels
+    from bellshadow_ros.viz.earth import outlines
+    for name in ("coastlines", "borders"):
+        strips = static.column(f"/world/earth/{name}:LineStrips3D:strips").to_pylist()[0]
+        assert len(strips) == len(outlines()[name]) > 100
+        geo = store.reader(index=None, contents=f"/map/earth/{name}").to_arrow_table()
+        assert len(geo.column(f"/map/earth/{name}:GeoLineStrings:line_strings")
+                   .to_pylist()[0]) == len(strips)
     assert "recorder stopped" in out
+
+
+def test_coastlines_are_drawn_without_a_network(tmp_path):
+    """The outlines ship with the package: a recording made in a network namespace of its own
+    (no interface but a down loopback) has them, and they trace known coasts."""
+    import shutil
+    import subprocess
+    import sys
+    if shutil.which("unshare") is None:
+        pytest.fail("unshare (util-linux) is needed to cut the network off")
+    rrd = tmp_path / "earth.rrd"
+    code = ("import rerun as rr, sys\n"
+            "from bellshadow_ros.viz.earth import log_earth\n"
+            "rec = rr.RecordingStream('earth'); rec.save(sys.argv[1]); log_earth(rec)\n"
+            "rec.flush(); rec.disconnect()\n")
+    r = subprocess.run(["unshare", "--net", sys.executable, "-c", code, str(rrd)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from rerun.chunk import RrdReader
+    store = RrdReader(str(rrd)).store().stream().collect()
+    t = store.reader(index=None, contents="/map/earth/coastlines").to_arrow_table()
+    lines = t.column("/map/earth/coastlines:GeoLineStrings:line_strings").to_pylist()[0]
+    pts = np.array([p for ln in lines for p in ln])
+    # Cape of Good Hope, Cape Horn, the tip of Florida, Sri Lanka: each within 1 deg of a coast
+    for lat, lon in ((-34.36, 18.47), (-55.98, -67.27), (25.12, -80.41), (5.92, 80.59)):
+        assert np.min(np.hypot(pts[:, 0] - lat, pts[:, 1] - lon)) < 1.0, (lat, lon)
+    assert not (np.hypot(pts[:, 0] - 0.0, pts[:, 1] + 140.0) < 10.0).any()  # mid-Pacific
 
 
 def test_the_bag_reads_back_with_rosbags_in_sim_time(saved):

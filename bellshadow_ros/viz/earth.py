@@ -1,6 +1,10 @@
-"""The Earth: a WGS84 globe, a graticule and labelled cities, in 3D and on the map (static)."""
+"""The Earth: a WGS84 globe, a graticule, coastlines and borders (Natural Earth 1:110m, shipped
+with the package: no network needed) and labelled cities, in 3D and on the map (static)."""
 
 from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import rerun as rr
@@ -32,6 +36,22 @@ def surface_points_km(latitude_deg, longitude_deg, height_m=SURFACE_LIFT_M) -> n
     """ECEF positions (n, 3) in scene kilometres of geodetic points."""
     return geodetic_to_ecef(np.radians(latitude_deg), np.radians(longitude_deg),
                             height_m) * style.SCENE_PER_M
+
+
+#: Natural Earth 4.1.0 1:110m country outlines (public domain), [lat, lon] degree polylines
+#: (``tools/build_outlines.py``).
+OUTLINES_PATH = Path(__file__).resolve().parent / "data" / "natural_earth_110m.npz"
+
+
+@lru_cache(maxsize=1)
+def outlines() -> dict:
+    """``{"coastlines": [...], "borders": [...]}``: lists of (n, 2) [lat, lon] degree arrays."""
+    with np.load(OUTLINES_PATH) as z:
+        out = {}
+        for name, key in (("coastlines", "coast"), ("borders", "border")):
+            pts, off = z[f"{key}_lat_lon_deg"].astype(float), z[f"{key}_offsets"]
+            out[name] = [pts[a:b] for a, b in zip(off[:-1], off[1:])]
+    return out
 
 
 def graticule_lat_lon(step_deg: float = 15.0, sample_deg: float = 2.0):
@@ -86,3 +106,18 @@ def log_earth(rec: rr.RecordingStream, graticule_step_deg: float = 15.0,
     rec.log("/map/cities", rr.GeoPoints(lat_lon=np.column_stack([lat, lon]),
                                         colors=style.CITY, radii=rr.Radius.ui_points(3.0)),
             static=True)
+    log_outlines(rec)
+
+
+def log_outlines(rec: rr.RecordingStream) -> None:
+    """Coastlines and borders (:func:`outlines`) as static line strips on the globe
+    (``/world/earth/coastlines``, ``/world/earth/borders``) and on the map
+    (``/map/earth/...``, drawn over the tiles, and alone when the tiles cannot load)."""
+    for name, color, width in (("coastlines", style.COASTLINE, 1.0),
+                               ("borders", style.BORDER, 0.5)):
+        lines = outlines()[name]
+        rec.log(f"/world/earth/{name}", rr.LineStrips3D(
+            [surface_points_km(ln[:, 0], ln[:, 1], 2e3) for ln in lines], colors=color,
+            radii=rr.Radius.ui_points(width)), static=True)
+        rec.log(f"/map/earth/{name}", rr.GeoLineStrings(
+            lat_lon=lines, colors=color, radii=rr.Radius.ui_points(width)), static=True)

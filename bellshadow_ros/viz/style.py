@@ -19,6 +19,9 @@ STATION = (80, 200, 255, 255)
 CITY = (235, 235, 235, 255)
 GLOBE = (22, 46, 92, 255)
 GRATICULE = (90, 120, 170, 255)
+#: Coastlines and country borders (Natural Earth 1:110m) on the globe and the map.
+COASTLINE = (200, 215, 235, 255)
+BORDER = (140, 150, 170, 200)
 EQUATOR = (150, 180, 230, 255)
 OUTLINE = (255, 255, 255, 255)      # on the globe
 OUTLINE_MAP = (30, 30, 60, 255)      # on the (light) map
