@@ -65,7 +65,9 @@ def one(case, step, kind, engine, workers):
     c = Constellation(sats)
     ts = timescale()
     rng = np.random.default_rng(20261212)
-    params = ShadowParams(workers=workers, engine=engine)
+    # (engine left out for the Monte Carlo: the script also times revisions before engines)
+    params = ShadowParams(workers=workers, **({} if engine == "monte_carlo" else
+                                              {"engine": engine}))
     grid = make_grid(step, kind)
     st = c.at(ts.utc(2026, 6, 21, 0, 0, 0.0))
     # warm-up outside the timing: the pool, the pass table, the grid's cached normals
@@ -87,7 +89,8 @@ def one(case, step, kind, engine, workers):
             "visible": int(sum(s.cells.size for s in out)),
             "sampled": int(sum(int(s.sampled.sum()) for s in out)),
             "fraction": float(np.mean([s.fraction for s in out])),
-            "expected_fraction": float(np.mean([s.expected_fraction for s in out])),
+            "expected_fraction": float(np.mean([getattr(s, "expected_fraction", np.nan)
+                                                for s in out])),
             "rss_mb": _peak_rss_mb(),
             "worker_rss_mb": max([_peak_rss_mb(p) for p in pool_pids], default=float("nan"))}
 
