@@ -184,6 +184,9 @@ def test_stations_and_static_earth(saved):
         geo = store.reader(index=None, contents=f"/map/earth/{name}").to_arrow_table()
         assert len(geo.column(f"/map/earth/{name}:GeoLineStrings:line_strings")
                    .to_pylist()[0]) == len(strips)
+    legend = store.reader(index=None, contents="/legend").to_arrow_table()
+    text = legend.column("/legend:TextDocument:text").to_pylist()[0][0]
+    assert "Bell shadow" in text and "Pass probability" in text and "#" in text
     assert "recorder stopped" in out
 
 

@@ -8,7 +8,10 @@ import rerun.blueprint as rrb
 
 from ..core.earth.geometry import WGS84_A_M
 from . import style
+from .legend import LEGEND_ENTITY
 
+#: Where the plots' series legends sit.
+LEGEND = rrb.PlotLegend(corner=rrb.Corner2D.LeftBottom)
 #: Camera distance from the Earth's centre, Earth radii.
 EYE_DISTANCE_RE = 3.2
 
@@ -31,10 +34,11 @@ def default_blueprint(look_at_lat_deg: float | None = None,
         rrb.Horizontal(
             rrb.Tabs(
                 rrb.Spatial3DView(name="Earth (ECEF, km)", origin="/world", eye_controls=eye,
-                                  contents=["$origin/**", "- /world/pass_probability/**"]),
+                                  contents=["$origin/**", "- /world/pass_probability/**"],
+                                  line_grid=rrb.LineGrid3D(visible=False)),
                 # the tabulated engine's cells by pass probability, in place of the verdicts
                 rrb.Spatial3DView(name="Pass probability (globe)", origin="/world",
-                                  eye_controls=eye,
+                                  eye_controls=eye, line_grid=rrb.LineGrid3D(visible=False),
                                   contents=["$origin/**", "- /world/shadows/**"]),
             ),
             rrb.Vertical(
@@ -47,10 +51,15 @@ def default_blueprint(look_at_lat_deg: float | None = None,
                                 contents=["$origin/**", "- /map/cities", "- /map/shadows/**"]),
                 ),
                 rrb.Tabs(
-                    rrb.TimeSeriesView(name="CHSH S ± nσ", origin="/plots/s"),
-                    rrb.TimeSeriesView(name="QBER", origin="/plots/qber"),
-                    rrb.TimeSeriesView(name="Coincidence rate (Hz)", origin="/plots/rate"),
-                    rrb.TimeSeriesView(name="Shadow area (km²)", origin="/plots/shadow_area"),
+                    # series legends away from the data: S, rates and areas run high, QBER low
+                    rrb.TimeSeriesView(name="CHSH S ± nσ", origin="/plots/s", plot_legend=LEGEND),
+                    rrb.TimeSeriesView(name="QBER", origin="/plots/qber",
+                                       plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftTop)),
+                    rrb.TimeSeriesView(name="Coincidence rate (Hz)", origin="/plots/rate",
+                                       plot_legend=LEGEND),
+                    rrb.TimeSeriesView(name="Shadow area (km²)", origin="/plots/shadow_area",
+                                       plot_legend=LEGEND),
+                    rrb.TextDocumentView(name="Legend", origin=LEGEND_ENTITY),
                 ),
                 row_shares=[3, 2],
             ),

@@ -12,6 +12,7 @@ import rerun as rr
 from ..core.earth.geometry import geodetic_to_ecef
 from . import plots, scene, shadows
 from .earth import log_earth
+from .legend import log_legend
 
 #: The timeline everything is logged on: sim time (UTC) from the message header stamps.
 TIMELINE = "sim_time"
@@ -51,12 +52,14 @@ class SceneRecorder:
         and the plot styles of the reference lines."""
         self._look_at = look_at_deg
         log_earth(self.rec, label_near_deg=look_at_deg)
+        log_legend(self.rec)
         plots.log_reference_styles(self.rec)
 
     def restate(self, rec) -> None:
         """Log the static content and the latest stations again to ``rec`` (a new .rrd part,
         so that it opens on its own too)."""
         log_earth(rec, label_near_deg=getattr(self, "_look_at", None))
+        log_legend(rec)
         plots.log_reference_styles(rec)
         if self._last_stations is not None:
             unix_ns, ids, lat, lon, h = self._last_stations
