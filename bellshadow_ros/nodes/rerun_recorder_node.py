@@ -170,7 +170,8 @@ class RerunRecorderNode(Node):
             grpc_port=self.cfg["recorder"]["grpc_port"],
             web_port=self.cfg["recorder"]["web_port"],
             blueprint=default_blueprint(*look_at),
-            server_memory_limit=self.cfg["recorder"]["server_memory_limit"])
+            server_memory_limit=self.cfg["recorder"]["server_memory_limit"],
+            optimize=self.cfg["recorder"]["optimize_rrd"])
 
     # ------------------------------------------------------------------ wiring
     def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
@@ -352,6 +353,9 @@ class RerunRecorderNode(Node):
                 problems.append(f"run summary: {type(e).__name__}: {e}")
             for p in problems:
                 self.get_logger().error(f"while closing the recording: {p}")
+            for path, before, after in self.sinks.optimized:
+                self.get_logger().info(f"{path}: chunks compacted, {before / 1e6:.1f} MB -> "
+                                       f"{after / 1e6:.1f} MB")
             self.get_logger().info(
                 f"recorder stopped: {self.counts['messages']} messages recorded, "
                 f"{self.counts['errors']} refused; {self.sinks.describe()}")

@@ -13,6 +13,7 @@ import os
 import shutil
 import signal
 import subprocess
+import threading
 import urllib.parse
 from dataclasses import dataclass, field
 
@@ -98,6 +99,32 @@ class Tee:
             r.send_blueprint(*args, **kwargs)
 
 
+def optimize_rrd(path: str, timeout_s: float = 300.0) -> tuple[int, int]:
+    """Compact a closed .rrd in place (``rerun rrd optimize``: the same rows in fewer, larger
+    chunks); ``(bytes before, bytes after)``. The original stays when the optimizer fails or
+    its output has no footer (``RuntimeError`` naming the file)."""
+    before = os.path.getsize(path)
+    tmp = f"{path}.optimizing"
+    try:
+        r = subprocess.run([rerun_cli(), "rrd", "optimize", path, "-o", tmp],
+                           capture_output=True, text=True, timeout=timeout_s)
+        if r.returncode != 0 or not os.path.exists(tmp):
+            raise RuntimeError(f"{path}: rerun rrd optimize failed ({r.returncode}): "
+                               f"{r.stderr.strip()[-300:]}")
+        with open(tmp, "rb") as f:
+            f.seek(max(0, os.path.getsize(tmp) - 64))
+            if b"RRF2FOOT" not in f.read():
+                raise RuntimeError(f"{path}: the optimized copy has no footer; kept as written")
+        os.replace(tmp, path)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"{path}: rerun rrd optimize took over {timeout_s:g} s; kept as "
+                           "written") from None
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return before, os.path.getsize(path)
+
+
 def part_path(rrd_path: str, part: int) -> str:
     """``out/x.rrd`` -> ``out/x.part2.rrd`` for part 2 (part 1 is ``rrd_path`` itself)."""
     stem, ext = os.path.splitext(rrd_path)
@@ -122,6 +149,10 @@ class Sinks:
     web_url: str | None = None
     children: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    optimize: bool = False      # compact each .rrd part once it is closed (optimize_rrd)
+    optimized: list = field(default_factory=list)   # (path, bytes before, bytes after)
+    optimize_problems: list = field(default_factory=list)
+    _optimizing: list = field(default_factory=list)  # background threads of closed parts
 
     def describe(self) -> str:
         parts = []
@@ -143,7 +174,23 @@ class Sinks:
         self.file_rec.flush(timeout_sec=10.0)
         self.file_rec.set_sinks(rr.FileSink(path))
         self._send_blueprint(self.file_rec)
+        if self.optimize:     # in the background: the recorder goes on recording
+            t = threading.Thread(target=self._optimize, daemon=True,
+                                 args=(part_path(self.rrd_path, self.part - 1),))
+            t.start()
+            self._optimizing.append(t)
         return path
+
+    def _optimize(self, path: str) -> str | None:
+        """:func:`optimize_rrd` of a closed part; the problem as text if it failed (also kept
+        in ``optimize_problems``)."""
+        try:
+            before, after = optimize_rrd(path)
+        except (RuntimeError, OSError) as e:
+            self.optimize_problems.append(str(e))
+            return str(e)
+        self.optimized.append((path, before, after))
+        return None
 
     def _send_blueprint(self, rec) -> None:
         """The blueprint into ``rec``'s sinks, active and default. Rerun's
@@ -186,20 +233,27 @@ class Sinks:
                 except subprocess.TimeoutExpired:
                     p.kill()
                     p.wait(timeout=5)
+        if self.optimize and self.rrd_path:
+            for t in self._optimizing:
+                t.join(timeout=300.0)
+            if not problems:
+                self._optimize(part_path(self.rrd_path, self.part))
+            problems += self.optimize_problems
         return problems
 
 
 def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, web_port: int,
                blueprint=None, application_id: str = "bellshadow",
                recording_id: str | None = None, batcher_config=None,
-               server_memory_limit: str = "64MiB") -> Sinks:
+               server_memory_limit: str = "64MiB", optimize: bool = False) -> Sinks:
     """Create the recording and attach the sinks of ``mode`` (see :func:`resolve_mode`).
 
     ``server_memory_limit``: what the gRPC server (serve) holds for viewers that connect
     late (rerun's own default is 1 GiB, which a long run reaches; the process holds about
     twice the limit once it is full, then stays flat).  ``serve`` refuses busy
     ports (``OSError`` naming the key); ``auto`` takes free ones instead and says so in
-    ``Sinks.notes`` (a leftover viewer must not stop ``make run``).
+    ``Sinks.notes`` (a leftover viewer must not stop ``make run``). ``optimize``: compact each
+    .rrd part once it is closed (:func:`optimize_rrd`).
     """
     kinds = resolve_mode(mode)
     notes = []
@@ -219,7 +273,7 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
     rec = rr.RecordingStream(application_id, recording_id=recording_id,
                              batcher_config=batcher_config)
     out = Sinks(rec=rec, kinds=kinds, notes=notes, streams=[rec], blueprint=blueprint,
-                application_id=application_id)
+                application_id=application_id, optimize=optimize)
     sinks = []
     if "save" in kinds:
         os.makedirs(os.path.dirname(os.path.abspath(rrd_path)), exist_ok=True)

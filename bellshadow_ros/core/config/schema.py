@@ -290,6 +290,9 @@ class Recorder(Section):
                "<stem>.part3.rrd, ... (rerun keeps an index entry per chunk in memory until a "
                "file is closed; parts bound it); the viewer opens all parts as one recording; "
                "0: one file [s]")
+    optimize_rrd: Flag = Key(True, "when a .rrd (part) is closed, compact its chunks "
+                                   "(rerun rrd optimize: the same rows in a few large chunks, "
+                                   "a quarter of the size); kept as written if that fails")
 
 
 def _section(model):
