@@ -62,6 +62,29 @@ def main():
     dt = time.perf_counter() - t0
     print(f"LinkGeometryArray message building: {20 * n_pairs / dt:,.0f} links/s "
           f"({dt / 20 * 1e3:.1f} ms per message of {n_pairs} links)")
+    from rclpy.serialization import serialize_message
+
+    from bellshadow_ros.nodes.common.geometry_cdr import GeometryDecoder, GeometryEncoder
+    msg = links_msg(links, 0)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        data = serialize_message(msg)
+    dt = time.perf_counter() - t0
+    print(f"  and serialising it (rclpy): {dt / 20 * 1e3:.1f} ms per message")
+    encoder, decoder = GeometryEncoder(), GeometryDecoder()
+    encoder.encode(links, 0, "earth")
+    t0 = time.perf_counter()
+    for _ in range(20):
+        data = encoder.encode(links, 0, "earth")
+    dt = time.perf_counter() - t0
+    print(f"serialised LinkGeometryArray as the ephemeris node publishes it (geometry_cdr): "
+          f"{dt / 20 * 1e3:.2f} ms per message")
+    decoder.decode(data)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        decoder.decode(data)
+    dt = time.perf_counter() - t0
+    print(f"  and read back as the link emulator does: {dt / 20 * 1e3:.2f} ms per message")
     del state
 
 

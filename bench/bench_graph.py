@@ -8,9 +8,12 @@
 2. Count mode, the paper's 10-satellite 500 km polar ring with 20 stations, one Bell test
    (n_runs = 30 windows of 1 ms) per link every 10 sim s.
 
-The ephemeris runs faster than the graph can follow; the real-time factor is the sim time of
-the windows bell_test has received, per wall second, between two of its /diagnostics reports
-(taken after a warm-up). Prints numbers; never passes or fails.
+The ephemeris runs at a fixed time scale (6x for 1., 200x and 300x for 2.); the real-time
+factor is the sim time of the windows bell_test has received, per wall second, between two of
+its /diagnostics reports (taken after a warm-up): above that scale only while bell_test
+catches up a lag (printed at both ends), below it when the graph cannot follow. Each figure
+is printed beside its target (issue 12: click mode at 1 ms >= 2x, count mode >= 200x), with
+the windows the graph did not emulate. Prints numbers; never passes or fails.
 """
 
 from __future__ import annotations
@@ -125,11 +128,12 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
     # continuous acquisition: every window of sim time is a run, so windows * t_acq is sim time
     rtf = windows * t_acq / dt if continuous else progress
     print(f"{name}: real-time factor {rtf:.1f}x  [{windows} link-windows in {dt:.1f} wall s = "
-          f"{windows / dt:.0f}/s; bell_test lag {float(v1['lag_behind_sim_time_s']):.1f} sim s; "
+          f"{windows / dt:.0f}/s; bell_test lag {float(v0['lag_behind_sim_time_s']):.1f} -> "
+          f"{float(v1['lag_behind_sim_time_s']):.1f} sim s; "
           f"windows lost {v1.get('windows_lost_total')}, not emulated for lack of geometry "
           f"{skipped} (geometry gaps {emu.get('geometry_gaps', 0)}, ephemeris skipped "
-          f"{eph.get('skipped_publications', '?')} publications); the ephemeris at "
-          f"{cfg['time']['time_scale']:g}x caps it]", flush=True)
+          f"{eph.get('skipped_publications', '?')} publications); the ephemeris runs at "
+          f"{cfg['time']['time_scale']:g}x: a lag that shrinks adds to the figure]", flush=True)
     return rtf
 
 
@@ -140,13 +144,13 @@ def main():
     rclpy.init()
     try:
         nodes = ["link_emulator", "coincidence", "bell_test"]
-        for t_acq in (1e-3, 1e-2):
-            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms (target >= 2x)",
+        for t_acq, target in ((1e-3, " (target >= 2x)"), (1e-2, "")):
+            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms{target}",
                     click_config(t_acq, 6.0), nodes, args.wall_s)
-        for scale in (60.0, 100.0):
+        for scale in (200.0, 300.0):
             measure(f"count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
-                    f"per 10 sim s, ephemeris at {scale:g}x (target >= 50x)", ring_config(scale),
-                    ["link_emulator", "bell_test"], args.wall_s)
+                    f"per 10 sim s, ephemeris at {scale:g}x (target >= 200x)",
+                    ring_config(scale), ["link_emulator", "bell_test"], args.wall_s)
     finally:
         rclpy.shutdown()
 

@@ -1,6 +1,7 @@
 """The state machines of the live graph, without ROS: test assembly, click pairing, link plan,
 and the checks of a shadow request."""
 
+import numpy as np
 import pytest
 
 from bellshadow_ros.core.earth.stations import GroundStation
@@ -230,3 +231,25 @@ def test_the_start_gate_waits_for_the_nodes_and_matched_readers_then_its_limit()
     # expecting nobody: 2 s at most
     alone = StartGate(set(), limit_s=10.0, wall=lambda: t[0])
     assert alone.limit_s == 2.0
+
+
+@pytest.mark.parametrize("model", ["physical", "paper"])
+def test_count_windows_draws_exactly_what_count_window_draws(model):
+    from bellshadow_ros.core.graph.link_state import WindowLink
+    from bellshadow_ros.core.graph.window import PhysicsParams, count_window, count_windows
+    from bellshadow_ros.core.physics.bell import Settings
+    from bellshadow_ros.core.physics.rates import LinkBudget, SwapBudget
+    settings = Settings(angles_a_deg=(0.0, 45.0), angles_b_deg=(22.5, -22.5, 67.5))
+    p = PhysicsParams(1e-3, 1e7, 1e-9, model)
+    etas = [0.0, 1e-9, 3.3e-3, 0.5, 1.0, 0.123456789]
+    wls = [WindowLink(LinkBudget(0.6, e, 200.0, 1e4 + 17 * i), 0.0, 0.0, 0.0, 0.0)
+           for i, e in enumerate(etas)]
+    ks = list(range(40, 40 + len(wls)))
+    for kk, ww in ((ks, wls), (ks[:1], wls[:1]),
+                   (ks + [99], wls + [WindowLink(SwapBudget(wls[3].budget, wls[4].budget, 0.9),
+                                                 0.0, 0.0, 0.0, 0.0)])):
+        got = count_windows(7, "ring_00__nyc", kk, ww, settings, p)
+        for k, wl, g in zip(kk, ww, got):
+            want = count_window(7, "ring_00__nyc", k, wl, settings, p)
+            np.testing.assert_array_equal(g.table, want.table)
+            assert g[1:] == want[1:]

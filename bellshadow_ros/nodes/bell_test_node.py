@@ -64,6 +64,7 @@ class BellTestNode(Node):
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> LinkTestAssembly
         self.latest = {}             # link id -> its latest BellTest message
+        self.settings_seen = {}      # link id -> (settings fields, Settings) of its last window
         self.bell_pubs = {}
         self.last_end_ns = None
         self.array_pub = self.create_publisher(BellTestArray, common.TOPIC_BELL_TESTS,
@@ -93,6 +94,7 @@ class BellTestNode(Node):
         self.destroy_publisher(self.bell_pubs.pop(lid))
         self.links.pop(lid, None)
         self.latest.pop(lid, None)
+        self.settings_seen.pop(lid, None)
 
     @shutdown_safe
     def _on_counts(self, lid, m):
@@ -104,10 +106,18 @@ class BellTestNode(Node):
         if m.link_id != lid and m.link_id not in self.links:
             why = f"unknown link id {m.link_id!r} (on the topic of {lid!r})"
         if not why:
-            try:
-                settings = settings_of_counts(m)
-            except ValueError as e:
-                why = f"settings: {e}"
+            # the settings of a link's windows repeat: checked once per link and settings
+            fields = (tuple(m.setting_angles_a_deg), tuple(m.setting_angles_b_deg),
+                      tuple(m.chsh_a), tuple(m.chsh_b), tuple(m.key_a), tuple(m.key_b))
+            known = self.settings_seen.get(lid)
+            if known is not None and known[0] == fields:
+                settings = known[1]
+            else:
+                try:
+                    settings = settings_of_counts(m)
+                    self.settings_seen[lid] = fields, settings
+                except ValueError as e:
+                    why = f"settings: {e}"
         if why:
             self.stats.refuse("counts", f"{lid}: {why}")
             return

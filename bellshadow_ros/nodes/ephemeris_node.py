@@ -38,11 +38,23 @@ from ..core.graph.inputs import MAX_STATIONS
 from ..core.graph.plan import owned_satellites
 from ..core.shard import WHOLE
 from . import common
-from .common.convert import ephemeris_msg, links_msg, station_from_msg, stations_msg, time_msg
+from .common.convert import (
+    EARTH_FRAME,
+    ephemeris_msg,
+    station_from_msg,
+    stations_msg,
+    time_msg,
+)
 from .common.diagnostics import OK, WARN, clip, diagnostic_status, publish_diagnostics
+from .common.geometry_cdr import GeometryEncoder
 from .common.names import geometry_shard, topic_link_geometry
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
+
+#: A late tick (a busy machine) publishes the samples of this much wall time it missed, and
+#: at least MIN_CATCH_UP of them; samples further behind are skipped (and counted).
+CATCH_UP_WALL_S = 0.25
+MIN_CATCH_UP = 4
 
 
 class EphemerisNode(Node):
@@ -75,9 +87,10 @@ class EphemerisNode(Node):
                                                    common.RELIABLE)
         self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
                                                common.RELIABLE)
-        # shard -> (publisher, its satellite ids); the whole topic, and each shard topic found
-        # with readers (_follow_shard_readers)
-        self.geometry_pubs = {WHOLE: (self.links_pub, None)}
+        # shard -> (publisher, its satellite ids, its GeometryEncoder); the whole topic, and
+        # each shard topic found with readers (_follow_shard_readers). The messages are
+        # published serialised (geometry_cdr): rclpy's per-link conversion capped the graph.
+        self.geometry_pubs = {WHOLE: (self.links_pub, None, GeometryEncoder())}
         self._shards_looked_s = 0.0
         self.stations_pub = self.create_publisher(GroundStationArray,
                                                   common.TOPIC_GROUND_STATIONS, common.LATCHED)
@@ -104,7 +117,7 @@ class EphemerisNode(Node):
         present = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
         readers = sum(self.count_subscribers(self.resolve_topic_name(topic_link_geometry(s)))
                       for s in self.geometry_pubs)
-        matched = sum(pub.get_subscription_count() for pub, _ in self.geometry_pubs.values())
+        matched = sum(pub.get_subscription_count() for pub, *_ in self.geometry_pubs.values())
         ready, how = self.gate.ready(present, readers, matched)
         if ready:
             self.clock = SimClock(self.model.start_unix_ns, self.params.cfg["time"]["time_scale"])
@@ -127,7 +140,8 @@ class EphemerisNode(Node):
             pub = self.create_publisher(LinkGeometryArray, topic_link_geometry(shard),
                                         common.RELIABLE)
             owned = owned_satellites(self.cfg, shard)
-            self.geometry_pubs[shard] = (pub, np.array(sorted(owned), dtype=object))
+            self.geometry_pubs[shard] = (pub, np.array(sorted(owned), dtype=object),
+                                         GeometryEncoder())
             self.get_logger().info(f"{self.resolve_topic_name(topic_link_geometry(shard))}: "
                                    f"geometry of shard {shard}'s {len(owned)} satellites")
 
@@ -151,8 +165,10 @@ class EphemerisNode(Node):
             return
         now_ns = self.sim_now_ns()
         self.clock_pub.publish(Clock(clock=time_msg(now_ns)))
-        step_ns = int(1e9 / self.cfg["ephemeris"]["rate_hz"])
-        for stamp_ns in self.publications.due(now_ns, step_ns):
+        rate_hz = self.cfg["ephemeris"]["rate_hz"]
+        step_ns = int(1e9 / rate_hz)
+        catch_up = max(MIN_CATCH_UP, int(CATCH_UP_WALL_S * self.clock.time_scale * rate_hz))
+        for stamp_ns in self.publications.due(now_ns, step_ns, catch_up):
             self._publish_state(stamp_ns)
         self.counts["skipped_publications"] = self.publications.skipped
         duration_s = self.params.cfg["time"]["duration_s"]
@@ -172,15 +188,16 @@ class EphemerisNode(Node):
         self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
                                                  unix_ns))
         end_a = None
-        for shard, (pub, owned) in self.geometry_pubs.items():
+        for shard, (pub, owned, encoder) in self.geometry_pubs.items():
             if pub.get_subscription_count() == 0:      # nobody reads it: nothing to convert
                 continue
             if owned is None:
-                pub.publish(links_msg(links, unix_ns))
+                pub.publish(encoder.encode(links, unix_ns, EARTH_FRAME))
                 continue
             if end_a is None:
                 end_a = np.array(links.end_a, dtype=object)
-            pub.publish(links_msg(links.subset(np.isin(end_a, owned)), unix_ns))
+            pub.publish(encoder.encode(links.subset(np.isin(end_a, owned)), unix_ns,
+                                       EARTH_FRAME))
         self.counts["ephemerides"] += 1
 
     # ------------------------------------------------------------------ stations

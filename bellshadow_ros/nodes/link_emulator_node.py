@@ -24,9 +24,9 @@ and ``seed`` (``link_emulator.satellite_ids``: this emulator's share), read-only
 
 from __future__ import annotations
 
-import math
 import time
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -45,11 +45,16 @@ from ..core.config.crossref import waiting_stations
 from ..core.graph.inputs import future_problem
 from ..core.graph.link_state import GeometryHistory, window_budget
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
-from ..core.graph.window import PhysicsParams, click_window, count_window
+from ..core.graph.window import PhysicsParams, click_window, count_windows
 from ..core.physics.channel import hardware_from_config
 from ..core.shard import Shard, is_shard_of
 from . import common
-from .common.convert import configured_inputs, samples_from_msg, stations_from_msg
+from .common.convert import (
+    configured_inputs,
+    samples_from_columns,
+    stations_from_msg,
+    time_msg,
+)
 from .common.diagnostics import (
     OK,
     WARN,
@@ -59,15 +64,20 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
+from .common.geometry_cdr import F64_FIELDS, GeometryDecoder
 from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import UNKNOWN, Sources
-from .common.windows import clicks_msg, counts_msg
+from .common.windows import clicks_msg, counts_array, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
+CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
+#: The geometry a window uses, checked finite: LinkSample's numbers.
+SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
+                                                "light_time_s", "eta_total")]
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
 CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
@@ -107,6 +117,7 @@ class LinkEmulatorNode(Node):
         self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
         self._unsent = LogLimiter()
         self.seq = {}                # (link id, end or "counts") -> next sequence number
+        self._counts_msgs = {}       # link id -> (spec, settings, its last CoincidenceCounts)
         self.last_k = None           # last window index processed
         self.visible_links = 0
         self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
@@ -115,8 +126,11 @@ class LinkEmulatorNode(Node):
         # both from the ephemeris only (common.sources)
         self.sources = Sources(self, cfg["sources"])
         self.geometry_topic = topic_link_geometry(Shard.parse(cfg["shard"]))
+        # raw: the bytes are read with numpy (geometry_cdr), not one Python object per link
+        self.geometry = GeometryDecoder()
         self.sources.subscribe(LinkGeometryArray, self.geometry_topic, "ephemeris",
-                               self._on_geometry, common.STREAM, self.stats.refuse, "geometry")
+                               self._on_geometry, common.STREAM, self.stats.refuse, "geometry",
+                               raw=True)
         self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
                                self._on_stations, common.LATCHED, self.stats.refuse, "stations")
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
@@ -142,15 +156,23 @@ class LinkEmulatorNode(Node):
         self._replan()
 
     @shutdown_safe
-    def _on_geometry(self, msg) -> None:
+    def _on_geometry(self, data: bytes) -> None:
         self._geometry_heard = time.monotonic()
-        stamp, samples = samples_from_msg(msg, self.stats.refuse, self.satellites)
+        try:
+            cols = self.geometry.decode(data)
+        except ValueError as e:
+            self.stats.refuse("geometry", f"not a LinkGeometryArray: {e}")
+            return
+        stamp, samples = samples_from_columns(cols, self.stats.refuse, self.satellites)
         why = future_problem(stamp, self._sim_now_ns(), "geometry stamp")
         if why:
             self.stats.refuse("geometry", why)
             return
-        bad = [lid for lid, s in samples.items()
-               if not all(math.isfinite(x) for x in s[2:]) or not 0.0 <= s.eta_total <= 1.0]
+        v = cols.values[:, SAMPLE_COLUMNS]
+        eta = cols.column("eta_total")
+        unusable = ~(np.isfinite(v).all(axis=1) & (eta >= 0.0) & (eta <= 1.0))
+        bad = [lid for lid in (cols.link_ids[i] for i in np.flatnonzero(unusable))
+               if lid in samples] if unusable.any() else []
         for lid in bad:
             self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
             samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
@@ -192,6 +214,8 @@ class LinkEmulatorNode(Node):
             self.destroy_publisher(self.pubs.pop(topic))
         for key in [key for key in self.seq if key[0] not in self.plan]:
             del self.seq[key]
+        for lid in [lid for lid in self._counts_msgs if lid not in self.plan]:
+            del self._counts_msgs[lid]
         if new:
             self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
@@ -249,60 +273,93 @@ class LinkEmulatorNode(Node):
         until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
         deadline = time.monotonic() + STEP_BUDGET_S
-        for k in due:
+        for i in range(0, len(due), CHUNK_WINDOWS):
             if time.monotonic() > deadline:     # yield: geometry and stations keep flowing
                 return
             if not rclpy.ok():          # shutting down (Ctrl-C) between two windows
                 return
+            chunk = due[i:i + CHUNK_WINDOWS]
             try:
-                self._emulate(k)
+                self._emulate(chunk)
             except Exception:
                 if not rclpy.ok():
                     return
                 raise
-            self.last_k = k
+            self.last_k = chunk[-1]
 
-    def _emulate(self, k: int) -> None:
-        t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
-        br, visible_ids = self.history.visible_links(t0, self.plan, self.planner.version)
-        if br is None:                  # before the first sample, or across a geometry gap
-            self.stats.add("windows_without_geometry")
-            return
-        visible = 0
-        for lid in visible_ids:
-            spec, settings = self.plan[lid]
-            samples = self.history.link_samples(spec, t0)
-            wl = window_budget(spec, samples, self.planner.stations, self.hw,
-                               self.sat_background_rate_hz, self.le["swap_probability"])
-            if wl is None:
+    def _emulate(self, ks: list) -> None:
+        """Windows ``ks``, in order: click-mode links window by window, the count-mode
+        windows of each link drawn together (count_windows) and then published in order."""
+        counts = {}                     # link id -> ([window index], [WindowLink])
+        for k in ks:
+            t0 = self.schedule.start_ns(k)
+            br, visible_ids = self.history.visible_links(t0, self.plan, self.planner.version)
+            if br is None:              # before the first sample, or across a geometry gap
+                self.stats.add("windows_without_geometry")
                 continue
-            visible += 1
-            if spec.mode == MODE_COUNT:
-                cw = count_window(self.seed, lid, k, wl, settings, self.phys)
+            visible = 0
+            for lid in visible_ids:
+                spec, settings = self.plan[lid]
+                samples = self.history.link_samples(spec, t0)
+                wl = window_budget(spec, samples, self.planner.stations, self.hw,
+                                   self.sat_background_rate_hz, self.le["swap_probability"])
+                if wl is None:
+                    continue
+                visible += 1
+                if spec.mode == MODE_COUNT:
+                    kk, wls = counts.setdefault(lid, ([], []))
+                    kk.append(k)
+                    wls.append(wl)
+                else:
+                    self._emulate_clicks(k, spec, settings, wl)
+            self.visible_links = visible
+            self.stats.add("windows_emulated")
+            self.stats.add("link_windows_emulated", visible)
+        for lid, (kk, wls) in counts.items():
+            spec, settings = self.plan[lid]
+            for k, cw in zip(kk, count_windows(self.seed, lid, kk, wls, settings, self.phys)):
                 seq = self._next_seq(lid, "counts")
-                if self._send(common.topic_counts(lid), counts_msg(
-                        lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
-                        cw.singles_a, cw.singles_b, cw.accidentals_expected,
-                        self.phys.coincidence_window_s)):
+                if self._send(common.topic_counts(lid), self._counts_msg(
+                        spec, settings, self.schedule.start_ns(k), self.schedule.end_ns(k), k,
+                        seq, cw)):
                     self.stats.add("counts_published")
-            else:
-                win = click_window(self.seed, lid, k, wl, settings, self.phys)
-                ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s,
-                              wl.light_time_rate_a),
-                        "b": (win.b, settings.angles_b_deg, wl.light_time_b_s,
-                              wl.light_time_rate_b)}
-                for end in spec.emulated_ends:
-                    clicks, angles, lt, lr = ends[end]
-                    seq = self._next_seq(lid, end)
-                    frame = spec.end_ids[0 if end == "a" else 1]
-                    if self._send(common.topic_clicks(lid, end), clicks_msg(
-                            lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
-                            clicks.setting, clicks.outcome)):
-                        self.stats.add("clicks_messages_published")
-                        self.stats.add("clicks_published", int(clicks.times_ps.size))
-        self.visible_links = visible
-        self.stats.add("windows_emulated")
-        self.stats.add("link_windows_emulated", visible)
+
+    def _emulate_clicks(self, k: int, spec, settings, wl) -> None:
+        lid = spec.link_id
+        t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
+        win = click_window(self.seed, lid, k, wl, settings, self.phys)
+        ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
+                "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
+        for end in spec.emulated_ends:
+            clicks, angles, lt, lr = ends[end]
+            seq = self._next_seq(lid, end)
+            frame = spec.end_ids[0 if end == "a" else 1]
+            if self._send(common.topic_clicks(lid, end), clicks_msg(
+                    lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
+                    clicks.setting, clicks.outcome)):
+                self.stats.add("clicks_messages_published")
+                self.stats.add("clicks_published", int(clicks.times_ps.size))
+
+    def _counts_msg(self, spec, settings, t0, t1, k, seq, cw):
+        """The CoincidenceCounts message of a count window: the link's last one with the
+        window's fields set (a publish copies it; building a new one field by field costs
+        about as much as publishing it)."""
+        lid = spec.link_id
+        last = self._counts_msgs.get(lid)
+        if last is None or last[0] is not spec or last[1] is not settings:
+            msg = counts_msg(lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
+                             cw.singles_a, cw.singles_b, cw.accidentals_expected,
+                             self.phys.coincidence_window_s)
+            self._counts_msgs[lid] = spec, settings, msg
+            return msg
+        msg = last[2]
+        msg.header.stamp = time_msg(t1)
+        msg.window_start_ns, msg.window_end_ns = int(t0), int(t1)
+        msg.window_index, msg.sequence = int(k), int(seq)
+        msg.counts = counts_array(cw.table)
+        msg.singles_a, msg.singles_b = int(cw.singles_a), int(cw.singles_b)
+        msg.accidentals_expected = float(cw.accidentals_expected)
+        return msg
 
     def _send(self, topic: str, msg) -> bool:
         """Publish one window. A publish that fails (a reader killed without leaving keeps a

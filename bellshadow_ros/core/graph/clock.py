@@ -32,17 +32,18 @@ class SimClock:
 
 class Publications:
     """Stamps of a publication every ``step_ns`` from ``first_ns``: :meth:`due` gives those that
-    sim time has reached, at most ``max_per_call``, and skips the rest when it cannot keep up
-    (counted in ``skipped``)."""
+    sim time has reached, at most ``max_per_call`` (or the call's ``max_count``), and skips the
+    rest when it cannot keep up (counted in ``skipped``)."""
 
     def __init__(self, first_ns: int, max_per_call: int = 4):
         self.next_ns = int(first_ns)
         self.max_per_call = int(max_per_call)
         self.skipped = 0
 
-    def due(self, now_ns: int, step_ns: int) -> list:
+    def due(self, now_ns: int, step_ns: int, max_count: int | None = None) -> list:
+        limit = self.max_per_call if max_count is None else int(max_count)
         out = []
-        while self.next_ns <= now_ns and len(out) < self.max_per_call:
+        while self.next_ns <= now_ns and len(out) < limit:
             out.append(self.next_ns)
             self.next_ns += step_ns
         if self.next_ns <= now_ns:                 # cannot keep up: skip ahead, and say so

@@ -8,6 +8,7 @@ keeps the samples a node has received.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import replace
 from typing import NamedTuple
@@ -115,13 +116,16 @@ class GeometryHistory:
         self.size = size
         self.max_span_ns = max_span_ns
         self.samples = []
+        self._stamp_list = []        # the samples' stamps, for bisection
 
     def add(self, stamp_ns: int, samples: dict) -> bool:
         """Append a sample; False (and nothing stored) unless it is newer than the last one."""
         if self.samples and stamp_ns <= self.samples[-1][0]:
             return False
         self.samples.append((int(stamp_ns), samples))
+        self._stamp_list.append(int(stamp_ns))
         del self.samples[:-self.size]
+        del self._stamp_list[:-self.size]
         return True
 
     @property
@@ -131,15 +135,13 @@ class GeometryHistory:
     def _stamps(self, t_ns: int):
         """Indices of consecutive samples with ``t0 <= t_ns < t1`` (strict on the right, so the
         bracket of an instant never depends on whether a later sample has arrived), or None."""
-        h = self.samples
-        for i in range(len(h) - 1, 0, -1):
-            if h[i - 1][0] <= t_ns < h[i][0]:
-                if self.max_span_ns is not None and h[i][0] - h[i - 1][0] > self.max_span_ns:
-                    return None
-                return i - 1, i
-            if h[i][0] < t_ns:
-                break
-        return None
+        stamps = self._stamp_list
+        i = bisect.bisect_right(stamps, t_ns)          # stamps[i - 1] <= t_ns < stamps[i]
+        if i == 0 or i == len(stamps):
+            return None
+        if self.max_span_ns is not None and stamps[i] - stamps[i - 1] > self.max_span_ns:
+            return None
+        return i - 1, i
 
     def bracket(self, t_ns: int):
         """``(s0, s1)`` with ``s0.stamp <= t_ns < s1.stamp`` (consecutive samples), or None."""

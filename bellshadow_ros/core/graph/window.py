@@ -84,6 +84,41 @@ def count_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: Physic
                        expected_accidentals(n_a, n_b, p.coincidence_window_s, p.t_acq_s))
 
 
+def count_windows(seed, link_id, ks, wls, settings: Settings, p: PhysicsParams) -> list:
+    """:func:`count_window` of windows ``ks`` of one link (``wls``: their
+    :class:`WindowLink`), the same results: the rates and cell means of the single links'
+    windows are computed as arrays at once (element by element the same arithmetic), each
+    window's draws from its own generator."""
+    single = [i for i, wl in enumerate(wls) if not isinstance(wl.budget, SwapBudget)]
+    vis = {float(wls[i].budget.visibility) for i in single}
+    if len(single) < 2 or len(vis) != 1:
+        return [count_window(seed, link_id, k, wl, settings, p) for k, wl in zip(ks, wls)]
+    out = [None] * len(ks)
+    b = [wls[i].budget for i in single]
+    r = coincidence_rates(np.array([x.eta_a for x in b], float),
+                          np.array([x.eta_b for x in b], float),
+                          np.array([x.noise_a_hz for x in b], float),
+                          np.array([x.noise_b_hz for x in b], float),
+                          p.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+    true_hz, acc_hz = np.broadcast_to(r.true_hz, len(b)), np.broadcast_to(r.accidental_hz,
+                                                                           len(b))
+    means = cell_means(np.array([float(x) * p.t_acq_s for x in true_hz]),
+                       np.array([float(x) * p.t_acq_s for x in acc_hz]), settings, vis.pop())
+    singles_a = np.broadcast_to(r.singles_a_hz, len(b))
+    singles_b = np.broadcast_to(r.singles_b_hz, len(b))
+    for j, i in enumerate(single):
+        rng = window_rng(seed, link_id, ks[i], STREAM_EMIT)
+        table = rng.poisson(means[j]).astype(np.int64)
+        n_a = int(rng.poisson(float(singles_a[j]) * p.t_acq_s))
+        n_b = int(rng.poisson(float(singles_b[j]) * p.t_acq_s))
+        out[i] = CountWindow(table, n_a, n_b,
+                             expected_accidentals(n_a, n_b, p.coincidence_window_s, p.t_acq_s))
+    for i, (k, wl) in enumerate(zip(ks, wls)):
+        if out[i] is None:
+            out[i] = count_window(seed, link_id, k, wl, settings, p)
+    return out
+
+
 def click_window(seed, link_id, k, wl: WindowLink, settings: Settings, p: PhysicsParams):
     """One window at click level (:func:`clicks.simulate_window`), time tags in ps since the
     window start; a :class:`clicks.Window`."""

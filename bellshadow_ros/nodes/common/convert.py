@@ -22,6 +22,9 @@ from ...core.graph.inputs import link_problem, merge_stations
 from ...core.graph.link_state import LinkSample
 from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
 from ...core.units import NS_PER_S
+from .geometry_cdr import F64_FIELDS
+
+_F64 = {name: i for i, name in enumerate(F64_FIELDS)}
 
 #: REP-105 name of the Earth-fixed frame (ECEF).
 EARTH_FRAME = "earth"
@@ -131,6 +134,35 @@ def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
         for lid, a, b, kind, r, rr, el, az, vis, lt, fs, atm, det, tot
         in zip(links.link_ids, links.end_a, links.end_b, *cols)]
     return msg
+
+
+def samples_from_columns(cols, refuse=None, satellites=None) -> tuple[int, dict]:
+    """:func:`samples_from_msg` of a LinkGeometryArray read as
+    :class:`~.geometry_cdr.GeometryColumns` (the same samples, refusals and words); the id
+    checks are remembered per layout of the message's strings."""
+    ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
+    memo = cols.layout.memo if cols.layout is not None else {}
+    key = (cols.kind.tobytes(), None if satellites is None else frozenset(satellites))
+    if refuse is None:
+        keep, bad = ground, []
+    elif key in memo:
+        keep, bad = memo[key]
+    else:
+        keep, bad = [], []
+        for i in ground:
+            why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
+            (bad if why else keep).append(why or i)
+        memo[key] = keep, bad
+    stamp = cols.stamp_ns
+    rows = cols.values[keep][:, [_F64["range_m"], _F64["range_rate_mps"],
+                                 _F64["elevation_rad"], _F64["light_time_s"],
+                                 _F64["eta_total"]]].tolist()
+    vis = cols.visible[keep].tolist()
+    ids = cols.link_ids
+    out = {ids[i]: LinkSample(stamp, v, *r) for i, v, r in zip(keep, vis, rows)}
+    if bad:
+        refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
+    return stamp, out
 
 
 def samples_from_msg(msg, refuse=None, satellites=None) -> tuple[int, dict]:

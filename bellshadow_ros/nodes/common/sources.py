@@ -76,11 +76,12 @@ class Sources:
         self._timer = node.create_timer(RECHECK_S, self._release,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def subscribe(self, msg_type, topic: str, source, callback, qos, refuse, what: str):
+    def subscribe(self, msg_type, topic: str, source, callback, qos, refuse, what: str,
+                  raw: bool = False):
         """``create_subscription`` of ``topic`` whose ``callback(msg)`` gets the messages while
         only ``source`` publishes there (a role of :attr:`of`, a fully qualified node name, or a
         function returning one at message time); the rest go to ``refuse(what, reason)``
-        (:meth:`.diagnostics.Stats.refuse`)."""
+        (:meth:`.diagnostics.Stats.refuse`).  With ``raw``, ``msg`` is the serialised bytes."""
         fq = self._node.resolve_topic_name(topic)
         st = _Stream(topic, source, shutdown_safe(callback),
                      lambda why: refuse(what, f"{fq}: {why}"))
@@ -95,7 +96,7 @@ class Sources:
                 st.refuse(why)
                 return
             st.deliver(msg)
-        st.sub = self._node.create_subscription(msg_type, topic, take, qos)
+        st.sub = self._node.create_subscription(msg_type, topic, take, qos, raw=raw)
         return st.sub
 
     def unsubscribe(self, topic: str) -> None:

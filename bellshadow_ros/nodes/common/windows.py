@@ -114,11 +114,16 @@ def counts_msg(link_id, scenario, source, start_ns, end_ns, window_index, sequen
     m.chsh_b = _arr("B", np.asarray(settings.chsh_b, dtype=np.uint8))
     m.key_a = _arr("B", np.asarray(settings.key_a, dtype=np.uint8))
     m.key_b = _arr("B", np.asarray(settings.key_b, dtype=np.uint8))
-    m.counts = _arr("I", np.asarray(table, dtype=np.uint32).ravel())
+    m.counts = counts_array(table)
     m.singles_a, m.singles_b = int(singles_a), int(singles_b)
     m.accidentals_expected = float(accidentals_expected)
     m.coincidence_window_s = float(coincidence_window_s)
     return m
+
+
+def counts_array(table) -> array.array:
+    """The ``counts`` field of a CoincidenceCounts message from a table (nA, nB, 2, 2)."""
+    return _arr("I", np.asarray(table, dtype=np.uint32).ravel())
 
 
 def check_counts(m: CoincidenceCounts, link_id: str, t_acq_ns: int, epoch_ns: int,
