@@ -80,7 +80,7 @@ def check_summary(summary, by_topic, text, bag):
             run_len = run_len + 1 if t.passed else 0
             longest = max(longest, run_len)
         assert got["longest_passing_run"] == longest
-        margins = [t.s_mean - t.n_sigma * t.s_sigma for t in order]
+        margins = [t.s_mean - t.n_sigma * t.s_sigma for t in order if not t.n_undefined_runs]
         margins = [m for m in margins if np.isfinite(m)]
         assert got["best_margin"] == (max(margins) if margins else None)
         qbers = [t.qber for t in order if np.isfinite(t.qber)]

@@ -280,8 +280,9 @@ class RerunRecorderNode(Node):
             ns = time_ns(fallback_stamp)
         self.newest_ns = max(self.newest_ns, ns)
         self.scene.bell_test(ns, t.link_id, t.s_mean, t.s_sigma, t.n_sigma, t.passed, t.qber,
-                             t.coincidence_rate_hz)
-        self.summary.bell_test(t.link_id, ns, t.passed, t.s_mean, t.s_sigma, t.n_sigma, t.qber)
+                             t.coincidence_rate_hz, t.n_undefined_runs)
+        self.summary.bell_test(t.link_id, ns, t.passed, t.s_mean, t.s_sigma, t.n_sigma, t.qber,
+                               t.n_undefined_runs)
 
     def _on_bell_tests(self, msg: BellTestArray) -> None:
         self._seen(msg.header.stamp)

@@ -154,9 +154,12 @@ class SceneRecorder:
 
     # ------------------------------------------------------------------ Bell tests
     def bell_test(self, unix_ns: int, link_id: str, s_mean: float, s_sigma: float,
-                  n_sigma: float, passed: bool, qber: float, coincidence_rate_hz: float) -> bool:
-        """One link's Bell test; returns False (and logs nothing) for a repeat of a test already
-        logged at the same sim time (``/bell_tests`` repeats every link's latest test, and the
+                  n_sigma: float, passed: bool, qber: float, coincidence_rate_hz: float,
+                  n_undefined_runs: int = 0) -> bool:
+        """One link's Bell test (a test with undefined runs has no S: a gap in the S plot, not
+        the mean of its defined runs); returns False (and logs nothing) for a repeat of a test
+        already logged at the same sim time (``/bell_tests`` repeats every link's latest test,
+        and the
         per-link topics overlap it). The link's verdict follows its newest test."""
         ns = int(unix_ns)
         seen = self._tests_seen.setdefault(link_id, collections.OrderedDict())
@@ -173,6 +176,8 @@ class SceneRecorder:
             plots.log_plot_styles(self.rec, link_id, n_sigma)
             self._styled.add(link_id)
         self.set_time(unix_ns)
+        if n_undefined_runs:
+            s_mean = s_sigma = float("nan")
         plots.log_bell_test(self.rec, link_id, s_mean, s_sigma, n_sigma, qber,
                             coincidence_rate_hz)
         if ns != self._reference_ns:

@@ -6,8 +6,9 @@ The recorder feeds every Bell test and every shadow it records into a :class:`Ru
 :func:`format_summary` of it when the graph ends.
 
 Per link: tests run and passed, the longest passing stretch (consecutive tests in sim-time
-order, with its first and last test's sim time), the best ``S_mean - n_sigma s_sigma`` and
-when, the mean QBER over the tests that have one. Per scenario: the largest Bell-shadow area at
+order, with its first and last test's sim time), the best ``S_mean - n_sigma s_sigma`` of
+the tests with every run defined and when, the mean QBER over the tests that have one.
+Per scenario: the largest Bell-shadow area at
 one instant (summed over the satellites' shadows of that instant) and when.
 """
 
@@ -34,12 +35,15 @@ class RunSummary:
         self._areas: dict[str, dict[int, float]] = {}   # scenario -> sim ns -> area m^2
 
     def bell_test(self, link_id: str, unix_ns: int, passed: bool, s_mean: float,
-                  s_sigma: float, n_sigma: float, qber: float) -> bool:
-        """One test; False (not counted) for a repeat of the link's test at that sim time."""
+                  s_sigma: float, n_sigma: float, qber: float, n_undefined_runs: int = 0) -> bool:
+        """One test; False (not counted) for a repeat of the link's test at that sim time. A
+        test with undefined runs has no ``S - n sigma`` (its defined runs' mean is not the
+        test's)."""
         link = self._links.setdefault(link_id, _Link())
         if int(unix_ns) in link.tests:
             return False
-        margin = float(s_mean) - float(n_sigma) * float(s_sigma)
+        margin = (float(s_mean) - float(n_sigma) * float(s_sigma) if not n_undefined_runs
+                  else math.nan)
         link.tests[int(unix_ns)] = (bool(passed), margin if math.isfinite(margin) else None,
                                     float(qber) if math.isfinite(qber) else None)
         return True
