@@ -59,5 +59,8 @@ link_emulator:
   swap_probability: 0.9
   test_period_s: 10.0       # a Bell test (n_runs windows) every 10 sim s per link; 0: continuous
 
+recorder:
+  rrd_path: out/link_graph.rrd
+
 launch:
-  nodes: [ephemeris, link_emulator, coincidence, bell_test]
+  nodes: [ephemeris, link_emulator, coincidence, bell_test, shadow, rerun_recorder]

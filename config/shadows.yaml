@@ -6,7 +6,7 @@ seed: 20261212
 
 time:
   start_utc: "2026-06-21T00:00:00Z"
-  time_scale: 1.0          # sim s per wall s; a 1 deg snapshot of 10 shadows takes ~0.3-0.5 s
+  time_scale: 5.0          # sim s per wall s; a 1 deg snapshot of 10 shadows takes ~0.3-0.5 s
   duration_s: 600.0
   clock_rate_hz: 20.0
 
@@ -55,8 +55,10 @@ shadow:
   qber_max: 0.11
   qcs_n_min: 30.0
   qcs_target_s: 1.0e-9
-  workers: 2               # processes per snapshot (same shadows for any number); this graph
-                           # runs two nodes, so the shadow node may use both cores
+  workers: 2               # processes per snapshot (same shadows for any number)
+
+recorder:
+  rrd_path: out/shadows.rrd
 
 launch:
-  nodes: [ephemeris, shadow]
+  nodes: [ephemeris, link_emulator, bell_test, shadow, rerun_recorder]

@@ -42,6 +42,25 @@ def test_shipped_configs_load():
         assert len(model.constellation) >= 1 and len(model.registry) == 3
 
 
+GRAPH = ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"]
+
+
+def test_every_shipped_config_runs_the_whole_graph_ends_and_records():
+    """`make run CONFIG=config/X.yaml` starts every node of the graph, stops after its sim
+    duration and saves a recording of its own (test_default_run.py runs the default one)."""
+    rrds = set()
+    for name in sorted(os.listdir(os.path.join(REPO, "config"))):
+        path = os.path.join(REPO, "config", name)
+        if not name.endswith(".yaml") or name.endswith("_stations.yaml"):
+            continue
+        cfg = load_config(path)
+        assert set(GRAPH) <= set(cfg["launch"]["nodes"]), name
+        assert cfg["time"]["duration_s"] > 0 and cfg["time"]["time_scale"] >= 1.0, name
+        assert cfg["recorder"]["mode"] in ("auto", "save"), name
+        rrds.add(cfg["recorder"]["rrd_path"])
+    assert len(rrds) == 5      # one recording per config, none overwrites another's
+
+
 def test_defaults_fill_every_key(tmp_path):
     cfg = load_config(write(tmp_path, BASE, "ok.yaml"))
     assert cfg["hardware"]["source_rate_hz"] == 1e7

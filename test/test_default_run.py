@@ -14,6 +14,8 @@ import sys
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: config/default.yaml's time.start_utc, 2026-06-21T00:00:00Z, ns since the Unix epoch.
+START_NS = 1782000000 * 10**9
 #: What the default run's recording may weigh (the issue's bound), bytes.
 MAX_RRD_BYTES = 5_000_000
 
@@ -42,6 +44,10 @@ def test_the_default_run_is_compact_and_its_summary_is_its_recording(tmp_path):
     summary = json.loads(summary_json.read_text())
     from rerun.chunk import RrdReader
     store = RrdReader(str(rrd)).store().stream().collect()
+    # the recording starts with sim time: the clock waits for every node to read the state
+    sat = store.reader(index="sim_time", contents="/world/satellites").to_arrow_table()
+    first_ns = min(sat.column("sim_time").cast("int64").to_pylist())
+    assert first_ns - START_NS <= 1_000_000_000, (first_ns - START_NS) / 1e9
     assert len(summary["links"]) == 5
     for lid, got in summary["links"].items():
         lower = rows(store, f"/plots/s/{lid}/lower")

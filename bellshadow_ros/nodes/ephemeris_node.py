@@ -114,7 +114,7 @@ class EphemerisNode(Node):
         if self.clock is not None:
             return True
         self._follow_shard_readers(0.1)
-        present = {f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces()}
+        present = self._state_readers()
         readers = sum(self.count_subscribers(self.resolve_topic_name(topic_link_geometry(s)))
                       for s in self.geometry_pubs)
         matched = sum(pub.get_subscription_count() for pub, *_ in self.geometry_pubs.values())
@@ -123,6 +123,19 @@ class EphemerisNode(Node):
             self.clock = SimClock(self.model.start_unix_ns, self.params.cfg["time"]["time_scale"])
             self._log_start(how)
         return ready
+
+    def _state_readers(self) -> set:
+        """Fully qualified names of the nodes subscribed to the ephemerides or to a link
+        geometry topic: every node of the graph reads one of them, and a node counts as
+        present for the start gate only once it does (a node seen in the graph before its
+        subscriptions exist, such as the recorder opening its sinks, would lose the first sim
+        seconds)."""
+        topics = [common.TOPIC_EPHEMERIS] + [topic_link_geometry(s) for s in self.geometry_pubs]
+        out = set()
+        for topic in topics:
+            for info in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic)):
+                out.add(f"{info.node_namespace.rstrip('/')}/{info.node_name}")
+        return out
 
     def _follow_shard_readers(self, every_s: float) -> None:
         """A publisher for each per-shard geometry topic (``links/geometry/shard<k>of<N>``) the

@@ -55,7 +55,8 @@ class Publications:
 
 class StartGate:
     """When the clock owner may start sim time: once every node it expects (``expected``:
-    fully qualified names, the config's ``launch.nodes`` but itself) is in the graph and the
+    fully qualified names, the config's ``launch.nodes`` but itself) is present (the clock
+    owner passes the nodes subscribed to the state it publishes) and the
     readers of its link geometry have been matched and unchanged for ``stable_s`` wall
     seconds (discovery of the others is not instant: sim time that runs before they listen is
     lost to them), or after ``limit_s`` (``short_limit_s`` when it expects nobody).
