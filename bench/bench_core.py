@@ -5,10 +5,15 @@
 Prints
 (a) click level, one single-downlink link at R = 1e7 pairs/s (satellite end
     sat_detector_efficiency = 0.5 -> 5e6 clicks/s; ground end at 45 deg elevation),
-    emission through coincidence tables, as a real-time factor on one core;
+    emission through coincidence tables, as a real-time factor on one core: window by
+    window with one generator (streams.stream_windows + coincidence.window_coincidences),
+    and batched with one generator per window as the graph has them
+    (clicks.simulate_windows + coincidence.windows_coincidences, generators included);
 (b) count level in cell-runs per second (one cell-run = one grid point's
     one-run table and its S), for a whole-Earth 1 deg snapshot and for
-    all-visible batches at fixed coincidences per run;
+    all-visible batches at fixed coincidences per run (tables.sample_budget_tables +
+    bell.chsh), and the shadows' Monte Carlo path (pair tables, per-run geometry,
+    bell.bell_test) at ~300 coincidences per run;
 (c) peak traced memory (tracemalloc) of a streamed pass at click level for
     two pass lengths (1 min and 10 min by default, pair rate --pass-rate-hz,
     default 1e6), showing it does not grow with the pass length.
@@ -48,28 +53,51 @@ def slant_range_m(elevation_rad, altitude_m=500e3):
                                                  + altitude_m ** 2 + 2 * re * altitude_m)
 
 
-def bench_click(seconds, t_acq_s):
+def bench_click(seconds, t_acq_s, repeats=3):
     hw = Hardware()
     st = bell.Settings.chsh()
     el = np.radians(45.0)
     b = scenarios.single_downlink(slant_range_m(el), np.pi / 2 - el, hw)
     lt = float(light_time_s(slant_range_m(el)))
-    rng = np.random.default_rng(1)
     n_win = int(round(seconds / t_acq_s))
     link = clicks.LinkState(float(b.eta_a), float(b.eta_b), 0.0, lt, 0.0, 1.5e-5)
-    t0 = time.perf_counter()
-    n_clicks = n_coinc = 0
-    for w in streams.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
-                                   float(b.noise_a_hz), float(b.noise_b_hz)):
-        c = coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s)
-        n_clicks += w.a.times_ps.size + w.b.times_ps.size
-        n_coinc += int(c.table.sum())
-    dt = time.perf_counter() - t0
+    dt = np.inf
+    for _ in range(repeats):
+        rng = np.random.default_rng(1)
+        t0 = time.perf_counter()
+        n_clicks = n_coinc = 0
+        for w in streams.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
+                                       float(b.noise_a_hz), float(b.noise_b_hz)):
+            c = coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s)
+            n_clicks += w.a.times_ps.size + w.b.times_ps.size
+            n_coinc += int(c.table.sum())
+        dt = min(dt, time.perf_counter() - t0)
     print(f"(a) click level, R = 1e7/s, eta_a = {float(b.eta_a):.2f}, "
           f"eta_b = {float(b.eta_b):.4f}, "
-          f"t_acq = {t_acq_s * 1e3:g} ms: {seconds:g} s simulated in {dt:.3f} s -> "
-          f"real-time factor {seconds / dt:.1f}x  ({n_clicks / seconds / 1e6:.2f} M clicks/s, "
-          f"{n_coinc / seconds:.3g} coincidences/s)")
+          f"t_acq = {t_acq_s * 1e3:g} ms, window by window: {seconds:g} s simulated in "
+          f"{dt:.3f} s -> real-time factor {seconds / dt:.1f}x  "
+          f"({n_clicks / seconds / 1e6:.2f} M clicks/s, {n_coinc / seconds:.3g} coincidences/s)")
+    # batched: one generator per window (as the graph's window_rng), ~2e5 clicks per batch
+    per_batch = max(1, int(2e5 // (n_clicks / n_win)))
+    dt_b = np.inf
+    for _ in range(repeats):
+        root = np.random.default_rng(1)
+        t0 = time.perf_counter()
+        n_coinc_b = 0
+        for k0 in range(0, n_win, per_batch):
+            k1 = min(n_win, k0 + per_batch)
+            gens = root.spawn(k1 - k0)
+            ws = clicks.simulate_windows(gens, [link] * (k1 - k0), t_acq_s, st,
+                                         hw.source_rate_hz, float(b.noise_a_hz),
+                                         float(b.noise_b_hz), [k * t_acq_s for k in range(k0, k1)])
+            for c in coincidence.windows_coincidences(gens, ws, st, hw.coincidence_window_s):
+                n_coinc_b += int(c.table.sum())
+        dt_b = min(dt_b, time.perf_counter() - t0)
+    target = "  (target >= 5x)" if t_acq_s <= 1e-3 else ""
+    print(f"(a) click level, t_acq = {t_acq_s * 1e3:g} ms, batched ({per_batch} windows per "
+          f"call, one generator per window): real-time factor {seconds / dt_b:.1f}x{target}, "
+          f"{dt / dt_b:.2f} x window by window  ({n_coinc_b / seconds:.3g} coincidences/s)")
+    return seconds / dt, seconds / dt_b
 
 
 def bench_counts(repeats=3):
@@ -104,8 +132,23 @@ def bench_counts(repeats=3):
             tab = tables.sample_budget_tables(rng, b, t_acq, n_runs, st)
             s, d = bell.chsh(tab, st)
             best = min(best, time.perf_counter() - t0)
-        print(f"(b) count level, {label}: {g * n_runs / best / 1e6:.2f} M cell-runs/s "
-              f"({g} points x {n_runs} runs in {best:.3f} s)")
+        target = "  (target >= 2 M)" if label.endswith("~300 coincidences/run") else ""
+        print(f"(b) count level, {label}: {g * n_runs / best / 1e6:.2f} M cell-runs/s"
+              f"{target} ({g} points x {n_runs} runs in {best:.3f} s)")
+    # the shadows' Monte Carlo path (montecarlo._test): pair tables, geometry moving over
+    # the runs (eta_b +-1 % across them), Bell test
+    g = 20000
+    eta_b = np.full((g, 1), 300.0 / (1e7 * 0.5 * 1e-3)) * np.linspace(0.99, 1.01, n_runs)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        tab = tables.sample_tables(rng, 0.5, eta_b, 100.0, 1100.0, 1e-3, n_runs, st,
+                                   per_run=True, pairs=True)
+        bell.bell_test(tab, st, 1.0, 1e-3, pairs=True)
+        best = min(best, time.perf_counter() - t0)
+    print(f"(b) count level, Monte Carlo path (pair tables, per-run geometry, bell_test), "
+          f"~300 coincidences/run: {g * n_runs / best / 1e6:.2f} M cell-runs/s "
+          f"({g} points x {n_runs} runs in {best:.3f} s)")
 
 
 def bench_memory(minutes_list, t_acq_s, rate_hz):

@@ -206,3 +206,75 @@ def test_a_32_bit_generator_gives_the_same_law():
     for g, m in zip(GROUPS, lam):
         full[..., g] = m[..., None]
     _check_law(x, full)
+
+
+def test_two_word_bitslice_split_is_multinomial():
+    """Bit-sliced splits of totals up to 128 items (masks of two words): every total is
+    conserved and each part of ``n`` items split 4 ways is Binomial(n, 1/4), parts
+    negatively correlated as a multinomial's (cov = -n / 16)."""
+    rng = np.random.default_rng(18)
+    n = np.full(40000, 100, dtype=np.uint64)
+    parts = sampler._bitslice_split(rng, n, 2).astype(float)
+    assert parts.shape == (4, 40000)
+    np.testing.assert_array_equal(parts.sum(axis=0), 100.0)
+    m, v = 100 / 4, 100 * 3 / 16
+    assert np.abs(parts.mean(axis=1) - m).max() < 5 * np.sqrt(v / n.size)
+    assert np.abs(parts.var(axis=1) / v - 1).max() < 6 * np.sqrt(2 / n.size)
+    cov = np.cov(parts)[0, 1:]
+    assert np.abs(cov + 100 / 16).max() < 6 * v * np.sqrt(2 / n.size)
+    tot = rng.integers(0, 129, 5000).astype(np.uint64)
+    s = sampler._bitslice_split(rng, tot, 3)
+    np.testing.assert_array_equal(s.sum(axis=0), tot.astype(np.int64))
+    frac = s.sum(axis=1) / tot.sum()
+    assert np.abs(frac - 1 / 8).max() < 5 * np.sqrt(1 / 8 * 7 / 8 / tot.sum())
+    # mostly one-word totals and a few wider ones (split on their own): the same law
+    tot = rng.poisson(40.0, 40000).astype(np.uint64)
+    wide = tot > 64
+    assert 0 < wide.sum() < tot.size / 8
+    s = sampler._bitslice_split(rng, tot, 2).astype(float)
+    np.testing.assert_array_equal(s.sum(axis=0), tot.astype(float))
+    for sel in (wide, ~wide):
+        n_sel = tot[sel].astype(float)
+        z = (s[:, sel] - n_sel / 4) / np.sqrt(n_sel * 3 / 16)
+        assert np.abs(z.mean(axis=1)).max() < 5 / np.sqrt(sel.sum())
+        assert np.abs(z.var(axis=1) - 1).max() < 6 * np.sqrt(2 / sel.sum())
+
+
+@pytest.mark.parametrize("lam_lo, lam_hi", [(5.0, 9.0), (60.0, 90.0)])
+def test_per_run_totals_where_run_blocks_would_be_large(lam_lo, lam_hi):
+    """Run blocks whose group total would pass _BLOCK_TOTAL_MAX draw each run's group total
+    (and split it into the cells) instead: each cell Poisson with its mean, independently,
+    in blocks of 16 + 8 + 4 + 2 runs, with a slowly moving geometry too."""
+    rng = np.random.default_rng(19)
+    assert 8 * 16 * lam_lo > sampler._BLOCK_TOTAL_MAX and lam_hi < sampler._DIRECT_MIN_MEAN
+    n_points, n_runs = 600, 30
+    drift = 1.0 + 1e-3 * np.arange(n_runs)[None, :] / n_runs
+    lam = [np.full((n_points, 1), lam_hi) * drift, np.full((n_points, 1), lam_lo) * drift]
+    x = sampler.sample_cells(rng, lam, GROUPS, 16)
+    full = np.empty((n_points, n_runs, 16))
+    for g, m in zip(GROUPS, lam):
+        full[..., g] = m[..., None]
+    _check_law(x, full)
+    for g, m in zip(GROUPS, (lam_hi, lam_lo)):
+        assert _chi2_pvalue(x[:, 0, g[0]], m) > 1e-4
+        assert _chi2_pvalue(x[:, :16, g].sum(axis=(1, 2)), 8 * 16 * m * (1 + 1e-3 * 7.5 / 30)) \
+            > 1e-4
+
+
+def test_integer_chsh_equals_the_matrix_product():
+    """bell.chsh / bell_test on integer tables (exact int64 sums, in cache-sized blocks) give
+    exactly what the float matrix product gives on the same tables as floats."""
+    from bellshadow_ros.core.physics import bell
+    rng = np.random.default_rng(20)
+    for st in (Settings.chsh(), Settings.qkd()):
+        eta_b = np.linspace(1e-4, 0.05, 7000).reshape(100, 70)
+        tab = tables.sample_tables(rng, 0.5, eta_b, 100.0, 2e3, 1e-3, 30, st)
+        s_int, d_int = bell.chsh(tab, st)
+        s_flt, d_flt = bell.chsh(tab.astype(float), st)
+        np.testing.assert_array_equal(s_int, s_flt)
+        np.testing.assert_array_equal(d_int, d_flt)
+        assert (~d_int).any() and d_int.any()
+        a = bell.bell_test(tab, st, 1.0, 1e-3)
+        b = bell.bell_test(bell.pair_counts(tab, st).astype(float), st, 1.0, 1e-3, pairs=True)
+        for f in ("s", "s_mean", "s_sigma", "coincidences_per_run", "n_undefined"):
+            np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)

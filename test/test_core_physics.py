@@ -484,3 +484,61 @@ def test_coincidence_finder_near_the_int64_limits_and_on_copied_windows():
     bad = copied._replace(a=copied.a._replace(setting=np.full(copied.a.setting.size, 7, np.uint8)))
     with pytest.raises(ValueError):
         coincidence.window_coincidences(np.random.default_rng(1), bad, st)
+
+
+def _same_clicks(w, v):
+    for e, f in ((w.a, v.a), (w.b, v.b)):
+        for x, y in zip(e, f):
+            assert x.dtype == y.dtype and np.array_equal(x, y)
+    assert (w.t_start_s, w.t_acq_s, w.link) == (v.t_start_s, v.t_acq_s, v.link)
+
+
+@pytest.mark.parametrize("settings", [Settings.chsh(), Settings.qkd()])
+def test_batched_windows_equal_window_by_window(settings, monkeypatch):
+    """clicks.simulate_windows and coincidence.windows_coincidences give, window by window,
+    exactly simulate_window and window_coincidences with each window's own generator: the
+    same clicks, tables, singles and indices, and the same draws (the generators end in the
+    same state) -- with noise, moving light times, multi-clicks, empty windows, and the rare
+    Bernoulli gaps that end before the last trial (forced here by a short first draw)."""
+    links = [clicks.LinkState(0.5, 0.04, 0.0, 3.3e-3, 0.0, 1.5e-5),
+             clicks.LinkState(0.3, 0.2, 1e-3, 2e-3, -2e-5, 1e-5, 1e5, 1e4),
+             clicks.LinkState(0.0, 0.1), clicks.LinkState(1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+             clicks.LinkState(0.9, 0.9, noise_a_hz=0.0, noise_b_hz=0.0, visibility=0.7),
+             clicks.LinkState(0.0, 0.0, noise_a_hz=0.0, noise_b_hz=0.0)] * 2
+    starts = [2.5 + 1e-3 * k for k in range(len(links))]
+
+    def check(rate, tau):
+        gens = [np.random.default_rng([4, k]) for k in range(len(links))]
+        ws = clicks.simulate_windows(gens, links, 1e-3, settings, rate, 100.0, 1100.0, starts,
+                                     visibility=0.95, rotation_rad=0.02)
+        cs = coincidence.windows_coincidences(gens, ws, settings, tau)
+        for k, (w, c) in enumerate(zip(ws, cs)):
+            g = np.random.default_rng([4, k])
+            lk = links[k]
+            v = clicks.simulate_window(
+                g, lk.eta_a, lk.eta_b, 1e-3, settings, rate,
+                100.0 if lk.noise_a_hz is None else lk.noise_a_hz,
+                1100.0 if lk.noise_b_hz is None else lk.noise_b_hz, starts[k], lk.light_time_a_s,
+                lk.light_time_b_s, lk.light_time_rate_a, lk.light_time_rate_b,
+                visibility=0.95 if lk.visibility is None else lk.visibility, rotation_rad=0.02)
+            _same_clicks(w, v)
+            d = coincidence.window_coincidences(g, v, settings, tau)
+            for f in d._fields:
+                x, y = getattr(c, f), getattr(d, f)
+                assert x.dtype == y.dtype and np.array_equal(x, y), f
+            assert g.random() == gens[k].random()
+
+    for rate, tau in ((1e7, 1e-9), (1e8, 3e-9), (0.0, 1e-9)):
+        check(rate, tau)
+    assert clicks.simulate_windows([], [], 1e-3) == []
+    empty = [clicks.LinkState(0.0, 0.0, noise_a_hz=0.0, noise_b_hz=0.0)] * 3
+    gens = [np.random.default_rng(k) for k in range(3)]
+    ws = clicks.simulate_windows(gens, empty, 1e-3, settings)
+    assert all(w.a.times_ps.size == w.b.times_ps.size == 0 for w in ws)
+    assert all(c.table.sum() == 0 for c in coincidence.windows_coincidences(gens, ws, settings))
+    # a first draw of 16 gaps only: most windows draw on, in both paths alike
+    import math
+    import types
+    monkeypatch.setattr(clicks, "math", types.SimpleNamespace(
+        sqrt=lambda x: -x / 6.0, log1p=math.log1p, isfinite=math.isfinite))
+    check(1e7, 1e-9)

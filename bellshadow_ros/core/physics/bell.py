@@ -222,23 +222,70 @@ def chsh(tables, settings):
 def _chsh_and_total(t, settings, pairs):
     """S (NaN where undefined) and the coincidence total of tables ``t`` (..., cells), (...).
 
-    One matrix product (:func:`_chsh_matrix`) gives per CHSH setting pair ``same - diff``
-    and ``same + diff``, and the table's total; in float32 while every such sum is exact
-    there (all counts < 2**20, so sums of up to 16 cells < 2**24).  Tables stored cell-major
-    (as :func:`counts.sample_tables` returns them) are read in place.
+    Integer tables: per CHSH setting pair ``same - diff`` and ``same + diff`` as exact int64
+    row sums (:func:`_chsh_cells`), in column blocks that stay in cache; other tables: one
+    matrix product with :func:`_chsh_matrix`.  Tables stored cell-major (as
+    :func:`tables.sample_tables` returns them) are read in place.
     """
     rows, fold = _cell_rows(t)
-    m = _chsh_matrix(settings, pairs)
-    # the product as (9, N): every statistic below is a contiguous row
-    if np.issubdtype(rows.dtype, np.integer) and (not rows.size or rows.max() < 1 << 20):
-        x = (m.T.astype(np.float32) @ rows.astype(np.float32)).astype(float)
-    else:
-        x = m.T @ rows.astype(float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e = x[:4] / x[4:8]  # 0 / 0 = NaN where a setting pair is empty
-    s = e[0] + e[1] - e[2] + e[3]  # in this order, whatever the BLAS
-    s *= settings.chsh_sign
-    return fold(s), fold(x[8])
+    if not np.issubdtype(rows.dtype, np.integer):
+        x = _chsh_matrix(settings, pairs).T @ rows.astype(float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = x[:4] / x[4:8]  # 0 / 0 = NaN where a setting pair is empty
+        s = e[0] + e[1] - e[2] + e[3]  # in this order, whatever the BLAS
+        s *= settings.chsh_sign
+        return fold(s), fold(x[8])
+    same_cells, diff_cells = _chsh_cells(settings, pairs)
+    n = rows.shape[1]
+    s, total = np.empty(n), np.empty(n, dtype=np.int64)
+    e = np.empty((4, min(n, _CHSH_BLOCK_COLUMNS)))
+    for c0 in range(0, n, _CHSH_BLOCK_COLUMNS):
+        r = rows[:, c0:c0 + _CHSH_BLOCK_COLUMNS]
+        w = r.shape[1]
+        for k in range(4):
+            same = _row_sum(r, same_cells[k])
+            diff = _row_sum(r, diff_cells[k])
+            num = np.subtract(same, diff)
+            same += diff
+            with np.errstate(invalid="ignore", divide="ignore"):
+                np.divide(num, same, out=e[k, :w])  # 0 / 0 = NaN where a setting pair is empty
+        out = s[c0:c0 + w]
+        np.add(e[0, :w], e[1, :w], out=out)  # e0 + e1 - e2 + e3, in this order
+        out -= e[2, :w]
+        out += e[3, :w]
+        out *= settings.chsh_sign
+        np.sum(r, axis=0, dtype=np.int64, out=total[c0:c0 + w])
+    return fold(s), fold(total.astype(float))
+
+
+def _row_sum(r, cells):
+    """Sum of rows ``cells`` of ``r`` as a fresh int64 array."""
+    out = r[cells[0]].astype(np.int64)
+    for c in cells[1:]:
+        out += r[c]
+    return out
+
+
+_CHSH_BLOCK_COLUMNS = 1 << 14
+"""Tables per block of :func:`_chsh_and_total` (a block's work arrays stay in cache)."""
+
+
+@lru_cache(maxsize=64)
+def _chsh_cells(settings, pairs=False):
+    """Flat cell indices of the equal- and opposite-outcome counts of the CHSH setting pairs
+    (a1 b1), (a1 b2), (a2 b1), (a2 b2): ``(same, diff)``, each 4 tuples (see
+    :func:`_chsh_matrix`)."""
+    (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
+    same, diff = [], []
+    for i, j in ((a1, b1), (a1, b2), (a2, b1), (a2, b2)):
+        base = i * settings.n_b + j
+        if pairs:
+            same.append((2 * base,))
+            diff.append((2 * base + 1,))
+        else:
+            same.append((4 * base, 4 * base + 3))
+            diff.append((4 * base + 1, 4 * base + 2))
+    return tuple(same), tuple(diff)
 
 
 def _cell_rows(t):

@@ -27,6 +27,10 @@ Time tags are int64 picoseconds of detection time.  A photon emitted at
 is dL/dt / c).  Noise clicks are uniform in the window's detection
 interval.  :func:`light_time_offset_ps` inverts this for the coincidence
 finder.
+
+:func:`simulate_windows` simulates several windows at once (one generator per window), each
+exactly as :func:`simulate_window` would: the per-window cost of many small array calls is
+paid once per batch.
 """
 
 from __future__ import annotations
@@ -135,7 +139,8 @@ def _finish_ps(x, t0_ps, light_time_s, jitter_s, rng):
     bits are those of the constant plus the integer): the result is a view of ``x``'s buffer,
     no new array.  ``x`` without jitter is sorted, so its ends bound it.
     """
-    x += light_time_s * PS_PER_S
+    if light_time_s:
+        x += light_time_s * PS_PER_S
     if jitter_s > 0:
         z = rng.standard_normal(x.size)
         z *= jitter_s * PS_PER_S
@@ -307,7 +312,7 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
     t_start, rot = float(t_start_s), float(rotation_rad)
     for name, x in (("light_time_rate_a", ra), ("light_time_rate_b", rb), ("t_start_s", t_start),
                     ("rotation_rad", rot)):
-        if not np.isfinite(x):
+        if not math.isfinite(x):
             raise ValueError(f"{name} must be finite")
     if abs(ra) >= 1 or abs(rb) >= 1:
         raise ValueError("light_time_rate_a/b must be in (-1, 1)")
@@ -400,3 +405,288 @@ def light_time_offset_ps(times_ps, t_start_s, light_time_s, light_time_rate=0.0)
     off += lt_ps
     np.rint(off, out=off)
     return off.astype(np.int64)
+
+
+def _segment_ids(lengths):
+    """Segment index of every element of consecutive segments of ``lengths``: intp."""
+    return np.repeat(np.arange(lengths.size), lengths)
+
+
+def _dyadic_bytes(raw, probs):
+    """Settings (uint8) and uniform outcomes +1/-1 (int8) from one random byte per click, as
+    :func:`_settings_outcomes` makes them (dyadic ``probs`` only)."""
+    bits, lut, _ = _setting_sampler(probs if type(probs) is tuple else tuple(probs))
+    if bits == 0:
+        s = np.zeros(raw.size, dtype=np.uint8)
+    else:
+        s = raw & np.uint8((1 << bits) - 1)
+        if lut is not None:
+            s = lut[s]
+    o = raw.view(np.int8) >> np.int8(7)
+    o |= np.int8(1)
+    return s, o
+
+
+def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, noise_a_hz=0.0,
+                     noise_b_hz=0.0, t_starts_s=None, jitter_a_s=0.0, jitter_b_s=0.0,
+                     visibility=1.0, rotation_rad=0.0):
+    """:func:`simulate_window` for several windows at once: a list of :class:`Window`.
+
+    Window ``k`` is exactly ``simulate_window(rngs[k], ...)`` for ``links[k]`` (a
+    :class:`LinkState`; its ``noise_*_hz`` / ``visibility``, when not None, override the
+    defaults given here, as in :func:`.streams.stream_windows`) starting at ``t_starts_s[k]``
+    (default ``k t_acq_s``): same draws from each window's own generator, same clicks.  The
+    windows' arithmetic is done on all of them together, so a window costs much less than a
+    call of :func:`simulate_window` (with jitter, or settings probabilities that are not
+    dyadic, the windows are simulated one by one).  The windows' arrays are views of arrays
+    shared by the batch.
+    """
+    settings = Settings.chsh() if settings is None else settings
+    n_w = len(links)
+    if t_starts_s is None:
+        t_starts_s = [k * float(t_acq_s) for k in range(n_w)]
+    if len(rngs) != n_w or len(t_starts_s) != n_w:
+        raise ValueError("rngs, links and t_starts_s must have one entry per window")
+    links = [st if isinstance(st, LinkState) else LinkState(*st) for st in links]
+    args = [(st.eta_a, st.eta_b, t_acq_s, settings, source_rate_hz,
+             noise_a_hz if st.noise_a_hz is None else st.noise_a_hz,
+             noise_b_hz if st.noise_b_hz is None else st.noise_b_hz, t0, st.light_time_a_s,
+             st.light_time_b_s, st.light_time_rate_a, st.light_time_rate_b, jitter_a_s,
+             jitter_b_s, visibility if st.visibility is None else st.visibility, rotation_rad)
+            for st, t0 in zip(links, t_starts_s)]
+    dyadic = (_setting_sampler(tuple(settings.probs_a))[0] is not None
+              and _setting_sampler(tuple(settings.probs_b))[0] is not None)
+    if (not n_w or float(jitter_a_s) or float(jitter_b_s) or not dyadic
+            or any(not isinstance(g, np.random.Generator) for g in rngs)):
+        return [simulate_window(g, *a) for g, a in zip(rngs, args)]
+    rot = float(rotation_rad)
+    if not math.isfinite(rot):
+        raise ValueError("rotation_rad must be finite")
+
+    # --- per window: the scalars of simulate_window and the draws of end A ---
+    par = []
+    n_a = np.empty(n_w, dtype=np.int64)
+    for k, (g, a) in enumerate(zip(rngs, args)):
+        ea = _check_scalar("eta_a", a[0], 1.0)
+        eb = _check_scalar("eta_b", a[1], 1.0)
+        t_acq = _check_scalar("t_acq_s", a[2])
+        r = _check_scalar("source_rate_hz", a[4])
+        na = _check_scalar("noise_a_hz", a[5])
+        nb = _check_scalar("noise_b_hz", a[6])
+        lta = _check_scalar("light_time_a_s", a[8])
+        ltb = _check_scalar("light_time_b_s", a[9])
+        v0 = _check_scalar("visibility", a[14], 1.0)
+        ra, rb, t_start = float(a[10]), float(a[11]), float(a[7])
+        for name, x in (("light_time_rate_a", ra), ("light_time_rate_b", rb),
+                        ("t_start_s", t_start)):
+            if not math.isfinite(x):
+                raise ValueError(f"{name} must be finite")
+        if abs(ra) >= 1 or abs(rb) >= 1:
+            raise ValueError("light_time_rate_a/b must be in (-1, 1)")
+        rate_both = r * ea * eb
+        total_a = rate_both + r * ea * (1.0 - eb) + na * (1.0 + ra)
+        n_a[k] = int(g.poisson(total_a * t_acq))
+        par.append((ea, eb, t_acq, r, na, nb, lta, ltb, v0, ra, rb, t_start,
+                    int(round(a[7] * PS_PER_S)), rate_both / total_a if total_a > 0 else 0.0,
+                    r * (1.0 - ea) * eb + nb * (1.0 + rb)))
+    t_acq_w = np.array([p[2] for p in par])
+    p_both = np.array([p[13] for p in par])
+    live = n_a > 0
+    len_c = np.where(live, n_a + 1, 0)
+    end_c = np.cumsum(len_c)
+    start_c = end_c - len_c
+    # geometric gaps (see _bernoulli_positions) where 0 < p < 1
+    gapped = live & (p_both > 0.0) & (p_both < 1.0)
+    len_g = np.zeros(n_w, dtype=np.int64)
+    for k in np.flatnonzero(gapped):  # the same m as _bernoulli_positions, in Python floats
+        mean = int(n_a[k]) * par[k][13]
+        len_g[k] = int(mean + 6.0 * math.sqrt(mean) + 16)
+    end_g = np.cumsum(len_g)
+    start_g = end_g - len_g
+    from .coincidence import _scratch  # reusable work arrays (coincidence imports this module)
+    u = _scratch(("batch", "u"), int(end_c[-1]), float)
+    u = np.empty(int(end_c[-1])) if u is None else u
+    gap = _scratch(("batch", "gap"), int(end_g[-1]), float)
+    gap = np.empty(int(end_g[-1])) if gap is None else gap
+    for k, g in enumerate(rngs):
+        if len_c[k]:
+            g.random(out=u[start_c[k]:end_c[k]])
+            if len_g[k]:
+                g.random(out=gap[start_g[k]:end_g[k]])
+    np.subtract(1.0, u, out=u)
+    np.log(u, out=u)
+    # per window, on its own (the same rounding as simulate_window): partial sums, end A's
+    # detection times in ps (_finish_ps without jitter)
+    end_a = np.cumsum(n_a)
+    x = np.empty(int(end_a[-1]))
+    times_a = x.view(np.int64)
+    c_last = np.zeros(n_w)
+    for k in np.flatnonzero(live):
+        seg = u[start_c[k]:end_c[k]]
+        seg.cumsum(out=seg)
+        c_last[k] = cl = seg[-1]
+        p = par[k]
+        xs = x[end_a[k] - n_a[k]:end_a[k]]
+        np.multiply(seg[:-1], (1.0 + p[9]) * PS_PER_S * p[2] / cl, out=xs)
+        if p[6]:
+            xs += p[6] * PS_PER_S
+        if xs[-1] < 2.0 ** 50 and xs[0] > -2.0 ** 50:
+            xs += _ROUND_MAGIC
+            xs.view(np.int64)[:] -= _ROUND_MAGIC_BITS - p[12]
+        else:
+            np.rint(xs, out=xs)
+            times_a[end_a[k] - n_a[k]:end_a[k]] = xs.astype(np.int64) + p[12]
+    # successes of the Bernoulli trials: positions (1-based) below n, per window
+    pos_lists = [None] * n_w
+    if gap.size:
+        gw = _segment_ids(len_g)
+        np.subtract(1.0, gap, out=gap)
+        np.log(gap, out=gap)
+        inv_log_q = np.zeros(n_w)
+        for k in np.flatnonzero(gapped):
+            inv_log_q[k] = 1.0 / math.log1p(-par[k][13])
+        gap *= inv_log_q[gw]
+        np.minimum(gap, n_a[gw].astype(float), out=gap)
+        gi = gap.astype(np.int64)
+        gi.cumsum(out=gi)
+        before = np.concatenate(([0], gi[end_g[:-1] - 1]))
+        gi -= np.repeat(np.where(len_g > 0, before, 0), len_g)  # integer: exact per window
+        gi += np.arange(1, gi.size + 1) - np.repeat(start_g, len_g)
+        short = np.flatnonzero(gapped & (gi[np.maximum(end_g - 1, 0)] < n_a))
+        for k in short:  # rare: draw on until past the last trial, as _bernoulli_positions
+            pos = gi[start_g[k]:end_g[k]].copy()
+            n, m, g = int(n_a[k]), int(len_g[k]), rngs[k]
+            steps = _arange1(m)
+            while pos[-1] < n:
+                more = g.random(m)
+                np.subtract(1.0, more, out=more)
+                np.log(more, out=more)
+                more *= inv_log_q[k]
+                np.minimum(more, n, out=more)
+                more = more.astype(np.int64)
+                more.cumsum(out=more)
+                more += steps
+                more += pos[-1]
+                pos = np.concatenate((pos, more))
+            pos_lists[k] = pos
+        keep = gi <= n_a[gw]
+        if short.size:
+            keep[np.isin(gw, short)] = False
+    both_parts, n_p = [], np.zeros(n_w, dtype=np.int64)
+    if gap.size:
+        kept = np.flatnonzero(keep)
+        n_p[:] = np.bincount(gw[kept], minlength=n_w)
+        both_parts.append((gw[kept], gi[kept] - 1))
+    for k in range(n_w):
+        if pos_lists[k] is not None:
+            pos = pos_lists[k]
+            pos = pos[:pos.searchsorted(n_a[k], side="right")] - 1
+            n_p[k] = pos.size
+            both_parts.append((np.full(pos.size, k), pos))
+        elif live[k] and p_both[k] >= 1.0:
+            n_p[k] = n_a[k]
+            both_parts.append((np.full(n_a[k], k), np.arange(n_a[k])))
+    if len(both_parts) == 1:
+        bw, bpos = both_parts[0]
+    elif both_parts:
+        bw = np.concatenate([b[0] for b in both_parts])
+        bpos = np.concatenate([b[1] for b in both_parts])
+        order = np.lexsort((bpos, bw))
+        bw, bpos = bw[order], bpos[order]
+    else:
+        bw = bpos = np.empty(0, dtype=np.int64)
+    both = bpos + (np.cumsum(n_a) - n_a)[bw]      # into the windows' A clicks, concatenated
+    both_u = bpos + start_c[bw]                     # into u
+
+    # --- per window: settings of A, the draws of end B ---
+    raw_a = np.empty(int(end_a[-1]), dtype=np.uint8)
+    n_x = np.empty(n_w, dtype=np.int64)
+    ux_parts, raw_b_parts, same_parts = [], [], []
+    for k, g in enumerate(rngs):
+        na_k = int(n_a[k])
+        raw_a[end_a[k] - na_k:end_a[k]] = random_words(g, (na_k + 7) // 8).view(np.uint8)[:na_k]
+        n_x[k] = nx = int(g.poisson(par[k][14] * par[k][2]))
+        if nx:
+            ux_parts.append(g.random(nx + 1))
+        nbk = int(n_p[k]) + nx
+        raw_b_parts.append(random_words(g, (nbk + 7) // 8).view(np.uint8)[:nbk])
+        if n_p[k]:
+            same_parts.append(g.random(int(n_p[k])))
+    set_a, out_a = _dyadic_bytes(raw_a, settings.probs_a)
+
+    # --- the pairs' emission times (s) ---
+    t_p = u[both_u]
+    with np.errstate(divide="ignore"):
+        t_p *= (t_acq_w / c_last)[bw]
+    t0_ps = np.array([p[12] for p in par], dtype=np.int64)
+
+    # --- end B: extra clicks merged with the partners, window by window ---
+    n_b = n_p + n_x
+    end_b = np.cumsum(n_b)
+    start_b = end_b - n_b
+    end_p = np.cumsum(n_p)
+    start_p = end_p - n_p
+    partner = np.ones(int(end_b[-1]), dtype=bool)
+    t_b = np.empty(partner.size)
+    if ux_parts:
+        ux = np.concatenate(ux_parts)
+        np.subtract(1.0, ux, out=ux)
+        np.log(ux, out=ux)
+        i0 = 0
+        x_idx = []
+        for k in np.flatnonzero(n_x):
+            nx = int(n_x[k])
+            seg = ux[i0:i0 + nx + 1]
+            seg.cumsum(out=seg)
+            tx = seg[:-1]
+            tx *= par[k][2] / seg[-1]
+            pos_x = t_p[start_p[k]:end_p[k]].searchsorted(tx, side="left")
+            pos_x += _arange1(nx)
+            pos_x += start_b[k] - 1
+            x_idx.append((pos_x, tx))
+            i0 += nx + 1
+        px = np.concatenate([p for p, _ in x_idx])
+        partner[px] = False
+        t_b[px] = np.concatenate([t for _, t in x_idx])
+    t_b[partner] = t_p
+    set_b, out_b = _dyadic_bytes(np.concatenate(raw_b_parts) if raw_b_parts else
+                                 np.empty(0, dtype=np.uint8), settings.probs_b)
+    if bw.size:
+        v0s = [p[8] for p in par]
+        if all(v == v0s[0] for v in v0s):
+            p_same = _p_same(settings, v0s[0], rot)[set_a[both], set_b[partner]]
+        else:
+            tabs = np.stack([_p_same(settings, v, rot) for v in v0s])
+            p_same = tabs[bw, set_a[both], set_b[partner]]
+        same = np.concatenate(same_parts) < p_same
+        oa_p = out_a[both]
+        out_b[partner] = np.where(same, oa_p, -oa_p)
+    wb = _segment_ids(n_b)
+    fb = np.array([(1.0 + p[10]) * PS_PER_S for p in par])
+    times_b = _finish_batch(t_b * fb[wb], np.array([p[7] * PS_PER_S for p in par]), wb, t0_ps)
+
+    out = []
+    for k in range(n_w):
+        p = par[k]
+        sa, sb = slice(end_a[k] - n_a[k], end_a[k]), slice(start_b[k], end_b[k])
+        out.append(Window(p[11], p[2], _sim_end(times_a[sa], set_a[sa], out_a[sa], settings.n_a),
+                          _sim_end(times_b[sb], set_b[sb], out_b[sb], settings.n_b),
+                          LinkState(p[0], p[1], p[6], p[7], p[9], p[10], p[4], p[5], p[8])))
+    return out
+
+
+def _finish_batch(x, light_ps, seg, t0_ps):
+    """:func:`_finish_ps` (no jitter) of the windows' times ``x`` (float ps, overwritten),
+    ``seg`` the window of each element, ``light_ps`` / ``t0_ps`` per window: int64."""
+    if light_ps.any():
+        x += light_ps[seg]
+    if not x.size or np.abs(x).max() < 2.0 ** 50:
+        x += _ROUND_MAGIC
+        out = x.view(np.int64)
+        out -= _ROUND_MAGIC_BITS
+    else:
+        np.rint(x, out=x)
+        out = x.astype(np.int64)
+    if t0_ps.any():
+        out += t0_ps[seg]
+    return out

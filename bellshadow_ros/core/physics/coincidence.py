@@ -15,6 +15,9 @@ per end sorted int64 time tags (ps), setting indices, outcomes +1/-1.
    pairing is one-to-one.
 4. Count: table ``(nA, nB, 2, 2)`` indexed ``[i, j, oa, ob]`` with outcome
    index 0 for +1 and 1 for -1; singles per end ``(n_settings, 2)``.
+
+:func:`windows_coincidences` searches several windows of :mod:`.clicks` at once, each
+exactly as :func:`window_coincidences` would (each window's own generator).
 """
 
 from __future__ import annotations
@@ -319,3 +322,228 @@ def window_coincidences(rng, window: Window, settings, coincidence_window_s=1e-9
                               (window.b, lk.light_time_b_s, lk.light_time_rate_b)))
     return find_coincidences(rng, *window.a, *window.b, coincidence_window_s, settings.n_a,
                              settings.n_b, off_a, off_b)
+
+
+
+class _SegmentOf:
+    """``_SegmentOf(ends)[idx]``: the segment (window) of each element index ``idx`` of
+    consecutive segments ending at ``ends``."""
+
+    def __init__(self, ends):
+        self.ends = ends
+
+    def __getitem__(self, idx):
+        return np.searchsorted(self.ends, idx, side="right")
+
+
+def _segment_counts(code, n_cells, starts, lengths):
+    """Counts of each code value ``< n_cells`` in each segment: int64 (segments, n_cells)."""
+    out = np.zeros((lengths.size, n_cells), dtype=np.int64)
+    for k in np.flatnonzero(lengths):
+        out[k] = _cell_counts(code[starts[k]:starts[k] + lengths[k]], n_cells)
+    return out
+
+
+def _window_ends_fast(windows, settings):
+    """True when every window holds clicks of :func:`clicks.simulate_window` valid for
+    ``settings`` (the fast path of :func:`window_coincidences`)."""
+    return all(type(w.a) is _SIM_END and type(w.b) is _SIM_END and w.a.n_settings is not None
+               and w.b.n_settings is not None and w.a.n_settings <= settings.n_a
+               and w.b.n_settings <= settings.n_b for w in windows)
+
+
+def _corrected_end(windows, end, sizes):
+    """Light-time corrected times (int64) of end ``end`` ("a" or "b") of all windows,
+    concatenated, each as :func:`window_coincidences` corrects it; None if a window's
+    per-click correction reorders its clicks.  ``sizes``: the windows' click counts."""
+    times = np.concatenate([getattr(w, end).times_ps for w in windows],
+                           out=_scratch(("batch", end), int(np.sum(sizes))))
+    lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
+    rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
+    flat = [int(round(x * PS_PER_S)) for x in lt]
+    ends = np.cumsum(sizes)
+    if not any(rate):
+        for k, off in enumerate(flat):
+            if off and sizes[k]:
+                times[ends[k] - sizes[k]:ends[k]] -= off
+        return times
+    # light_time_offset_ps of every click, with its window's numbers
+    seg = np.repeat(np.arange(len(windows)), sizes)
+    per_click = np.array([bool(r) for r in rate])[seg]
+    t0_ps = np.array([int(round(w.t_start_s * PS_PER_S)) for w in windows], dtype=np.int64)
+    lt_ps = np.array([x * PS_PER_S for x in lt])
+    rt = np.array(rate, dtype=float)
+    off = (times - t0_ps[seg]).astype(float)
+    off -= lt_ps[seg]
+    off *= rt[seg]
+    off /= 1.0 + rt[seg]
+    off += lt_ps[seg]
+    np.rint(off, out=off)
+    off = off.astype(np.int64)
+    times -= np.where(per_click, off, np.array(flat, dtype=np.int64)[seg])
+    if times.size > 1:
+        d = times[1:] < times[:-1]
+        d &= seg[1:] == seg[:-1]
+        if d.any():
+            return None
+    return times
+
+
+def windows_coincidences(rngs, windows, settings, coincidence_window_s=1e-9):
+    """:func:`window_coincidences` for several windows at once: a list of :class:`Coincidences`.
+
+    Result ``k`` is exactly ``window_coincidences(rngs[k], windows[k], settings,
+    coincidence_window_s)`` (the same draws from each window's generator).  The windows are
+    searched together, shifted apart on one time axis by more than the coincidence window;
+    windows not made by :mod:`.clicks` (or whose light-time correction reorders clicks) are
+    searched one by one.
+    """
+    n_w = len(windows)
+    if len(rngs) != n_w:
+        raise ValueError("rngs and windows must have one entry per window")
+    tau = float(coincidence_window_s)
+    if not np.isfinite(tau) or tau < 0:
+        raise ValueError("coincidence_window_s must be a finite number >= 0")
+    tau_ps = int(round(tau * PS_PER_S))
+    na, nb = int(settings.n_a), int(settings.n_b)
+
+    def one_by_one():
+        return [window_coincidences(g, w, settings, tau) for g, w in zip(rngs, windows)]
+
+    if not n_w or not _window_ends_fast(windows, settings) \
+            or any(not isinstance(g, np.random.Generator) for g in rngs):
+        return one_by_one()
+    len_a = np.array([w.a.times_ps.size for w in windows], dtype=np.int64)
+    len_b = np.array([w.b.times_ps.size for w in windows], dtype=np.int64)
+    end_a = np.cumsum(len_a)
+    start_a0 = end_a - len_a
+    wa = _SegmentOf(end_a)  # the window of an A click index (indexing with an index array)
+    wb = np.repeat(np.arange(n_w), len_b)
+    ta = _corrected_end(windows, "a", len_a)
+    tb = _corrected_end(windows, "b", len_b)
+    if ta is None or tb is None:
+        return one_by_one()
+    # shift the windows apart: window k + 1 starts 2 tau + 2 ps after window k ends
+    lo = np.full(n_w, np.iinfo(np.int64).max)
+    hi = np.full(n_w, np.iinfo(np.int64).min)
+    for t, lens in ((ta, len_a), (tb, len_b)):
+        ends = np.cumsum(lens)
+        has = lens > 0
+        first = np.where(has, t[np.minimum(ends - lens, t.size - 1)] if t.size else 0, lo)
+        last = np.where(has, t[np.maximum(ends - 1, 0)] if t.size else 0, hi)
+        np.minimum(lo, first, out=lo)
+        np.maximum(hi, last, out=hi)
+    empty = lo > hi
+    lo[empty], hi[empty] = 0, 0
+    if lo.min() < -_PAD_LIMIT // 4 or hi.max() > _PAD_LIMIT // 4:
+        return one_by_one()
+    span = hi - lo + 2 * tau_ps + 2
+    shift = np.cumsum(span) - span - lo
+    if int(shift.max()) + int(hi.max()) > _PAD_LIMIT // 2 or \
+            int(shift.min()) + int(lo.min()) < -_PAD_LIMIT // 2:
+        return one_by_one()
+    for k in np.flatnonzero(shift[:n_w] != 0):
+        ta[start_a0[k]:end_a[k]] += shift[k]
+    tb += shift[wb]
+    sa = np.concatenate([w.a.setting for w in windows])
+    oa = np.concatenate([w.a.outcome for w in windows])
+    sb = np.concatenate([w.b.setting for w in windows])
+    ob = np.concatenate([w.b.outcome for w in windows])
+    da = np.subtract(ta[1:], ta[:-1], out=_scratch(("batch d", "a"), ta.size - 1))
+    db = np.subtract(tb[1:], tb[:-1], out=_scratch(("batch d", "b"), tb.size - 1))
+
+    # multi-click clusters of both ends, and their outcome draws window by window (A, then B)
+    code_a = _codes(sa, oa, na)
+    later_a = (da <= tau_ps).nonzero()[0] + 1 if ta.size >= 2 else _NO_INDEX
+    later_b = (db <= tau_ps).nonzero()[0] + 1 if tb.size >= 2 else _NO_INDEX
+    if later_a.size:
+        new_run = np.empty(later_a.size, dtype=bool)
+        new_run[0] = True
+        np.not_equal(later_a[1:], later_a[:-1] + 1, out=new_run[1:])
+        firsts = later_a[new_run] - 1
+        cluster = np.cumsum(new_run) - 1
+        first_a = firsts[cluster]
+        n_cl_a = np.bincount(wa[firsts], minlength=n_w)
+    else:
+        n_cl_a = np.zeros(n_w, dtype=np.int64)
+    if later_b.size:
+        cl = later_b - np.arange(1, later_b.size + 1)
+        if cl.size > 1:
+            cl = cl[np.concatenate(([True], cl[1:] != cl[:-1]))]
+        n_cl_b = np.bincount(wb[later_b[np.concatenate(
+            ([True], later_b[1:] != later_b[:-1] + 1))]], minlength=n_w)
+    else:
+        n_cl_b = np.zeros(n_w, dtype=np.int64)
+    new_a, new_b = [], []
+    for k, g in enumerate(rngs):
+        if n_cl_a[k]:
+            new_a.append(_random_outcomes(g, int(n_cl_a[k])))
+        if n_cl_b[k]:
+            new_b.append(_random_outcomes(g, int(n_cl_b[k])))
+    if later_a.size:
+        new = np.concatenate(new_a)
+        cf = code_a[firsts]
+        cf &= ~1 if cf.dtype != np.uint8 else np.uint8(0xFE)
+        cf |= new < 0
+        code_a[firsts] = cf
+        code_a[later_a] = cf[cluster]
+    merged_b = np.ones(tb.size, dtype=bool)
+    if later_b.size:
+        merged_b[later_b] = False
+        tb, sb, ob, wb = tb[merged_b], sb[merged_b], ob[merged_b], wb[merged_b]
+        ob[cl] = np.concatenate(new_b)
+    code_b = _codes(sb, ob, nb)
+
+    # one-to-one pairing on the shared axis (as _core)
+    ia = ib = hit = _NO_INDEX
+    if ta.size and tb.size:
+        h = tau_ps // 2
+        tp = _scratch(("batch p", "a"), ta.size + 2)
+        if tp is None:
+            tp = np.empty(ta.size + 2, dtype=np.int64)
+        tp[0] = min(int(ta[0]), int(tb[0])) - h - 1
+        tp[-1] = max(int(ta[-1]), int(tb[-1])) + h + 1
+        tp[1:-1] = ta
+        if later_a.size:
+            tp[later_a + 1] = ta[first_a]
+        # each window's B clicks searched in its own A clicks (and their two neighbours)
+        j = np.empty(tb.size, dtype=np.int64)
+        b0 = 0
+        for b1, a0, a1 in zip(np.cumsum(np.bincount(wb, minlength=n_w)).tolist(),
+                              start_a0.tolist(), (end_a + 2).tolist()):
+            if b1 > b0:
+                np.add(tp[a0:a1].searchsorted(tb[b0:b1]), a0, out=j[b0:b1])
+            b0 = b1
+        jm = j - 1
+        dl = tb - tp[jm]
+        dr = tp[j] - tb
+        closer_right = dr < dl
+        np.minimum(dl, dr, out=dl)
+        ib = (dl <= h).nonzero()[0]
+        hit = jm[ib]
+        hit += closer_right[ib]
+        hit -= 1
+        ia = hit - later_a.searchsorted(hit, side="right") if later_a.size else hit
+    w_hit = wb[ib]
+    flat = np.multiply(code_a[hit], 2 * nb, dtype=np.int64)
+    flat += code_b[ib]
+    flat += w_hit * (na * nb * 4)
+    tables = np.bincount(flat, minlength=n_w * na * nb * 4).reshape(n_w, na, 2, nb, 2)
+    tables = np.ascontiguousarray(tables.transpose(0, 1, 3, 2, 4))
+    singles_a = _segment_counts(code_a, 2 * na, start_a0, len_a).reshape(-1)
+    if later_a.size:
+        singles_a -= np.bincount(wa[later_a] * (2 * na) + code_a[later_a],
+                                 minlength=n_w * 2 * na)
+    singles_b = np.bincount(wb * (2 * nb) + code_b, minlength=n_w * 2 * nb)
+    singles_a = singles_a.reshape(n_w, na, 2)
+    singles_b = singles_b.reshape(n_w, nb, 2)
+    # indices into each window's merged clicks
+    merged_len_a = len_a - (np.bincount(wa[later_a], minlength=n_w) if later_a.size else 0)
+    start_a = np.cumsum(merged_len_a) - merged_len_a
+    merged_len_b = np.bincount(wb, minlength=n_w)
+    start_b = np.cumsum(merged_len_b) - merged_len_b
+    cut = np.searchsorted(w_hit, np.arange(n_w + 1))
+    ia = ia - start_a[w_hit]
+    ib = ib - start_b[w_hit]
+    return [Coincidences(tables[k], singles_a[k], singles_b[k], ia[cut[k]:cut[k + 1]],
+                         ib[cut[k]:cut[k + 1]]) for k in range(n_w)]

@@ -1,13 +1,16 @@
 """The exact Poisson sampler behind the count level (docs/physics.md §7).
 
-Cells of equal mean (:func:`equal_mean_groups`) share one Poisson total per block of runs,
-split into the cells by fair coin flips (popcounts of random words, bit-sliced for totals
-<= 64): Poisson splitting makes every part an independent Poisson of its share of the mean,
-so every cell of every run is Poisson with its mean, independently of the others, at a
-fraction of the cost of one draw per cell.  :func:`sample_cells` is the entry point.
+Cells of equal mean (:func:`equal_mean_groups`) share one Poisson total per block of runs
+(per run where a block's total would exceed :data:`_BLOCK_TOTAL_MAX`), split into the cells
+by fair coin flips (popcounts of random words, bit-sliced for totals <= 128): Poisson
+splitting makes every part an independent Poisson of its share of the mean, so every cell of
+every run is Poisson with its mean, independently of the others, at a fraction of the cost
+of one draw per cell.  :func:`sample_cells` is the entry point.
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -18,64 +21,107 @@ _POPCOUNT_MAX_N = 512
 """Largest ``n`` split by popcount of random words (8 words); larger ``n`` use ``rng.binomial``."""
 
 
+_LOW_BITS = np.concatenate((np.left_shift(np.uint64(1), np.arange(64, dtype=np.uint64))
+                             - np.uint64(1), [np.uint64(~np.uint64(0))]))
+_LOW_BITS.setflags(write=False)
+"""``_LOW_BITS[b]``: a uint64 with its ``b`` low bits set (0 <= b <= 64)."""
+
+
 def _binomial_half(rng, n):
     """Binomial(n, 1/2) for a uint64 array ``n``: the popcount of ``n`` random bits, exactly.
 
-    Word ``k`` of 64 raw bits is masked to ``min(n - 64 k, 64)`` bits; ``n`` above
-    :data:`_POPCOUNT_MAX_N` (rare by construction) is drawn by ``rng.binomial``.
-    Returns uint64 of ``n``'s shape.
+    Words every element fills completely are summed unmasked; the rest are masked to each
+    element's remaining bits (:data:`_LOW_BITS`).  ``n`` above :data:`_POPCOUNT_MAX_N` (rare by
+    construction) is drawn by ``rng.binomial``.  Returns uint64 of ``n``'s shape.
     """
-    flat = n.reshape(-1)
-    one = np.uint64(1)
-    n_max = int(flat.max(initial=0))
+    flat = n.reshape(-1).view(np.int64)
+    if not flat.size:
+        return np.zeros(n.shape, dtype=np.uint64)
+    n_max = int(flat.max())
     if n_max <= 64:
         bits = random_words(rng, flat.size)
-        bits &= np.left_shift(one, flat) - one  # 1 << 64 == 0: all ones
+        bits &= _LOW_BITS[flat]
         return np.bitwise_count(bits).astype(np.uint64).reshape(n.shape)
-    out = np.empty(flat.size, dtype=np.uint64)
-    huge = flat > _POPCOUNT_MAX_N
-    rest = flat
+    huge = None
     if n_max > _POPCOUNT_MAX_N:
-        out[huge] = rng.binomial(flat[huge].astype(np.int64), 0.5)
-        rest = np.where(huge, np.uint64(0), flat)
-        n_max = int(rest.max(initial=0))
-    # words every element fills completely need no mask
-    full = int(rest[~huge].min(initial=n_max)) // 64 if n_max else 0
-    cnt = np.zeros(flat.size, dtype=np.uint64)
-    if full:
-        cnt += np.bitwise_count(random_words(rng, (full, flat.size))).sum(
-            axis=0, dtype=np.uint64)
+        huge = np.flatnonzero(flat > _POPCOUNT_MAX_N)
+        big_n = flat[huge]
+        flat = flat.copy()
+        flat[huge] = 0
+        n_max = int(flat.max())
+        n_min = 0
+    else:
+        n_min = int(flat.min())
+    full = n_min >> 6  # words every element fills: no mask
     n_words = -(-n_max // 64) - full
+    cnt = np.zeros(flat.size, dtype=np.int64)
+    if full:
+        np.sum(np.bitwise_count(random_words(rng, (full, flat.size))), axis=0, out=cnt)
     if n_words:
         bits = random_words(rng, (n_words, flat.size))
-        valid = rest.astype(np.int64)[None, :] - 64 * (full + np.arange(n_words))[:, None]
-        np.maximum(valid, 0, out=valid)
-        np.minimum(valid, 64, out=valid)
-        bits &= np.left_shift(one, valid.view(np.uint64)) - one
-        cnt += np.bitwise_count(bits).sum(axis=0, dtype=np.uint64)
-    np.copyto(out, cnt, where=~huge)
-    return out.reshape(n.shape)
+        bits &= np.take(_masks(n_words), flat - 64 * full if full else flat, axis=1)
+        cnt += np.bitwise_count(bits).sum(axis=0, dtype=np.int64)
+    if huge is not None:
+        cnt[huge] = rng.binomial(big_n, 0.5)
+    return cnt.view(np.uint64).reshape(n.shape)
+
+
+@lru_cache(maxsize=None)
+def _masks(n_words):
+    """uint64 (n_words, 64 n_words + 1): column ``n`` is the mask of ``n`` items, the ``n``
+    low bits of ``n_words`` words (read-only)."""
+    left = np.arange(64 * n_words + 1)[None, :] - 64 * np.arange(n_words)[:, None]
+    m = _LOW_BITS[np.clip(left, 0, 64)]
+    m.setflags(write=False)
+    return m
 
 
 def _bitslice_split(rng, n, depth):
-    """Split ``n`` (P,) uint64 items, all ``<= 64``, into ``2**depth`` parts uniformly: int64
-    (2**depth, P).  Item ``i`` of a point is bit ``i`` of a mask; each level draws one random
-    word per point and sends every item left or right by its bit (disjoint bits, independent)."""
-    p_n = n.size
-    one = np.uint64(1)
-    buf = np.empty((2 << depth, p_n), dtype=np.uint64)
+    """Split ``n`` (P,) uint64 items, all ``<= 64 * _SLICE_WORDS``, into ``2**depth`` parts
+    uniformly: int64 (2**depth, P).
+
+    Item ``i`` of a point is bit ``i`` of a mask of ``ceil(max(n) / 64)`` words; level ``l``
+    draws one random word per mask word and point, and sends every item of every part left
+    or right by its bit of that word (the parts' items are disjoint bits, so every item's
+    bits are independent fair coins)."""
+    flat = n.view(np.int64)
+    n_words = max(1, -(-int(flat.max(initial=0)) // 64))
+    if n_words > 1:
+        # a few points need the last word: split the rest with one word less, then those
+        wide = np.flatnonzero(flat > 64 * (n_words - 1))
+        if wide.size * 8 < flat.size:
+            out = _bitslice_words(rng, np.minimum(flat, 64 * (n_words - 1)), depth, n_words - 1)
+            out[:, wide] = _bitslice_split(rng, n[wide], depth)
+            return out
+    return _bitslice_words(rng, flat, depth, n_words)
+
+
+def _bitslice_words(rng, flat, depth, n_words):
+    """:func:`_bitslice_split` of int64 counts ``flat`` (all ``<= 64 n_words``) with masks of
+    ``n_words`` words."""
+    p_n = flat.size
+    buf = np.empty(((2 << depth) - 1, n_words, p_n), dtype=np.uint64)
     cur = buf[:1]
-    np.subtract(np.left_shift(one, n), one, out=cur[0])  # n == 64: 1 << 64 == 0, all ones
+    np.take(_masks(n_words), flat, axis=1, out=cur[0])
     free = buf[1:]
+    words = random_words(rng, (depth, n_words, p_n))
     for level in range(depth):
         k = 1 << level
         nxt, free = free[: 2 * k], free[2 * k:]
-        np.bitwise_and(cur, random_words(rng, p_n), out=nxt[:k])
+        np.bitwise_and(cur, words[level], out=nxt[:k])
         np.bitwise_xor(cur, nxt[:k], out=nxt[k:])
         cur = nxt
-    out = np.empty(cur.shape, dtype=np.int64)
-    np.bitwise_count(cur, out=out)
+    out = np.empty((1 << depth, p_n), dtype=np.int64)
+    np.bitwise_count(cur[:, 0], out=out)
+    for w in range(1, n_words):
+        out += np.bitwise_count(cur[:, w])
     return out
+
+
+_SLICE_WORDS = 2
+"""Largest mask of :func:`_bitslice_split` in words: totals up to ``64 * _SLICE_WORDS`` are
+split bit-sliced, larger ones halved first."""
+_SLICE_MAX_N = 64 * _SLICE_WORDS
 
 
 def _split_equal(rng, total, depth):
@@ -83,15 +129,16 @@ def _split_equal(rng, total, depth):
 
     The parts of a Poisson total so split are independent Poisson, each of a ``2**-depth``
     share of its mean (Poisson splitting).  Parts are halved (:func:`_binomial_half`) while
-    some exceed 64, then split bit-sliced (:func:`_bitslice_split`); points are grouped by
-    the number of halvings their total needs, so small totals are not halved for large ones.
+    some exceed :data:`_SLICE_MAX_N`, then split bit-sliced (:func:`_bitslice_split`); points
+    are grouped by the number of halvings their total needs, so small totals are not halved
+    for large ones.
     """
     if depth == 0:
         return total.view(np.int64)[None, :].copy()
     n_max = int(total.max(initial=0))
-    if n_max <= 64:
+    if n_max <= _SLICE_MAX_N:
         return _bitslice_split(rng, total, depth)
-    levels = np.ceil(np.log2(np.maximum(total, 1) / 64.0)).clip(0, depth).astype(np.int8)
+    levels = np.ceil(np.log2(np.maximum(total, 1) / _SLICE_MAX_N)).clip(0, depth).astype(np.int8)
     kinds = np.unique(levels)
     if kinds.size == 1:
         return _halve_then_slice(rng, total, depth)
@@ -103,9 +150,10 @@ def _split_equal(rng, total, depth):
 
 
 def _halve_then_slice(rng, total, depth):
-    """:func:`_split_equal` for points of similar totals: halve all while any exceeds 64."""
+    """:func:`_split_equal` for points of similar totals: halve all while any exceeds
+    :data:`_SLICE_MAX_N`."""
     arr = total[None, :]
-    while depth and int(arr.max(initial=0)) > 64:
+    while depth and int(arr.max(initial=0)) > _SLICE_MAX_N:
         left = _binomial_half(rng, arr)
         arr = np.concatenate((left, arr - left), axis=0)
         depth -= 1
@@ -129,12 +177,17 @@ _CELLS_PER_CHUNK = 1 << 20
 """Table entries (points x runs x cells) drawn at once: bounds the work arrays (~8 MB)."""
 
 
-_DIRECT_MIN_MEAN = 64.0
+_DIRECT_MIN_MEAN = 96.0
 """Cells whose common block mean exceeds this are drawn one Poisson each, not split."""
 
 _SPREAD_MAX_EVENTS = 4.0
 """Largest mean number of run-to-run excess events of a group block placed one by one;
 points above it draw each run's group total on its own."""
+
+_BLOCK_TOTAL_MAX = 256.0
+"""Points whose run block would hold more than this many counts (of one group) draw each
+run's group total instead: above it a Poisson draw per run costs less than the coin flips
+the block needs to tell its runs apart."""
 
 
 def equal_mean_groups(settings, rotation_rad=0.0, pairs=False):
@@ -236,10 +289,16 @@ def _sample_blocks(rng, lam, a, b):
     base = lam.min(axis=1)
     excess = lam - base[:, None]
     spread = excess.sum(axis=1) * size
-    direct = spread > _SPREAD_MAX_EVENTS  # means changing fast over the block: run by run
-    big = (base > _DIRECT_MIN_MEAN) & ~direct  # large means: one Poisson draw per leaf
+    moving = spread > _SPREAD_MAX_EVENTS  # means changing fast over the block: run by run
+    big = (base > _DIRECT_MIN_MEAN) & ~moving  # large means: one Poisson draw per leaf
     if big.all():
         return rng.poisson(base, size=(size, nb, v_n))
+    # a block total costs b more coin flips per item than each run's own total: for large
+    # block totals a Poisson draw per run is cheaper
+    direct = moving | ((base * (size << b) > _BLOCK_TOTAL_MAX) & ~big) if b else moving
+    if direct.all():
+        per_run = np.ascontiguousarray(lam.T).reshape(-1) * size  # (run, block) order
+        return _split_equal(rng, rng.poisson(per_run).view(np.uint64), a).reshape(size, nb, v_n)
     rest = np.where(direct | big, 0.0, base) if (direct.any() or big.any()) else base
     tot = rng.poisson(rest * (1 << (a + b))).view(np.uint64)
     leaves = _split_equal(rng, tot, a + b).reshape(size, nb, v_n)
