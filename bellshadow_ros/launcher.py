@@ -292,9 +292,9 @@ def view_hint(viewer: str, paths: list) -> str:
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         return f"Open {'it' if len(paths) == 1 else 'them'} with: {viewer} {files}"
     return (f"No display here: serve {'it' if len(paths) == 1 else 'them'} with\n"
-            f"  {viewer} --serve-web --bind 127.0.0.1 {files}\n"
+            f"    {viewer} --serve-web --bind 127.0.0.1 {files}\n"
             "and open http://127.0.0.1:9090 in a browser on this machine, or from another "
-            "one through\n  ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
+            "one through\n    ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
 
 
 def recordings_report(runs, started: float) -> tuple[str, bool]:

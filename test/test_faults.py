@@ -407,3 +407,17 @@ def test_sigterm_stops_every_node_without_a_traceback(tmp_path, launched):
     from rerun.chunk import RrdReader
     assert rrd_has_footer(rrd)
     assert sim_times(RrdReader(rrd).store().stream().collect(), "/world/satellites")
+
+
+def test_the_report_says_how_to_view_a_recording_without_a_display(tmp_path, monkeypatch):
+    rrd = tmp_path / "a.rrd"
+    rrd.write_bytes(b"RRF2" + b"x" * 100 + b"RRF2FOOT\x01\x00\x00\x00")
+    runs = [NodeRun("rerun_recorder", 1, 1, 0.0, {}, str(rrd), returncode=0)]
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    text, _ = recordings_report(runs, started=0.0)
+    assert f"--serve-web --bind 127.0.0.1 {rrd}" in text and "ssh -L 9090:127.0.0.1:9090" in text
+    assert "Open it with" not in text
+    monkeypatch.setenv("DISPLAY", ":0")
+    text, _ = recordings_report(runs, started=0.0)
+    assert text.splitlines()[-1].endswith(f"rerun {rrd}") and "Open it with" in text
