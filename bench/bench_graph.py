@@ -1,10 +1,12 @@
 """Benchmark: real-time factor of the live link graph, every node in its own process.
 
-    python bench/bench_graph.py [--wall-s 20]
+    python bench/bench_graph.py [--wall-s 20] [--click-only]
 
 1. Click mode, one link (satellite overhead New York City, R = 1e7 pairs/s, paper hardware,
    continuous acquisition: every window of sim time is emulated), through
-   link_emulator -> coincidence -> bell_test, for t_acq = 1 ms and 10 ms.
+   link_emulator -> coincidence -> bell_test, for t_acq = 1 ms (one message a window, and
+   link_emulator.click_batch_windows = 20: 20 windows a DetectorClicksBatch /
+   CoincidenceCountsBatch) and 10 ms.
 2. Count mode, the paper's 10-satellite 500 km polar ring with 20 stations, one Bell test
    (n_runs = 30 windows of 1 ms) per link every 10 sim s.
 
@@ -52,7 +54,7 @@ RING_STATIONS = [
     ("sao_paulo", -23.55, -46.63), ("mexico_city", 19.43, -99.13)]
 
 
-def click_config(t_acq_s, time_scale):
+def click_config(t_acq_s, time_scale, batch_windows=1):
     return {
         "seed": 1,
         # the ring passes overhead NYC ~480 s after 00:00; start before zenith
@@ -64,7 +66,8 @@ def click_config(t_acq_s, time_scale):
         "station_defaults": HW_STATIONS,
         "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
         "bell": {"t_acq_s": t_acq_s, "n_runs": 30},
-        "link_emulator": {"click_links": ["ring_00__nyc"], "test_period_s": 0.0},
+        "link_emulator": {"click_links": ["ring_00__nyc"], "test_period_s": 0.0,
+                          "click_batch_windows": batch_windows},
     }
 
 
@@ -140,14 +143,17 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--wall-s", type=float, default=15.0)
+    ap.add_argument("--click-only", action="store_true", help="figure 1 only")
     args = ap.parse_args()
     rclpy.init()
     try:
         nodes = ["link_emulator", "coincidence", "bell_test"]
-        for t_acq, target in ((1e-3, " (target >= 2x)"), (1e-2, "")):
-            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms{target}",
-                    click_config(t_acq, 6.0), nodes, args.wall_s)
-        for scale in (200.0, 300.0):
+        for t_acq, batch, target in ((1e-3, 1, " (target >= 2x)"),
+                                     (1e-3, 20, " (target >= 2x)"), (1e-2, 1, "")):
+            per = f", {batch} windows a message" if batch > 1 else ""
+            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms{per}{target}",
+                    click_config(t_acq, 6.0, batch), nodes, args.wall_s)
+        for scale in (() if args.click_only else (200.0, 300.0)):
             measure(f"count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
                     f"per 10 sim s, ephemeris at {scale:g}x (target >= 200x)",
                     ring_config(scale), ["link_emulator", "bell_test"], args.wall_s)

@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LinkGeometryArray.msg"
   "msg/DetectorClicks.msg"
   "msg/CoincidenceCounts.msg"
+  "msg/DetectorClicksBatch.msg"
+  "msg/CoincidenceCountsBatch.msg"
   "msg/BellTest.msg"
   "msg/BellTestArray.msg"
   "msg/BellShadow.msg"

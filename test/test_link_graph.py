@@ -8,61 +8,14 @@ levels, and every window the graph publishes equals the library's replay of that
 from __future__ import annotations
 
 import numpy as np
-import yaml
-from linkgraph import Library, write_config
-from rosgraph_msgs.msg import Clock
+from linkgraph import LINK, run_pass, write_config
 from rosproc import Inbox, NodeProcess, spin_until
 
 from bellshadow_msgs.msg import BellTest, CoincidenceCounts
 from bellshadow_ros.core.physics.bell import bell_test
-from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
 from bellshadow_ros.nodes.common.convert import time_ns
 from bellshadow_ros.nodes.common.windows import counts_table
-
-LINK = "ring_00__nyc"
-
-
-def run_pass(probe, path, nodes, end_s=470.0, during=None):
-    """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes.
-
-    The default 470 s covers the rise (horizon) and the zenith (about 420 s after start).
-    The config's ``launch.nodes`` names the graph, as a user's would: the ephemeris holds sim
-    time until those nodes listen."""
-    with open(path, encoding="utf-8") as f:
-        cfg = yaml.safe_load(f)
-    cfg.setdefault("launch", {})["nodes"] = ["ephemeris", *nodes]
-    with open(path, "w", encoding="utf-8") as f:
-        yaml.safe_dump(cfg, f)
-    procs = {n: NodeProcess(n, path) for n in nodes}
-    counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
-    tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
-    clock = Inbox(probe, Clock, "/clock", common.CLOCK)
-    try:
-        for n, p in procs.items():
-            assert p.wait_for_output("t_acq", 30.0), p.output()
-        spin_until(probe, lambda: False, 2.0)      # let the nodes come up before sim time starts
-        procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
-        lib = Library(path)
-        end_ns = lib.model.start_unix_ns + int(end_s * 1e9)
-        if during:
-            during(procs, probe, clock, lib)
-        ok = spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
-                        60.0)
-        assert ok, eph.output()[-3000:]
-        spin_until(probe, lambda: False, 1.0)
-        for n, p in procs.items():
-            assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
-        return counts, tests, lib, procs
-    finally:
-        for n, p in procs.items():
-            p.stop()
-            warnings = [x for x in p.output().splitlines() if "WARN" in x or "ERROR" in x]
-            print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
-            out = p.output()
-            if "Error occurred" in out:
-                i = out.index("Error occurred")
-                print(out[max(0, i - 500): i + 2500])
 
 
 def check_verdicts(tests, lib, need_low=True):

@@ -10,6 +10,9 @@ Subscribes
   ground_stations                    shard's satellites)
   links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, every planned link,
                                       from its source only (link_emulator or coincidence)
+  links/<id>/counts_batch            bellshadow_msgs/CoincidenceCountsBatch instead, click-mode
+                                      links when link_emulator.click_batch_windows > 1 (each
+                                      window taken as a CoincidenceCounts would be)
 Publishes
   links/<id>/bell                    bellshadow_msgs/BellTest, per test
   bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
@@ -29,7 +32,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from bellshadow_msgs.msg import BellTest, BellTestArray, CoincidenceCounts
+from bellshadow_msgs.msg import (
+    BellTest,
+    BellTestArray,
+    CoincidenceCounts,
+    CoincidenceCountsBatch,
+)
 
 from ..core.graph.assembly import LinkTestAssembly
 from ..core.graph.inputs import future_problem
@@ -48,7 +56,14 @@ from .common.diagnostics import (
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
-from .common.windows import bell_msg, check_counts, counts_table, settings_of_counts
+from .common.windows import (
+    bell_msg,
+    check_counts,
+    check_counts_batch,
+    counts_batch_windows,
+    counts_table,
+    settings_of_counts,
+)
 
 
 class BellTestNode(Node):
@@ -61,6 +76,7 @@ class BellTestNode(Node):
         self.n_sigma = bell["n_sigma"]
         self.stride = bell["publish_stride_runs"] or self.n_runs
         self.max_entries = bell["max_clicks_per_window"]
+        self.batch_windows = cfg["link_emulator"]["click_batch_windows"]
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> LinkTestAssembly
         self.latest = {}             # link id -> its latest BellTest message
@@ -83,6 +99,12 @@ class BellTestNode(Node):
         self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
                                                     common.STREAM)
+        if spec.mode != MODE_COUNT and self.batch_windows > 1:
+            self.planner.sources.subscribe(
+                CoincidenceCountsBatch, common.topic_counts_batch(lid), "coincidence",
+                lambda m, lid=lid: self._on_counts_batch(lid, m), common.STREAM,
+                self.stats.refuse, "counts")
+            return
         topic = common.topic_counts(lid)
         source = "link_emulator" if spec.mode == MODE_COUNT else "coincidence"
         self.planner.sources.subscribe(CoincidenceCounts, topic, source,
@@ -91,6 +113,7 @@ class BellTestNode(Node):
 
     def _drop_link(self, lid):
         self.planner.sources.unsubscribe(common.topic_counts(lid))
+        self.planner.sources.unsubscribe(common.topic_counts_batch(lid))
         self.destroy_publisher(self.bell_pubs.pop(lid))
         self.links.pop(lid, None)
         self.latest.pop(lid, None)
@@ -105,26 +128,53 @@ class BellTestNode(Node):
                                  "window_end_ns")
         if m.link_id != lid and m.link_id not in self.links:
             why = f"unknown link id {m.link_id!r} (on the topic of {lid!r})"
+        settings = None
         if not why:
-            # the settings of a link's windows repeat: checked once per link and settings
-            fields = (tuple(m.setting_angles_a_deg), tuple(m.setting_angles_b_deg),
-                      tuple(m.chsh_a), tuple(m.chsh_b), tuple(m.key_a), tuple(m.key_b))
-            known = self.settings_seen.get(lid)
-            if known is not None and known[0] == fields:
-                settings = known[1]
-            else:
-                try:
-                    settings = settings_of_counts(m)
-                    self.settings_seen[lid] = fields, settings
-                except ValueError as e:
-                    why = f"settings: {e}"
+            settings, why = self._settings(lid, m)
         if why:
             self.stats.refuse("counts", f"{lid}: {why}")
             return
+        self._add_window(lid, m, counts_table(m), settings)
+
+    @shutdown_safe
+    def _on_counts_batch(self, lid, m):
+        """A CoincidenceCountsBatch: checked as a whole (every window's checks), then each
+        window taken as a CoincidenceCounts would be."""
+        why = check_counts_batch(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
+                                 self.max_entries, self.batch_windows)
+        if not why:
+            why = future_problem(int(m.window_end_ns[-1]), self.get_clock().now().nanoseconds,
+                                 "window_end_ns")
+        settings = None
+        if not why:
+            settings, why = self._settings(lid, m)
+        if why:
+            self.stats.refuse("counts", f"{lid} (batch): {why}")
+            return
+        self.stats.add("counts_batches_received")
+        for w, table in counts_batch_windows(m):
+            self._add_window(lid, w, table, settings)
+
+    def _settings(self, lid, m):
+        """``(Settings, "")`` the message declares, or ``(None, why)``; the settings of a
+        link's windows repeat: checked once per link and settings."""
+        fields = (tuple(m.setting_angles_a_deg), tuple(m.setting_angles_b_deg),
+                  tuple(m.chsh_a), tuple(m.chsh_b), tuple(m.key_a), tuple(m.key_b))
+        known = self.settings_seen.get(lid)
+        if known is not None and known[0] == fields:
+            return known[1], ""
+        try:
+            settings = settings_of_counts(m)
+        except ValueError as e:
+            return None, f"settings: {e}"
+        self.settings_seen[lid] = fields, settings
+        return settings, ""
+
+    def _add_window(self, lid, m, table, settings):
+        """One checked window (a CoincidenceCounts or a batch's :class:`CountsWindow`)."""
         key = (settings.angles_a_deg, settings.angles_b_deg, settings.chsh_a, settings.chsh_b,
                settings.key_a, settings.key_b)
-        added = self.links[lid].add(int(m.window_index), int(m.sequence), key,
-                                    (m, counts_table(m)))
+        added = self.links[lid].add(int(m.window_index), int(m.sequence), key, (m, table))
         if added.refused:
             self.stats.refuse("counts", f"{lid}: {added.refused}")
             return

@@ -5,14 +5,20 @@ hardware_in_the_loop publishes its own end). Both ends of window k are paired by
 :class:`core.graph.pairing.ClickPairing` and coincide with
 :func:`core.graph.window.coincide_window` (multi-click outcomes from the (seed, link, k) generator),
 so every table is reproducible by the library. A table's sequence number is end a's.
+With ``link_emulator.click_batch_windows`` N > 1 the emulated ends arrive as batches of
+consecutive windows and the tables go out in batches (the windows paired by one input message);
+each window is checked, paired and coincided exactly as a per-window message would be.
 
 Subscribes
   constellation/ephemeris,          to know the click-mode links (the shard's satellites)
   ground_stations
   links/<id>/clicks/a, .../b         bellshadow_msgs/DetectorClicks, from the link emulator
                                       (a hardware station's end: from its source_node only)
+  links/<id>/clicks_batch/a, .../b   bellshadow_msgs/DetectorClicksBatch (N > 1), the link
+                                      emulator's ends; hardware ends stay per window
 Publishes
   links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, one per paired window
+  links/<id>/counts_batch            bellshadow_msgs/CoincidenceCountsBatch instead (N > 1)
   /diagnostics                        once a wall second: rates, refused inputs, lost and
                                       unpaired windows, lag behind sim time
 
@@ -27,7 +33,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks
+from bellshadow_msgs.msg import (
+    CoincidenceCounts,
+    CoincidenceCountsBatch,
+    DetectorClicks,
+    DetectorClicksBatch,
+)
 
 from ..core.graph.inputs import future_problem
 from ..core.graph.pairing import ClickPairing
@@ -45,7 +56,14 @@ from .common.diagnostics import (
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
-from .common.windows import check_clicks, clicks_arrays, counts_msg
+from .common.windows import (
+    check_clicks,
+    check_clicks_batch,
+    clicks_arrays,
+    clicks_batch_windows,
+    counts_batch_msg,
+    counts_msg,
+)
 
 MAX_PENDING = 2048   # windows waiting for their other end, per link
 
@@ -58,6 +76,8 @@ class CoincidenceNode(Node):
         self.seed = cfg["seed"]
         self.coincidence_window_s = cfg["bell"]["coincidence_window_s"]
         self.max_clicks = cfg["bell"]["max_clicks_per_window"]
+        self.batch_windows = cfg["link_emulator"]["click_batch_windows"]
+        self._rows = {}              # link id -> paired windows not yet sent (batches)
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> (LinkSpec, Settings, ClickPairing)
         self.pubs = {}
@@ -75,9 +95,19 @@ class CoincidenceNode(Node):
             return
         lid = spec.link_id
         self.links[lid] = (spec, settings, ClickPairing(MAX_PENDING))
-        self.pubs[lid] = self.create_publisher(CoincidenceCounts, common.topic_counts(lid),
-                                               common.STREAM)
+        batched = self.batch_windows > 1
+        self.pubs[lid] = (self.create_publisher(CoincidenceCountsBatch,
+                                                common.topic_counts_batch(lid), common.STREAM)
+                          if batched else
+                          self.create_publisher(CoincidenceCounts, common.topic_counts(lid),
+                                                common.STREAM))
         for i, end in enumerate(("a", "b")):
+            if batched and end not in spec.hardware_ends:
+                self.planner.sources.subscribe(
+                    DetectorClicksBatch, common.topic_clicks_batch(lid, end), "link_emulator",
+                    lambda m, lid=lid, end=end: self._on_clicks_batch(lid, end, m),
+                    common.STREAM, self.stats.refuse, "clicks")
+                continue
             topic = common.topic_clicks(lid, end)
             source = "link_emulator"
             if end in spec.hardware_ends:
@@ -93,6 +123,8 @@ class CoincidenceNode(Node):
             return                              # a count-mode link: nothing held here
         for end in ("a", "b"):
             self.planner.sources.unsubscribe(common.topic_clicks(lid, end))
+            self.planner.sources.unsubscribe(common.topic_clicks_batch(lid, end))
+        self._rows.pop(lid, None)
         self.destroy_publisher(self.pubs.pop(lid))
 
     def _source_node(self, sid: str) -> str:
@@ -117,7 +149,39 @@ class CoincidenceNode(Node):
         if why:
             self.stats.refuse("clicks", f"{lid}/{end}: {why}")
             return
-        got = pairing.deliver(end, int(m.window_index), int(m.sequence), (m, clicks_arrays(m)))
+        self.stats.add("click_messages_received")
+        self._deliver(lid, end, m, clicks_arrays(m))
+        self._send_rows(lid)
+
+    @shutdown_safe
+    def _on_clicks_batch(self, lid, end, m):
+        """A DetectorClicksBatch: checked as a whole (every window's checks), then each window
+        delivered as a DetectorClicks would be."""
+        spec, settings, pairing = self.links[lid]
+        n_set = settings.n_a if end == "a" else settings.n_b
+        why = check_clicks_batch(m, lid, end, n_set, self.schedule.t_acq_ns,
+                                 self.schedule.epoch_ns, self.max_clicks, self.batch_windows)
+        if not why:
+            why = future_problem(int(m.window_end_ns[-1]), self.get_clock().now().nanoseconds,
+                                 "window_end_ns")
+        if not why:
+            want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
+            if tuple(m.setting_angles_deg) != tuple(want):
+                why = (f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's "
+                       f"{want}")
+        if why:
+            self.stats.refuse("clicks", f"{lid}/{end} (batch): {why}")
+            return
+        self.stats.add("click_messages_received")
+        self.stats.add("click_batches_received")
+        for w, arrays in clicks_batch_windows(m):
+            self._deliver(lid, end, w, arrays)
+        self._send_rows(lid)
+
+    def _deliver(self, lid, end, m, arrays):
+        """One checked window of one end (a DetectorClicks or a batch's :class:`ClickWindow`)."""
+        spec, settings, pairing = self.links[lid]
+        got = pairing.deliver(end, int(m.window_index), int(m.sequence), (m, arrays))
         if got.refused:
             self.stats.refuse("clicks", f"{lid}/{end}: {got.refused}")
             return
@@ -130,7 +194,7 @@ class CoincidenceNode(Node):
             self.get_logger().warning(f"{lid}/{end}: {got.lost} click window(s) lost "
                                       f"before sequence {m.sequence}")
         self.stats.add("clicks_received", len(m.time_tags_ps))
-        self.stats.add("click_messages_received")
+        self.stats.add("click_windows_received")
         if got.pair is not None:
             self._pair(lid, spec, settings, pairing, *got.pair)
         for i, ends in got.dropped:
@@ -149,13 +213,34 @@ class CoincidenceNode(Node):
             return
         pairing.closed(k)
         n_a, n_b = int(c.singles_a.sum()), int(c.singles_b.sum())
-        self.pubs[lid].publish(counts_msg(
-            lid, spec.scenario, "click", ma.window_start_ns, ma.window_end_ns, k, ma.sequence,
-            settings, c.table, n_a, n_b,
-            expected_accidentals(n_a, n_b, self.coincidence_window_s, self.schedule.t_acq_s),
-            self.coincidence_window_s))
+        acc = expected_accidentals(n_a, n_b, self.coincidence_window_s, self.schedule.t_acq_s)
+        if self.batch_windows > 1:
+            self._rows.setdefault(lid, []).append((
+                int(ma.window_start_ns), int(ma.window_end_ns), int(k), int(ma.sequence),
+                c.table, n_a, n_b, acc))
+        else:
+            self.pubs[lid].publish(counts_msg(
+                lid, spec.scenario, "click", ma.window_start_ns, ma.window_end_ns, k,
+                ma.sequence, settings, c.table, n_a, n_b, acc, self.coincidence_window_s))
         self.stats.add("windows_paired")
         self.last_end_ns = ma.window_end_ns
+
+    def _send_rows(self, lid):
+        """Publish the windows paired for ``lid`` (batches only): one CoincidenceCountsBatch
+        per run of consecutive windows and sequence numbers."""
+        rows = self._rows.pop(lid, None)
+        if not rows:
+            return
+        spec, settings, _ = self.links[lid]
+        run = [rows[0]]
+        for r in rows[1:] + [None]:
+            if r is not None and r[2] == run[-1][2] + 1 and r[3] == run[-1][3] + 1:
+                run.append(r)
+                continue
+            self.pubs[lid].publish(counts_batch_msg(lid, spec.scenario, "click", settings, run,
+                                                    self.coincidence_window_s))
+            self.stats.add("counts_batches_published")
+            run = [r]
 
     @shutdown_safe
     def _publish_diagnostics(self):

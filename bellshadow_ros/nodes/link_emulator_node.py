@@ -14,6 +14,9 @@ Publishes
   links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
   links/<id>/clicks/<a|b>     bellshadow_msgs/DetectorClicks, click-mode links, per window and
                                emulated end (ends at hardware-in-the-loop stations are not)
+  links/<id>/clicks_batch/<a|b>  bellshadow_msgs/DetectorClicksBatch instead, when
+                               link_emulator.click_batch_windows N > 1: up to N consecutive
+                               windows a message (fewer at a gap or the end of a step)
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
@@ -36,6 +39,7 @@ from rclpy.node import Node
 from bellshadow_msgs.msg import (
     CoincidenceCounts,
     DetectorClicks,
+    DetectorClicksBatch,
     GroundStationArray,
     LinkGeometryArray,
 )
@@ -69,7 +73,7 @@ from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import UNKNOWN, Sources
-from .common.windows import clicks_msg, counts_array, counts_msg
+from .common.windows import clicks_batch_msg, clicks_msg, counts_array, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
@@ -100,6 +104,10 @@ class LinkEmulatorNode(Node):
         self.sat_background_rate_hz = cfg["hardware"]["sat_background_rate_hz"]
         self.phys = PhysicsParams.from_config(cfg)
         self.max_windows = le["max_windows_per_tick"]
+        self.batch_windows = le["click_batch_windows"]
+        # windows emulated together: whole batches (CHUNK_WINDOWS for per-window messages)
+        self.chunk_windows = -(-CHUNK_WINDOWS // self.batch_windows) * self.batch_windows
+        self._click_batches = {}     # (link id, end) -> windows waiting for their batch
 
         self.stats = Stats(self.get_logger())
         self.share = share_of(cfg, le["satellite_ids"] or None)   # with the config's shard
@@ -204,10 +212,10 @@ class LinkEmulatorNode(Node):
                 self._publisher(CoincidenceCounts, common.topic_counts(spec.link_id))
             else:
                 for end in spec.emulated_ends:
-                    self._publisher(DetectorClicks, common.topic_clicks(spec.link_id, end))
+                    self._publisher(*self._clicks_topic(spec.link_id, end))
         # links that went away (a station left) release their publishers and sequence numbers
         wanted = {common.topic_counts(spec.link_id) if spec.mode == MODE_COUNT else
-                  common.topic_clicks(spec.link_id, end)
+                  self._clicks_topic(spec.link_id, end)[1]
                   for spec, _ in self.plan.values()
                   for end in (spec.emulated_ends if spec.mode != MODE_COUNT else ("",))}
         for topic in set(self.pubs) - wanted:
@@ -219,6 +227,12 @@ class LinkEmulatorNode(Node):
         if new:
             self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
+
+    def _clicks_topic(self, lid: str, end: str):
+        """``(message type, topic)`` of an emulated end's clicks: per window, or batches."""
+        if self.batch_windows > 1:
+            return DetectorClicksBatch, common.topic_clicks_batch(lid, end)
+        return DetectorClicks, common.topic_clicks(lid, end)
 
     def _publisher(self, msg_type, topic):
         if topic not in self.pubs:
@@ -273,12 +287,12 @@ class LinkEmulatorNode(Node):
         until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
         deadline = time.monotonic() + STEP_BUDGET_S
-        for i in range(0, len(due), CHUNK_WINDOWS):
+        for i in range(0, len(due), self.chunk_windows):
             if time.monotonic() > deadline:     # yield: geometry and stations keep flowing
                 return
             if not rclpy.ok():          # shutting down (Ctrl-C) between two windows
                 return
-            chunk = due[i:i + CHUNK_WINDOWS]
+            chunk = due[i:i + self.chunk_windows]
             try:
                 self._emulate(chunk)
             except Exception:
@@ -288,8 +302,9 @@ class LinkEmulatorNode(Node):
             self.last_k = chunk[-1]
 
     def _emulate(self, ks: list) -> None:
-        """Windows ``ks``, in order: click-mode links window by window, the count-mode
-        windows of each link drawn together (count_windows) and then published in order."""
+        """Windows ``ks``, in order: click-mode links window by window (or in batches of
+        consecutive windows, all sent by the end of the call), the count-mode windows of each
+        link drawn together (count_windows) and then published in order."""
         counts = {}                     # link id -> ([window index], [WindowLink])
         for k in ks:
             t0 = self.schedule.start_ns(k)
@@ -315,6 +330,8 @@ class LinkEmulatorNode(Node):
             self.visible_links = visible
             self.stats.add("windows_emulated")
             self.stats.add("link_windows_emulated", visible)
+        for key in list(self._click_batches):
+            self._send_click_batch(key)
         for lid, (kk, wls) in counts.items():
             spec, settings = self.plan[lid]
             for k, cw in zip(kk, count_windows(self.seed, lid, kk, wls, settings, self.phys)):
@@ -334,11 +351,35 @@ class LinkEmulatorNode(Node):
             clicks, angles, lt, lr = ends[end]
             seq = self._next_seq(lid, end)
             frame = spec.end_ids[0 if end == "a" else 1]
+            if self.batch_windows > 1:
+                key = (lid, end)
+                held = self._click_batches.get(key)
+                if held and held[-1][0] != k - 1:   # not consecutive: the held batch goes
+                    self._send_click_batch(key)
+                held = self._click_batches.setdefault(key, [])
+                held.append((k, t0, t1, seq, lt, lr, frame, angles,
+                             (clicks.times_ps, clicks.setting, clicks.outcome)))
+                if len(held) >= self.batch_windows:
+                    self._send_click_batch(key)
+                continue
             if self._send(common.topic_clicks(lid, end), clicks_msg(
                     lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
                     clicks.setting, clicks.outcome)):
                 self.stats.add("clicks_messages_published")
                 self.stats.add("clicks_published", int(clicks.times_ps.size))
+
+    def _send_click_batch(self, key) -> None:
+        """Publish the windows held for ``key`` = (link id, end) as one DetectorClicksBatch."""
+        held = self._click_batches.pop(key, None)
+        if not held:
+            return
+        lid, end = key
+        cols = list(zip(*held))
+        msg = clicks_batch_msg(lid, end, held[0][6], cols[1], cols[2], cols[0], cols[3],
+                               cols[4], cols[5], held[0][7], cols[8])
+        if self._send(common.topic_clicks_batch(lid, end), msg, first_k=held[0][0]):
+            self.stats.add("clicks_messages_published")
+            self.stats.add("clicks_published", len(msg.time_tags_ps))
 
     def _counts_msg(self, spec, settings, t0, t1, k, seq, cw):
         """The CoincidenceCounts message of a count window: the link's last one with the
@@ -361,10 +402,11 @@ class LinkEmulatorNode(Node):
         msg.accidentals_expected = float(cw.accidentals_expected)
         return msg
 
-    def _send(self, topic: str, msg) -> bool:
-        """Publish one window. A publish that fails (a reader killed without leaving keeps a
-        reliable keep-all history full until DDS drops it) counts the window as unsent and the
-        emulation goes on: its sequence number is spent, so readers count the gap as lost."""
+    def _send(self, topic: str, msg, first_k=None) -> bool:
+        """Publish one window (or a batch of windows from ``first_k`` on). A publish that
+        fails (a reader killed without leaving keeps a reliable keep-all history full until DDS
+        drops it) counts the window as unsent and the emulation goes on: its sequence numbers
+        are spent, so readers count the gap as lost."""
         try:
             self.pubs[topic].publish(msg)
             return True
@@ -372,8 +414,10 @@ class LinkEmulatorNode(Node):
             if not rclpy.ok():
                 raise
             self.stats.add("windows_unsent")
-            line = self._unsent((topic,), f"{self.resolve_topic_name(topic)}: window "
-                                          f"{msg.window_index} not sent ({e}); "
+            what = (f"window {msg.window_index}" if first_k is None else
+                    f"batch of windows from {first_k}")
+            line = self._unsent((topic,), f"{self.resolve_topic_name(topic)}: {what} "
+                                          f"not sent ({e}); "
                                           "counted as unsent, its reader sees a gap")
             if line is not None:
                 self.get_logger().warning(line)

@@ -234,6 +234,11 @@ class LinkEmulator(Section):
                                                "0: every window [s]")
     max_windows_per_tick: Whole(1, 10_000_000) = Key(2000, "windows emulated per processing "
                                                            "step before yielding")
+    click_batch_windows: Whole(1, 10_000) = Key(1, "click-mode windows per message: N > 1 "
+                                                    "packs N consecutive windows' clicks and "
+                                                    "tables in one DetectorClicksBatch / "
+                                                    "CoincidenceCountsBatch; 1: one message a "
+                                                    "window")
 
 
 class Shadow(Section):

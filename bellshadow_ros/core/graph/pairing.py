@@ -62,9 +62,14 @@ class ClickPairing:
         if len(slot) == len(ENDS):
             pair = (k, self.pending.pop(k))
         self.last_index[end] = k
-        stale = [i for i, sl in self.pending.items()
-                 if any(self.last_index[e] is not None and self.last_index[e] > i
-                        for e in ENDS if e not in sl)]
+        # no pending window was stale before this delivery: only this end's advance to k can
+        # make one stale (a window before k lacking this end), and window k itself when the
+        # other end is already past it
+        stale = [i for i, sl in self.pending.items() if i < k and end not in sl]
+        other = ENDS[1 - ENDS.index(end)]
+        if k in self.pending and self.last_index[other] is not None \
+                and self.last_index[other] > k:
+            stale.append(k)
         if len(self.pending) > self.max_pending:
             stale += sorted(self.pending)[: len(self.pending) - self.max_pending]
         dropped = tuple((i, "".join(sorted(self.pending.pop(i)))) for i in sorted(set(stale)))

@@ -15,8 +15,8 @@ from ...core.shard import Shard
 __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
            "TOPIC_LINK_GEOMETRY", "geometry_shard", "namespace_args", "per_link_bell_id",
-           "per_link_kind", "topic_bell", "topic_clicks", "topic_counts", "topic_link_geometry",
-           "topic_shadow"]
+           "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
+           "topic_counts_batch", "topic_link_geometry", "topic_shadow"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -60,6 +60,18 @@ def topic_clicks(link_id: str, end: str) -> str:
 def topic_counts(link_id: str) -> str:
     """CoincidenceCounts of a link, one per window."""
     return f"links/{link_id}/counts"
+
+
+def topic_clicks_batch(link_id: str, end: str) -> str:
+    """DetectorClicksBatch of end ``a`` or ``b`` of a click-mode link, several windows each
+    (``link_emulator.click_batch_windows`` > 1)."""
+    return f"links/{link_id}/clicks_batch/{end}"
+
+
+def topic_counts_batch(link_id: str) -> str:
+    """CoincidenceCountsBatch of a click-mode link, several windows each
+    (``link_emulator.click_batch_windows`` > 1)."""
+    return f"links/{link_id}/counts_batch"
 
 
 def topic_bell(link_id: str) -> str:
