@@ -51,17 +51,23 @@ def _cap_candidates(grid: Grid, s, gamma_rad: float) -> np.ndarray:
 def visible_cells(grid: Grid, sat_pos, mask_deg=0.0):
     """Indices of the cells of ``grid`` from which a satellite at ECEF ``sat_pos`` (3,) m is
     at elevation >= ``mask_deg``, and those elevations (rad)."""
+    cells, el, _, _ = visible_cells_with_geometry(grid, sat_pos, mask_deg)
+    return cells, el
+
+
+def visible_cells_with_geometry(grid: Grid, sat_pos, mask_deg=0.0):
+    """:func:`visible_cells` and those cells' ECEF positions (n, 3) m and up vectors (n, 3)."""
     sat_pos = np.asarray(sat_pos, float)
     _, _, alt = ecef_to_geodetic(sat_pos)
     s = sat_pos / np.linalg.norm(sat_pos)
     gamma = float(max_central_angle_rad(alt, mask_deg))
     cand = _cap_candidates(grid, s, gamma)
-    cand = cand[grid.unit[cand] @ s >= np.cos(gamma)]
-    d = sat_pos[None, :] - grid.position_m[cand]
-    up = grid.up[cand]
-    el = np.arcsin(np.clip(np.sum(d * up, axis=-1) / np.linalg.norm(d, axis=-1), -1, 1))
-    keep = el >= np.radians(mask_deg)
-    return cand[keep], el[keep]
+    pos, up = grid.position_m[cand], grid.up[cand]
+    d = sat_pos[None, :] - pos
+    el = np.arcsin(np.clip(np.einsum("ij,ij->i", d, up)
+                           / np.sqrt(np.einsum("ij,ij->i", d, d)), -1, 1))
+    keep = np.flatnonzero(el >= np.radians(mask_deg))
+    return cand[keep], el[keep], pos[keep], up[keep]
 
 
 def space_link_graph(sat_pos, margin_m=100e3, max_range_m=np.inf):

@@ -82,6 +82,9 @@ def _tabulated(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
     for k, sid in enumerate(satellite_ids):
         c = per_sat[k]
         n = c["cells"].size
+        for key in ("s_mean", "s_sigma", "qber"):
+            if key not in c:
+                c[key] = np.full(n, np.nan)
         lat, lon, _ = ecef_to_geodetic(sat_pos[k])
         ref = None if refs is None else (refs[k].id, refs[k].latitude_deg, refs[k].longitude_deg)
         out.append(Shadow(

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..earth.grid import Grid, shared_grid
-from ..earth.visibility import visible_cells
+from ..earth.visibility import visible_cells_with_geometry
 from ..physics.rates import LinkBudget, SwapBudget
 from ..physics.scenarios import (
     DOUBLE_DOWNLINK,
@@ -50,15 +50,14 @@ def _rows(b, idx):
 
 def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref=None) -> dict:
     """One satellite's ``cells`` (visible), and over them ``pass_probability``,
-    ``coincidences_per_run``, ``sampled``, and (NaN but with the asymptotic engine)
-    ``s_mean``, ``s_sigma``, ``qber``; ``ref``: the resolved reference of a referenced
-    scenario."""
-    cells, _ = visible_cells(grid, sat_pos, p.ground.elevation_mask_deg)
+    ``coincidences_per_run``, ``sampled``, and with the asymptotic engine ``s_mean``,
+    ``s_sigma``, ``qber``; ``ref``: the resolved reference of a referenced scenario."""
+    cells, _, cell_pos, cell_up = visible_cells_with_geometry(grid, sat_pos,
+                                                              p.ground.elevation_mask_deg)
     n = cells.size
     t_mid = np.array([0.5 * int(p.n_runs) * p.t_acq_s])
     rng_m, el, _ = pair_geometry(np.broadcast_to(sat_pos, (n, 3)),
-                                 np.broadcast_to(sat_vel, (n, 3)), grid.position_m[cells],
-                                 grid.up[cells], t_mid)
+                                 np.broadcast_to(sat_vel, (n, 3)), cell_pos, cell_up, t_mid)
     ends = Ends(rng_m, zenith(el, p.ground))
     ref_end = None
     if scenario in REFERENCED:
@@ -70,9 +69,11 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
     b = scenario_budget(scenario, p, ends, ref_end)
     sampled = pass_probability_bound(scenario, p, b) >= p.skip_below_probability
     idx = np.flatnonzero(sampled)
-    out = {"cells": cells, "sampled": sampled, "pass_probability": np.zeros(n)}
-    for k in ("coincidences_per_run", "s_mean", "s_sigma", "qber"):
-        out[k] = np.full(n, np.nan)
+    out = {"cells": cells, "sampled": sampled, "pass_probability": np.zeros(n),
+           "coincidences_per_run": np.full(n, np.nan)}
+    if p.engine == ASYMPTOTIC:       # the tabulated engine has no S: NaN, made by the caller
+        for k in ("s_mean", "s_sigma", "qber"):
+            out[k] = np.full(n, np.nan)
     if not idx.size:
         return out
     n_sigma = verdict_n_sigma(scenario, p.n_sigma)
@@ -107,7 +108,7 @@ def tabulated_satellites(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel
         return [satellite_cells(scenario, p, grid, sat_pos[k], sat_vel[k], refs[k])
                 for k in range(n_sat)]
     from .parallel import run_tasks
-    groups = np.array_split(np.arange(n_sat), 2 * workers)
+    groups = np.array_split(np.arange(n_sat), min(n_sat, 8 * workers))
     tasks = [(scenario, p, grid.step_deg, grid.kind, sat_pos[g], sat_vel[g],
               [refs[k] for k in g]) for g in groups if g.size]
     return [r for rs in run_tasks(_task, tasks, workers) for r in rs]
