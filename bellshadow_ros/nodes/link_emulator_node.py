@@ -121,6 +121,9 @@ class LinkEmulatorNode(Node):
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
         self.pubs = {}               # topic -> publisher
         self._new_topics = {}        # topic -> wall time it was created, until it has a reader
+        # click links: the tables coincidence makes of them, until bell_test reads them
+        # (topic -> wall time first planned; None once waited for)
+        self._downstream = {}
         ns = self.get_namespace().rstrip("/")
         self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
         self._unsent = LogLimiter()
@@ -213,6 +216,10 @@ class LinkEmulatorNode(Node):
             else:
                 for end in spec.emulated_ends:
                     self._publisher(*self._clicks_topic(spec.link_id, end))
+                # and the coincidence node's tables of the link, which bell_test reads
+                down = (common.topic_counts_batch(spec.link_id) if self.batch_windows > 1
+                        else common.topic_counts(spec.link_id))
+                self._downstream.setdefault(down, time.monotonic())
         # links that went away (a station left) release their publishers and sequence numbers
         wanted = {common.topic_counts(spec.link_id) if spec.mode == MODE_COUNT else
                   self._clicks_topic(spec.link_id, end)[1]
@@ -246,8 +253,24 @@ class LinkEmulatorNode(Node):
         emulation waits and then catches up instead. The consumer is the node that makes the
         link's tests: bell_test for counts, coincidence for clicks (:data:`CONSUMERS`, in this
         node's namespace); another reader (a recorder, a user's tool) alone does not end the
-        wait."""
+        wait. A click link also waits, once, for bell_test to read the tables coincidence
+        makes of it (their publisher does not wait: its first tables would be lost)."""
         now = time.monotonic()
+        for topic, since in list(self._downstream.items()):
+            if since is None:
+                continue
+            infos = self.get_subscriptions_info_by_topic(topic)
+            names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+            reads = any(is_shard_of(n, self._consumers["counts"]) for n in names)
+            if not reads and now - since <= READER_WAIT_S:
+                continue
+            if not reads:
+                self.get_logger().warning(
+                    f"{self.resolve_topic_name(topic)}: no {self._consumers['counts']} read it "
+                    f"after {READER_WAIT_S:g} s; the link's first tests may be lost")
+            self._downstream[topic] = None           # waited once: never again
+        if any(v is not None for v in self._downstream.values()):
+            return True
         for topic, since in list(self._new_topics.items()):
             pub = self.pubs.get(topic)
             if pub is not None and now - since <= READER_WAIT_S \
