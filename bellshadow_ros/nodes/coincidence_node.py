@@ -68,6 +68,14 @@ from .common.windows import (
 MAX_PENDING = 2048   # windows waiting for their other end, per link
 
 
+def _angles_problem(settings, end: str, angles_deg) -> str | None:
+    """Why an end's clicks carry other analyser angles than the link's (None: they do not)."""
+    want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
+    if tuple(angles_deg) != tuple(want):
+        return f"setting_angles_deg {tuple(angles_deg)} differ from the link's {want}"
+    return None
+
+
 class CoincidenceNode(Node):
 
     def __init__(self):
@@ -141,11 +149,7 @@ class CoincidenceNode(Node):
         if not why:
             why = future_problem(m.window_end_ns, self.get_clock().now().nanoseconds,
                                  "window_end_ns")
-        if not why:
-            want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
-            if tuple(m.setting_angles_deg) != tuple(want):
-                why = (f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's "
-                       f"{want}")
+        why = why or _angles_problem(settings, end, m.setting_angles_deg)
         if why:
             self.stats.refuse("clicks", f"{lid}/{end}: {why}")
             return
@@ -164,11 +168,7 @@ class CoincidenceNode(Node):
         if not why:
             why = future_problem(int(m.window_end_ns[-1]), self.get_clock().now().nanoseconds,
                                  "window_end_ns")
-        if not why:
-            want = settings.angles_a_deg if end == "a" else settings.angles_b_deg
-            if tuple(m.setting_angles_deg) != tuple(want):
-                why = (f"setting_angles_deg {tuple(m.setting_angles_deg)} differ from the link's "
-                       f"{want}")
+        why = why or _angles_problem(settings, end, m.setting_angles_deg)
         if why:
             self.stats.refuse("clicks", f"{lid}/{end} (batch): {why}")
             return

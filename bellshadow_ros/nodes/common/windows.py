@@ -30,6 +30,17 @@ from ...core.physics.bell import Settings
 from .convert import time_msg
 
 
+def _set_settings(m, settings) -> None:
+    """The settings fields a CoincidenceCounts and a CoincidenceCountsBatch share."""
+    m.n_settings_a, m.n_settings_b = settings.n_a, settings.n_b
+    m.setting_angles_a_deg = list(settings.angles_a_deg)
+    m.setting_angles_b_deg = list(settings.angles_b_deg)
+    m.chsh_a = _arr("B", np.asarray(settings.chsh_a, dtype=np.uint8))
+    m.chsh_b = _arr("B", np.asarray(settings.chsh_b, dtype=np.uint8))
+    m.key_a = _arr("B", np.asarray(settings.key_a, dtype=np.uint8))
+    m.key_b = _arr("B", np.asarray(settings.key_b, dtype=np.uint8))
+
+
 def _arr(code: str, values: np.ndarray) -> array.array:
     a = array.array(code)
     a.frombytes(memoryview(np.ascontiguousarray(values)).cast("B"))
@@ -118,13 +129,7 @@ def counts_msg(link_id, scenario, source, start_ns, end_ns, window_index, sequen
     m.link_id, m.scenario, m.source = link_id, scenario, source
     m.window_start_ns, m.window_end_ns = int(start_ns), int(end_ns)
     m.window_index, m.sequence = int(window_index), int(sequence)
-    m.n_settings_a, m.n_settings_b = settings.n_a, settings.n_b
-    m.setting_angles_a_deg = list(settings.angles_a_deg)
-    m.setting_angles_b_deg = list(settings.angles_b_deg)
-    m.chsh_a = _arr("B", np.asarray(settings.chsh_a, dtype=np.uint8))
-    m.chsh_b = _arr("B", np.asarray(settings.chsh_b, dtype=np.uint8))
-    m.key_a = _arr("B", np.asarray(settings.key_a, dtype=np.uint8))
-    m.key_b = _arr("B", np.asarray(settings.key_b, dtype=np.uint8))
+    _set_settings(m, settings)
     m.counts = counts_array(table)
     m.singles_a, m.singles_b = int(singles_a), int(singles_b)
     m.accidentals_expected = float(accidentals_expected)
@@ -401,13 +406,7 @@ def counts_batch_msg(link_id, scenario, source, settings, rows,
     m.window_end_ns = _arr("q", np.asarray(cols[1], dtype=np.int64))
     m.window_index = _arr("Q", np.asarray(cols[2], dtype=np.uint64))
     m.sequence = _arr("Q", np.asarray(cols[3], dtype=np.uint64))
-    m.n_settings_a, m.n_settings_b = settings.n_a, settings.n_b
-    m.setting_angles_a_deg = list(settings.angles_a_deg)
-    m.setting_angles_b_deg = list(settings.angles_b_deg)
-    m.chsh_a = _arr("B", np.asarray(settings.chsh_a, dtype=np.uint8))
-    m.chsh_b = _arr("B", np.asarray(settings.chsh_b, dtype=np.uint8))
-    m.key_a = _arr("B", np.asarray(settings.key_a, dtype=np.uint8))
-    m.key_b = _arr("B", np.asarray(settings.key_b, dtype=np.uint8))
+    _set_settings(m, settings)
     m.counts = _arr("I", np.stack([np.asarray(t, dtype=np.uint32) for t in cols[4]]).ravel())
     m.singles_a = _arr("Q", np.asarray(cols[5], dtype=np.uint64))
     m.singles_b = _arr("Q", np.asarray(cols[6], dtype=np.uint64))
