@@ -17,6 +17,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-pydantic</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- rosdep has no key for skyfield (and skyfield-data) or rerun-sdk: install them with pip
        (README, "In a ROS 2 workspace"; pinned versions in requirements.txt) -->
   <exec_depend>python3-rosbags-pip</exec_depend>

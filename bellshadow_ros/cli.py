@@ -6,6 +6,8 @@
   bellshadow params CONFIG.yaml [-o FILE]       the nodes' parameters as a --params-file YAML
   bellshadow replay BAG CONFIG.yaml             feed a recorded bag back through bell_test,
                                                 shadow and the recorder
+  bellshadow reproduce FIGURE|all [--quick]     the paper's result figures: PNG, JSON, .rrd
+  bellshadow reproduce --list | --report        their names; REPRODUCTION.md from the JSONs
   bellshadow bench NAME                         run a benchmark from bench/ (ephemeris, core, ...)
   bellshadow config --defaults                  print every key with its default, as commented YAML
   bellshadow config --json-schema               print the JSON Schema of a configuration file
@@ -176,6 +178,42 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    from . import repro
+    from .repro.report import write_report
+    if args.list:
+        for name, modname in repro.FIGURES.items():
+            mod = repro.figure_module(name)
+            label = mod.PAPER_LABEL or "beyond the paper"
+            print(f"{name:28s} {mod.TITLE} ({label})")
+        return 0
+    if args.report:
+        path, missing = write_report(args.out, args.report_path)
+        print(f"wrote {path}" + (f" (not generated: {', '.join(missing)})" if missing else ""))
+        return 0
+    if not args.figure:
+        raise ValueError("reproduce: name a figure (or all); --list gives the names")
+    names = list(repro.FIGURES) if args.figure == "all" else args.figure.split(",")
+    for n in names:
+        repro.figure_module(n)   # unknown names fail before any work
+    ctx = repro.Context(out_dir=args.out, quick=args.quick, seed=args.seed,
+                        progress=not args.no_progress, workers=args.workers)
+    failed = 0
+    for n in names:
+        fig = repro.run(n, ctx)
+        st = fig.statements
+        bad = sum(s.agrees is False for s in st)
+        print(f"\n{n}{' (quick)' if args.quick else ''}: {fig.title}, "
+              f"{fig.params['wall_s']:.1f} s; files: "
+              f"{', '.join(os.path.join(args.out, f) for f in fig.files)}")
+        for s in st:
+            mark = {True: "agrees", False: "DIFFERS", None: "reported"}[s.agrees]
+            print(f"  [{mark}] paper: {s.claim}\n            ours: {s.ours}"
+                  + (f"\n            why: {s.why}" if s.why and s.agrees is not True else ""))
+        failed += bad
+    return 0
+
+
 def _cmd_config(args) -> int:
     from .core.config import defaults_yaml, json_schema_text
     sys.stdout.write(defaults_yaml() if args.defaults else json_schema_text())
@@ -224,6 +262,23 @@ def main(argv=None) -> int:
     p.add_argument("--time-scale", type=float, help="sim seconds per wall second (default: "
                                                     "time.time_scale)")
     p.set_defaults(func=_cmd_replay)
+    p = sub.add_parser("reproduce", help="the paper's result figures (PNG, JSON, .rrd) and "
+                                         "what differs; --list names them")
+    p.add_argument("figure", nargs="?", help="a figure's name, several joined by commas, or all")
+    p.add_argument("--quick", action="store_true",
+                   help="the small variants (coarse grids, short spans; seconds each)")
+    p.add_argument("--out", default="out/reproduce", help="directory of the files "
+                                                          "(default: out/reproduce)")
+    p.add_argument("--list", action="store_true", help="list the figures and stop")
+    p.add_argument("--report", action="store_true",
+                   help="write the report (--report-path) from the JSONs in --out and stop")
+    p.add_argument("--report-path", default="REPRODUCTION.md",
+                   help="where --report writes (default: REPRODUCTION.md)")
+    p.add_argument("--seed", type=int, default=20260621, help="root seed (default: 20260621)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes for the shadows (default: 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("bench", help="run a benchmark script from bench/")
     p.add_argument("name")
     p.add_argument("rest", nargs=argparse.REMAINDER)

@@ -1,0 +1,53 @@
+"""``bellshadow reproduce``: the paper's result figures, one module each (docs/physics.md §8).
+
+:data:`FIGURES` lists them in the paper's order, by name (the paper's LaTeX label without
+``fig:``, or our own name for a figure beyond the paper).  :func:`run` makes one:
+its PNG, its JSON (every plotted number and its parameters) and, where a globe or map is the
+natural view, an ``.rrd``; :mod:`.report` turns a directory of JSONs into REPRODUCTION.md.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+from .common import Context, Figure, Statement
+
+#: name -> module (in this package), in the paper's order; the last ones go beyond the paper.
+FIGURES = {
+    "single_shadow": "single_shadow",
+    "dd_shadow": "dd_shadow",
+    "CHSHstds": "chsh_series",
+    "CHSHvEbit": "chsh_ebit",
+    "3x3": "three_by_three",
+    "dd_asym_noise": "asym_noise",
+    "NYC_qkd_network": "qkd_network",
+    "QBER_vs_Bell": "qber_vs_bell",
+    "secure_precision_shadow": "secure_precision",
+    "q_net_compare": "swap_compare",
+    "q_net_compare_constellation": "constellation",
+    "sun_background": "sun_background",
+}
+
+__all__ = ["Context", "FIGURES", "Figure", "Statement", "figure_module", "run"]
+
+
+def figure_module(name: str):
+    """The module that makes figure ``name`` (ValueError naming the known ones)."""
+    if name not in FIGURES:
+        raise ValueError(f"unknown figure {name!r} (known: {', '.join(FIGURES)})")
+    return importlib.import_module(f"{__name__}.{FIGURES[name]}")
+
+
+def run(name: str, ctx: Context) -> Figure:
+    """Make figure ``name`` in ``ctx`` and write its files; the result carries its wall time
+    in ``params['wall_s']``."""
+    mod = figure_module(name)
+    t0 = time.perf_counter()
+    fig = mod.make(ctx)
+    fig.params["wall_s"] = round(time.perf_counter() - t0, 2)
+    if not fig.files:
+        ctx.save(fig)
+    else:
+        ctx.write_json(fig)
+    return fig
