@@ -8,8 +8,17 @@ import numpy as np
 
 from ..core.earth.grid import make_grid
 from ..core.shadow import ShadowParams, compute_shadow
-from .common import Figure, Statement, caption, draw_cells, draw_outlines, overhead, pyplot, \
-    shadow_rrd, shadow_stats
+from .common import (
+    Figure,
+    Statement,
+    caption,
+    draw_cells,
+    draw_outlines,
+    overhead,
+    pyplot,
+    shadow_rrd,
+    shadow_stats,
+)
 
 NAME = "single_shadow"
 PAPER_LABEL = "fig:single_shadow"

@@ -65,6 +65,54 @@ class Grid:
         u.flags.writeable = False
         return u
 
+    # Per latitude band (cells of a band are its first cell rotated about the polar axis at
+    # equal steps): what :func:`..visibility.visible_cells_band` needs, computed once.
+    @cached_property
+    def band_cells(self) -> np.ndarray:
+        """Cells in each band."""
+        return np.diff(np.append(self.band_start, len(self)))
+
+    @cached_property
+    def band_latitude_rad(self) -> np.ndarray:
+        return np.radians(self.latitude_deg[self.band_start])
+
+    @cached_property
+    def band_cos_lat(self) -> np.ndarray:
+        return np.cos(self.band_latitude_rad)
+
+    @cached_property
+    def band_sin_lat(self) -> np.ndarray:
+        return np.sin(self.band_latitude_rad)
+
+    @cached_property
+    def band_rho_m(self) -> np.ndarray:
+        """Distance of a band's cells from the polar axis, m."""
+        p = self.position_m[self.band_start]
+        return np.hypot(p[:, 0], p[:, 1])
+
+    @cached_property
+    def band_z_m(self) -> np.ndarray:
+        return self.position_m[self.band_start, 2].copy()
+
+    @cached_property
+    def band_p_dot_up_m(self) -> np.ndarray:
+        """position . normal of a band's cells, m."""
+        return self.band_rho_m * self.band_cos_lat + self.band_z_m * self.band_sin_lat
+
+    @cached_property
+    def band_p2_m2(self) -> np.ndarray:
+        return self.band_rho_m ** 2 + self.band_z_m ** 2
+
+    @cached_property
+    def band_lon0_rad(self) -> np.ndarray:
+        """Longitude of a band's first cell, rad."""
+        return np.radians(self.longitude_deg[self.band_start])
+
+    @cached_property
+    def band_dlon_rad(self) -> np.ndarray:
+        """Longitude step between a band's cells, rad."""
+        return 2.0 * np.pi / self.band_cells
+
     @property
     def total_area_m2(self) -> float:
         return float(self.area_m2.sum())

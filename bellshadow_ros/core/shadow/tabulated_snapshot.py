@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..earth.grid import Grid, shared_grid
-from ..earth.visibility import visible_cells_with_geometry
+from ..earth.visibility import visible_cells_band
 from ..physics.rates import LinkBudget, SwapBudget
 from ..physics.scenarios import (
     DOUBLE_DOWNLINK,
@@ -52,12 +52,11 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
     """One satellite's ``cells`` (visible), and over them ``pass_probability``,
     ``coincidences_per_run``, ``sampled``, and with the asymptotic engine ``s_mean``,
     ``s_sigma``, ``qber``; ``ref``: the resolved reference of a referenced scenario."""
-    cells, _, cell_pos, cell_up = visible_cells_with_geometry(grid, sat_pos,
-                                                              p.ground.elevation_mask_deg)
-    n = cells.size
     t_mid = np.array([0.5 * int(p.n_runs) * p.t_acq_s])
-    rng_m, el, _ = pair_geometry(np.broadcast_to(sat_pos, (n, 3)),
-                                 np.broadcast_to(sat_vel, (n, 3)), cell_pos, cell_up, t_mid)
+    cells, rng_m, el = visible_cells_band(grid, sat_pos, p.ground.elevation_mask_deg,
+                                          geometry_at=sat_pos + sat_vel * t_mid[0])
+    n = cells.size
+    rng_m, el = rng_m[:, None], el[:, None]
     ends = Ends(rng_m, zenith(el, p.ground))
     ref_end = None
     if scenario in REFERENCED:
