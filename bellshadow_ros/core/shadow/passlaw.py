@@ -299,9 +299,15 @@ def pass_probability(lam, c, table: PassTable):
         nc = (mu - 2.0) * np.sqrt(n) / sigma
     nc = np.where(sigma > 0, nc, np.where(mu >= 2.0, np.inf, -np.inf))
     grid, tail = noncentral_tail(n, k)
-    normal = np.interp(nc, grid, tail, left=0.0, right=1.0)
-    tab = table.defined_pass_probability(lam, np.clip(nc, -1e6, 1e6))
-    return np.clip(p_def ** n * np.where(lam >= LAM_NORMAL, normal, tab), 0.0, 1.0)
+    lam, nc = np.broadcast_arrays(lam, nc)
+    big = lam >= LAM_NORMAL
+    p = np.empty(lam.shape)
+    if big.any():                      # each regime only where it applies
+        p[big] = np.interp(nc[big], grid, tail, left=0.0, right=1.0)
+    small = ~big
+    if small.any():
+        p[small] = table.defined_pass_probability(lam[small], np.clip(nc[small], -1e6, 1e6))
+    return np.clip(np.broadcast_to(p_def, p.shape) ** n * p, 0.0, 1.0)
 
 
 #: Monte Carlo tests per entry of a table built on demand (:func:`table_for`): its standard
