@@ -10,7 +10,9 @@
 2. Count mode, the paper's 10-satellite 500 km polar ring with 20 stations, one Bell test
    (n_runs = 30 windows of 1 ms) per link every 10 sim s.
 
-The ephemeris runs at a fixed time scale (6x for 1., 200x and 300x for 2.); the real-time
+The ephemeris runs at a fixed time scale (6x for 1., and 2.5x for the batched 1 ms case: a
+clock above the target, which the graph must follow with no window lost; 200x and 300x for
+2.); the real-time
 factor is the sim time of the windows bell_test has received, per wall second, between two of
 its /diagnostics reports (taken after a warm-up): above that scale only while bell_test
 catches up a lag (printed at both ends), below it when the graph cannot follow. Each figure
@@ -148,11 +150,16 @@ def main():
     rclpy.init()
     try:
         nodes = ["link_emulator", "coincidence", "bell_test"]
-        for t_acq, batch, target in ((1e-3, 1, " (target >= 2x)"),
-                                     (1e-3, 20, " (target >= 2x)"), (1e-2, 1, "")):
+        # at 6x the graph's throughput; at 2.5x whether it follows a clock above the target
+        # with its lag flat and no window lost
+        for t_acq, batch, scale, target in ((1e-3, 1, 6.0, " (target >= 2x)"),
+                                            (1e-3, 20, 6.0, " (target >= 2x)"),
+                                            (1e-3, 20, 2.5, " (target: follows 2x, 0 lost)"),
+                                            (1e-2, 1, 6.0, "")):
             per = f", {batch} windows a message" if batch > 1 else ""
-            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms{per}{target}",
-                    click_config(t_acq, 6.0, batch), nodes, args.wall_s)
+            measure(f"click mode, 1 link, R = 1e7 /s, t_acq {t_acq * 1e3:g} ms{per}, "
+                    f"ephemeris at {scale:g}x{target}",
+                    click_config(t_acq, scale, batch), nodes, args.wall_s)
         for scale in (() if args.click_only else (200.0, 300.0)):
             measure(f"count mode, 10-satellite 500 km polar ring x 20 stations, a test per link "
                     f"per 10 sim s, ephemeris at {scale:g}x (target >= 200x)",

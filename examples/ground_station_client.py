@@ -3,7 +3,7 @@
 the Bell-test verdicts the graph computes for its links.
 
     python examples/ground_station_client.py --config config/link_graph.yaml \\
-        --id philly --latitude-deg 39.9526 --longitude-deg -75.1652 --tests 5
+        --id philly --latitude-deg 39.9526 --longitude-deg -75.1652 --duration-s 700
 
 What it does, in the order a real station would:
 
@@ -30,6 +30,7 @@ that its clicks are correlated with the satellite's as real entangled photons wo
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
@@ -141,6 +142,31 @@ class StationClient(Node):
         self.registered, self.token = True, r.token
         print(f"registered {self.station.id} at {self.station.latitude_deg:.4f}, "
               f"{self.station.longitude_deg:.4f} (hardware in the loop)", flush=True)
+        self.print_passes()
+
+    def print_passes(self):
+        """When the satellites are up over this station in the run (Skyfield's find_events):
+        before a pass the graph's tests of this station's links have no S (no coincidences)."""
+        from bellshadow_ros.core.earth.passes import station_passes
+        from bellshadow_ros.core.earth.time import utc_to_unix_ns
+        t = self.cfg["time"]
+        span_s = t["duration_s"] or 86400.0
+        start_ns = self.schedule.epoch_ns
+        passes = station_passes(satellites_from_config(self.cfg), self.station, t["start_utc"],
+                                span_s)
+        if not passes:
+            print(f"no satellite rises above {self.station.id} in the run's first {span_s:g} s: "
+                  "every verdict will be undefined (S = NaN)", flush=True)
+        for p in passes[:3]:
+            rise_s = (utc_to_unix_ns(p.rise_utc, "rise") - start_ns) / 1e9
+            top_s = (utc_to_unix_ns(p.culmination_utc, "culmination") - start_ns) / 1e9
+            print(f"pass: {p.satellite_id} rises {p.rise_utc} (sim {rise_s:.0f} s), culminates "
+                  f"at {p.max_elevation_deg:.1f} deg at sim {top_s:.0f} s, sets {p.set_utc}; "
+                  "until it is well up its tests have too few coincidences for an S",
+                  flush=True)
+        if len(passes) > 3:
+            print(f"  ... and {len(passes) - 3} more passes in the run's first {span_s:g} s",
+                  flush=True)
 
     def leave(self):
         if self.registered:
@@ -204,10 +230,15 @@ class StationClient(Node):
 
     def _on_bell(self, m):
         self.verdicts.append(m)
-        print(f"verdict {m.link_id} windows {m.first_window_index}-{m.last_window_index}: "
-              f"S = {m.s_mean:.3f} +- {m.s_sigma:.3f}, QBER {m.qber:.3f}, "
-              f"{m.n_undefined_runs} undefined runs, n_sigma {m.n_sigma:g}: "
-              f"{'PASS' if m.passed else 'FAIL'}", flush=True)
+        head = f"verdict {m.link_id} windows {m.first_window_index}-{m.last_window_index}: "
+        if math.isfinite(m.s_mean):
+            print(f"{head}S = {m.s_mean:.3f} +- {m.s_sigma:.3f}, QBER {m.qber:.3f}, "
+                  f"{m.n_undefined_runs} undefined runs, n_sigma {m.n_sigma:g}: "
+                  f"{'PASS' if m.passed else 'FAIL'}", flush=True)
+        else:
+            print(f"{head}S undefined: {m.n_undefined_runs} of {m.n_runs} runs without a "
+                  "coincidence in every setting pair (the satellite is low or not up): FAIL",
+                  flush=True)
         if self.args.tests and len(self.verdicts) >= self.args.tests:
             self.done = True
 

@@ -1,0 +1,206 @@
+"""Every command the README shows is run, as written, and gives what the README says.
+
+The README's shell blocks and its inline ``bellshadow ...`` / ``make ...`` commands are read
+from the README itself. Each must match one entry of :data:`CHECKS`: either it runs here, in a
+scratch copy of the repository's configs (the cheap ones), or the named test runs it as
+written (the graph runs, the workspace build, the example client: minutes each, run once in
+the suite). A README command that matches no entry fails the first test, so a command added to
+the README cannot go unchecked.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+README = os.path.join(REPO, "README.md")
+
+#: (pattern a README command matches, where it is checked: "here" or a test file that runs
+#: it, and a string that test file must contain: its invocation of the command).
+CHECKS = [
+    (r"^make run$", "test_default_run.py", '"launch", "default.yaml"'),
+    (r"^make run CONFIG=config/walker_100\.yaml$", "here", ""),
+    (r"^bellshadow launch config/link_graph\.yaml$", "here", ""),
+    (r"^make test$", ".ci/run", "make test"),
+    (r"^bellshadow config --defaults$", "here", ""),
+    (r"^bellshadow config --json-schema$", "here", ""),
+    (r"^bellshadow config --json-schema > config/bellshadow\.schema\.json$",
+     "test_config_schema.py", '"--json-schema"'),
+    (r"^bellshadow check( CONFIG\.yaml)?$", "here", ""),
+    (r"^bellshadow launch( CONFIG\.yaml)?$", "test_default_run.py", '"launch"'),
+    (r"^bellshadow launch --summary-json PATH$", "test_default_run.py", '"--summary-json"'),
+    (r"^bellshadow launch CONFIG --namespace bs1$", "test_namespaces.py", '"--namespace"'),
+    (r"^bellshadow params CONFIG \[--namespace NS\] \[-o FILE\]$", "test_parameters.py",
+     '"params"'),
+    (r"^bellshadow launch run\.yaml --shard [12]/2", "test_shards.py", "--shard"),
+    (r"^--nodes link_emulator,bell_test,shadow$", "test_shards.py", "--nodes"),
+    (r"^bellshadow bench [a-z_]+$", "here", ""),
+    (r"^bellshadow bench NAME$", "here", ""),
+    (r"^bellshadow replay out/run_bag config/default\.yaml", "here", ""),
+    (r"^bellshadow reproduce", "here", ""),
+    (r"^\.venv/bin/python examples/ground_station_client\.py", "test_ground_station_client.py",
+     "ground_station_client.py"),
+    # the workspace block: test_colcon_workspace reads that block from the README and runs it
+    (r"^(mkdir -p ws/src|source /opt/ros|rosdep install|pip install skyfield|colcon build|"
+     r"ros2 launch bellshadow_ros|ros2 run bellshadow_ros)", "test_colcon_workspace.py",
+     "## In a ROS 2 workspace"),
+]
+
+
+def readme_commands() -> list[str]:
+    """Shell commands of the README: each line of its sh/bash blocks (continuations joined,
+    comments and the side-by-side host columns split), and its inline `bellshadow ...` and
+    `make ...` commands."""
+    text = open(README, encoding="utf-8").read()
+    out = []
+    for block in re.findall(r"```(?:sh|bash)\n(.*?)```", text, re.S):
+        for line in re.sub(r"\\\n\s*", " ", block).splitlines():
+            for part in re.split(r"\s{4,}", line.strip()):     # two hosts side by side
+                part = re.sub(r"\s+#.*$", "", part).strip()
+                if part and not part.startswith("#"):
+                    out.append(re.sub(r"\s+", " ", part))
+    for m in re.findall(r"`((?:bellshadow|make) [^`]+)`", text):
+        out.append(re.sub(r"\s+", " ", m).strip())
+    return out
+
+
+def check_of(cmd: str):
+    for pattern, where, marker in CHECKS:
+        if re.search(pattern, cmd):
+            return where, marker
+    return None
+
+
+def test_every_readme_command_is_checked():
+    cmds = readme_commands()
+    assert len(cmds) > 15
+    unchecked = [c for c in cmds if check_of(c) is None]
+    assert not unchecked, f"README commands no test runs: {unchecked}"
+    # those run elsewhere: that test runs the same command
+    for c in cmds:
+        where, marker = check_of(c)
+        if where == "here":
+            continue
+        path = os.path.join(REPO, where) if where.startswith(".") else \
+            os.path.join(REPO, "test", where)
+        assert marker in open(path, encoding="utf-8").read(), (c, where, marker)
+
+
+@pytest.fixture
+def scratch(tmp_path):
+    """A scratch copy of the repository's configs, as a user's working directory."""
+    shutil.copytree(os.path.join(REPO, "config"), tmp_path / "config")
+    return tmp_path
+
+
+def bellshadow(args, cwd, timeout=120):
+    r = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", *args], cwd=cwd,
+                       capture_output=True, text=True, timeout=timeout)
+    return r.returncode, r.stdout, r.stderr
+
+
+def test_config_commands_print_what_the_readme_says(scratch):
+    code, out, err = bellshadow(["config", "--defaults"], scratch)
+    assert code == 0, err
+    # "every key with its default, description, unit and range (YAML)"
+    d = yaml.safe_load(out)
+    assert d["bell"]["t_acq_s"] == 1e-3 and d["time"]["time_scale"] == 1.0
+    assert re.search(r"# acquisition window of one run \[s\]; number in 1e-06\.\.10\n +"
+                     r"t_acq_s: 0\.001\n", out), out[:3000]
+    code, out, err = bellshadow(["config", "--json-schema"], scratch)
+    assert code == 0, err
+    committed = open(os.path.join(REPO, "config", "bellshadow.schema.json")).read()
+    assert json.loads(out) == json.loads(committed)
+
+
+def test_check_lists_the_passes(scratch):
+    """`bellshadow check CONFIG.yaml`: validates, summarises, lists each station's passes and
+    each double downlink's common windows (README, "After bootstrap")."""
+    code, out, err = bellshadow(["check", "config/default.yaml"], scratch)
+    assert code == 0, err
+    assert "config/default.yaml: ok" in out
+    assert re.search(r"nyc: ring_00 rises .* culminates .* at \d+\.\d deg, sets", out), out
+    assert "double downlinks, common windows" in out
+    code, out, err = bellshadow(["check", "config/nope.yaml"], scratch)
+    assert code == 2 and "nope.yaml" in err
+
+
+def test_bench_names_its_benchmarks(scratch):
+    """`bellshadow bench NAME`: every NAME the README names is a benchmark of bench/ (they
+    print measured numbers and are not run here), and an unknown name lists them."""
+    for c in readme_commands():
+        if re.fullmatch(r"bellshadow bench [a-z_]+", c):
+            assert os.path.exists(os.path.join(REPO, "bench", f"bench_{c.split()[-1]}.py")), c
+    code, out, err = bellshadow(["bench", "nope"], scratch)
+    assert code == 2
+    names = sorted(f[6:-3] for f in os.listdir(os.path.join(REPO, "bench"))
+                   if f.startswith("bench_") and f.endswith(".py"))
+    assert f"known: {', '.join(names)}" in err
+
+
+def test_replay_as_written_names_the_missing_bag(scratch):
+    """The README's replay command, in a directory where no run has recorded a bag yet: a
+    clear refusal naming the bag (test_rosbag.py replays a recorded one)."""
+    code, out, err = bellshadow(["replay", "out/run_bag", "config/default.yaml",
+                                 "--nodes", "bell_test,shadow,rerun_recorder",
+                                 "--time-scale", "10"], scratch)
+    assert code == 2, (out, err)
+    assert "out/run_bag" in err, err
+
+
+def test_reproduce_lists_every_figure(scratch):
+    code, out, err = bellshadow(["reproduce", "--list"], scratch)
+    assert code == 0, err
+    from bellshadow_ros.repro import FIGURES
+    assert [line.split()[0] for line in out.splitlines()] == list(FIGURES)
+    code, out, err = bellshadow(["reproduce", "nope"], scratch)
+    assert code == 2 and "unknown figure 'nope'" in err
+
+
+def test_the_other_shipped_configs_run_as_the_readme_shows(tmp_path):
+    """The README's other runs, as written, each in a scratch copy of the repository (the venv
+    linked in, as bootstrapped), side by side: the whole graph runs, ends by itself, and
+    reports what it found and the recording it wrote."""
+    commands = {"walker": ["make", "run", "CONFIG=config/walker_100.yaml"],
+                "link_graph": [os.path.join(REPO, ".venv", "bin", "bellshadow"), "launch",
+                               "config/link_graph.yaml"]}
+    runs = {}
+    try:
+        for key, command in commands.items():      # one after the other: one domain
+            d = tmp_path / key
+            d.mkdir()
+            # what `make run` bootstraps from: the same files, so the venv's stamps match and
+            # the bootstrap has nothing to do
+            for name in ("config", "Makefile", "tools", "requirements.txt", "msg_defs",
+                         "setup.py", "setup.cfg"):
+                src = os.path.join(REPO, name)
+                (shutil.copytree if os.path.isdir(src) else shutil.copy)(src, d / name)
+            os.symlink(os.path.join(REPO, ".venv"), d / ".venv")
+            log = open(d / "run.log", "w+")
+            proc = subprocess.Popen(command, cwd=d, stdout=log, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+            runs[key] = (proc, log, d)
+            proc.wait(timeout=400)
+            log.seek(0)
+            out = log.read()
+            assert proc.returncode == 0, (key, out[-4000:])
+            assert "Run summary (" in out and "Recording: " in out, (key, out[-3000:])
+            rrd = re.search(r"Recording: (\S+\.rrd) \(([\d.]+) MB\)", out)
+            assert rrd and os.path.exists(rrd.group(1)), (key, out[-2000:])
+            assert rrd.group(1).startswith(str(d)), rrd.group(1)
+            assert "[bootstrap] installing" not in out and "[bootstrap] building" not in out, \
+                out[:3000]
+    finally:
+        for proc, log, _ in runs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, 15)
+                proc.wait(timeout=30)
+            log.close()
