@@ -110,6 +110,8 @@ class Library:
         self.phys = em.PhysicsParams.from_config(self.cfg)
         self.stations = {s.id: s for s in self.model.registry}
         self._samples = {}
+        self.sun = (em.SunBackgrounds(self.cfg["background"]["day_rate_hz"])
+                    if self.cfg["background"]["model"] == "sun" else None)
 
     def add_station(self, st):
         self.stations[st.id] = st
@@ -147,7 +149,8 @@ class Library:
         samples = {g: em.interpolate_sample(a[g], b[g], t0) for g in spec.ground_links}
         return em.window_budget(spec, samples, self.stations, self.hw,
                                 self.cfg["hardware"]["sat_background_rate_hz"],
-                                self.cfg["link_emulator"]["swap_probability"])
+                                self.cfg["link_emulator"]["swap_probability"],
+                                None if self.sun is None else self.sun.at(t0, self.stations))
 
     def elevation_deg(self, link_id, t_ns):
         s = self.samples_at(self.model.start_unix_ns

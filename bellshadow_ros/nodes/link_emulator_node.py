@@ -47,7 +47,7 @@ from bellshadow_msgs.msg import (
 from ..core.config import ConfigError
 from ..core.config.crossref import waiting_stations
 from ..core.graph.inputs import future_problem
-from ..core.graph.link_state import GeometryHistory, window_budget
+from ..core.graph.link_state import GeometryHistory, SunBackgrounds, window_budget
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
 from ..core.graph.window import PhysicsParams, click_window, count_windows
 from ..core.physics.channel import hardware_from_config
@@ -102,6 +102,8 @@ class LinkEmulatorNode(Node):
         self.seed = cfg["seed"]
         self.hw = hardware_from_config(cfg)
         self.sat_background_rate_hz = cfg["hardware"]["sat_background_rate_hz"]
+        self.sun = (SunBackgrounds(cfg["background"]["day_rate_hz"])
+                    if cfg["background"]["model"] == "sun" else None)
         self.phys = PhysicsParams.from_config(cfg)
         self.max_windows = le["max_windows_per_tick"]
         self.batch_windows = le["click_batch_windows"]
@@ -336,11 +338,13 @@ class LinkEmulatorNode(Node):
                 self.stats.add("windows_without_geometry")
                 continue
             visible = 0
+            bgs = None if self.sun is None else self.sun.at(t0, self.planner.stations)
             for lid in visible_ids:
                 spec, settings = self.plan[lid]
                 samples = self.history.link_samples(spec, t0)
                 wl = window_budget(spec, samples, self.planner.stations, self.hw,
-                                   self.sat_background_rate_hz, self.le["swap_probability"])
+                                   self.sat_background_rate_hz, self.le["swap_probability"],
+                                   bgs)
                 if wl is None:
                     continue
                 visible += 1

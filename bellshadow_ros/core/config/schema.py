@@ -20,7 +20,14 @@ from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Tex
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
-from ..shadow.params import ENGINES, MONTE_CARLO
+from ..shadow.params import (
+    BACKGROUND_MODELS,
+    CONSTANT_BACKGROUND,
+    CONSTELLATION_READINGS,
+    ENGINES,
+    MONTE_CARLO,
+    SWAP_TEST,
+)
 from ..shard import Shard
 
 #: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
@@ -144,10 +151,26 @@ class Hardware(Section):
 class Links(Section):
     """Which links the ephemeris node publishes."""
 
-    space_links: Flag = Key(False, "also publish satellite-satellite links")
+    space_links: Flag = Key(False, "also publish satellite-satellite links; the "
+                                   "constellation shadow joins satellites only over them "
+                                   "(false: a cell connects only through the reference's own "
+                                   "satellite)")
     atmosphere_margin_m: Number(0.0, 1000e3) = Key(100e3, "a space link is visible when its "
                                                           "line of sight clears the Earth plus "
                                                           "this [m]")
+
+
+class Background(Section):
+    """Sky background at the ground ends: constant, or following the Sun (docs/physics.md
+    §3.2): with model sun, each station's (and the shadow grid's) background_rate_hz is its
+    night rate."""
+
+    model: Choice(BACKGROUND_MODELS) = Key(
+        CONSTANT_BACKGROUND, "constant: every ground end's background_rate_hz at all times; sun: "
+                             "that rate with the Sun below -18 deg, day_rate_hz with it above "
+                             "the horizon, log-linear in between (Skyfield's Sun at each station "
+                             "and grid cell, at each instant)")
+    day_rate_hz: Number(0.0, 1e9) = Key(1e5, "background by day, with model sun [Hz]")
 
 
 class Ephemeris(Section):
@@ -269,6 +292,11 @@ class Shadow(Section):
                                   "probability (same law, no S per cell, expected shadow area); "
                                   "asymptotic: the verdict of the expected counts (quick scans, "
                                   "no finite-statistics law)")
+    constellation_reading: Choice(CONSTELLATION_READINGS) = Key(
+        SWAP_TEST, "constellation shadow: connectivity: a cell passes when it and the "
+                   "reference each pass a single-downlink test with satellites joined by "
+                   "space links (the paper's figure); swap_test: a connected cell must also "
+                   "pass the end-to-end swap test with p_sw^(hops + 1)")
 
 
 class Recorder(Section):
@@ -317,6 +345,7 @@ class Config(Section):
     constellation: Constellation = _section(Constellation)
     hardware: Hardware = _section(Hardware)
     links: Links = _section(Links)
+    background: Background = _section(Background)
     ephemeris: Ephemeris = _section(Ephemeris)
     station_defaults: StationDefaults = _section(StationDefaults)
     ground_stations: list[Station] = Key([], "stations, or load them from ground_stations_file")

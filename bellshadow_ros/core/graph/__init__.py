@@ -10,7 +10,14 @@ public API; each is defined in one of its modules.
 from .assembly import Added, LinkTestAssembly
 from .clock import Publications, SimClock
 from .ephemeris import EphemerisModel, satellites_from_config
-from .link_state import GeometryHistory, LinkSample, WindowLink, interpolate_sample, window_budget
+from .link_state import (
+    GeometryHistory,
+    LinkSample,
+    SunBackgrounds,
+    WindowLink,
+    interpolate_sample,
+    window_budget,
+)
 from .links import KIND_SPACE_GROUND, KIND_SPACE_SPACE, LinkModel, LinkSet, link_id
 from .pairing import ClickPairing, Delivered
 from .plan import (
@@ -50,5 +57,5 @@ __all__ = [
     "coincide_window", "count_window", "epoch_ns_from_config", "expected_accidentals",
     "interpolate_sample", "link_id", "link_settings", "parse_pairs", "plan_links",
     "satellites_from_config", "schedule_from_config", "settings_for", "stable_hash",
-    "window_budget", "window_rng",
+    "window_budget", "window_rng", "SunBackgrounds",
 ]

@@ -13,6 +13,9 @@ import math
 from dataclasses import replace
 from typing import NamedTuple
 
+import numpy as np
+
+from ..earth.geometry import up_vector
 from ..physics import channel, noise
 from ..physics.rates import LinkBudget, SwapBudget
 from ..physics.scenarios import DOUBLE_DOWNLINK, SINGLE_DOWNLINK, SINGLE_UPLINK, SWAP
@@ -56,25 +59,58 @@ class WindowLink(NamedTuple):
     light_time_rate_b: float
 
 
-def _station_noise(st, receives=True):
-    return float(noise.noise_rate_hz(st.background_rate_hz, st.dark_count_rate_hz, receives))
+class SunBackgrounds:
+    """Each station's background (Hz) under the Sun (config ``background.model: sun``): its
+    ``background_rate_hz`` at night, ``day_rate_hz`` by day
+    (:func:`..physics.noise.sun_background_hz`), evaluated once per whole sim second of
+    ``step_s`` (the Sun moves 0.004 deg a second), so every window of that second, in any
+    process, gets the same rate."""
+
+    def __init__(self, day_rate_hz: float, step_s: float = 1.0):
+        self.day_rate_hz = float(day_rate_hz)
+        self.step_ns = int(round(step_s * 1e9))
+        self._key, self._sun, self._rates = None, None, {}
+
+    def at(self, t_ns: int, stations: dict) -> dict:
+        """``{station id: background Hz}`` of ``stations`` (id -> GroundStation) at ``t_ns``."""
+        key = int(t_ns) // self.step_ns
+        if key != self._key:
+            self._key, self._rates = key, {}
+            self._sun = noise.sun_direction_ecef(key * self.step_ns)
+        for sid, st in stations.items():
+            if sid not in self._rates:
+                up = np.asarray(up_vector(math.radians(st.latitude_deg),
+                                          math.radians(st.longitude_deg)), float)
+                self._rates[sid] = float(noise.sun_background_hz(
+                    up, self._sun, st.background_rate_hz, self.day_rate_hz))
+        return self._rates
+
+
+def _station_noise(st, receives=True, backgrounds=None):
+    bg = st.background_rate_hz if backgrounds is None else backgrounds[st.id]
+    return float(noise.noise_rate_hz(bg, st.dark_count_rate_hz, receives))
 
 
 def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Hardware,
-                  sat_background_rate_hz: float = 0.0, swap_probability: float = 0.9):
+                  sat_background_rate_hz: float = 0.0, swap_probability: float = 0.9,
+                  backgrounds: dict | None = None):
     """:class:`WindowLink` of ``spec`` from its ground links' samples at the window start.
 
     ``samples`` maps each of ``spec.ground_links`` to a :class:`LinkSample` (or None: not
     visible, then the result is None).  ``hw`` gives the satellite's detector and dark counts.
+    ``backgrounds``: each station's background (Hz) in place of its own
+    (:class:`SunBackgrounds`).
     """
     ss = [samples.get(g) for g in spec.ground_links]
     if any(s is None for s in ss):
         return None
+    bgs = backgrounds
     c = SPEED_OF_LIGHT_M_S
     sat_dark = float(noise.noise_rate_hz(0.0, hw.sat_dark_count_rate_hz, receives=False))
     if spec.scenario == SINGLE_DOWNLINK:
         st, s = stations[spec.stations[0]], ss[0]
-        budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark, _station_noise(st))
+        budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark,
+                            _station_noise(st, True, bgs))
         return WindowLink(budget, 0.0, s.light_time_s, 0.0, s.range_rate_mps / c)
     if spec.scenario == SINGLE_UPLINK:
         st, s = stations[spec.stations[0]], ss[0]
@@ -85,17 +121,18 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
         noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz,
                                               hw.sat_dark_count_rate_hz, True))
         budget = LinkBudget(eta_up, st.detector_efficiency, noise_sat,
-                            _station_noise(st, receives=False))
+                            _station_noise(st, False, bgs))
         return WindowLink(budget, s.light_time_s, 0.0, s.range_rate_mps / c, 0.0)
     sta, stb = stations[spec.stations[0]], stations[spec.stations[1]]
     if spec.scenario == DOUBLE_DOWNLINK:
-        budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, _station_noise(sta),
-                            _station_noise(stb))
+        budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, _station_noise(sta, True, bgs),
+                            _station_noise(stb, True, bgs))
         return WindowLink(budget, ss[0].light_time_s, ss[1].light_time_s,
                           ss[0].range_rate_mps / c, ss[1].range_rate_mps / c)
     if spec.scenario == SWAP:
-        a = LinkBudget(hw.sat_detector_efficiency, ss[0].eta_total, sat_dark, _station_noise(sta))
-        b = LinkBudget(hw.sat_detector_efficiency, ss[1].eta_total, sat_dark, _station_noise(stb))
+        eff = hw.sat_detector_efficiency
+        a = LinkBudget(eff, ss[0].eta_total, sat_dark, _station_noise(sta, True, bgs))
+        b = LinkBudget(eff, ss[1].eta_total, sat_dark, _station_noise(stb, True, bgs))
         return WindowLink(SwapBudget(a, b, swap_probability), ss[0].light_time_s,
                           ss[1].light_time_s, 0.0, 0.0)
     raise ValueError(f"unknown scenario {spec.scenario!r}")

@@ -108,3 +108,18 @@ def sun_elevation_rad(t, latitude_deg, longitude_deg):
     up = np.moveaxis(up_vector(lat, lon), -1, 0)
     sin_el = up[0] * s[0] + up[1] * s[1] + up[2] * s[2]
     return np.arcsin(np.clip(sin_el, -1.0, 1.0))
+
+
+def sun_direction_ecef(unix_ns: int) -> np.ndarray:
+    """Unit vector (3,) from the geocentre to the Sun in the Earth-fixed frame (ITRS, taken as
+    ECEF: the two differ by polar motion, < 1e-6 rad) at ``unix_ns`` ns since the Unix epoch."""
+    from ..earth.time import skyfield_time
+    return np.asarray(sun_direction_itrs(skyfield_time(int(unix_ns))), float).reshape(3)
+
+
+def sun_background_hz(up, sun_direction, night_hz, day_hz):
+    """Background rate (Hz) at ground points with unit normals ``up`` (..., 3) when the Sun is
+    towards ``sun_direction`` (3,): :func:`background_from_sun_hz` of the Sun's elevation
+    there (geocentric Sun direction: the station's parallax, < 0.003 deg, is neglected)."""
+    sin_el = np.asarray(up, float) @ np.asarray(sun_direction, float)
+    return background_from_sun_hz(np.arcsin(np.clip(sin_el, -1.0, 1.0)), night_hz, day_hz)

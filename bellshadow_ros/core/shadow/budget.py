@@ -76,6 +76,8 @@ class Ends:
     ref_range_m: np.ndarray | None = None
     ref_zenith_rad: np.ndarray | None = None
     swap_probability: np.ndarray | None = None  # (B,) swap probability (constellation routes)
+    cell_background_rate_hz: np.ndarray | None = None  # (B, 1) with the Sun's background
+    ref_background_rate_hz: np.ndarray | None = None   # (B, 1) likewise, the reference's
 
     def __len__(self):
         return self.cell_range_m.shape[0]
@@ -103,17 +105,21 @@ def scenario_budget(scenario, p: ShadowParams, ends: Ends, ref_end: GroundEnd | 
     hw = _hw_of(p.hardware, g)
     rc, zc = ends.cell_range_m, ends.cell_zenith_rad
     _, sat_local = _sat_local(p)
+    bg = g.background_rate_hz if ends.cell_background_rate_hz is None \
+        else ends.cell_background_rate_hz
     if scenario == SINGLE_DOWNLINK:
-        b = scenarios.single_downlink(rc, zc, hw, g.background_rate_hz, g.dark_count_rate_hz)
+        b = scenarios.single_downlink(rc, zc, hw, bg, g.dark_count_rate_hz)
         return b._replace(noise_a_hz=sat_local)
     if scenario == scenarios.SINGLE_UPLINK or is_qcs(scenario):
         b = scenarios.single_uplink(rc, zc, hw, p.sat_background_rate_hz, g.dark_count_rate_hz)
         return b._replace(noise_b_hz=_sat_receive_noise(p))
     rr, zr = ends.ref_range_m, ends.ref_zenith_rad
     hw_ref = _hw_of(p.hardware, ref_end)
+    bg_ref = ref_end.background_rate_hz if ends.ref_background_rate_hz is None \
+        else ends.ref_background_rate_hz
     if scenario in (DOUBLE_DOWNLINK, QBER):
-        b = scenarios.double_downlink(rr, zr, rc, zc, hw, ref_end.background_rate_hz,
-                                      g.background_rate_hz, ref_end.dark_count_rate_hz,
+        b = scenarios.double_downlink(rr, zr, rc, zc, hw, bg_ref,
+                                      bg, ref_end.dark_count_rate_hz,
                                       g.dark_count_rate_hz)
         if hw_ref is not hw:
             b = b._replace(eta_a=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
@@ -121,8 +127,8 @@ def scenario_budget(scenario, p: ShadowParams, ends: Ends, ref_end: GroundEnd | 
     if scenario in (SWAP, CONSTELLATION):
         swap_probability = (p.swap_probability if ends.swap_probability is None
                             else np.asarray(ends.swap_probability, float)[:, None])
-        b = scenarios.swap(rr, zr, rc, zc, swap_probability, hw, ref_end.background_rate_hz,
-                           g.background_rate_hz, ref_end.dark_count_rate_hz, g.dark_count_rate_hz)
+        b = scenarios.swap(rr, zr, rc, zc, swap_probability, hw, bg_ref,
+                           bg, ref_end.dark_count_rate_hz, g.dark_count_rate_hz)
         a = b.a._replace(noise_a_hz=sat_local)
         if hw_ref is not hw:
             a = a._replace(eta_b=scenarios.single_downlink(rr, zr, hw_ref).eta_b)
@@ -139,7 +145,9 @@ def budget_runs(b, idx, n_runs):
 
     def f(x):
         x = np.asarray(x)
-        return _per_run(x[idx], n_runs) if x.ndim == 2 and x.shape[1] == 2 else x
+        if x.ndim == 2 and x.shape[1] == 2:
+            return _per_run(x[idx], n_runs)
+        return x[idx] if x.ndim == 2 else x       # (B, 1): one value a pair (the Sun's noise)
     return type(b)(*(f(x) for x in b))
 
 
@@ -199,6 +207,23 @@ class Reference(NamedTuple):
     end: GroundEnd
     latitude_deg: float
     longitude_deg: float
+
+
+def sun_backgrounds(p: ShadowParams, cell_up, ref=None):
+    """(cells' background (n, 1) Hz, reference's background (1, 1) Hz or None) with
+    ``p.background_model`` "sun" at the instant of ``p.sun_direction_ecef``; (None, None) with
+    the constant model: every end keeps its ``background_rate_hz``."""
+    if p.sun_direction_ecef is None:
+        return None, None
+    from ..physics.noise import sun_background_hz
+    s = np.asarray(p.sun_direction_ecef, float)
+    cells = sun_background_hz(cell_up, s, p.ground.background_rate_hz,
+                              p.day_background_rate_hz)[:, None]
+    if ref is None:
+        return cells, None
+    return cells, np.atleast_2d(sun_background_hz(np.asarray(ref.enu)[2], s,
+                                                  ref.end.background_rate_hz,
+                                                  p.day_background_rate_hz))
 
 
 def resolve_reference(reference, sat_pos, p: ShadowParams) -> Reference:

@@ -8,7 +8,7 @@ from ..earth.grid import Grid
 from ..physics.scenarios import CONSTELLATION, SHADOW_SCENARIOS, SUBSATELLITE
 from ..shard import stable_hash
 from .constellation import constellation_shadow
-from .params import ShadowParams
+from .params import SUN_BACKGROUND, ShadowParams
 from .result import Shadow
 from .snapshot import satellite_shadows
 
@@ -41,6 +41,11 @@ def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, gri
         raise ValueError(f"{len(rng)} generators for {len(satellite_ids)} satellites")
     if not satellite_ids:
         return []
+    if params.background_model == SUN_BACKGROUND and params.sun_direction_ecef is None:
+        from dataclasses import replace
+
+        from ..physics.noise import sun_direction_ecef
+        params = replace(params, sun_direction_ecef=tuple(sun_direction_ecef(unix_ns)))
     if scenario == CONSTELLATION:
         return [constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid,
                                      params, reference)]

@@ -32,6 +32,7 @@ from .budget import (
     run_offsets,
     scenario_budget,
     settings_of,
+    sun_backgrounds,
     zenith,
 )
 from .params import ASYMPTOTIC, MONTE_CARLO, ShadowParams
@@ -126,11 +127,13 @@ def qcs_precision_s(budget_at_t, range_rate_mps, p: ShadowParams):
 
 
 def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, cell_lon_deg,
-                    ref=None, ref_index=None):
+                    ref=None, ref_index=None, backgrounds=None):
     """Monte Carlo over a flat batch of (satellite, ground point) pairs, chunked.
 
     ``sat_pos``/``sat_vel`` (B, 3); ``cell_*`` (B, ...); ``ref``: list of resolved references
-    and ``ref_index`` (B,) which one each pair uses.  Returns a dict of (B,) arrays.
+    and ``ref_index`` (B,) which one each pair uses; ``backgrounds``: (cell, reference)
+    background rates (B, 1) Hz, each or both None, in place of the ends' own (a series under
+    the Sun).  Returns a dict of (B,) arrays.
     """
     B = sat_pos.shape[0]
     dts = run_offsets(p)
@@ -162,6 +165,14 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
                                            np.broadcast_to(renu, (m, 3, 3)), dts[1:])
                 r_rng[sel], r_zen[sel] = g_rng, zenith(g_el, rend)
     ends = Ends(c_rng, c_zen, rr0, r_rng, r_zen)
+    if backgrounds is not None:
+        ends.cell_background_rate_hz, ends.ref_background_rate_hz = backgrounds
+    elif p.sun_direction_ecef is not None:      # the Sun's background at every end
+        up = up_vector(np.radians(cell_lat_deg), np.radians(cell_lon_deg))
+        ends.cell_background_rate_hz = sun_backgrounds(p, up)[0]
+        if needs_ref:
+            ends.ref_background_rate_hz = np.concatenate(
+                [sun_backgrounds(p, up[:1], r)[1] for r in ref])[ref_index]
     out = sample_and_test(rng, scenario, p, ends, ref_end)
     passed = out["passed_test"]
     out["t_bin_s"] = np.full(B, np.nan)

@@ -34,6 +34,22 @@ TABULATED = "tabulated"
 ASYMPTOTIC = "asymptotic"
 ENGINES = (MONTE_CARLO, TABULATED, ASYMPTOTIC)
 
+#: Sky-background models at the ground (:attr:`ShadowParams.background_model`, config
+#: ``background.model``): ``"constant"``, every end's ``background_rate_hz``; ``"sun"``, that
+#: rate at night rising to ``day_background_rate_hz`` with the Sun's elevation at the end
+#: (:func:`..physics.noise.background_from_sun_hz`).
+CONSTANT_BACKGROUND = "constant"
+SUN_BACKGROUND = "sun"
+BACKGROUND_MODELS = (CONSTANT_BACKGROUND, SUN_BACKGROUND)
+
+#: Readings of the constellation shadow (:attr:`ShadowParams.constellation_reading`,
+#: docs/physics.md §5.5): ``"connectivity"``, a cell passes when it and the reference each
+#: pass a single-downlink test with satellites joined by space links (the paper's figure);
+#: ``"swap_test"``, a connected cell must also pass the end-to-end swap test over its route.
+CONNECTIVITY = "connectivity"
+SWAP_TEST = "swap_test"
+CONSTELLATION_READINGS = (CONNECTIVITY, SWAP_TEST)
+
 #: Quantities a shadow request may set (:meth:`ShadowParams.overridden`), and the config key
 #: whose type and range they take.
 OVERRIDABLE = {
@@ -67,6 +83,13 @@ class ShadowParams:
     (:mod:`.tabulated`; same law, no S per cell); ``"asymptotic"`` gives the verdict of
     the expected counts (S = 4 c, sigma from the expected coincidences: no finite-statistics
     law; for quick scans, labelled so in every output).
+    ``constellation_reading`` (:data:`CONSTELLATION_READINGS`) and ``space_links`` (False: no
+    satellite-satellite links, a cell connects only through the reference's own satellite)
+    shape the constellation shadow (docs/physics.md §5.5).
+    ``background_model`` (:data:`BACKGROUND_MODELS`): with ``"sun"`` every ground end's
+    background is its ``background_rate_hz`` at night and ``day_background_rate_hz`` by day,
+    from the Sun's elevation there (``sun_direction_ecef``, the unit vector to the Sun: set for
+    each instant by :func:`.engine.compute_shadows`).
     """
 
     hardware: channel.Hardware = channel.Hardware()
@@ -90,6 +113,11 @@ class ShadowParams:
     pairs_per_task: int = 4096
     workers: int = 1
     engine: str = MONTE_CARLO
+    constellation_reading: str = SWAP_TEST
+    space_links: bool = True
+    background_model: str = CONSTANT_BACKGROUND
+    day_background_rate_hz: float = 1e5
+    sun_direction_ecef: tuple | None = None
 
     def __post_init__(self):
         for name in ("t_acq_s", "coincidence_window_s", "qcs_target_s"):
@@ -115,6 +143,18 @@ class ShadowParams:
             except ValueError as e:
                 raise ValueError(f"engine {self.engine}: {e}; use the {MONTE_CARLO} engine") \
                     from None
+        if self.background_model not in BACKGROUND_MODELS:
+            raise ValueError(f"background_model must be one of {', '.join(BACKGROUND_MODELS)}, "
+                             f"got {self.background_model!r}")
+        if not (np.isfinite(self.day_background_rate_hz) and self.day_background_rate_hz >= 0):
+            raise ValueError("day_background_rate_hz must be a finite number >= 0, got "
+                             f"{self.day_background_rate_hz!r}")
+        if self.constellation_reading not in CONSTELLATION_READINGS:
+            raise ValueError(f"constellation_reading must be one of "
+                             f"{', '.join(CONSTELLATION_READINGS)}, "
+                             f"got {self.constellation_reading!r}")
+        if not isinstance(self.space_links, (bool, np.bool_)):
+            raise ValueError(f"space_links must be true or false, got {self.space_links!r}")
         for name in ("pairs_per_task", "workers"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < 1:
@@ -163,7 +203,7 @@ class ShadowParams:
         b, s = cfg["bell"], cfg["shadow"]
         same = ("swap_probability", "qber_max", "qber_min_key_coincidences", "qcs_n_min",
                 "qcs_target_s", "max_elements", "skip_below_probability", "pairs_per_task",
-                "workers", "engine")
+                "workers", "engine", "constellation_reading")
         return cls(
             hardware=hw, ground=GroundEnd.from_station(sd),
             sat_background_rate_hz=cfg["hardware"]["sat_background_rate_hz"],
@@ -172,5 +212,8 @@ class ShadowParams:
             coincidence_window_s=b["coincidence_window_s"], accidental_model=b["accidental_model"],
             settings=Settings.qkd() if b["key_settings"] else Settings.chsh(),
             atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
+            space_links=bool(cfg["links"]["space_links"]),
+            background_model=cfg["background"]["model"],
+            day_background_rate_hz=cfg["background"]["day_rate_hz"],
             **{k: s[k] for k in same})
 

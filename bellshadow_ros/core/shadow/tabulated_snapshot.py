@@ -29,7 +29,14 @@ from ..physics.scenarios import (
     SWAP,
     verdict_n_sigma,
 )
-from .budget import Ends, pair_geometry, pass_probability_bound, scenario_budget, zenith
+from .budget import (
+    Ends,
+    pair_geometry,
+    pass_probability_bound,
+    scenario_budget,
+    sun_backgrounds,
+    zenith,
+)
 from .params import ASYMPTOTIC, TABULATED, ShadowParams
 from .passlaw import table_for
 from .swaplaw import swap_table_for
@@ -59,6 +66,11 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
     rng_m, el = rng_m[:, None], el[:, None]
     ends = Ends(rng_m, zenith(el, p.ground))
     ref_end = None
+    if p.sun_direction_ecef is not None:
+        bg, bg_ref = sun_backgrounds(p, grid.up[cells], ref if scenario in REFERENCED else None)
+        ends.cell_background_rate_hz = bg
+        if bg_ref is not None:
+            ends.ref_background_rate_hz = np.broadcast_to(bg_ref, (n, 1))
     if scenario in REFERENCED:
         r_rng, r_el, _ = pair_geometry(sat_pos[None, :], sat_vel[None, :], ref.position_m[None],
                                        ref.enu[None], t_mid)
