@@ -7,8 +7,9 @@ import numpy as np
 
 from ..earth.visibility import hop_counts, space_link_graph
 from ..physics.scenarios import CONSTELLATION, SINGLE_DOWNLINK, SWAP
-from .budget import Ends, pair_geometry, resolve_reference, run_offsets, zenith
+from .budget import Ends, pair_geometry, resolve_reference, run_offsets, sun_backgrounds, zenith
 from .montecarlo import evaluate_pairs, sample_and_test
+from .params import CONNECTIVITY
 from .result import Shadow
 from .snapshot import satellite_shadows
 
@@ -42,13 +43,19 @@ def constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
 
     1. every satellite's single-downlink shadow, and the same test at the reference;
     2. space-space graph (:func:`space_link_graph` with ``params.atmosphere_margin_m``, or
-       ``adjacency``), a cell connects to the reference when each lies in the shadow of some
-       satellite and those satellites are joined (:func:`connect`, fewest links);
-    3. the connected cells then need a passing swap test over that route: the two downlinks
-       (reference via its satellite, cell via its), swapped with ``swap_probability ** (hops + 1)``
-       (one swap per satellite on the route; space-space entanglement taken as deterministic
-       and ideal, as in the paper).
-    The visibility shadow is the union of every satellite's; ``extra['hops']`` per cell.
+       ``adjacency``; with ``params.space_links`` False no links at all, whatever
+       ``adjacency`` says), a cell connects to the reference when each lies in the shadow of
+       some satellite and those satellites are joined (:func:`connect`, fewest links; without
+       links only the same satellite joins);
+    3. ``params.constellation_reading``: ``"connectivity"`` (the paper's figure): a connected
+       cell passes, with no further test (its ``s_mean`` / ``s_sigma`` are its own single
+       downlink's, from the satellite serving it); ``"swap_test"``: the connected cells then
+       need a passing swap test over that route: the two downlinks (reference via its
+       satellite, cell via its), swapped with ``swap_probability ** (hops + 1)`` (one swap per
+       satellite on the route; space-space entanglement taken as deterministic and ideal, as
+       in the paper).
+    The visibility shadow is the union of every satellite's; ``extra['hops']`` per cell,
+    ``extra['reading']`` the reading, ``extra['connected']`` the connected cells.
     """
     sat_pos = np.asarray(sat_pos, float).reshape(-1, 3)
     sat_vel = np.asarray(sat_vel, float).reshape(-1, 3)
@@ -67,8 +74,12 @@ def constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
     pr = params.with_ground(refr.end)
     rres = evaluate_pairs(rng, SINGLE_DOWNLINK, pr, sat_pos, sat_vel, rp, rlat, rlon)
     ref_in = rres["passed"]
-    adj = space_link_graph(sat_pos, params.atmosphere_margin_m) if adjacency is None \
-        else np.asarray(adjacency, bool)
+    if not params.space_links:
+        adj = np.zeros((n_sat, n_sat), bool)
+    elif adjacency is None:
+        adj = space_link_graph(sat_pos, params.atmosphere_margin_m)
+    else:
+        adj = np.asarray(adjacency, bool)
     n_hops, sa, sb = connect(ref_in, member, hop_counts(adj))
     ok = n_hops >= 0
     passed = np.zeros(union.size, bool)
@@ -76,7 +87,16 @@ def constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
     s_sigma = np.full(union.size, np.nan)
     n_undef = np.zeros(union.size, np.int64)
     cpr = np.zeros(union.size)
-    if ok.any():
+    if ok.any() and params.constellation_reading == CONNECTIVITY:
+        idx = np.flatnonzero(ok)
+        passed[idx] = True
+        for k in np.unique(sb[idx]):
+            sel = idx[sb[idx] == k]
+            pos = np.searchsorted(singles[k].cells, union[sel])
+            s_mean[sel], s_sigma[sel] = singles[k].s_mean[pos], singles[k].s_sigma[pos]
+            n_undef[sel] = singles[k].n_undefined[pos]
+            cpr[sel] = singles[k].coincidences_per_run[pos]
+    elif ok.any():
         idx = np.flatnonzero(ok)
         cells = union[idx]
         swap_probability = params.swap_probability ** (n_hops[idx] + 1).astype(float)
@@ -94,7 +114,9 @@ def constellation_shadow(rng, satellite_ids, sat_pos, sat_vel, unix_ns, grid, pa
                   subsatellite_deg=(float("nan"), float("nan")),
                   reference=(refr.id, refr.latitude_deg, refr.longitude_deg),
                   extra={"hops": n_hops, "reference_in_shadow_of": ref_in,
-                         "satellite_shadows": singles})
+                         "satellite_shadows": singles, "connected": ok,
+                         "reading": params.constellation_reading,
+                         "space_links": bool(params.space_links)})
 
 
 def _swap_routes(rng, p, sat_pos, sat_vel, sat_a, sat_b, cells, grid, refr, swap_probability):
@@ -109,6 +131,10 @@ def _swap_routes(rng, p, sat_pos, sat_vel, sat_a, sat_b, cells, grid, refr, swap
                                grid.enu(cells), dts)
     ends = Ends(c_rng, zenith(c_el, p.ground), None, r_rng, zenith(r_el, rend),
                  np.asarray(swap_probability, float))
+    if p.sun_direction_ecef is not None:           # the Sun's background at both ends
+        bg, bg_ref = sun_backgrounds(p, grid.up[cells], refr)
+        ends.cell_background_rate_hz = bg
+        ends.ref_background_rate_hz = np.broadcast_to(bg_ref, (m, 1))
     out = sample_and_test(rng, SWAP, p, ends, rend)
     out["passed"] = out["passed_test"]
     return out
