@@ -113,3 +113,22 @@ def test_the_live_graph_under_the_sun_equals_the_library(probe, tmp_path):
                                     const.count_table(LINK, m.window_index).table)
                  for m in counts.msgs[::50])
     assert differ > 0
+
+
+def test_the_sun_background_reproduction(tmp_path):
+    """`bellshadow reproduce sun_background --quick`: its PNG and JSON, and its numbers:
+    the day side of the shadow is cut, and the station pair passes far less by day."""
+    from bellshadow_ros import repro
+    fig = repro.run("sun_background", repro.Context(out_dir=str(tmp_path), quick=True,
+                                                     progress=False))
+    assert (tmp_path / "sun_background.png").stat().st_size > 10_000
+    assert (tmp_path / "sun_background.json").exists()
+    const, sun = fig.data["snapshots"]
+    assert const["background_model"] == "constant" and sun["background_model"] == "sun"
+    assert sun["east_pass_fraction"] < 0.5 * sun["west_pass_fraction"]
+    assert abs(const["east_pass_fraction"] - const["west_pass_fraction"]) < 0.03
+    assert sun["fraction"] < const["fraction"]
+    p = fig.data["passing_s"]
+    assert p["constant_in_daylight"] > 100
+    assert p["sun_in_daylight"] < 0.25 * p["constant_in_daylight"]
+    assert len(fig.data["windows"]) >= 3
