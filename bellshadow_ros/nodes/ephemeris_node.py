@@ -45,7 +45,7 @@ from .common.convert import (
     stations_msg,
     time_msg,
 )
-from .common.diagnostics import OK, WARN, clip, diagnostic_status, publish_diagnostics
+from .common.diagnostics import ERROR, OK, WARN, clip, diagnostic_status, publish_diagnostics
 from .common.geometry_cdr import GeometryEncoder
 from .common.names import geometry_shard, topic_link_geometry
 from .common.params import ConfigParameters, load_node_config
@@ -80,6 +80,7 @@ class EphemerisNode(Node):
         self.counts = {"ephemerides": 0, "registrations_accepted": 0,
                        "registrations_refused": 0, "skipped_publications": 0}
         self.last_refusal = ""
+        self.not_propagated = []        # satellite ids SGP4 failed for at the last state
         self._next_progress_s = 0.0
 
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK)
@@ -198,6 +199,14 @@ class EphemerisNode(Node):
 
     def _publish_state(self, unix_ns: int) -> None:
         state, links = self.model.at_unix_ns(unix_ns)
+        lost = [sid for sid, ok in zip(state.ids, state.ok) if not ok]
+        if lost != self.not_propagated:
+            if lost:
+                self.get_logger().error(
+                    f"SGP4 cannot propagate {len(lost)} of {len(state.ids)} satellites at sim "
+                    f"{unix_ns / 1e9:.0f} s (decayed or invalid orbits): {', '.join(lost[:10])}"
+                    f"{' ...' if len(lost) > 10 else ''}; they have no state and no links")
+            self.not_propagated = lost
         self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
                                                  unix_ns))
         end_a = None
@@ -265,14 +274,22 @@ class EphemerisNode(Node):
                       time_scale=self.params.cfg["time"]["time_scale"],
                       sim_time_started=self.clock is not None,
                       last_refusal=self.last_refusal)
+        values["satellites_not_propagated"] = len(self.not_propagated)
         level = WARN if self.counts["skipped_publications"] else OK
         message = ("falling behind: publications skipped" if level else "ok")
         if self.clock is None:
             message = (f"sim time held at start for {self.gate.waited_s():.1f} s: waiting for "
                        "the nodes and the readers of the link geometry")
+        if self.not_propagated:
+            n, lost = len(self.model.constellation), self.not_propagated
+            # none left to publish is an error of the graph; some lost, a warning
+            level = ERROR if len(lost) == n else max(level, WARN)
+            message = (f"SGP4 cannot propagate {len(lost)} of {n} satellites (decayed or "
+                       f"invalid orbits): {clip(', '.join(lost), 120)}")
+        # stamped in sim time, as every node of the graph stamps its diagnostics
         publish_diagnostics(self, self.diag_pub, [
             diagnostic_status(self, "ephemeris", level, message, values)],
-            self.get_clock().now().to_msg())
+            time_msg(self.sim_now_ns()))
 
 
 def main(args=None) -> int:
