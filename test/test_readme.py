@@ -204,3 +204,26 @@ def test_the_other_shipped_configs_run_as_the_readme_shows(tmp_path):
                 os.killpg(proc.pid, 15)
                 proc.wait(timeout=30)
             log.close()
+
+
+def test_reproduce_all_quick_writes_every_figure(quick_reproduction):
+    """`bellshadow reproduce all --quick` (run once for the session, conftest): every figure's
+    PNG and JSON, an .rrd where a map is the view, its paper-vs-ours lines printed, and the
+    report written from them names every figure."""
+    from bellshadow_ros.repro import FIGURES
+    out = (quick_reproduction / "stdout.txt").read_text()
+    for name in FIGURES:
+        assert (quick_reproduction / f"{name}.png").stat().st_size > 10_000, name
+        d = json.loads((quick_reproduction / f"{name}.json").read_text())
+        assert d["quick"] and d["statements"] and d["params"]["wall_s"] > 0, name
+        assert f"\n{name} (quick): " in out, name
+    assert (quick_reproduction / "single_shadow.rrd").exists()
+    assert "[agrees] paper: " in out and "[DIFFERS] paper: " in out
+    code, text, err = bellshadow(["reproduce", "--report", "--out", str(quick_reproduction),
+                                  "--report-path", str(quick_reproduction / "R.md")],
+                                 quick_reproduction)
+    assert code == 0, err
+    report = (quick_reproduction / "R.md").read_text()
+    assert "These are the `--quick` variants" in report
+    for name in FIGURES:
+        assert f"({name}.png)" in report or f"/{name}.png)" in report, name

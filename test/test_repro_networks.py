@@ -9,18 +9,19 @@ import pytest
 from bellshadow_ros import repro
 
 
-def run(name, tmp_path):
-    fig = repro.run(name, repro.Context(out_dir=str(tmp_path), quick=True, progress=False))
+def run(name, quick_reproduction):
+    # the files and numbers of `bellshadow reproduce all --quick` (conftest)
+    fig = repro.load_figure(str(quick_reproduction), name)
     for ext in ("png", "json"):
-        assert os.path.getsize(tmp_path / f"{name}.{ext}") > 0
+        assert os.path.getsize(quick_reproduction / f"{name}.{ext}") > 0
     assert f"{name}.png" in fig.files and f"{name}.json" in fig.files
     assert fig.quick and fig.paper_label == f"fig:{name}"
     return fig
 
 
-def test_secure_precision_shadow(tmp_path):
-    fig = run("secure_precision_shadow", tmp_path)
-    assert os.path.exists(tmp_path / "secure_precision_shadow.rrd")
+def test_secure_precision_shadow(quick_reproduction):
+    fig = run("secure_precision_shadow", quick_reproduction)
+    assert os.path.exists(quick_reproduction / "secure_precision_shadow.rrd")
     rows = fig.data["scan"]
     assert all(r["secure_inside_precision"] for r in rows)
     for t in (1e-3, 1e-2):
@@ -47,8 +48,8 @@ def test_secure_precision_shadow(tmp_path):
     assert fig.params["sat_background_rate_hz"] == 0.0
 
 
-def test_q_net_compare(tmp_path):
-    fig = run("q_net_compare", tmp_path)
+def test_q_net_compare(quick_reproduction):
+    fig = run("q_net_compare", quick_reproduction)
     rows = fig.data["shadows"]
     for m in ("paper", "physical"):
         dd = next(r["fraction"] for r in rows
@@ -64,8 +65,8 @@ def test_q_net_compare(tmp_path):
     assert [s.agrees for s in fig.statements[:4]] == [True, False, True, True]
 
 
-def test_q_net_compare_constellation(tmp_path):
-    fig = run("q_net_compare_constellation", tmp_path)
+def test_q_net_compare_constellation(quick_reproduction):
+    fig = run("q_net_compare_constellation", quick_reproduction)
     r = {(x["accidental_model"], x["reading"]): x for x in fig.data["readings"]
          if x["time_s"] == 0}
     for m in ("physical", "paper"):

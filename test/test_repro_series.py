@@ -11,19 +11,20 @@ import pytest
 from bellshadow_ros import repro
 
 
-def _run(name, tmp_path):
-    fig = repro.run(name, repro.Context(out_dir=str(tmp_path), quick=True, progress=False))
-    assert os.path.exists(tmp_path / f"{name}.png")
-    assert os.path.exists(tmp_path / f"{name}.json")
+def _run(name, quick_reproduction):
+    # the files and numbers of `bellshadow reproduce all --quick` (conftest)
+    fig = repro.load_figure(str(quick_reproduction), name)
+    assert os.path.exists(quick_reproduction / f"{name}.png")
+    assert os.path.exists(quick_reproduction / f"{name}.json")
     assert fig.statements and all(s.ours for s in fig.statements)
     return fig
 
 
 @pytest.fixture(scope="module")
-def figs(tmp_path_factory):
+def figs(quick_reproduction):
     out = {}
     for name in ("CHSHstds", "CHSHvEbit", "NYC_qkd_network", "QBER_vs_Bell"):
-        out[name] = _run(name, tmp_path_factory.mktemp(name))
+        out[name] = _run(name, quick_reproduction)
     return out
 
 

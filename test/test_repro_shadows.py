@@ -9,17 +9,18 @@ import pytest
 from bellshadow_ros import repro
 
 
-def _run(name, tmp_path):
-    fig = repro.run(name, repro.Context(out_dir=str(tmp_path), quick=True, progress=False))
+def _run(name, quick_reproduction):
+    # the files and numbers of `bellshadow reproduce all --quick` (conftest)
+    fig = repro.load_figure(str(quick_reproduction), name)
     for ext in ("png", "json"):
-        assert os.path.exists(tmp_path / f"{fig.name}.{ext}"), ext
+        assert os.path.exists(quick_reproduction / f"{fig.name}.{ext}"), ext
     assert f"{fig.name}.json" in fig.files and f"{fig.name}.png" in fig.files
     assert fig.statements and all(s.ours for s in fig.statements)
     return fig
 
 
-def test_dd_shadow(tmp_path):
-    fig = _run("dd_shadow", tmp_path)
+def test_dd_shadow(quick_reproduction):
+    fig = _run("dd_shadow", quick_reproduction)
     d = fig.data
     paper = [r for r in d["snapshots"] if r["accidental_model"] == "paper"]
     assert len(paper) == 3
@@ -54,8 +55,8 @@ def test_dd_shadow(tmp_path):
     assert track.agrees is False
 
 
-def test_three_by_three(tmp_path):
-    fig = _run("3x3", tmp_path)
+def test_three_by_three(quick_reproduction):
+    fig = _run("3x3", quick_reproduction)
     f = fig.data["fractions"]
     for model in ("paper", "physical"):
         t = np.array(f[model]["t_acq_s"])            # 0.5, 1, 5 ms
@@ -73,8 +74,8 @@ def test_three_by_three(tmp_path):
     assert fig.statements[1].agrees is False
 
 
-def test_asym_noise(tmp_path):
-    fig = _run("dd_asym_noise", tmp_path)
+def test_asym_noise(quick_reproduction):
+    fig = _run("dd_asym_noise", quick_reproduction)
     comp = fig.data["comparisons"]
 
     def get(model, lo, placement):

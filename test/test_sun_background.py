@@ -115,14 +115,14 @@ def test_the_live_graph_under_the_sun_equals_the_library(probe, tmp_path):
     assert differ > 0
 
 
-def test_the_sun_background_reproduction(tmp_path):
-    """`bellshadow reproduce sun_background --quick`: its PNG and JSON, and its numbers:
-    the day side of the shadow is cut, and the station pair passes far less by day."""
+def test_the_sun_background_reproduction(quick_reproduction):
+    """`bellshadow reproduce sun_background --quick` (in `reproduce all --quick`, conftest):
+    its files, and its numbers: the day side of the shadow is cut, and the station pair
+    passes far less by day."""
     from bellshadow_ros import repro
-    fig = repro.run("sun_background", repro.Context(out_dir=str(tmp_path), quick=True,
-                                                     progress=False))
-    assert (tmp_path / "sun_background.png").stat().st_size > 10_000
-    assert (tmp_path / "sun_background.json").exists()
+    fig = repro.load_figure(str(quick_reproduction), "sun_background")
+    assert (quick_reproduction / "sun_background.png").stat().st_size > 10_000
+    assert (quick_reproduction / "sun_background.rrd").exists()
     const, sun = fig.data["snapshots"]
     assert const["background_model"] == "constant" and sun["background_model"] == "sun"
     assert sun["east_pass_fraction"] < 0.5 * sun["west_pass_fraction"]

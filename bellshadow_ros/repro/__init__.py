@@ -29,7 +29,7 @@ FIGURES = {
     "sun_background": "sun_background",
 }
 
-__all__ = ["Context", "FIGURES", "Figure", "Statement", "figure_module", "run"]
+__all__ = ["Context", "FIGURES", "Figure", "Statement", "figure_module", "load_figure", "run"]
 
 
 def figure_module(name: str):
@@ -51,3 +51,14 @@ def run(name: str, ctx: Context) -> Figure:
     else:
         ctx.write_json(fig)
     return fig
+
+
+def load_figure(out_dir: str, name: str) -> Figure:
+    """The :class:`Figure` a run wrote to ``out_dir/<name>.json`` (its ``data`` as JSON gives
+    it: lists, and None where a value was NaN)."""
+    import json
+    import os
+    with open(os.path.join(out_dir, f"{name}.json"), encoding="utf-8") as f:
+        d = json.load(f)
+    d["statements"] = [Statement(**s) for s in d.get("statements", [])]
+    return Figure(**d)
