@@ -227,3 +227,18 @@ def test_reproduce_all_quick_writes_every_figure(quick_reproduction):
     assert "These are the `--quick` variants" in report
     for name in FIGURES:
         assert f"({name}.png)" in report or f"/{name}.png)" in report, name
+
+
+def test_reproduce_one_figure_and_the_report_as_written(scratch):
+    """The README's `bellshadow reproduce 3x3 --out out/reproduce` (full size) and
+    `bellshadow reproduce --report --out out/reproduce` in a scratch directory."""
+    code, out, err = bellshadow(["reproduce", "3x3", "--out", "out/reproduce", "--no-progress"],
+                                scratch, timeout=300)
+    assert code == 0, err
+    d = json.loads((scratch / "out" / "reproduce" / "3x3.json").read_text())
+    assert not d["quick"] and (scratch / "out" / "reproduce" / "3x3.png").exists()
+    assert "3x3: " in out and "paper: " in out
+    code, out, err = bellshadow(["reproduce", "--report", "--out", "out/reproduce"], scratch)
+    assert code == 0, err
+    report = (scratch / "REPRODUCTION.md").read_text()
+    assert "(out/reproduce/3x3.png)" in report and "Not generated: " in report
