@@ -11,7 +11,6 @@ few seconds every time.
 import math
 import subprocess
 import sys
-from datetime import timedelta
 from typing import get_origin
 
 import pytest
@@ -24,7 +23,9 @@ from bellshadow_ros.core.config import Config, ConfigError, load_config
 from bellshadow_ros.core.earth.orbits import OrbitError, load_tle_file
 from bellshadow_ros.core.fields import choices_of, item_model, unwrap, value_range
 
-SETTINGS = dict(deadline=timedelta(seconds=3), derandomize=True, database=None,
+# no deadline: a pass/fail test asserts behaviour, never time (a loaded machine made the 3 s
+# per-example deadline fail an example that passes)
+SETTINGS = dict(deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                        HealthCheck.function_scoped_fixture])
 #: Longest message, not counting the test directory's path wherever it appears in it.
