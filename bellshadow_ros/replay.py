@@ -28,7 +28,12 @@ REPLAY_NODES = ("bell_test", "shadow", "rerun_recorder")
 REPLAY_NAME = "replay"
 #: Topics fed back (relative to the namespace; per-link counts by pattern), and what is not.
 INPUTS = ("/clock", "constellation/ephemeris", "links/geometry", "ground_stations")
-_COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts$")
+_COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts(_batch)?$")
+
+
+def _is_counts(topic: str) -> bool:
+    """A link's counts windows: one a message, or a batch of them (click batches)."""
+    return topic.endswith("/counts") or topic.endswith("/counts_batch")
 #: Wall seconds a topic's first message waits for a reader (its node must have planned it:
 #: bell_test holds the replay's first messages until it can name their publisher, up to 5 s).
 READER_WAIT_S = 15.0
@@ -81,7 +86,7 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
     try:
         conns = [c for c in reader.connections if c.topic in set(replayed_topics(
             [c.topic for c in reader.connections]))]
-        if not any(c.topic.endswith("/counts") for c in conns):
+        if not any(_is_counts(c.topic) for c in conns):
             raise ValueError(f"{bag_path}: no links/<id>/counts windows to replay")
         extra = {f"sources.{role}": REPLAY_NAME
                  for role in ("ephemeris", "link_emulator", "coincidence")}
@@ -125,7 +130,7 @@ def _consumer_reads(node, topic: str) -> bool:
     """Whether the node that uses ``topic`` (bell_test for counts windows; any reader for the
     rest) subscribes to it: a recorder alone must not start a link's windows."""
     infos = node.get_subscriptions_info_by_topic(topic)
-    if not topic.endswith("/counts"):
+    if not _is_counts(topic):
         return bool(infos)
     # a reader whose node the graph cannot name yet may be bell_test
     from .nodes.common.sources import UNKNOWN
@@ -140,7 +145,7 @@ def get_message(type_name: str):
 
 
 def _qos_of(topic: str, common):
-    if topic.endswith("/counts"):
+    if _is_counts(topic):
         return common.STREAM
     if topic == "/clock":
         return common.CLOCK
@@ -154,7 +159,7 @@ def _state_readers_ready(node, pubs, started) -> bool:
     matched every reader the graph shows (:data:`STATE_READERS`)."""
     ns = node.get_namespace()
     for topic, pub in pubs.items():
-        if topic == "/clock" or topic.endswith("/counts"):
+        if topic == "/clock" or _is_counts(topic):
             continue
         rel = _relative(topic, ns)
         want = set(STATE_READERS.get(rel, ())) & set(started)

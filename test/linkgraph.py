@@ -61,7 +61,8 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     try:
         for n, p in procs.items():
-            assert p.wait_for_output("t_acq", 30.0), p.output()
+            ready = "recording to Rerun" if n == "rerun_recorder" else "t_acq"
+            assert p.wait_for_output(ready, 30.0), p.output()
         spin_until(probe, lambda: False, 2.0)      # let the nodes come up before sim time starts
         procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
         lib = Library(path)

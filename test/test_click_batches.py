@@ -215,11 +215,14 @@ def test_batched_click_graph_gives_the_per_window_graph_results(probe, tmp_path)
     for n in (1, 20):
         d = tmp_path / f"n{n}"
         d.mkdir()
+        extra = {} if n == 1 else {"recorder": {   # the batched run also goes to a bag
+            "mode": "save", "rrd_path": str(d / "run.rrd"), "bag_path": str(d / "bag")}}
         path = write_config(d, link_emulator={"test_period_s": 10.0, "click_links": [LINK],
-                                              "click_batch_windows": n})
+                                              "click_batch_windows": n}, **extra)
         batches = Inbox(probe, CoincidenceCountsBatch, topic_counts_batch(LINK), STREAM)
         counts, tests, _, _ = run_pass(probe, path, ["link_emulator", "coincidence",
-                                                     "bell_test"])
+                                                     "bell_test"]
+                                       + (["rerun_recorder"] if n > 1 else []))
         probe.destroy_subscription(batches.sub)
         if n == 1:
             assert not batches.msgs
@@ -253,3 +256,14 @@ def test_batched_click_graph_gives_the_per_window_graph_results(probe, tmp_path)
                  t.passed, t.qber, t.n_key, t.windows_lost, t.source) for t in tests]
     np.testing.assert_equal(verdicts(t1), verdicts(t20))      # NaN (undefined S) == NaN
     assert any(t.passed for t in t20) and not all(t.passed for t in t20)
+
+    # the bag holds the batches: both ends' clicks and the counts, window for window as sent
+    from test_rosbag import read_bag
+    by_topic, _ = read_bag(str(tmp_path / "n20" / "bag"))
+    sent = {w[0] for w in w20}
+    for topic in (f"/links/{LINK}/counts_batch", f"/links/{LINK}/clicks_batch/a",
+                  f"/links/{LINK}/clicks_batch/b"):
+        assert by_topic.get(topic), (topic, sorted(by_topic))
+    bagged = [k for m in by_topic[f"/links/{LINK}/counts_batch"] for k in m.window_index]
+    assert len(bagged) == len(set(bagged))
+    assert len(sent & set(bagged)) > 0.8 * len(sent), (len(sent & set(bagged)), len(sent))

@@ -53,6 +53,7 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
+from .common.held import HeldPublisher
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
@@ -66,6 +67,7 @@ from .common.windows import (
 )
 
 MAX_PENDING = 2048   # windows waiting for their other end, per link
+READER_WAIT_S = 2.0  # wall seconds a new link's tables wait for bell_test to read them
 
 
 def _angles_problem(settings, end: str, angles_deg) -> str | None:
@@ -88,13 +90,15 @@ class CoincidenceNode(Node):
         self._rows = {}              # link id -> paired windows not yet sent (batches)
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> (LinkSpec, Settings, ClickPairing)
-        self.pubs = {}
+        self.pubs = {}               # link id -> HeldPublisher of its tables
+        self._bell_test = f"{self.get_namespace().rstrip('/')}/bell_test"
         self.last_end_ns = None
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
         self.planner = PlanFollower(self, cfg, self.stats, self._add_link, self._drop_link)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.create_timer(0.05, self._release_held, clock=wall)
         self.get_logger().info(f"coincidence window {self.coincidence_window_s:g} s, t_acq "
                                f"{self.schedule.t_acq_s:g} s")
 
@@ -104,11 +108,11 @@ class CoincidenceNode(Node):
         lid = spec.link_id
         self.links[lid] = (spec, settings, ClickPairing(MAX_PENDING))
         batched = self.batch_windows > 1
-        self.pubs[lid] = (self.create_publisher(CoincidenceCountsBatch,
-                                                common.topic_counts_batch(lid), common.STREAM)
-                          if batched else
-                          self.create_publisher(CoincidenceCounts, common.topic_counts(lid),
-                                                common.STREAM))
+        pub = (self.create_publisher(CoincidenceCountsBatch, common.topic_counts_batch(lid),
+                                     common.STREAM) if batched else
+               self.create_publisher(CoincidenceCounts, common.topic_counts(lid), common.STREAM))
+        # its first tables wait (at most READER_WAIT_S) until bell_test reads them
+        self.pubs[lid] = HeldPublisher(self, pub, self._bell_test, READER_WAIT_S)
         for i, end in enumerate(("a", "b")):
             if batched and end not in spec.hardware_ends:
                 self.planner.sources.subscribe(
@@ -133,7 +137,7 @@ class CoincidenceNode(Node):
             self.planner.sources.unsubscribe(common.topic_clicks(lid, end))
             self.planner.sources.unsubscribe(common.topic_clicks_batch(lid, end))
         self._rows.pop(lid, None)
-        self.destroy_publisher(self.pubs.pop(lid))
+        self.destroy_publisher(self.pubs.pop(lid).pub)
 
     def _source_node(self, sid: str) -> str:
         """The node whose clicks are hardware station ``sid``'s (its ``source_node``)."""
@@ -243,6 +247,12 @@ class CoincidenceNode(Node):
             run = [r]
 
     @shutdown_safe
+    def _release_held(self):
+        """Send the held first tables of links whose reader has come (or waited enough)."""
+        for held in self.pubs.values():
+            if held.holding:
+                held.poll()
+
     def _publish_diagnostics(self):
         now = self.get_clock().now().nanoseconds
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")

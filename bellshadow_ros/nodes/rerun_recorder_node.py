@@ -38,7 +38,9 @@ from bellshadow_msgs.msg import (
     BellTest,
     BellTestArray,
     CoincidenceCounts,
+    CoincidenceCountsBatch,
     DetectorClicks,
+    DetectorClicksBatch,
     Ephemeris,
     GroundStationArray,
     LinkGeometryArray,
@@ -80,7 +82,10 @@ _LINK_ID = re.compile(r"^[A-Za-z0-9_]{1,200}$")
 MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (4 per link)
 _PER_LINK = {"bell": (BellTest, _BELL_TYPE),
              "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
-             "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks")}
+             "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks"),
+             "counts_batch": (CoincidenceCountsBatch,
+                              "bellshadow_msgs/msg/CoincidenceCountsBatch"),
+             "clicks_batch": (DetectorClicksBatch, "bellshadow_msgs/msg/DetectorClicksBatch")}
 
 
 def _look_at(stations) -> tuple:
@@ -262,8 +267,12 @@ class RerunRecorderNode(Node):
         for lid in link_ids:
             if not _LINK_ID.match(lid) or len(self._link_topics) >= MAX_LINK_TOPICS:
                 continue
-            for rel in (common.topic_counts(lid), common.topic_bell(lid),
-                        common.topic_clicks(lid, "a"), common.topic_clicks(lid, "b")):
+            rels = [common.topic_counts(lid), common.topic_bell(lid),
+                    common.topic_clicks(lid, "a"), common.topic_clicks(lid, "b")]
+            if self.cfg["link_emulator"]["click_batch_windows"] > 1:   # click links' batches
+                rels += [common.topic_counts_batch(lid), common.topic_clicks_batch(lid, "a"),
+                         common.topic_clicks_batch(lid, "b")]
+            for rel in rels:
                 name = self.resolve_topic_name(rel)
                 if name not in self._link_topics:
                     self._link_topic(name, common.per_link_kind(name, ns))

@@ -28,7 +28,8 @@ TOPIC_BELL_TESTS = "bell_tests"
 SERVICE_COMPUTE = "shadows/compute"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
 _GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
-_PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts|clicks)(/[ab])?$")
+_PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts_batch|counts|clicks_batch|clicks)"
+                       r"(/[ab])?$")
 
 
 def topic_link_geometry(shard: Shard) -> str:
@@ -95,13 +96,13 @@ def per_link_bell_id(topic: str, namespace: str) -> str | None:
 
 
 def per_link_kind(topic: str, namespace: str) -> str | None:
-    """``bell``, ``counts`` or ``clicks`` for a fully qualified per-link topic in
-    ``namespace``, else None."""
+    """``bell``, ``counts``, ``clicks``, ``counts_batch`` or ``clicks_batch`` for a fully
+    qualified per-link topic in ``namespace``, else None."""
     prefix = namespace.rstrip("/") + "/"
     if not topic.startswith(prefix):
         return None
     m = _PER_LINK.match(topic[len(prefix):])
-    if m is None or (m.group(1) == "clicks") != bool(m.group(2)):
+    if m is None or (m.group(1) in ("clicks", "clicks_batch")) != bool(m.group(2)):
         return None
     return m.group(1)
 
