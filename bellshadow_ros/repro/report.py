@@ -30,9 +30,14 @@ def _verdict(agrees) -> str:
     return {True: "yes", False: "**no**", None: "n/a"}[agrees]
 
 
+def _label(d: dict, code: str = "`") -> str:
+    if d.get("paper_label"):
+        return f" ({code}fig:{d['paper_label'].removeprefix('fig:')}{code})"
+    return "" if "beyond the paper" in d["title"] else " (beyond the paper)"
+
+
 def figure_section(d: dict, rel_dir: str) -> str:
-    label = f" (`fig:{d['paper_label'].removeprefix('fig:')}`)" if d.get("paper_label") else \
-        " (beyond the paper)"
+    label = _label(d)
     out = [f"## {d['title']}{label}", ""]
     png = [f for f in d.get("files", []) if f.endswith(".png")]
     if png:
@@ -42,7 +47,8 @@ def figure_section(d: dict, rel_dir: str) -> str:
     wall = d.get("params", {}).get("wall_s")
     out += [f"Command: `bellshadow reproduce {d['name']}`"
             + (f" ({wall:.0f} s here)" if isinstance(wall, (int, float)) else "")
-            + (f"; files: {', '.join(f'`{f}`' for f in others)}" if others else ""), ""]
+            + (f"; it also writes {', '.join(f'`{f}`' for f in others)} (not committed: "
+               "rerun the command)" if others else ""), ""]
     out += ["| the paper states | we measure | agrees | why not / on what it rests |",
             "|---|---|---|---|"]
     for s in d.get("statements", []):
@@ -84,7 +90,5 @@ def write_report(out_dir: str, report_path: str) -> tuple[str, list]:
 
 
 def _anchor(d: dict) -> str:
-    label = f" (fig:{d['paper_label'].removeprefix('fig:')})" if d.get("paper_label") else \
-        " (beyond the paper)"
-    title = (d["title"] + label).lower()
+    title = (d["title"] + _label(d, "")).lower()
     return "".join(c if c.isalnum() or c in "-_ " else "" for c in title).replace(" ", "-")
