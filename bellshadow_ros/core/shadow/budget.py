@@ -162,13 +162,14 @@ def budget_upper(b):
     return type(b)(*(f(x) for x in b))
 
 
-def pass_probability_bound(scenario, p: ShadowParams, budget):
+def pass_probability_bound(scenario, p: ShadowParams, budget, rates=None):
     """Upper bound (B,) on the probability that a pair's test can pass, from the mean counts.
 
     Bell tests pass only if every run has a coincidence in each CHSH setting pair; a run's
     chance of that is at most ``1 - exp(-mu)`` (Poisson counts) or ``min(1, mu)`` (swap:
     Markov), ``mu`` the smallest mean count of a CHSH setting pair.  ``qber`` needs one
     key-basis coincidence: at most ``min(1, sum of the mean key-basis counts)``.
+    ``rates``: a single link budget's :func:`coincidence_rates`, if already computed.
     """
     settings = settings_of(scenario, p)
     w = np.asarray(settings.probs_a)[:, None] * np.asarray(settings.probs_b)[None, :]
@@ -178,8 +179,9 @@ def pass_probability_bound(scenario, p: ShadowParams, budget):
         mu = np.minimum(mu_a, mu_b)
         poisson = False
     else:
-        r = coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
-                              p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
+        r = rates if rates is not None else coincidence_rates(
+            budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
+            p.hardware.source_rate_hz, p.coincidence_window_s, p.accidental_model)
         mu = (r.true_hz + r.accidental_hz) * p.t_acq_s
         poisson = True
     mu = np.atleast_2d(mu)

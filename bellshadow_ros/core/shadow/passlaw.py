@@ -253,21 +253,17 @@ class PassTable:
         fi = np.interp(ll, self.log_lam, np.arange(self.log_lam.size))
         i0 = np.minimum(fi.astype(int), self.log_lam.size - 2)
         w = fi - i0
-        out = np.empty(np.broadcast(ll, x).shape)
-        lo = _interp_rows(self.nc, self.p, i0, x)
-        hi = _interp_rows(self.nc, self.p, i0 + 1, x)
-        out[...] = (1.0 - w) * lo + w * hi
-        return out
-
-
-def _interp_rows(grid, table, rows, x):
-    """Linear interpolation of ``table[rows]`` at ``x`` along ``grid`` (0 left, 1 right)."""
-    rows, x = np.broadcast_arrays(rows, x)
-    f = np.clip((x - grid[0]) / (grid[1] - grid[0]), 0.0, grid.size - 1.0)
-    j0 = np.minimum(f.astype(int), grid.size - 2)
-    t = f - j0
-    v = (1.0 - t) * table[rows, j0] + t * table[rows, j0 + 1]
-    return np.where(x < grid[0], 0.0, np.where(x > grid[-1], 1.0, v))
+        i0, x, w = np.broadcast_arrays(i0, x, w)
+        grid = self.nc
+        f = np.clip((x - grid[0]) / (grid[1] - grid[0]), 0.0, grid.size - 1.0)
+        j0 = np.minimum(f.astype(int), grid.size - 2)
+        t = f - j0
+        flat = self.p.reshape(-1)            # the four corners by flat index, one take each
+        base = i0 * grid.size + j0
+        lo = (1.0 - t) * flat.take(base) + t * flat.take(base + 1)
+        hi = (1.0 - t) * flat.take(base + grid.size) + t * flat.take(base + grid.size + 1)
+        v = (1.0 - w) * lo + w * hi
+        return np.where(x < grid[0], 0.0, np.where(x > grid[-1], 1.0, v))
 
 
 def _defined_pass_frequency(rng, lam, c, n_runs, n_sigma, n_tests):

@@ -56,9 +56,10 @@ def chsh_terms(settings) -> tuple[float, float]:
     return float(w[0]), float(ee[0])
 
 
-def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams):
-    """``(lam, c)`` of each CHSH term for a single link's budget (arrays of its shape)."""
-    r = _rates(budget, p, "pass probability")
+def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams, rates=None):
+    """``(lam, c)`` of each CHSH term for a single link's budget (arrays of its shape);
+    ``rates``: its :func:`~..physics.rates.coincidence_rates`, if already computed."""
+    r = _rates(budget, p, "pass probability") if rates is None else rates
     w, e = chsh_terms(settings)
     total = np.asarray(r.true_hz + r.accidental_hz, float)
     lam = w * total * p.t_acq_s
@@ -68,13 +69,14 @@ def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams):
     return lam, c
 
 
-def chsh_pass_probability(budget: LinkBudget, settings, p: ShadowParams, table: PassTable):
+def chsh_pass_probability(budget: LinkBudget, settings, p: ShadowParams, table: PassTable,
+                          rates=None):
     """P(pass) of each link of a per-run budget (arrays (..., n_runs)): ``lam`` and ``c``
     averaged over the runs, then :func:`.passlaw.pass_probability`."""
     if (table.n_runs, table.n_sigma) != (int(p.n_runs), float(p.n_sigma)):
         raise ValueError(f"the table is for n_runs {table.n_runs}, n_sigma {table.n_sigma:g}; "
                          f"the shadow asks {p.n_runs}, {p.n_sigma:g}")
-    lam, c = chsh_term_parameters(budget, settings, p)
+    lam, c = chsh_term_parameters(budget, settings, p, rates)
     lam = np.asarray(lam, float)
     c = np.broadcast_to(c, lam.shape)
     out = np.zeros(lam.shape[:-1])
@@ -141,21 +143,22 @@ def _errors_allowed(m, qber_max):
     return k
 
 
-def tabulated_cells(scenario: str, p: ShadowParams, budget, n_sigma: float):
+def tabulated_cells(scenario: str, p: ShadowParams, budget, n_sigma: float, rates=None):
     """``(pass_probability, coincidences_per_run)`` of cells from their budget at some of the
     runs (arrays (B, k), e.g. the first and last, or the middle): the QBER verdict's exact law
     (:func:`qber_pass_probability`) for ``qber``, a swap's from its own table
     (:func:`swap_cells`), else the CHSH verdict's from the pass table of ``(n_runs,
     n_sigma)`` (:func:`.passlaw.table_for`); the expected coincidences per run over all
-    settings, averaged over the runs."""
+    settings, averaged over the runs. ``rates``: the budget's coincidence rates, if already
+    computed (single links)."""
     if isinstance(budget, SwapBudget):
         return swap_cells(budget, p, n_sigma)
+    r = _rates(budget, p, "coincidences") if rates is None else rates
     if scenario == QBER:
         prob = qber_pass_probability(budget, Settings.qkd(), p)
     else:
         prob = chsh_pass_probability(budget, p.bell_settings, p.with_(n_sigma=n_sigma),
-                                     table_for(int(p.n_runs), float(n_sigma)))
-    r = _rates(budget, p, "coincidences")
+                                     table_for(int(p.n_runs), float(n_sigma)), r)
     coinc = (np.asarray(r.true_hz + r.accidental_hz, float) * p.t_acq_s).mean(axis=-1)
     return prob, coinc
 

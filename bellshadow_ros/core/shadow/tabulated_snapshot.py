@@ -19,7 +19,7 @@ import numpy as np
 
 from ..earth.grid import Grid, shared_grid
 from ..earth.visibility import visible_cells_band
-from ..physics.rates import LinkBudget, SwapBudget
+from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates
 from ..physics.scenarios import (
     DOUBLE_DOWNLINK,
     QBER,
@@ -78,7 +78,12 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
         ends.ref_zenith_rad = np.broadcast_to(zenith(r_el, ref.end), (n, 1))
         ref_end = ref.end
     b = scenario_budget(scenario, p, ends, ref_end)
-    sampled = pass_probability_bound(scenario, p, b) >= p.skip_below_probability
+    rates = None
+    if isinstance(b, LinkBudget):     # one link: its rates serve the bound and the law
+        rates = coincidence_rates(b.eta_a, b.eta_b, b.noise_a_hz, b.noise_b_hz,
+                                  p.hardware.source_rate_hz, p.coincidence_window_s,
+                                  p.accidental_model)
+    sampled = pass_probability_bound(scenario, p, b, rates) >= p.skip_below_probability
     idx = np.flatnonzero(sampled)
     out = {"cells": cells, "sampled": sampled, "pass_probability": np.zeros(n),
            "coincidences_per_run": np.full(n, np.nan)}
@@ -95,7 +100,8 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
             out[k][idx] = v
     else:
         out["pass_probability"][idx], out["coincidences_per_run"][idx] = tabulated_cells(
-            scenario, p, _rows(b, idx), n_sigma)
+            scenario, p, _rows(b, idx), n_sigma, None if rates is None else
+            type(rates)(*(x[idx] if np.ndim(x) == 2 else x for x in rates)))
     return out
 
 
