@@ -79,3 +79,77 @@ def quick_reproduction(tmp_path_factory):
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
     (out / "stdout.txt").write_text(r.stdout)
     return out
+
+
+class SimPacedRuns:
+    """The graph runs that sim time paces (the default run, and the README's other two),
+    started side by side, each in a network namespace of its own (the session's one domain,
+    no crosstalk) and a scratch directory: they wait on the clock, not on the CPU, so together
+    they take the wall time of the longest. :meth:`result` waits for one."""
+
+    def __init__(self, root_dir, repo):
+        import shutil
+        import sys
+
+        from netns import LoopbackHost, NetnsError
+        venv_bin = os.path.join(repo, ".venv", "bin")
+        self.runs, self.hosts = {}, []
+        plans = {
+            # the default run as test_default_run reads it: a copy of the config folder
+            "default": ([sys.executable, "-m", "bellshadow_ros.cli", "launch", "default.yaml",
+                         "--summary-json", "summary.json"], ("config/*",)),
+            # the README's other runs, as written, in a scratch copy of the repository (the
+            # venv linked in, as bootstrapped; the same files `make run` bootstraps from, so
+            # the venv's stamps match and the bootstrap has nothing to do)
+            "walker": (["make", "run", "CONFIG=config/walker_100.yaml"],
+                       ("config", "Makefile", "tools", "requirements.txt", "msg_defs",
+                        "setup.py", "setup.cfg")),
+            "link_graph": ([os.path.join(venv_bin, "bellshadow"), "launch",
+                            "config/link_graph.yaml"], ("config",)),
+        }
+        try:
+            for key, (command, files) in plans.items():
+                d = root_dir / key
+                d.mkdir()
+                for name in files:
+                    if name == "config/*":
+                        for f in os.listdir(os.path.join(repo, "config")):
+                            shutil.copy(os.path.join(repo, "config", f), d)
+                        continue
+                    src = os.path.join(repo, name)
+                    (shutil.copytree if os.path.isdir(src) else shutil.copy)(src, d / name)
+                if key == "walker":
+                    os.symlink(os.path.join(repo, ".venv"), d / ".venv")
+                try:
+                    host = LoopbackHost(key[:4])
+                except NetnsError as e:
+                    pytest.fail(f"cannot make a network namespace for the {key} run: {e}")
+                self.hosts.append(host)
+                self.runs[key] = (*host.popen(command, d, d / "run.log"), d)
+        except BaseException:
+            self.close()
+            raise
+
+    def result(self, key, timeout_s=420.0):
+        """``(return code, output, directory)`` of run ``key`` once it has ended."""
+        proc, log, d = self.runs[key]
+        proc.wait(timeout=timeout_s)
+        log.seek(0)
+        return proc.returncode, log.read(), d
+
+    def close(self):
+        for proc, log, _ in self.runs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, 15)
+                proc.wait(timeout=30)
+            log.close()
+        for host in self.hosts:
+            host.delete()
+
+
+@pytest.fixture(scope="session")
+def sim_paced_runs(tmp_path_factory):
+    runs = SimPacedRuns(tmp_path_factory.mktemp("sim_paced_runs"),
+                        os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    yield runs
+    runs.close()

@@ -80,3 +80,30 @@ class TwoHosts:
         for h in self._made:
             subprocess.run(["ip", "netns", "del", h], capture_output=True, timeout=20)
         self._made = []
+
+
+class LoopbackHost:
+    """One network namespace with only its loopback up: a graph started in it (``popen``)
+    discovers nothing outside, so two graphs on one domain, each in its own, cannot cross.
+    DDS goes over UDP there (shared memory would cross namespaces). :meth:`delete` removes
+    it."""
+
+    def __init__(self, label: str = "lo"):
+        self.name = f"bslo_{label}_{secrets.token_hex(3)}"
+        _ip("netns", "add", self.name)
+        try:
+            _ip("link", "set", "lo", "up", netns=self.name)
+        except BaseException:
+            self.delete()
+            raise
+
+    def popen(self, command, cwd, out_path):
+        """``command`` (a list) in the namespace, output to ``out_path``: (Popen, log)."""
+        log = open(out_path, "w+", encoding="utf-8")
+        env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")
+        proc = subprocess.Popen(["ip", "netns", "exec", self.name, *command], cwd=cwd, env=env,
+                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        return proc, log
+
+    def delete(self) -> None:
+        subprocess.run(["ip", "netns", "del", self.name], capture_output=True, timeout=20)

@@ -7,9 +7,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import subprocess
-import sys
 
 import numpy as np
 
@@ -28,15 +25,12 @@ def rows(store, entity):
     return list(zip(times, values))
 
 
-def test_the_default_run_is_compact_and_its_summary_is_its_recording(tmp_path):
-    for f in os.listdir(os.path.join(ROOT, "config")):
-        shutil.copy(os.path.join(ROOT, "config", f), tmp_path)
+def test_the_default_run_is_compact_and_its_summary_is_its_recording(sim_paced_runs):
+    # `bellshadow launch default.yaml --summary-json summary.json` in a copy of the config
+    # folder (conftest: side by side with the README's other runs)
+    code, out, tmp_path = sim_paced_runs.result("default")
     summary_json = tmp_path / "summary.json"
-    r = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", "launch", "default.yaml",
-                        "--summary-json", str(summary_json)], cwd=tmp_path,
-                       capture_output=True, text=True, timeout=420)
-    out = r.stdout + r.stderr
-    assert r.returncode == 0, out[-4000:]
+    assert code == 0, out[-4000:]
     rrd = tmp_path / "out" / "bellshadow.rrd"
     assert rrd.stat().st_size <= MAX_RRD_BYTES, (rrd.stat().st_size, out[-2000:])
     assert f"Recording: {rrd} (" in out and "Run summary (" in out

@@ -26,7 +26,7 @@ README = os.path.join(REPO, "README.md")
 #: (pattern a README command matches, where it is checked: "here" or a test file that runs
 #: it, and a string that test file must contain: its invocation of the command).
 CHECKS = [
-    (r"^make run$", "test_default_run.py", '"launch", "default.yaml"'),
+    (r"^make run$", "conftest.py", '"launch", "default.yaml"'),
     (r"^make run CONFIG=config/walker_100\.yaml$", "here", ""),
     (r"^bellshadow launch config/link_graph\.yaml$", "here", ""),
     (r"^make test$", ".ci/run", "make test"),
@@ -35,8 +35,8 @@ CHECKS = [
     (r"^bellshadow config --json-schema > config/bellshadow\.schema\.json$",
      "test_config_schema.py", '"--json-schema"'),
     (r"^bellshadow check( CONFIG\.yaml)?$", "here", ""),
-    (r"^bellshadow launch( CONFIG\.yaml)?$", "test_default_run.py", '"launch"'),
-    (r"^bellshadow launch --summary-json PATH$", "test_default_run.py", '"--summary-json"'),
+    (r"^bellshadow launch( CONFIG\.yaml)?$", "conftest.py", '"launch"'),
+    (r"^bellshadow launch --summary-json PATH$", "conftest.py", '"--summary-json"'),
     (r"^bellshadow launch CONFIG --namespace bs1$", "test_namespaces.py", '"--namespace"'),
     (r"^bellshadow params CONFIG \[--namespace NS\] \[-o FILE\]$", "test_parameters.py",
      '"params"'),
@@ -165,45 +165,20 @@ def test_reproduce_lists_every_figure(scratch):
     assert code == 2 and "unknown figure 'nope'" in err
 
 
-def test_the_other_shipped_configs_run_as_the_readme_shows(tmp_path):
-    """The README's other runs, as written, each in a scratch copy of the repository (the venv
-    linked in, as bootstrapped), side by side: the whole graph runs, ends by itself, and
-    reports what it found and the recording it wrote."""
-    commands = {"walker": ["make", "run", "CONFIG=config/walker_100.yaml"],
-                "link_graph": [os.path.join(REPO, ".venv", "bin", "bellshadow"), "launch",
-                               "config/link_graph.yaml"]}
-    runs = {}
-    try:
-        for key, command in commands.items():      # one after the other: one domain
-            d = tmp_path / key
-            d.mkdir()
-            # what `make run` bootstraps from: the same files, so the venv's stamps match and
-            # the bootstrap has nothing to do
-            for name in ("config", "Makefile", "tools", "requirements.txt", "msg_defs",
-                         "setup.py", "setup.cfg"):
-                src = os.path.join(REPO, name)
-                (shutil.copytree if os.path.isdir(src) else shutil.copy)(src, d / name)
-            os.symlink(os.path.join(REPO, ".venv"), d / ".venv")
-            log = open(d / "run.log", "w+")
-            proc = subprocess.Popen(command, cwd=d, stdout=log, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
-            runs[key] = (proc, log, d)
-            proc.wait(timeout=400)
-            log.seek(0)
-            out = log.read()
-            assert proc.returncode == 0, (key, out[-4000:])
-            assert "Run summary (" in out and "Recording: " in out, (key, out[-3000:])
-            rrd = re.search(r"Recording: (\S+\.rrd) \(([\d.]+) MB\)", out)
-            assert rrd and os.path.exists(rrd.group(1)), (key, out[-2000:])
-            assert rrd.group(1).startswith(str(d)), rrd.group(1)
-            assert "[bootstrap] installing" not in out and "[bootstrap] building" not in out, \
-                out[:3000]
-    finally:
-        for proc, log, _ in runs.values():
-            if proc.poll() is None:
-                os.killpg(proc.pid, 15)
-                proc.wait(timeout=30)
-            log.close()
+def test_the_other_shipped_configs_run_as_the_readme_shows(sim_paced_runs):
+    """The README's other runs, `make run CONFIG=config/walker_100.yaml` and `bellshadow
+    launch config/link_graph.yaml`, as written, each in a scratch copy of the repository
+    (conftest: side by side, each in a network namespace of its own): the whole graph runs,
+    ends by itself, and reports what it found and the recording it wrote."""
+    for key in ("walker", "link_graph"):
+        code, out, d = sim_paced_runs.result(key)
+        assert code == 0, (key, out[-4000:])
+        assert "Run summary (" in out and "Recording: " in out, (key, out[-3000:])
+        rrd = re.search(r"Recording: (\S+\.rrd) \(([\d.]+) MB\)", out)
+        assert rrd and os.path.exists(rrd.group(1)), (key, out[-2000:])
+        assert rrd.group(1).startswith(str(d)), rrd.group(1)
+        assert "[bootstrap] installing" not in out and "[bootstrap] building" not in out, \
+            out[:3000]
 
 
 def test_reproduce_all_quick_writes_every_figure(quick_reproduction):
