@@ -69,10 +69,11 @@ from .common.diagnostics import (
     staleness,
 )
 from .common.geometry_cdr import F64_FIELDS, GeometryDecoder
+from .common.held import consumer_reads
 from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
-from .common.sources import UNKNOWN, Sources
+from .common.sources import Sources
 from .common.windows import clicks_batch_msg, clicks_msg, counts_array, counts_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
@@ -291,13 +292,7 @@ class LinkEmulatorNode(Node):
     def _consumer_reads(self, topic: str, pub) -> bool:
         """The consumer subscribes to ``topic`` and the publisher has matched every reader
         the graph shows (discovery and matching are not one event)."""
-        want = self._consumer_of(topic)
-        infos = self.get_subscriptions_info_by_topic(topic)
-        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
-        # a reader whose node the graph cannot name yet may be the consumer
-        maybe = any(is_shard_of(n, want) for n in names) or any(i.node_name == UNKNOWN
-                                                               for i in infos)
-        return maybe and bool(infos) and pub.get_subscription_count() >= len(infos)
+        return consumer_reads(self, pub, self._consumer_of(topic))
 
     # ------------------------------------------------------------------ windows
     def _sim_now_ns(self) -> int:

@@ -50,12 +50,6 @@ def _cap_runs(grid: Grid, s, gamma_rad: float):
     return band, first, length
 
 
-def _cap_candidates(grid: Grid, s, gamma_rad: float) -> np.ndarray:
-    """Cell indices (sorted) of the runs of :func:`_cap_runs`."""
-    band, first, length = _cap_runs(grid, s, gamma_rad)
-    return _run_cells(grid, band, first, length)[0]
-
-
 def _run_cells(grid: Grid, band, first, length):
     """(cell indices, index of each in its band) of runs of consecutive cells."""
     total = int(length.sum())

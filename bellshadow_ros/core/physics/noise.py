@@ -119,7 +119,8 @@ def sun_direction_ecef(unix_ns: int) -> np.ndarray:
 
 def sun_background_hz(up, sun_direction, night_hz, day_hz):
     """Background rate (Hz) at ground points with unit normals ``up`` (..., 3) when the Sun is
-    towards ``sun_direction`` (3,): :func:`background_from_sun_hz` of the Sun's elevation
+    towards ``sun_direction`` (..., 3; the two broadcast: many points under one Sun, or one
+    point under a series of Suns): :func:`background_from_sun_hz` of the Sun's elevation
     there (geocentric Sun direction: the station's parallax, < 0.003 deg, is neglected)."""
-    sin_el = np.asarray(up, float) @ np.asarray(sun_direction, float)
+    sin_el = np.sum(np.asarray(up, float) * np.asarray(sun_direction, float), axis=-1)
     return background_from_sun_hz(np.arcsin(np.clip(sin_el, -1.0, 1.0)), night_hz, day_hz)

@@ -218,14 +218,18 @@ def sun_backgrounds(p: ShadowParams, cell_up, ref=None):
     if p.sun_direction_ecef is None:
         return None, None
     from ..physics.noise import sun_background_hz
-    s = np.asarray(p.sun_direction_ecef, float)
-    cells = sun_background_hz(cell_up, s, p.ground.background_rate_hz,
+    cells = sun_background_hz(cell_up, p.sun_direction_ecef, p.ground.background_rate_hz,
                               p.day_background_rate_hz)[:, None]
-    if ref is None:
-        return cells, None
-    return cells, np.atleast_2d(sun_background_hz(np.asarray(ref.enu)[2], s,
-                                                  ref.end.background_rate_hz,
-                                                  p.day_background_rate_hz))
+    return cells, None if ref is None else reference_sun_background(p, ref)
+
+
+def reference_sun_background(p: ShadowParams, ref) -> np.ndarray:
+    """The background (1, 1) Hz of a resolved reference under the Sun of
+    ``p.sun_direction_ecef`` (its ``background_rate_hz`` at night)."""
+    from ..physics.noise import sun_background_hz
+    return np.atleast_2d(sun_background_hz(np.asarray(ref.enu)[2], p.sun_direction_ecef,
+                                           ref.end.background_rate_hz,
+                                           p.day_background_rate_hz))
 
 
 def resolve_reference(reference, sat_pos, p: ShadowParams) -> Reference:

@@ -29,6 +29,7 @@ from .budget import (
     budget_upper,
     pair_geometry,
     pass_probability_bound,
+    reference_sun_background,
     run_offsets,
     scenario_budget,
     settings_of,
@@ -172,7 +173,7 @@ def evaluate_pairs(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg, c
         ends.cell_background_rate_hz = sun_backgrounds(p, up)[0]
         if needs_ref:
             ends.ref_background_rate_hz = np.concatenate(
-                [sun_backgrounds(p, up[:1], r)[1] for r in ref])[ref_index]
+                [reference_sun_background(p, r) for r in ref])[ref_index]
     out = sample_and_test(rng, scenario, p, ends, ref_end)
     passed = out["passed_test"]
     out["t_bin_s"] = np.full(B, np.nan)

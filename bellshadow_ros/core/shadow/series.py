@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..earth.geometry import enu_basis, geodetic_to_ecef, up_vector
-from ..physics.noise import background_from_sun_hz, sun_direction_itrs
+from ..physics.noise import sun_background_hz, sun_direction_itrs
 from ..physics.scenarios import REFERENCED, verdict_n_sigma
 from .budget import pair_geometry, resolve_reference
 from .montecarlo import evaluate_pairs
@@ -45,10 +45,10 @@ def pair_series(rng, scenario, sat_pos, sat_vel, station_b,
             raise ValueError("background_model sun: give unix_ns, one instant per sample")
         sun = _sun_directions(np.asarray(unix_ns, np.int64))
         day = params.day_background_rate_hz
-        bg_b = sun_background_hz_rows(up_vector(lat, lon), sun, b_end.background_rate_hz, day)
+        bg_b = sun_background_hz(up_vector(lat, lon), sun, b_end.background_rate_hz, day)
         bg_a = None
         if refs is not None:
-            bg_a = sun_background_hz_rows(refs[0].enu[2], sun, refs[0].end.background_rate_hz, day)
+            bg_a = sun_background_hz(refs[0].enu[2], sun, refs[0].end.background_rate_hz, day)
         backgrounds = (bg_b[:, None], None if bg_a is None else bg_a[:, None])
     res = evaluate_pairs(rng, scenario, pb, sat_pos, sat_vel, np.broadcast_to(bpos, (nt, 3)),
                           np.full(nt, station_b.latitude_deg), np.full(nt, station_b.longitude_deg),
@@ -85,8 +85,3 @@ def _sun_directions(unix_ns) -> np.ndarray:
     out = np.stack([np.interp(x, (knots - t0) / 1e9, s[:, i]) for i in range(3)], axis=1)
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
-
-def sun_background_hz_rows(up, sun, night_hz, day_hz):
-    """Background (n,) Hz at one point of normal ``up`` (3,) under Sun directions (n, 3)."""
-    sin_el = np.asarray(sun, float) @ np.asarray(up, float)
-    return background_from_sun_hz(np.arcsin(np.clip(sin_el, -1.0, 1.0)), night_hz, day_hz)

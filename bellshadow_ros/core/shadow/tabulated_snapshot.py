@@ -48,11 +48,12 @@ SCENARIOS = (SINGLE_DOWNLINK, SINGLE_UPLINK, DOUBLE_DOWNLINK, QBER, SWAP)
 
 
 def _rows(b, idx):
-    """Rows ``idx`` of a budget of (n, 1) arrays (scalars kept; a swap's two links)."""
+    """Rows ``idx`` of a budget (or its rates) of (n, 1) arrays (scalars kept; a swap's two
+    links)."""
     if isinstance(b, SwapBudget):
         sp = np.asarray(b.swap_probability)
         return SwapBudget(_rows(b.a, idx), _rows(b.b, idx), sp[idx] if sp.ndim == 2 else sp)
-    return LinkBudget(*(x[idx] if np.ndim(x) == 2 else x for x in b))
+    return type(b)(*(x[idx] if np.ndim(x) == 2 else x for x in b))
 
 
 def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref=None) -> dict:
@@ -100,8 +101,7 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
             out[k][idx] = v
     else:
         out["pass_probability"][idx], out["coincidences_per_run"][idx] = tabulated_cells(
-            scenario, p, _rows(b, idx), n_sigma, None if rates is None else
-            type(rates)(*(x[idx] if np.ndim(x) == 2 else x for x in rates)))
+            scenario, p, _rows(b, idx), n_sigma, None if rates is None else _rows(rates, idx))
     return out
 
 

@@ -16,6 +16,17 @@ from ...core.shard import is_shard_of
 from .sources import UNKNOWN
 
 
+def consumer_reads(node, pub, consumer: str) -> bool:
+    """``consumer`` (a fully qualified node name, or a shard of it) subscribes to ``pub``'s
+    topic and the publisher has matched every reader the graph shows (discovery and matching
+    are not one event); a reader whose node the graph cannot name yet may be the consumer."""
+    infos = node.get_subscriptions_info_by_topic(pub.topic_name)
+    names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+    maybe = any(is_shard_of(n, consumer) for n in names) or any(
+        i.node_name == UNKNOWN for i in infos)
+    return maybe and pub.get_subscription_count() >= len(infos)
+
+
 class HeldPublisher:
     """``publish`` like a publisher's; messages wait while ``consumer`` (a fully qualified
     node name, or a shard of it) does not read the topic, at most ``wait_s`` wall seconds."""
@@ -29,12 +40,7 @@ class HeldPublisher:
         self.holding = True
 
     def _consumer_reads(self) -> bool:
-        topic = self.pub.topic_name
-        infos = self.node.get_subscriptions_info_by_topic(topic)
-        names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
-        maybe = any(is_shard_of(n, self.consumer) for n in names) or any(
-            i.node_name == UNKNOWN for i in infos)
-        return maybe and self.pub.get_subscription_count() >= len(infos)
+        return consumer_reads(self.node, self.pub, self.consumer)
 
     def poll(self) -> None:
         """Stop holding once the consumer reads (or the wait is over), sending what is held."""
