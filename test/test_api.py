@@ -1,5 +1,5 @@
-"""The public Python API: the README's example runs as a user runs it, and the API gives the
-shadow node's shadows."""
+"""The public Python API: the example of docs/api.md runs as a user runs it, and the API gives
+the shadow node's shadows."""
 
 import re
 import subprocess
@@ -12,9 +12,9 @@ from bellshadow_ros import api
 
 
 def readme_example() -> str:
-    with open(f"{REPO}/README.md", encoding="utf-8") as f:
+    with open(f"{REPO}/docs/api.md", encoding="utf-8") as f:
         text = f.read()
-    section = text.split("## Python API", 1)[1]
+    section = text.split("# Python API", 1)[1]
     return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 

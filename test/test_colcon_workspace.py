@@ -1,4 +1,4 @@
-"""The README's workspace steps, as written, build both packages with a plain ``colcon build``
+"""The workspace steps of docs/workspace.md, as written, build both packages with a plain ``colcon build``
 (colcon from PyPI over the venv's ROS 2 wheels as the underlay), on an unmodified copy of the
 repository: colcon stops at the top-level package.xml, and the top-level package builds and
 installs ``msg_defs/`` (bellshadow_msgs) itself (setup.py). The install is then used as a
@@ -15,15 +15,16 @@ from conftest import REPO
 VENV = sys.prefix
 IGNORE = shutil.ignore_patterns(".venv", "build", "install", "log", ".git", "__pycache__",
                                 "*.egg-info", "out", "*.rrd")
-#: The README's workspace steps (the test checks they are still there, word for word).
+#: The workspace steps of docs/workspace.md (the test checks they are still there, word for
+#: word).
 CLONE = "mkdir -p ws/src && cd ws/src && git clone <this repo> bellshadow && cd .."
 BUILD = "colcon build && source install/setup.bash"
 
 
 def _readme_steps() -> str:
-    text = open(os.path.join(REPO, "README.md"), encoding="utf-8").read()
-    m = re.search(r"## In a ROS 2 workspace \(colcon\)(.*?)\n## ", text, re.S)
-    assert m, "README has no workspace section"
+    text = open(os.path.join(REPO, "docs", "workspace.md"), encoding="utf-8").read()
+    m = re.search(r"^# In a ROS 2 workspace \(colcon\)\n(.*?)(?:\n## |\Z)", text, re.S)
+    assert m, "docs/workspace.md has no workspace steps"
     return m.group(1)
 
 

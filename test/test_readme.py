@@ -1,15 +1,17 @@
-"""Every command the README shows is run, as written, and gives what the README says.
+"""Every command the README and the docs pages show is run, as written, and gives what they say.
 
-The README's shell blocks and its inline ``bellshadow ...`` / ``make ...`` commands are read
-from the README itself. Each must match one entry of :data:`CHECKS`: either it runs here, in a
-scratch copy of the repository's configs (the cheap ones), or the named test runs it as
-written (the graph runs, the workspace build, the example client: minutes each, run once in
-the suite). A README command that matches no entry fails the first test, so a command added to
-the README cannot go unchecked.
+The shell blocks and the inline ``bellshadow ...`` / ``make ...`` commands are read from
+README.md and docs/*.md themselves. Each must match one entry of :data:`CHECKS`: either it
+runs here, in a scratch copy of the repository's configs (the cheap ones), or the named test
+runs it as written (the graph runs, the workspace build, the example client: minutes each, run
+once in the suite). A command that matches no entry fails the first test, so a command added
+to a page cannot go unchecked. The README stays a short front door, and every relative link
+between the pages resolves (file and anchor).
 """
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import re
@@ -22,6 +24,8 @@ import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 README = os.path.join(REPO, "README.md")
+#: The pages whose commands are run: the README and every page of docs/.
+PAGES = [README] + sorted(glob.glob(os.path.join(REPO, "docs", "*.md")))
 
 #: (pattern a README command matches, where it is checked: "here" or a test file that runs
 #: it, and a string that test file must contain: its invocation of the command).
@@ -48,18 +52,19 @@ CHECKS = [
     (r"^bellshadow reproduce", "here", ""),
     (r"^\.venv/bin/python examples/ground_station_client\.py", "test_ground_station_client.py",
      "ground_station_client.py"),
-    # the workspace block: test_colcon_workspace reads that block from the README and runs it
+    # the workspace block: test_colcon_workspace reads that block from docs/workspace.md and
+    # runs it
     (r"^(mkdir -p ws/src|source /opt/ros|rosdep install|pip install skyfield|colcon build|"
      r"ros2 launch bellshadow_ros|ros2 run bellshadow_ros)", "test_colcon_workspace.py",
-     "## In a ROS 2 workspace"),
+     '"docs", "workspace.md"'),
 ]
 
 
 def readme_commands() -> list[str]:
-    """Shell commands of the README: each line of its sh/bash blocks (continuations joined,
-    comments and the side-by-side host columns split), and its inline `bellshadow ...` and
-    `make ...` commands."""
-    text = open(README, encoding="utf-8").read()
+    """Shell commands of the README and the docs pages: each line of their sh/bash blocks
+    (continuations joined, comments and the side-by-side host columns split), and their inline
+    `bellshadow ...` and `make ...` commands."""
+    text = "\n".join(open(p, encoding="utf-8").read() for p in PAGES)
     out = []
     for block in re.findall(r"```(?:sh|bash)\n(.*?)```", text, re.S):
         for line in re.sub(r"\\\n\s*", " ", block).splitlines():
@@ -83,7 +88,7 @@ def test_every_readme_command_is_checked():
     cmds = readme_commands()
     assert len(cmds) > 15
     unchecked = [c for c in cmds if check_of(c) is None]
-    assert not unchecked, f"README commands no test runs: {unchecked}"
+    assert not unchecked, f"README/docs commands no test runs: {unchecked}"
     # those run elsewhere: that test runs the same command
     for c in cmds:
         where, marker = check_of(c)
@@ -92,6 +97,65 @@ def test_every_readme_command_is_checked():
         path = os.path.join(REPO, where) if where.startswith(".") else \
             os.path.join(REPO, "test", where)
         assert marker in open(path, encoding="utf-8").read(), (c, where, marker)
+
+
+#: The README is the front door: what it is, the two commands, what you see, a station of your
+#: own, where to read on; the reference lives in docs/.
+README_MAX_LINES = 200
+
+
+def test_the_readme_is_a_short_front_door_that_links_every_page():
+    lines = open(README, encoding="utf-8").read().splitlines()
+    assert len(lines) <= README_MAX_LINES, len(lines)
+    text = "\n".join(lines)
+    for page in PAGES[1:]:
+        assert f"(docs/{os.path.basename(page)})" in text, f"README does not link {page}"
+
+
+def _without_code(text: str) -> str:
+    """``text`` without its fenced code blocks and inline code (no links or headings there)."""
+    text = re.sub(r"^```.*?^```[ \t]*$", "", text, flags=re.S | re.M)
+    return re.sub(r"`[^`\n]*`", "", text)
+
+
+def github_anchors(text: str) -> set[str]:
+    """The anchors GitHub gives a page's headings: lower case, punctuation other than ``-``
+    and ``_`` dropped, spaces as ``-``; a repeated one gets ``-1``, ``-2``, ..."""
+    seen: dict[str, int] = {}
+    out = set()
+    for title in re.findall(r"^#{1,6} +(.+?) *#*$", re.sub(r"^```.*?^```[ \t]*$", "", text,
+                                                           flags=re.S | re.M), re.M):
+        title = re.sub(r"`", "", title)
+        slug = re.sub(r"[^\w\- ]", "", title.strip().lower()).replace(" ", "-")
+        n = seen.get(slug, 0)
+        seen[slug] = n + 1
+        out.add(slug if n == 0 else f"{slug}-{n}")
+    return out
+
+
+def test_every_relative_link_resolves():
+    """Every relative Markdown link (and image) of README.md and docs/*.md names a file of the
+    repository, and its ``#anchor``, if any, a heading of that page."""
+    anchors, broken, n = {}, [], 0
+    for page in PAGES:
+        text = open(page, encoding="utf-8").read()
+        for target in re.findall(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)",
+                                 _without_code(text)):
+            if re.match(r"[a-z]+:", target):              # http:, https:, mailto:
+                continue
+            n += 1
+            path, _, anchor = target.partition("#")
+            dest = os.path.normpath(os.path.join(os.path.dirname(page), path)) if path else page
+            where = f"{os.path.relpath(page, REPO)}: ({target})"
+            if not os.path.exists(dest):
+                broken.append(f"{where}: no file {os.path.relpath(dest, REPO)}")
+            elif anchor:
+                if dest not in anchors:
+                    anchors[dest] = github_anchors(open(dest, encoding="utf-8").read())
+                if anchor not in anchors[dest]:
+                    broken.append(f"{where}: no heading #{anchor}")
+    assert n > len(PAGES), n
+    assert not broken, "\n".join(broken)
 
 
 @pytest.fixture
