@@ -9,6 +9,13 @@ Subscribes
   shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
   with recorder.bag_path, for the bag only: /clock, /diagnostics, links/<id>/counts and
   links/<id>/clicks/<a|b> (the scan then runs every 0.25 wall s)
+
+The bag is recorded as rosbag2's recorder does it: raw subscriptions (the CDR bytes, never
+deserialised) of a node of its own (``rerun_recorder_bag``), spun in a thread of its own, hand
+the bytes to the bag's writer thread, which logs each message at its header stamp. The Rerun
+side may lag behind; the bag keeps up, and each window of a link is in it or counted as dropped
+(/diagnostics, the run summary). On SIGINT/SIGTERM the bag is finished first (what is queued,
+the MCAP footer, metadata.yaml), within a few seconds.
 Publishes
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 
@@ -24,11 +31,13 @@ Parameters: every key of the recorder and shadow sections, read-only.
 from __future__ import annotations
 
 import re
+import threading
 import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as Clock_
@@ -50,7 +59,7 @@ from ..core.config import ConfigError
 from ..core.earth.time import utc_to_unix_ns
 from ..core.graph.summary import RunSummary, summary_path
 from ..viz import SceneRecorder
-from ..viz.bag import BagLog, leading_stamp_ns
+from ..viz.bag import BagLog
 from ..viz.bag import qos as bag_qos
 from ..viz.blueprint import default_blueprint
 from ..viz.sinks import open_sinks
@@ -61,6 +70,12 @@ from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
 _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
+#: At stop, the bag's subscriptions are still taken until none has had a message for
+#: BAG_IDLE_S, at most BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued
+#: (the rest is counted as dropped). Together well within the launcher's 5 s stop timeout.
+BAG_IDLE_S = 0.3
+BAG_DRAIN_S = 1.5
+BAG_CLOSE_S = 2.0
 
 
 def _type_name(msg_type) -> str:
@@ -118,17 +133,18 @@ class RerunRecorderNode(Node):
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
+        self.summary = RunSummary()        # written next to the recording when the node ends
         self.bag = None
         self._start_ns = utc_to_unix_ns(cfg["time"]["start_utc"])
         bag_path = rc["bag_path"]
         if bag_path:
             try:
-                self.bag = BagLog(bag_path)
+                self.bag = BagLog(bag_path, fallback_ns=self._start_ns)
             except (FileExistsError, FileNotFoundError) as e:
                 raise ConfigError(f"{cfg['_path']}: recorder.bag_path: {e}") from None
+            self._start_bag_node()
 
         self.counts = {"messages": 0, "errors": 0}
-        self.summary = RunSummary()        # written next to the recording when the node ends
         self.last_error = ""
         self.newest_ns = 0
         self._lags_s = []
@@ -167,6 +183,44 @@ class RerunRecorderNode(Node):
             self.get_logger().warning(note)
         self.get_logger().info(f"recording to Rerun: {self.sinks.describe()}"
                                + (f"; rosbag2 bag {self.bag.path}" if self.bag else ""))
+        self._started = True
+
+    def _start_bag_node(self) -> None:
+        """The bag's node (no global arguments: the ``__node`` remapping is this node's) and its
+        executor, spun in a thread of its own until :meth:`_stop_bag_node`."""
+        self._bag_node = Node("rerun_recorder_bag", namespace=self.get_namespace(),
+                              use_global_arguments=False, start_parameter_services=False,
+                              enable_rosout=False)
+        self._bag_executor = SingleThreadedExecutor()
+        self._bag_executor.add_node(self._bag_node)
+        self._bag_heard = time.monotonic()
+        self._bag_drain_by = None
+        self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
+                                            daemon=True)
+        self._bag_thread.start()
+
+    def _spin_bag(self) -> None:
+        while True:
+            if self._bag_drain_by is not None:
+                now = time.monotonic()
+                if now > self._bag_drain_by or now - self._bag_heard > BAG_IDLE_S:
+                    return
+            try:
+                self._bag_executor.spin_once(timeout_sec=0.05)
+            except Exception as e:  # noqa: BLE001 - the context went away, or one bad callback
+                self.counts["errors"] += 1
+                self.last_error = f"bag subscriptions: {type(e).__name__}: {e}"
+                if self._bag_drain_by is not None:
+                    return
+
+    def _stop_bag_node(self) -> None:
+        """Take what the bag's subscriptions still hold (until they are idle, bounded), stop
+        their thread and node."""
+        self._bag_drain_by = time.monotonic() + BAG_DRAIN_S
+        self._bag_thread.join(timeout=BAG_DRAIN_S + 1.0)
+        if not self._bag_thread.is_alive():
+            self._bag_executor.shutdown(timeout_sec=0.5)
+            self._bag_node.destroy_node()
 
     def _open_sinks(self, mode, look_at):
         return open_sinks(
@@ -199,24 +253,22 @@ class RerunRecorderNode(Node):
         self.create_subscription(msg_type, topic, callback, qos)
 
     def _record(self, msg_type, topic, qos, offered=None) -> None:
-        """With a bag: a raw subscription of ``topic`` (read with ``qos``; its publishers
-        offer ``offered``, default the same) whose CDR bytes go to the bag as they came (no
-        re-serialising), logged at the sim time they arrived."""
+        """With a bag: a raw subscription of ``topic`` on the bag's node (read with ``qos``;
+        its publishers offer ``offered``, default the same) whose CDR bytes go to the bag's
+        writer as they came (no deserialising), logged at their header stamp (sim time)."""
         if self.bag is None:
             return
         fq = self.resolve_topic_name(topic)
         self.bag.add_topic(fq, _type_name(msg_type), _offered(offered or qos))
 
         def write(data, fq=fq):
+            self._bag_heard = time.monotonic()
             try:
-                now = self.get_clock().now().nanoseconds
-                if now <= 0:          # no /clock heard yet: the message's own sim time
-                    now = leading_stamp_ns(data) or self._start_ns
-                self.bag.write(fq, data, now)
+                self.bag.offer(fq, data)
             except Exception as e:  # noqa: BLE001 - reported, the recording goes on
                 self.counts["errors"] += 1
                 self.last_error = f"{fq}: bag: {type(e).__name__}: {e}"
-        self.create_subscription(msg_type, topic, write, qos, raw=True)
+        self._bag_node.create_subscription(msg_type, fq, write, qos, raw=True)
 
     def _scan_link_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -333,34 +385,60 @@ class RerunRecorderNode(Node):
                       logged_lag_max_topic=max(lags)[1] if lags else "",
                       busy_fraction=f"{busy:.3f}",
                       last_error=self.last_error)
+        level, message = (WARN, "messages refused") if self.counts["errors"] else (OK, "ok")
         if self.bag is not None:
-            values["bag_messages"] = self.bag.count
-        level = WARN if self.counts["errors"] else OK
+            windows = self.bag.window_counts()
+            dropped = {t: w["dropped"] for t, w in windows.items() if w["dropped"]}
+            values.update(
+                bag_messages=self.bag.count, bag_queued=self.bag.queued,
+                bag_dropped_messages=self.bag.dropped_messages, bag_errors=self.bag.errors,
+                bag_last_error=self.bag.last_error,
+                bag_windows_recorded=sum(w["recorded"] for w in windows.values()),
+                bag_windows_dropped=sum(dropped.values()),
+                bag_windows_overflow=sum(w["overflow"] for w in windows.values()))
+            # the links with dropped windows (at most 50 named; the summary names them all)
+            values.update({f"bag_dropped {t}": n for t, n in sorted(dropped.items())[:50]})
+            if self.bag.dropped_messages and not level:
+                level, message = WARN, "bag messages dropped (writer queue full)"
         publish_diagnostics(self, self.diag_pub, [
-            diagnostic_status(self, "recorder", level,
-                                     "messages refused" if level else "ok", values)],
+            diagnostic_status(self, "recorder", level, message, values)],
             self.get_clock().now().to_msg())
 
     def destroy_node(self):
-        """Flush and finalise the .rrd (and the bag) before the node goes away (a node whose
-        start-up was refused has neither: nothing to close)."""
+        """Finish the bag (first: what its subscriptions hold, the queue, the MCAP footer,
+        metadata.yaml), write the run summary, then flush and finalise the .rrd (a node
+        whose start-up was refused has none of them: nothing to close)."""
         if getattr(self, "sinks", None) is None:
             super().destroy_node()
             return
+        problems = []
         try:
-            problems = self.sinks.close()
             if getattr(self, "bag", None) is not None:
                 try:
-                    self.bag.close()
-                    self.get_logger().info(f"bag {self.bag.path}: {self.bag.count} messages")
+                    if getattr(self, "_bag_thread", None) is not None:
+                        self._stop_bag_node()
+                    self.bag.close(timeout_s=BAG_CLOSE_S)
+                    windows = self.bag.window_counts()
+                    self.summary.bag(self.bag.path, self.bag.count, self.bag.dropped_messages,
+                                     windows)
+                    self.get_logger().info(
+                        f"bag {self.bag.path}: {self.bag.count} messages, "
+                        f"{sum(w['recorded'] for w in windows.values())} windows, "
+                        f"{sum(w['dropped'] for w in windows.values())} windows dropped")
                 except Exception as e:  # noqa: BLE001 - report, then go on closing
                     problems.append(f"bag: {type(e).__name__}: {e}")
-            try:
+            if not getattr(self, "_started", False):   # refused at start-up, after the sinks
+                problems += self.sinks.close()
+                for p in problems:
+                    self.get_logger().error(f"while closing the recording: {p}")
+                return
+            try:     # before the .rrd is closed (compacting it may take a while)
                 path = summary_path(self.sinks.rrd_path or self.cfg["recorder"]["rrd_path"])
                 self.summary.write(path)
                 self.get_logger().info(f"run summary: {path}")
             except (OSError, ValueError) as e:
                 problems.append(f"run summary: {type(e).__name__}: {e}")
+            problems += self.sinks.close()
             for p in problems:
                 self.get_logger().error(f"while closing the recording: {p}")
             for path, before, after in self.sinks.optimized:

@@ -6,14 +6,22 @@ No rclpy here: the caller hands over CDR bytes as they came from the network, th
 name (``bellshadow_msgs/msg/Ephemeris``), the offered QoS and a log time (the recorder gives sim
 time). Message definitions and type hashes come from a rosbags typestore: the ROS 2 Kilted
 standard types plus this project's messages, read from the installed ``bellshadow_msgs``.
+
+A writer thread writes the bag (as rosbag2's recorder does): :meth:`BagLog.offer` only queues
+the bytes with their log time (the header stamp: sim time, whatever the writer's backlog), and
+counts each window of a per-link window topic as recorded or dropped (a sequence gap: never
+heard; a full queue; not written when the bag closed).
 """
 
 from __future__ import annotations
 
+import collections
 import glob
 import os
 import struct
 import sys
+import threading
+import time
 
 from rosbags.interfaces import (
     Qos,
@@ -26,7 +34,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-__all__ = ["BagLog", "bag_typestore", "leading_stamp_ns", "qos"]
+__all__ = ["BagLog", "WINDOW_LAYOUTS", "bag_typestore", "leading_stamp_ns", "qos",
+           "window_sequences"]
 
 #: The interface package of this project, whose .msg files the typestore learns.
 MSGS_PACKAGE = "bellshadow_msgs"
@@ -78,12 +87,73 @@ def leading_stamp_ns(cdr: bytes) -> int:
     return sec * 1_000_000_000 + nsec if sec >= 0 and nsec < 1_000_000_000 else 0
 
 
+#: Window messages by ROS type: (strings after the header, whether the window fields are arrays
+#: of a batch). Their ``sequence`` increments by one per window per link and topic.
+WINDOW_LAYOUTS = {"bellshadow_msgs/msg/CoincidenceCounts": (3, False),
+                  "bellshadow_msgs/msg/DetectorClicks": (2, False),
+                  "bellshadow_msgs/msg/CoincidenceCountsBatch": (3, True),
+                  "bellshadow_msgs/msg/DetectorClicksBatch": (2, True)}
+
+
+def window_sequences(cdr: bytes, n_strings: int, batch: bool) -> tuple:
+    """The ``sequence`` numbers of a window message's CDR bytes (one, or a batch's), read
+    without deserialising it: the header, ``n_strings`` strings, then the int64 window start,
+    end and index and the uint64 sequence (each an array in a batch). ValueError when the bytes
+    do not hold them."""
+    try:
+        order = "<" if cdr[1] & 1 else ">"
+
+        def align(off, n):             # CDR aligns to the payload after the 4-byte encapsulation
+            return off + (-(off - 4)) % n
+
+        def length(off):
+            off = align(off, 4)
+            return off + 4, struct.unpack_from(order + "I", cdr, off)[0]
+
+        off = 12                       # encapsulation, stamp sec and nanosec
+        for _ in range(1 + n_strings):  # frame_id, then the message's strings
+            off, n = length(off)
+            off += n
+        if not batch:
+            return struct.unpack_from(order + "Q", cdr, align(off, 8) + 24)
+        for _ in range(3):
+            off, n = length(off)
+            off = align(off, 8) + 8 * n
+        off, n = length(off)
+        if 8 * n > len(cdr):
+            raise ValueError(f"{n} sequence numbers in {len(cdr)} bytes")
+        return struct.unpack_from(f"{order}{n}Q", cdr, align(off, 8))
+    except (struct.error, IndexError) as e:
+        raise ValueError(f"not a window message ({e})") from None
+
+
+class _Windows:
+    """One window topic's tally: windows recorded (written to the bag), dropped (a gap in the
+    sequence numbers, a full queue, or not written when the bag closed)."""
+
+    __slots__ = ("recorded", "missed", "overflow", "next_seq")
+
+    def __init__(self):
+        self.recorded = self.missed = self.overflow = 0
+        self.next_seq = 0
+
+    def heard(self, seqs) -> None:
+        for s in seqs:
+            if s >= self.next_seq:
+                self.missed += s - self.next_seq     # never reached the recorder
+            # s < next_seq: a restarted publisher begins again at 0 (no window is lost)
+            self.next_seq = s + 1
+
+
 class BagLog:
     """A rosbag2 bag (a directory: ``<name>_0.mcap`` and ``metadata.yaml``) being written;
     :meth:`close` writes the MCAP summary and the metadata (call it on stop). ``path`` must
     not exist yet (rosbag2's rule: a bag is never appended to)."""
 
-    def __init__(self, path: str):
+    #: Bytes the writer thread may have queued; beyond, a message is dropped (and counted).
+    MAX_QUEUED_BYTES = 256 * 2**20
+
+    def __init__(self, path: str, fallback_ns: int = 0, max_queued_bytes: int | None = None):
         path = os.path.abspath(path)
         if os.path.exists(path):
             raise FileExistsError(f"{path} exists already (a bag is written anew, never "
@@ -94,9 +164,23 @@ class BagLog:
         self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections = {}
+        self._layouts = {}                 # window topic -> (strings, batch)
+        self.windows: dict[str, _Windows] = {}
         self.count = 0
         self.per_topic = {}
+        self.dropped_messages = 0
+        self.errors = 0
+        self.last_error = ""
+        self.last_stamp_ns = int(fallback_ns)
+        self.max_queued_bytes = int(max_queued_bytes or self.MAX_QUEUED_BYTES)
+        self._queue = collections.deque()
+        self._queued_bytes = 0
+        self._wake = threading.Condition()
+        self._stop_by = None               # monotonic deadline of close()
         self._closed = False
+        self._thread = threading.Thread(target=self._write_queued, name="bag-writer",
+                                        daemon=True)
+        self._thread.start()
 
     def add_topic(self, topic: str, type_name: str, offered_qos: Qos | None = None) -> None:
         """Declare ``topic`` (fully qualified) of ROS type ``type_name``; again: no-op."""
@@ -106,16 +190,86 @@ class BagLog:
             topic, type_name, typestore=self.typestore,
             offered_qos_profiles=[offered_qos] if offered_qos is not None else [])
         self.per_topic[topic] = 0
+        if type_name in WINDOW_LAYOUTS:
+            self._layouts[topic] = WINDOW_LAYOUTS[type_name]
+            self.windows[topic] = _Windows()
 
-    def write(self, topic: str, cdr: bytes, log_time_ns: int) -> None:
-        """One serialized message on a declared topic at ``log_time_ns`` (ns, Unix epoch)."""
+    def offer(self, topic: str, cdr: bytes) -> bool:
+        """Queue one serialized message of a declared topic for the writer thread, logged at
+        its header stamp (a message without one: the newest stamp before it). False when it
+        was dropped (the queue is full or the bag closed; its windows are counted)."""
+        stamp = leading_stamp_ns(cdr)
+        if stamp:
+            self.last_stamp_ns = stamp
+        seqs = ()
+        layout = self._layouts.get(topic)
+        if layout is not None:
+            try:
+                seqs = window_sequences(cdr, *layout)
+                self.windows[topic].heard(seqs)
+            except ValueError as e:
+                self.errors += 1
+                self.last_error = f"{topic}: {e}"
+        with self._wake:
+            if self._stop_by is not None or \
+                    self._queued_bytes + len(cdr) > self.max_queued_bytes:
+                self.dropped_messages += 1
+                if seqs:
+                    self.windows[topic].overflow += len(seqs)
+                return False
+            self._queue.append((topic, cdr, stamp or self.last_stamp_ns, len(seqs)))
+            self._queued_bytes += len(cdr)
+            self._wake.notify()
+        return True
+
+    @property
+    def queued(self) -> int:
+        """Messages offered and not yet written."""
+        return len(self._queue)
+
+    def _write_queued(self) -> None:
+        while True:
+            with self._wake:
+                while not self._queue and self._stop_by is None:
+                    self._wake.wait()
+                if not self._queue:
+                    return                              # closing, everything written
+                if self._stop_by is not None and time.monotonic() > self._stop_by:
+                    for topic, cdr, _, n in self._queue:  # out of time: counted, not written
+                        self.dropped_messages += 1
+                        if n:
+                            self.windows[topic].overflow += n
+                    self._queue.clear()
+                    return
+                topic, cdr, log_ns, n = self._queue.popleft()
+                self._queued_bytes -= len(cdr)
+            try:
+                self._writer.write(self._connections[topic], int(log_ns), bytes(cdr))
+                self.count += 1
+                self.per_topic[topic] += 1
+                if n:
+                    self.windows[topic].recorded += n
+            except Exception as e:  # noqa: BLE001 - counted and reported; writing goes on
+                self.errors += 1
+                self.last_error = f"{topic}: {type(e).__name__}: {e}"
+                if n:
+                    self.windows[topic].overflow += n
+
+    def window_counts(self) -> dict:
+        """Per window topic: ``recorded`` windows (in the bag) and ``dropped`` ones (``missed``:
+        a gap in the sequence numbers, never heard; ``overflow``: heard, not written)."""
+        return {t: {"recorded": w.recorded, "dropped": w.missed + w.overflow,
+                    "missed": w.missed, "overflow": w.overflow}
+                for t, w in sorted(self.windows.items())}
+
+    def close(self, timeout_s: float = 3.0) -> None:
+        """Write what is queued (at most ``timeout_s``; the rest is counted as dropped), then
+        the MCAP summary and footer and ``metadata.yaml``."""
         if self._closed:
             return
-        self._writer.write(self._connections[topic], int(log_time_ns), bytes(cdr))
-        self.count += 1
-        self.per_topic[topic] += 1
-
-    def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self._writer.close()
+        with self._wake:
+            self._stop_by = time.monotonic() + timeout_s
+            self._wake.notify()
+        self._thread.join()
+        self._closed = True
+        self._writer.close()

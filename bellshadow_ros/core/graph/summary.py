@@ -10,6 +10,9 @@ order, with its first and last test's sim time), the best ``S_mean - n_sigma s_s
 the tests with every run defined and when, the mean QBER over the tests that have one.
 Per scenario: the largest Bell-shadow area at
 one instant (summed over the satellites' shadows of that instant) and when.
+With a bag (``recorder.bag_path``): its messages, and per window topic (a link's counts or
+clicks) the windows in the bag and those dropped (never heard: a gap in the sequence numbers;
+heard and not written: the writer's queue was full, or the bag closed first).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ class RunSummary:
     def __init__(self):
         self._links: dict[str, _Link] = {}
         self._areas: dict[str, dict[int, float]] = {}   # scenario -> sim ns -> area m^2
+        self._bag = None
 
     def bell_test(self, link_id: str, unix_ns: int, passed: bool, s_mean: float,
                   s_sigma: float, n_sigma: float, qber: float, n_undefined_runs: int = 0) -> bool:
@@ -53,8 +57,18 @@ class RunSummary:
         by_t = self._areas.setdefault(scenario, {})
         by_t[int(unix_ns)] = by_t.get(int(unix_ns), 0.0) + float(shadow_area_m2)
 
+    def bag(self, path: str, messages: int, dropped_messages: int, windows: dict) -> None:
+        """The bag of the run: ``messages`` written, ``dropped_messages`` not, and per window
+        topic ``{"recorded": n, "dropped": n, ...}`` (:meth:`.viz.bag.BagLog.window_counts`)."""
+        self._bag = {"path": path, "messages": int(messages),
+                     "dropped_messages": int(dropped_messages),
+                     "windows_recorded": sum(w["recorded"] for w in windows.values()),
+                     "windows_dropped": sum(w["dropped"] for w in windows.values()),
+                     "windows": {t: dict(w) for t, w in sorted(windows.items())}}
+
     def to_dict(self) -> dict:
-        """The summary as plain data (JSON): ``links`` by id and ``shadows`` by scenario."""
+        """The summary as plain data (JSON): ``links`` by id, ``shadows`` by scenario and, of a
+        run recorded to a bag, ``bag``."""
         links = {}
         for lid in sorted(self._links):
             items = sorted(self._links[lid].tests.items())
@@ -85,7 +99,10 @@ class RunSummary:
             t, a = max(self._areas[sc].items(), key=lambda kv: (kv[1], -kv[0]))
             shadows[sc] = {"snapshots": len(self._areas[sc]), "peak_area_km2": a / 1e6,
                            "peak_utc": _utc(t)}
-        return {"links": links, "shadows": shadows}
+        out = {"links": links, "shadows": shadows}
+        if self._bag is not None:
+            out["bag"] = self._bag
+        return out
 
     def write(self, path: str) -> None:
         with open(path, "w", encoding="utf-8") as f:
@@ -124,6 +141,16 @@ def format_summary(d: dict) -> str:
     for sc, v in d.get("shadows", {}).items():
         lines.append(f"  shadow {sc}: peak {v['peak_area_km2']:.0f} km^2 at "
                      f"{_hms(v['peak_utc'])} ({v['snapshots']} snapshots)")
+    bag = d.get("bag")
+    if bag:
+        lines.append(f"  bag {bag['path']}: {bag['messages']} messages, "
+                     f"{bag['windows_recorded']} windows recorded, {bag['windows_dropped']} "
+                     f"dropped ({bag['dropped_messages']} messages not written)")
+        for topic, w in bag["windows"].items():
+            if w["dropped"]:
+                lines.append(f"    {topic}: {w['recorded']} recorded, {w['dropped']} dropped "
+                             f"({w.get('missed', 0)} never heard, {w.get('overflow', 0)} "
+                             "not written)")
     return "\n".join(lines)
 
 
