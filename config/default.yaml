@@ -2,7 +2,8 @@
 # polar 500 km circular orbit passes over New York City, Boston and Washington DC (paper
 # Sec. V A). The whole graph runs for one pass (900 sim s at 10x: about 90 s of wall time):
 # ephemeris -> link_emulator (count level) -> bell_test, the shadow node, and the Rerun
-# recorder, which saves out/bellshadow.rrd and serves a web viewer on 127.0.0.1.
+# recorder, which saves out/bellshadow.rrd and serves a web viewer on 127.0.0.1; the markers
+# node republishes the graph for RViz and Foxglove.
 # Every key, its unit and its range: bellshadow_ros/core/config/schema.py; `bellshadow config
 # --defaults` prints them all. Editors check this file against bellshadow.schema.json (the line
 # below; `bellshadow config --json-schema` prints it).
@@ -73,4 +74,6 @@ recorder:
   rrd_path: out/bellshadow.rrd
 
 launch:
-  nodes: [ephemeris, link_emulator, bell_test, shadow, rerun_recorder]
+  # markers: the graph in standard types (visualization_msgs, sensor_msgs) for RViz and
+  # Foxglove (config/foxglove_layout.json)
+  nodes: [ephemeris, link_emulator, bell_test, shadow, rerun_recorder, markers]

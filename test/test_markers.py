@@ -79,12 +79,148 @@ def test_markers_and_fixes_show_satellites_stations_and_visible_links(tmp_path, 
         assert fix.header.frame_id == s["id"] and fix.status.status == fix.status.STATUS_FIX
 
 
-def test_the_foxglove_layout_shows_topics_the_graph_publishes():
+#: What the Foxglove layout's panels read, by topic pattern: the ROS 2 type and the node the
+#: default graph publishes it from.
+LAYOUT_TOPICS = [(r"/markers", "visualization_msgs/msg/MarkerArray", "markers"),
+                 (r"/ground_stations/\w+/fix", "sensor_msgs/msg/NavSatFix", "markers"),
+                 (r"/links/\w+/bell", "bellshadow_msgs/msg/BellTest", "bell_test"),
+                 (r"/bell_tests", "bellshadow_msgs/msg/BellTestArray", "bell_test"),
+                 (r"/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "markers")]
+
+#: A probe node in its own process: waits (bounded) until every topic of argv[1] has a
+#: publisher and a marker array was heard; prints each topic's publishers (node, type) and the
+#: frames of the markers heard, as JSON.
+PROBE = """
+import json, sys, time
+import rclpy
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+topics, timeout_s = json.loads(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = Node("foxglove_layout_probe")
+frames, heard = set(), []
+def on_markers(msg):
+    heard.append(1)
+    frames.update(m.header.frame_id for m in msg.markers)
+node.create_subscription(MarkerArray, "/markers", on_markers, 10)
+def publishers():
+    return {t: sorted({(i.node_name, i.topic_type) for i in node.get_publishers_info_by_topic(t)})
+            for t in topics}
+deadline = time.monotonic() + timeout_s
+while time.monotonic() < deadline and not (heard and all(publishers().values())):
+    rclpy.spin_once(node, timeout_sec=0.1)
+print("PROBE " + json.dumps({"publishers": publishers(), "frames": sorted(frames),
+                             "marker_arrays": len(heard)}), flush=True)
+"""
+
+
+def load_layout() -> dict:
     with open(os.path.join(REPO, "config", "foxglove_layout.json"), encoding="utf-8") as f:
-        layout = json.load(f)
-    panels = layout["configById"]
-    three_d = next(v for k, v in panels.items() if k.startswith("3D!"))
+        return json.load(f)
+
+
+def layout_topics(layout) -> set:
+    """Every topic a panel of ``layout`` reads."""
+    out = set()
+    for key, panel in layout["configById"].items():
+        kind = key.split("!", 1)[0]
+        if kind == "3D":
+            out |= set(panel["topics"])
+        elif kind == "map":
+            out |= set(panel["topicColors"])
+        elif kind == "Plot":
+            out |= {p["value"].split(".", 1)[0] for p in panel["paths"]}
+        elif kind == "RawMessages":
+            out.add(panel["topicPath"].split(".", 1)[0])
+        elif kind == "DiagnosticSummary":
+            out.add(panel["topicToRender"])
+        else:
+            raise AssertionError(f"panel {key}: no rule for its topics in this test")
+    return out
+
+
+def default_links() -> list:
+    """The link ids config/default.yaml's graph plans (the core's plan, no ROS)."""
+    from bellshadow_ros.core.config import load_config
+    from bellshadow_ros.core.earth.stations import station_from_dict
+    from bellshadow_ros.core.graph.ephemeris import EphemerisModel
+    from bellshadow_ros.core.graph.plan import plan_links
+    cfg = load_config(os.path.join(REPO, "config", "default.yaml"))
+    sats = EphemerisModel.from_config(cfg).constellation.ids
+    stations = [station_from_dict(d) for d in cfg["ground_stations"]]
+    return [spec.link_id for spec in plan_links(cfg["link_emulator"], sats, stations)]
+
+
+def test_the_foxglove_s_plot_has_one_series_per_link_of_the_default_config():
+    plot = next(v for k, v in load_layout()["configById"].items() if k.startswith("Plot!"))
+    links = default_links()
+    assert len(links) == 5
+    assert sorted(p["label"] for p in plot["paths"]) == sorted(links)
+    for p in plot["paths"]:
+        # every test of the link once (the per-link topic), stamped with its sim time
+        assert p["value"] == f"/links/{p['label']}/bell.s_mean", p
+        assert p["enabled"] and p["timestampMethod"] == "headerStamp", p
+
+
+def test_the_default_run_publishes_every_topic_of_the_foxglove_layout(tmp_path):
+    """`bellshadow launch default.yaml` in a copy of the config folder, in a network namespace
+    of its own (its recorder's fixed ports and its topics meet no other run), with a probe node
+    in another process there: every topic the layout reads has a publisher of the type the
+    panel reads, from the node that makes it, and the markers are in the 3D panel's display
+    frame. No /tf is needed: Foxglove's 3D panel makes a frame of every frame_id it sees, and
+    the one frame `earth` is its display frame (``followTf``)."""
+    import re
+    import shutil
+    import signal
+    import subprocess
+    import sys
+
+    from netns import LoopbackHost
+
+    layout = load_layout()
+    topics = layout_topics(layout)
+    assert {"/markers", "/bell_tests", "/diagnostics", "/ground_stations/nyc/fix"} <= topics
+    for topic in topics:
+        assert sum(bool(re.fullmatch(p, topic)) for p, _, _ in LAYOUT_TOPICS) == 1, topic
+    three_d = next(v for k, v in layout["configById"].items() if k.startswith("3D!"))
     assert three_d["followTf"] == "earth" and "/markers" in three_d["topics"]
-    text = json.dumps(layout)
-    for topic in ("/markers", "/bell_tests", "/ground_stations/nyc/fix", "/diagnostics"):
-        assert topic in text, topic
+
+    run_dir = tmp_path / "config"
+    shutil.copytree(os.path.join(REPO, "config"), run_dir)
+    host = LoopbackHost("fox")
+    try:
+        graph, graph_log = host.popen(
+            [sys.executable, "-m", "bellshadow_ros.cli", "launch", "default.yaml"], run_dir,
+            tmp_path / "launch.log")
+        try:
+            probe, probe_log = host.popen(
+                [sys.executable, "-c", PROBE, json.dumps(sorted(topics)), "120"], tmp_path,
+                tmp_path / "probe.log")
+            try:
+                probe.wait(timeout=180)
+            finally:
+                if probe.poll() is None:
+                    os.kill(probe.pid, signal.SIGKILL)
+                    probe.wait(timeout=10)
+                probe_log.close()
+        finally:
+            if graph.poll() is None:
+                os.kill(graph.pid, signal.SIGINT)       # the launcher stops its nodes
+            try:
+                graph.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(graph.pid, signal.SIGKILL)
+                graph.wait(timeout=10)
+            graph_log.close()
+    finally:
+        host.delete()
+    launch_out = (tmp_path / "launch.log").read_text()
+    probe_out = (tmp_path / "probe.log").read_text()
+    assert "[launch] started markers (pid" in launch_out, launch_out[-3000:]
+    line = next((x for x in probe_out.splitlines() if x.startswith("PROBE ")), None)
+    assert line, (probe_out[-3000:], launch_out[-3000:])
+    heard = json.loads(line.removeprefix("PROBE "))
+    for topic in sorted(topics):
+        _, type_, node = next(t for t in LAYOUT_TOPICS if re.fullmatch(t[0], topic))
+        assert [node, type_] in heard["publishers"][topic], (topic, heard, launch_out[-3000:])
+    assert heard["marker_arrays"] > 0 and heard["frames"] == [three_d["followTf"]], heard

@@ -200,8 +200,9 @@ class Launch(Section):
         markers: Optional[Choice(("on-failure", "never", "always"))] = Key(
             None, "null: launch.restart")
 
-    nodes: list[Choice(NODE_NAMES)] = Key(["ephemeris"], "nodes the launcher starts, in order "
-                                                         "(at least one, each once)")
+    nodes: list[Choice(NODE_NAMES)] = Key(["ephemeris", "markers"],
+                                          "nodes the launcher starts, in order (at least one, "
+                                          "each once)")
     restart: Choice(("on-failure", "never", "always")) = Key(
         "on-failure", "when a node exits, restart it (on-failure: after a non-zero exit code "
                       "or a signal; always: after any exit) or stop the graph (never); the "
