@@ -38,7 +38,7 @@ import yaml
 
 from .core.config import NODE_NAMES, load_config
 from .core.earth.time import utc_to_unix_ns
-from .core.procs import die_with_parent
+from .core.procs import die_with_parent, hold_stop_signals
 from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
 from .nodes.common.names import namespace_args
 
@@ -115,9 +115,11 @@ def node_env(environ=None) -> dict:
     return env
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
+def _node_preexec() -> None:
+    """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux),
+    and hold the stop signals until the node can take them (``core.procs.quiet_start``)."""
     die_with_parent(signal.SIGTERM)
+    hold_stop_signals()
 
 
 def stop_processes(procs: dict, timeout_s: float = 5.0) -> None:
@@ -450,7 +452,7 @@ class _Supervisor:
                                              self.shard),
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 bufsize=1, start_new_session=True, env=self.env,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=_node_preexec)
         node.proc = proc
         node.restart_at = None
         node.run = NodeRun(node.name, node.attempt, proc.pid, time.time(), params, recording)

@@ -1,9 +1,11 @@
 """`bellshadow launch`: nodes in their own processes, logs forwarded, clean stop."""
 
 import os
+import re
 import signal
 
 import psutil
+import pytest
 
 CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 10.0},
@@ -57,3 +59,24 @@ def test_nodes_stop_when_the_launcher_is_killed(tmp_path, launched):
     # The node was asked to stop by the kernel (parent-death signal); a bounded wait.
     gone, alive = psutil.wait_procs([node], timeout=15)
     assert not alive
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_the_nodes_start_ends_everything_quietly(tmp_path, launched, sig):
+    # The signal comes right after the last node was started: every node is still importing
+    # (rclpy, numpy, ...) or in rclpy.init, before its own handlers exist.
+    config = dict(CONFIG, launch={"nodes": ["ephemeris", "link_emulator", "bell_test",
+                                            "shadow"]})
+    launcher = launched(tmp_path, config)
+    started = launcher.read_until(r"\[launch\] started shadow \(pid (\d+)\)", 30)
+    assert started, launcher.lines
+    launcher.proc.send_signal(sig)
+    code = launcher.finish(timeout_s=30)
+    text = "\n".join(launcher.lines)
+    assert code in (0, 130), text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert f"[launch] interrupted: stopping the graph ({signal.Signals(sig).name})" in text
+    m = re.search(r"^\[launch\] stopped in [\d.]+ s: (.*)$", text, re.M)
+    assert m, text
+    # every node ended by itself (exit code 0), none had to be killed
+    assert m.group(1) == ", ".join(f"{n} exit code 0" for n in config["launch"]["nodes"]), text

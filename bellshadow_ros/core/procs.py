@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import signal
 import sys
+import threading
 
 _PR_SET_PDEATHSIG = 1
 
@@ -18,6 +20,39 @@ def die_with_parent(sig: int = signal.SIGTERM) -> bool:
         return ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, int(sig)) == 0
     except (OSError, AttributeError):
         return False
+
+
+#: The signals that stop a node of the graph.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def hold_stop_signals() -> None:
+    """Block :data:`STOP_SIGNALS` (in a child before exec: the mask survives exec, and Python
+    leaves it alone). One that comes is held pending until :func:`quiet_start` or the
+    process's own handlers take it, instead of raising KeyboardInterrupt in the middle of an
+    import, where nothing can catch it."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+
+
+def _end_quietly(signum, frame) -> None:
+    sys.stderr.write(f"stopped by {signal.Signals(signum).name} while starting\n")
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def quiet_start() -> bool:
+    """In a process started with :data:`STOP_SIGNALS` held (:func:`hold_stop_signals`, as
+    ``bellshadow launch`` starts its nodes): from now until the process sets handlers of its
+    own, a stop signal (or one held since the start) ends it at once with exit code 0 and one
+    line, no traceback; then the signals are let through. Nothing is done (False) in a
+    process that does not hold them, or outside the main thread."""
+    if threading.current_thread() is not threading.main_thread() \
+            or not set(STOP_SIGNALS) <= signal.pthread_sigmask(signal.SIG_BLOCK, []):
+        return False
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _end_quietly)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    return True
 
 
 def session_domain_id(environ=None) -> str:

@@ -17,6 +17,7 @@ from rclpy.executors import (
 from rclpy.signals import SignalHandlerOptions
 
 from ...core.config import ConfigError
+from ...core.procs import STOP_SIGNALS
 from .diagnostics import LogLimiter
 
 
@@ -84,13 +85,16 @@ def run(node_class, args=None, executor: str = "single") -> int:
     service calls run in their own callback group); the environment variable
     ``BELLSHADOW_EXECUTOR`` overrides it.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = _StopSignal()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     node = None
     code = 0
     try:
+        # A node started with them held (core.procs.hold_stop_signals) and not through
+        # bellshadow_ros.nodes: one held since the start is taken here, a stop before the spin.
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = node_class()
         kind = os.environ.get("BELLSHADOW_EXECUTOR", executor)
         if kind == "events":
