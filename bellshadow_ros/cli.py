@@ -35,10 +35,12 @@ def _cmd_launch(args) -> int:
     recorder_runs = [r for r in runs if r.name == RECORDER]
     if RECORDER in nodes:
         _print_summary(recorder_runs, cfg, started, args.summary_json)
-    if RECORDER in nodes and cfg["recorder"]["mode"] in ("auto", "save"):
-        text, any_recording = recordings_report(recorder_runs, started)
+    saves_rrd = cfg["recorder"]["mode"] in ("auto", "save")
+    if RECORDER in nodes and (saves_rrd or cfg["recorder"]["bag_path"]):
+        # no recording, or one not finalised (.rrd without footer, bag not closed): code 1
+        text, finished = recordings_report(recorder_runs, started, rrd=saves_rrd)
         print(text, flush=True)
-        if not any_recording:
+        if not finished:
             code = code or 1
     return code
 

@@ -21,7 +21,6 @@ unless the environment sets the range (``SUBNET`` for several hosts) or ``ROS_LO
 
 from __future__ import annotations
 
-import glob
 import math
 import os
 import re
@@ -252,34 +251,18 @@ def resume_config(cfg: dict, offset_s: int) -> dict:
 
 # ---------------------------------------------------------------------- recordings
 
-def rrd_has_footer(path: str) -> bool:
-    """True when the .rrd ends with Rerun's footer (written when the recorder closes it; a
-    recorder killed before that leaves none)."""
-    with open(path, "rb") as f:
-        f.seek(max(0, os.path.getsize(path) - 64))
-        return b"RRF2FOOT" in f.read()
-
-
-def rrd_parts(path: str) -> list:
-    """``[(file, is_last)]``: a recording's .rrd and its later parts (``<stem>.part2.rrd``...,
-    written when ``recorder.rrd_part_s`` passed), in order."""
-    stem, ext = os.path.splitext(path)
-    found = []
-    for p in glob.glob(glob.escape(stem) + ".part*" + ext):
-        m = re.fullmatch(r"\.part(\d+)", p[len(stem):len(p) - len(ext)])
-        if m:
-            found.append((int(m.group(1)), p))
-    files = [path] + [p for _, p in sorted(found)]
-    return [(f, i == len(files) - 1) for i, f in enumerate(files)]
-
+# The checks of the files themselves are viz.sinks' (rrd_has_footer, rrd_parts, bag_problem,
+# view_hint), imported when a report is written: rerun is no import of the launcher's start.
 
 def _report_last(run, path: str, size: str, lines: list, cut: list) -> None:
     """The line of a run's last (or only) file: complete, or cut short by the recorder's end."""
+    from .viz.sinks import rrd_has_footer
     ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
     if rrd_has_footer(path):
         state = "complete" if run.returncode == 0 else f"complete (recorder: {ended})"
     elif run.returncode == 0:
-        state = "no footer although the recorder stopped cleanly: see its lines above"
+        state = ("NOT FINALISED: no footer although the recorder stopped cleanly: see its "
+                 "lines above")
         cut.append(path)
     else:
         state = f"CUT SHORT: the recorder died ({ended}) before writing the footer"
@@ -287,24 +270,39 @@ def _report_last(run, path: str, size: str, lines: list, cut: list) -> None:
     lines.append(f"  {path} ({size}): {state}")
 
 
-def view_hint(viewer: str, paths: list) -> str:
-    """How to open recordings: the native viewer where there is a display, else the web
-    viewer served on loopback, and the ssh tunnel that reaches it from another machine."""
-    files = " ".join(paths)
-    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
-        return f"Open {'it' if len(paths) == 1 else 'them'} with: {viewer} {files}"
-    return (f"No display here: serve {'it' if len(paths) == 1 else 'them'} with\n"
-            f"    {viewer} --serve-web --bind 127.0.0.1 {files}\n"
-            "and open http://127.0.0.1:9090 in a browser on this machine, or from another "
-            "one through\n    ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
-
-
-def recordings_report(runs, started: float) -> tuple[str, bool]:
-    """What the recorder's runs left: ``(text, any recording)``. Each run has its own .rrd
-    (a restarted recorder writes a new one); one without a footer was cut short."""
-    viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
-    lines, paths, cut = [], [], []
+def _bag_lines(runs, started: float) -> tuple[list, list]:
+    """``(lines, problems)``: each recorder run's bag (``recorder.bag_path``; a restarted
+    recorder writes ``<bag_path>.1``, ...), finished or not (:func:`viz.sinks.bag_problem`)."""
+    from .viz.sinks import bag_problem
+    lines, problems = [], []
     for run in runs:
+        if not run.bag:
+            continue
+        problem = bag_problem(run.bag)
+        if problem is None and os.path.getmtime(os.path.join(run.bag, "metadata.yaml")) < started:
+            problem = "metadata.yaml is older than this run: not this run's bag"
+        if problem is None:
+            lines.append(f"  {run.bag}: complete")
+            continue
+        ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
+        lines.append(f"  {run.bag}: NOT FINALISED ({problem}; recorder attempt {run.attempt}: "
+                     f"{ended})")
+        problems.append(run.bag)
+    return lines, problems
+
+
+def recordings_report(runs, started: float, rrd: bool = True) -> tuple[str, bool]:
+    """What the recorder's runs left: ``(text, all finished)``. Each run has its own .rrd
+    (a restarted recorder writes a new one), and its own bag with ``recorder.bag_path``.
+    ``all finished`` is False when there is no recording, or one of them was not finalised:
+    an .rrd without its footer (the recorder died, or was killed at the stop timeout), a bag
+    without ``metadata.yaml`` or whose MCAP has no footer; the text names each.
+    ``rrd``: False when the recorder saves no .rrd (``recorder.mode`` serve, connect...)."""
+    from .viz.sinks import rrd_has_footer, rrd_parts, view_hint
+    viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
+    bag_lines, bad_bags = _bag_lines(runs, started)
+    lines, paths, cut = [], [], []
+    for run in runs if rrd else []:
         path = run.recording
         if not (path and os.path.exists(path) and os.path.getsize(path) > 0
                 and os.path.getmtime(path) >= started):
@@ -315,34 +313,50 @@ def recordings_report(runs, started: float) -> tuple[str, bool]:
             paths.append(path)
             size = f"{os.path.getsize(path) / 1e6:.1f} MB"
             if not last:     # closed when the next part began
-                lines.append(f"  {path} ({size}): complete" if rrd_has_footer(path) else
-                             f"  {path} ({size}): no footer: see the rerun_recorder lines above")
+                if rrd_has_footer(path):
+                    lines.append(f"  {path} ({size}): complete")
+                else:
+                    lines.append(f"  {path} ({size}): NOT FINALISED: no footer: see the "
+                                 "rerun_recorder lines above")
+                    cut.append(path)
                 continue
             _report_last(run, path, size, lines, cut)
-    if not paths:
-        return "\n".join(["", "No recording: see the rerun_recorder lines above"] + lines), False
-    if len(paths) == 1 and not cut:
-        return (f"\nRecording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)\n"
-                + view_hint(viewer, paths)), True
-    if len(runs) > 1:
-        text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one "
-                    "recording each):"]
-    else:
-        text = ["", "Recording of this run, in parts (recorder.rrd_part_s):"]
-    text += lines
-    text.append(view_hint(viewer, paths))
-    text.append("  (each run of the recorder is a recording of its own in the viewer; the "
-                "parts of one run open as one)")
-    if cut:
-        text += [
-            "A recording cut short holds what was written until a few seconds before the "
-            "recorder died.",
-            f"The viewer and `rerun rrd print FILE` read it as it is (rerun: {viewer});",
-            "`rerun rrd verify FILE` fails on the missing footer, and `rerun rrd merge FILE -o "
-            "FIXED.rrd`",
-            "writes a copy with one. In Python, rerun.chunk.RrdReader(FILE).stream() reads "
-            "both; .store() needs the footer."]
-    return "\n".join(text), True
+    text = []
+    if rrd and not paths:
+        text = ["", "No recording: see the rerun_recorder lines above"] + lines
+    elif rrd and len(paths) == 1 and not cut:
+        text = ["", f"Recording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)",
+                view_hint(viewer, paths)]
+    elif rrd:
+        if len(runs) > 1:
+            text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one "
+                        "recording each):"]
+        else:
+            text = ["", "Recording of this run, in parts (recorder.rrd_part_s):"]
+        text += lines
+        text.append(view_hint(viewer, paths))
+        text.append("  (each run of the recorder is a recording of its own in the viewer; the "
+                    "parts of one run open as one)")
+        if cut:
+            text += [
+                "A recording cut short holds what was written until a few seconds before the "
+                "recorder died.",
+                f"The viewer and `rerun rrd print FILE` read it as it is (rerun: {viewer});",
+                "`rerun rrd verify FILE` fails on the missing footer, and `rerun rrd merge FILE "
+                "-o FIXED.rrd`",
+                "writes a copy with one. In Python, rerun.chunk.RrdReader(FILE).stream() reads "
+                "both; .store() needs the footer."]
+    if bag_lines:
+        text += ["", f"Bag{'s' if len(bag_lines) > 1 else ''} (recorder.bag_path):"] + bag_lines
+        if bad_bags:
+            text.append("A bag without metadata.yaml or its MCAP's footer was not closed: "
+                        "rosbag2 readers (rosbags, ros2 bag, bellshadow replay) refuse it.")
+    unfinished = len(cut) + len(bad_bags)
+    if unfinished:
+        text.append(f"{unfinished} file(s) of this run's recording were not finalised "
+                    "(above): the launcher exits with code 1.")
+    ok = not unfinished and (bool(paths) or not rrd) and (rrd or bool(bag_lines))
+    return "\n".join(text), ok
 
 
 # ---------------------------------------------------------------------- the supervisor
@@ -350,7 +364,8 @@ def recordings_report(runs, started: float) -> tuple[str, bool]:
 @dataclass
 class NodeRun:
     """One process of one node: ``attempt`` 1 is the first start. ``returncode`` is None while
-    it runs; ``recording`` is the .rrd of a rerun_recorder run."""
+    it runs; ``recording`` is the .rrd of a rerun_recorder run, ``bag`` its bag (absolute;
+    ``recorder.bag_path``)."""
 
     name: str
     attempt: int
@@ -358,6 +373,7 @@ class NodeRun:
     started: float
     params: dict
     recording: str | None = None
+    bag: str | None = None                 # the rosbag2 bag of a rerun_recorder run
     returncode: int | None = None
     ended: float | None = None
     output_closed_at: float | None = None   # monotonic s: its output closed (it had exited)
@@ -436,17 +452,19 @@ class _Supervisor:
             left = (f", {params['time.duration_s']:g} s of its duration left"
                     if self.duration_s > 0 else "")
             note = f": sim time resumes at +{node.offset_s} s{left}"
-        recording = None
+        recording = bag_dir = None
         if node.name == RECORDER:
             recording = recording_path(self.rrd_base, node.attempt)
+            bag = self.extra.get(RECORDER, {}).get("recorder.bag_path",
+                                                   self.cfg["recorder"]["bag_path"])
+            if bag:
+                bag_dir = os.path.abspath(bag)
             if node.attempt > 0:
                 params["recorder.rrd_path"] = recording
                 note = f": a new recording {recording}"
-                bag = self.extra.get(RECORDER, {}).get("recorder.bag_path",
-                                                       self.cfg["recorder"]["bag_path"])
                 if bag:
-                    params["recorder.bag_path"] = f"{os.path.abspath(bag)}.{node.attempt}"
-                    note += f" and a new bag {params['recorder.bag_path']}"
+                    bag_dir = params["recorder.bag_path"] = f"{bag_dir}.{node.attempt}"
+                    note += f" and a new bag {bag_dir}"
         node.attempt += 1
         proc = subprocess.Popen(node_command(node.name, config_path, params, self.namespace,
                                              self.shard),
@@ -455,7 +473,8 @@ class _Supervisor:
                                 preexec_fn=_node_preexec)
         node.proc = proc
         node.restart_at = None
-        node.run = NodeRun(node.name, node.attempt, proc.pid, time.time(), params, recording)
+        node.run = NodeRun(node.name, node.attempt, proc.pid, time.time(), params, recording,
+                           bag_dir)
         self.runs.append(node.run)
         node.thread = threading.Thread(target=self._forward, args=(node.run, proc.stdout),
                                        daemon=True)

@@ -33,9 +33,8 @@ from bellshadow_ros.launcher import (
     recordings_report,
     restart_policies,
     resume_config,
-    rrd_has_footer,
 )
-from bellshadow_ros.viz.sinks import rerun_cli
+from bellshadow_ros.viz.sinks import bag_problem, rerun_cli, rrd_has_footer
 
 START = "2026-06-21T00:05:00Z"
 STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
@@ -249,13 +248,14 @@ def test_the_report_says_which_recording_was_cut_short(tmp_path):
     assert rrd_has_footer(str(whole)) and not rrd_has_footer(str(cut))
     runs = [NodeRun("rerun_recorder", 1, 1, 0.0, {}, str(cut), returncode=-9),
             NodeRun("rerun_recorder", 2, 2, 0.0, {}, str(whole), returncode=0)]
-    text, any_recording = recordings_report(runs, started=0.0)
-    assert any_recording
+    text, finished = recordings_report(runs, started=0.0)
+    assert not finished        # the launcher's exit code: 1
     assert f"{cut} (0.0 MB): CUT SHORT: the recorder died (signal 9)" in text
+    assert "1 file(s) of this run's recording were not finalised" in text
     assert f"{whole} (0.0 MB): complete" in text
     assert "rrd merge FILE -o FIXED.rrd" in text
-    text, _ = recordings_report(runs[1:], started=0.0)
-    assert text.splitlines()[1] == f"Recording: {whole} (0.0 MB)"
+    text, finished = recordings_report(runs[1:], started=0.0)
+    assert finished and text.splitlines()[1] == f"Recording: {whole} (0.0 MB)"
 
 
 def test_the_report_lists_every_part_of_a_recording_in_order(tmp_path):
@@ -343,9 +343,12 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     assert f"restarted rerun_recorder (pid {run.pids()['rerun_recorder']}), attempt 2, after " \
            f"0.5 s: a new recording {new_file}" in run.text()
 
-    assert run.finish(timeout_s=120) == 0, run.text()
+    # the killed recorder's .rrd was not finalised: said, and the exit code is 1
+    assert run.finish(timeout_s=120) == 1, run.text()
     text = run.text()
     assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
+    assert "1 file(s) of this run's recording were not finalised (above): the launcher exits " \
+           "with code 1." in text, text
     assert len(re.findall(r"^\[launch\] restarted ", text, re.M)) == len(GRAPH), text
     # The clock owner's outage: sim time resumed after the last sample the link emulator had
     # heard (a gap it logs when the launcher's estimate of the dead clock's reach overshot by
@@ -421,3 +424,72 @@ def test_the_report_says_how_to_view_a_recording_without_a_display(tmp_path, mon
     monkeypatch.setenv("DISPLAY", ":0")
     text, _ = recordings_report(runs, started=0.0)
     assert text.splitlines()[-1].endswith(f"rerun {rrd}") and "Open it with" in text
+
+
+def _write_bag(path, n=50):
+    """A finished rosbag2 bag (MCAP storage) of ``n`` strings, written with `rosbags`."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_KILTED)
+    string = store.types["std_msgs/msg/String"]
+    with Writer(str(path), version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/x", "std_msgs/msg/String", typestore=store)
+        for i in range(n):
+            w.write(c, i, store.serialize_cdr(string(data="x" * 100), "std_msgs/msg/String"))
+
+
+def test_the_report_says_which_bag_was_not_finalised(tmp_path):
+    good, unclosed, cut = tmp_path / "bag", tmp_path / "bag.1", tmp_path / "bag.2"
+    for b in (good, unclosed, cut):
+        _write_bag(b)
+    (unclosed / "metadata.yaml").unlink()                 # killed before it closed the bag
+    mcap = next(cut.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size // 2])   # the MCAP cut short
+    assert bag_problem(str(good)) is None
+    assert "no metadata.yaml" in bag_problem(str(unclosed))
+    assert "File end magic is invalid" in bag_problem(str(cut))
+    assert "does not exist" in bag_problem(str(tmp_path / "nothing"))
+    runs = [NodeRun("rerun_recorder", 1, 1, 0.0, {}, None, str(unclosed), returncode=-9),
+            NodeRun("rerun_recorder", 2, 2, 0.0, {}, None, str(good), returncode=0)]
+    text, finished = recordings_report(runs, started=0.0, rrd=False)
+    assert not finished
+    assert f"  {unclosed}: NOT FINALISED (no metadata.yaml: the bag was never closed; " \
+           "recorder attempt 1: signal 9)" in text, text
+    assert f"  {good}: complete" in text
+    assert "1 file(s) of this run's recording were not finalised" in text
+    text, finished = recordings_report(runs[1:], started=0.0, rrd=False)
+    assert finished and f"  {good}: complete" in text and "not finalised" not in text
+    runs = [NodeRun("rerun_recorder", 1, 1, 0.0, {}, None, str(cut), returncode=0)]
+    text, finished = recordings_report(runs, started=0.0, rrd=False)
+    assert not finished and f"  {cut}: NOT FINALISED (unreadable: ReaderError" in text, text
+
+
+def test_a_recorder_killed_mid_run_leaves_a_bag_the_launcher_reports_unfinished(tmp_path,
+                                                                                 launched):
+    # A SIGKILL leaves the recorder no moment to close its bag: the launcher restarts it (a new
+    # bag, bag.1, closed at the end) and says the first one was not finalised, with code 1.
+    bag = tmp_path / "out" / "bag"
+    cfg = graph_config(tmp_path, time={"duration_s": 300.0},
+                       recorder={"bag_path": str(bag)},
+                       launch={"nodes": ["ephemeris", "link_emulator", "bell_test",
+                                         "rerun_recorder"]})
+    run = launched(tmp_path, cfg)
+    for name in cfg["launch"]["nodes"]:
+        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)[0] is not None, run.text()
+    assert run.wait_line(r"^\[ephemeris\] .*sim time \+60 s", 60)[0] is not None, run.text()
+    mark = len(run.lines)
+    os.kill(run.pids()["rerun_recorder"], signal.SIGKILL)
+    i, _ = run.wait_line(r"^\[launch\] restarted rerun_recorder \(pid \d+\), attempt 2, .* and "
+                         rf"a new bag {re.escape(str(bag))}\.1$", 30, after=mark)
+    assert i is not None, run.text()
+    assert run.finish(timeout_s=120) == 1, run.text()
+    text = run.text()
+    assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
+    assert f"  {bag}: NOT FINALISED (no metadata.yaml: the bag was never closed; recorder " \
+           "attempt 1: signal 9)" in text, text
+    assert f"  {bag}.1: complete" in text, text
+    assert re.search(rf"^  {re.escape(str(tmp_path / 'out' / 'graph.rrd'))} \([\d.]+ MB\): "
+                     r"CUT SHORT: the recorder died \(signal 9\)", text, re.M), text
+    assert "2 file(s) of this run's recording were not finalised (above): the launcher exits " \
+           "with code 1." in text, text
+    assert bag_problem(str(bag)) and bag_problem(f"{bag}.1") is None

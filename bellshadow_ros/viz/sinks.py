@@ -9,7 +9,9 @@ spawned native viewer also listens on 127.0.0.1 only, and outlives the node.
 
 from __future__ import annotations
 
+import glob
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -29,16 +31,76 @@ LOOPBACK = "127.0.0.1"
 FILE_FLUSH_TICK_S = 2.0
 from ..core.config import RECORDER_MODES as MODES  # noqa: E402 - declared in the schema
 
+#: What Rerun writes last in an .rrd when it closes it (a recording cut short has none).
+RRD_FOOTER = b"RRF2FOOT"
+
+
+def has_display(environ=None) -> bool:
+    """True where a native viewer can open: ``$DISPLAY`` or ``$WAYLAND_DISPLAY`` set."""
+    env = os.environ if environ is None else environ
+    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
 
 def resolve_mode(mode: str, environ=None) -> list[str]:
     """The concrete sinks of a mode: a list of ``spawn``, ``connect``, ``serve``, ``save``."""
     if mode not in MODES:
         raise ValueError(f"recorder.mode: {mode!r} is not one of {', '.join(MODES)}")
-    env = os.environ if environ is None else environ
     if mode == "auto":
-        return ["spawn"] if (env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")) else ["save",
-                                                                                    "serve"]
+        return ["spawn"] if has_display(environ) else ["save", "serve"]
     return [mode]
+
+
+# ---------------------------------------------------------------------- the files left
+
+def rrd_has_footer(path: str) -> bool:
+    """True when the .rrd ends with Rerun's footer (written when the recorder closes it; a
+    recorder killed before that leaves none)."""
+    with open(path, "rb") as f:
+        f.seek(max(0, os.path.getsize(path) - 64))
+        return RRD_FOOTER in f.read()
+
+
+def rrd_parts(path: str) -> list:
+    """``[(file, is_last)]``: a recording's .rrd and its later parts (:func:`part_path`:
+    ``<stem>.part2.rrd``..., written when ``recorder.rrd_part_s`` passed), in order."""
+    stem, ext = os.path.splitext(path)
+    found = []
+    for p in glob.glob(glob.escape(stem) + ".part*" + ext):
+        m = re.fullmatch(r"\.part(\d+)", p[len(stem):len(p) - len(ext)])
+        if m:
+            found.append((int(m.group(1)), p))
+    files = [path] + [p for _, p in sorted(found)]
+    return [(f, i == len(files) - 1) for i, f in enumerate(files)]
+
+
+def bag_problem(path: str) -> str | None:
+    """Why the rosbag2 bag at ``path`` is not a finished one (read with `rosbags`, as its
+    readers read it), or None when it is: a directory with ``metadata.yaml`` (written when the
+    recorder closes the bag) whose MCAP files end with their summary and footer."""
+    if not os.path.isdir(path):
+        return "no bag (the directory does not exist)"
+    if not os.path.isfile(os.path.join(path, "metadata.yaml")):
+        return "no metadata.yaml: the bag was never closed"
+    from rosbags.rosbag2 import Reader
+    try:
+        reader = Reader(path)
+        reader.open()
+        reader.close()
+    except Exception as e:  # noqa: BLE001 - rosbags' ReaderError, a bad YAML, an OSError ...
+        return f"unreadable: {type(e).__name__}: {e}"
+    return None
+
+
+def view_hint(viewer: str, paths: list) -> str:
+    """How to open recordings: the native viewer where there is a display, else the web
+    viewer served on loopback, and the ssh tunnel that reaches it from another machine."""
+    files = " ".join(paths)
+    if has_display():
+        return f"Open {'it' if len(paths) == 1 else 'them'} with: {viewer} {files}"
+    return (f"No display here: serve {'it' if len(paths) == 1 else 'them'} with\n"
+            f"    {viewer} --serve-web --bind 127.0.0.1 {files}\n"
+            "and open http://127.0.0.1:9090 in a browser on this machine, or from another "
+            "one through\n    ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
 
 
 def rerun_cli() -> str:
@@ -111,10 +173,8 @@ def optimize_rrd(path: str, timeout_s: float = 300.0) -> tuple[int, int]:
         if r.returncode != 0 or not os.path.exists(tmp):
             raise RuntimeError(f"{path}: rerun rrd optimize failed ({r.returncode}): "
                                f"{r.stderr.strip()[-300:]}")
-        with open(tmp, "rb") as f:
-            f.seek(max(0, os.path.getsize(tmp) - 64))
-            if b"RRF2FOOT" not in f.read():
-                raise RuntimeError(f"{path}: the optimized copy has no footer; kept as written")
+        if not rrd_has_footer(tmp):
+            raise RuntimeError(f"{path}: the optimized copy has no footer; kept as written")
         os.replace(tmp, path)
     except subprocess.TimeoutExpired:
         raise RuntimeError(f"{path}: rerun rrd optimize took over {timeout_s:g} s; kept as "
@@ -302,7 +362,7 @@ def open_sinks(mode: str, *, rrd_path: str, connect_url: str, grpc_port: int, we
         # A native viewer listening on 127.0.0.1 only (rr.spawn's binds 0.0.0.0), detached so
         # it stays open after the node stops; a viewer already on the port is reused.
         url = f"rerun+http://{LOOPBACK}:{int(grpc_port)}/proxy"
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if not has_display():
             notes.append("spawn: no $DISPLAY or $WAYLAND_DISPLAY, a native viewer cannot open "
                          "here (use mode auto, serve or save)")
         try:
