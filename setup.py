@@ -61,7 +61,8 @@ class DevelopWithInterfaces(develop):
 setup(
     name=package_name,
     version="0.1.0",
-    packages=find_packages(include=[package_name, package_name + ".*"]),
+    # bellshadow_station: the ground-station kit (rclpy, numpy, bellshadow_msgs only)
+    packages=find_packages(include=[package_name, package_name + ".*", "bellshadow_station"]),
     package_data={package_name + ".core.shadow": ["data/*.npz"],
                   package_name + ".viz": ["data/*.npz"]},
     data_files=[

@@ -1,5 +1,7 @@
-"""The example ground-station client as an external process: it registers a hardware station,
-publishes its own clicks, and receives verdicts equal to the library's replay of its windows."""
+"""The example ground-station client as an external process, in a Python where only the
+station kit (bellshadow_station) and the messages import, never bellshadow_ros: it registers a
+hardware station, publishes its own clicks, and receives verdicts equal to the library's replay
+of its windows. And the kit's names, QoS and schedule are the graph's."""
 
 from __future__ import annotations
 
@@ -13,8 +15,11 @@ from linkgraph import PASS_END_S, Library, write_config
 from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
+import bellshadow_station as kit
 from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.earth.stations import station_from_dict
+from bellshadow_ros.core.graph.schedule import schedule_from_config
 from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
@@ -24,9 +29,67 @@ from bellshadow_ros.nodes.common.windows import counts_table
 STATION = dict(id="philly", latitude_deg=39.9526, longitude_deg=-75.1652)
 LINK = "ring_00__philly"
 
+#: Runs the example (argv[1:]) with bellshadow_ros refused by an import blocker; exits 3 if
+#: anything of bellshadow_ros was imported all the same.
+BLOCKED = """
+import importlib.abc, runpy, sys
+class Refuse(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "bellshadow_ros" or name.startswith("bellshadow_ros."):
+            raise ImportError(f"{name}: refused (a station has only the kit and the messages)")
+sys.meta_path.insert(0, Refuse())
+sys.argv = sys.argv[1:]
+try:
+    runpy.run_path(sys.argv[0], run_name="__main__")
+finally:
+    leaked = sorted(m for m in sys.modules if m.split(".")[0] == "bellshadow_ros")
+    if leaked:
+        print("bellshadow_ros imported:", leaked, flush=True)
+        sys.exit(3)
+"""
+
+
+def test_example_runs_without_bellshadow_ros():
+    """The blocker works: the example starts (--help) without bellshadow_ros, and a script
+    importing bellshadow_ros fails under it."""
+    example = os.path.join(REPO, "examples", "ground_station_client.py")
+    r = subprocess.run([sys.executable, "-c", BLOCKED, example, "--help"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0 and "--latitude-deg" in r.stdout, r.stdout + r.stderr
+    probe = subprocess.run(
+        [sys.executable, "-c", BLOCKED.replace("runpy.run_path(sys.argv[0], run_name=\"__main__\")",
+                                               "import bellshadow_ros.core")],
+        capture_output=True, text=True, timeout=60)
+    assert probe.returncode != 0 and "refused" in probe.stderr, probe.stdout + probe.stderr
+
+
+def test_kit_names_qos_and_schedule_are_the_graph():
+    """What the kit writes once more (it cannot import the graph) equals the graph's."""
+    assert (kit.TOPIC_EPHEMERIS, kit.TOPIC_LINK_GEOMETRY, kit.TOPIC_BELL_TESTS,
+            kit.SERVICE_REGISTER) == (common.TOPIC_EPHEMERIS, common.TOPIC_LINK_GEOMETRY,
+                                      common.TOPIC_BELL_TESTS, common.SERVICE_REGISTER)
+    assert kit.topic_clicks(LINK) == common.topic_clicks(LINK, "b")
+    assert kit.topic_bell(LINK) == common.topic_bell(LINK)
+    assert kit.topic_emulated_clicks(LINK) == common.topic_emulated_clicks(LINK, "b")
+    for ns in ("/", "bs1", "/a/b/"):
+        assert kit.namespace_args(ns) == common.namespace_args(ns)
+    assert (kit.STREAM, kit.RELIABLE, kit.LATCHED) == (common.STREAM, common.RELIABLE,
+                                                        common.LATCHED)
+    for name in ("link_graph.yaml", "default.yaml"):
+        cfg = load_config(os.path.join(REPO, "config", name))
+        want = schedule_from_config(cfg)
+        got = kit.WindowSchedule.from_values(cfg["time"]["start_utc"], cfg["bell"]["t_acq_s"],
+                                             cfg["bell"]["n_runs"],
+                                             cfg["link_emulator"]["test_period_s"])
+        assert (got.epoch_ns, got.t_acq_ns, got.n_runs, got.period_windows) == \
+            (want.epoch_ns, want.t_acq_ns, want.n_runs, want.period_windows)
+        for k in (0, 1, 29, 30, 9999, 10000, 10029, 10030, 123457):
+            assert got.start_ns(k) == want.start_ns(k) and got.is_active(k) == want.is_active(k)
+
 
 def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
-    path = write_config(tmp_path)
+    # a third of the pass tests' pace: on a loaded machine the graph keeps up (no geometry gaps)
+    path = write_config(tmp_path, time={"start_utc": "2026-06-21T00:01:00Z", "time_scale": 20.0})
     procs = {n: NodeProcess(n, path) for n in ("link_emulator", "coincidence", "bell_test")}
     probe = start_probe("client_probe")
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
@@ -39,8 +102,9 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
             assert p.wait_for_output("t_acq", 30.0), p.output()
         procs["ephemeris"] = NodeProcess("ephemeris", path)
         client = subprocess.Popen(
-            [sys.executable, os.path.join(REPO, "examples", "ground_station_client.py"),
-             "--config", path, "--id", STATION["id"],
+            [sys.executable, "-c", BLOCKED, os.path.join(REPO, "examples",
+                                                         "ground_station_client.py"),
+             "--id", STATION["id"],
              "--latitude-deg", str(STATION["latitude_deg"]),
              "--longitude-deg", str(STATION["longitude_deg"]),
              "--background-rate-hz", "1e4", "--duration-s", str(PASS_END_S)],
@@ -48,7 +112,7 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
         lib = Library(path)
         end_ns = lib.model.start_unix_ns + int(PASS_END_S * 1e9)
         assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
-                          60.0)
+                          120.0)
         client.wait(timeout=30)
         log.seek(0)
         out = log.read()
@@ -56,6 +120,7 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
         for n, p in procs.items():
             assert p.alive(), p.output()[-2000:]
         assert "registered philly" in out and "left the registry: ok" in out
+        assert f"pass: {LINK} up at sim" in out, out
         assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0), \
             procs["link_emulator"].output()[-3000:]
     finally:

@@ -17,6 +17,10 @@ Publishes
   links/<id>/clicks_batch/<a|b>  bellshadow_msgs/DetectorClicksBatch instead, when
                                link_emulator.click_batch_windows N > 1: up to N consecutive
                                windows a message (fewer at a gap or the end of a step)
+  links/<id>/emulated_clicks/<a|b>  bellshadow_msgs/DetectorClicks, per window, of a click
+                               link's hardware-in-the-loop end while something reads it: the
+                               clicks the emulator draws for that end and the graph does not
+                               use (a stand-in telescope, examples/ground_station_client.py)
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
@@ -219,6 +223,9 @@ class LinkEmulatorNode(Node):
             else:
                 for end in spec.emulated_ends:
                     self._publisher(*self._clicks_topic(spec.link_id, end))
+                for end in self._hardware_ends(spec):
+                    self._publisher(DetectorClicks,
+                                    common.topic_emulated_clicks(spec.link_id, end), wait=False)
                 # and the coincidence node's tables of the link, which bell_test reads
                 down = (common.topic_counts_batch(spec.link_id) if self.batch_windows > 1
                         else common.topic_counts(spec.link_id))
@@ -228,6 +235,8 @@ class LinkEmulatorNode(Node):
                   self._clicks_topic(spec.link_id, end)[1]
                   for spec, _ in self.plan.values()
                   for end in (spec.emulated_ends if spec.mode != MODE_COUNT else ("",))}
+        wanted |= {common.topic_emulated_clicks(spec.link_id, end)
+                   for spec, _ in self.plan.values() for end in self._hardware_ends(spec)}
         for topic in set(self.pubs) - wanted:
             self.destroy_publisher(self.pubs.pop(topic))
         for key in [key for key in self.seq if key[0] not in self.plan]:
@@ -244,11 +253,21 @@ class LinkEmulatorNode(Node):
             return DetectorClicksBatch, common.topic_clicks_batch(lid, end)
         return DetectorClicks, common.topic_clicks(lid, end)
 
-    def _publisher(self, msg_type, topic):
+    def _publisher(self, msg_type, topic, wait=True):
+        """The publisher of ``topic``; a new one's first windows wait for its consumer
+        (``wait``: :meth:`_waiting_for_readers`)."""
         if topic not in self.pubs:
             self.pubs[topic] = self.create_publisher(msg_type, topic, common.STREAM)
-            self._new_topics[topic] = time.monotonic()
+            if wait:
+                self._new_topics[topic] = time.monotonic()
         return self.pubs[topic]
+
+    @staticmethod
+    def _hardware_ends(spec) -> tuple:
+        """The ends of a click-mode link that a hardware-in-the-loop station publishes."""
+        if spec.mode == MODE_COUNT:
+            return ()
+        return tuple(e for e in ("a", "b") if e not in spec.emulated_ends)
 
     def _waiting_for_readers(self) -> bool:
         """True while a newly planned link's topic lacks its consumer (at most READER_WAIT_S
@@ -369,6 +388,16 @@ class LinkEmulatorNode(Node):
         win = click_window(self.seed, lid, k, wl, settings, self.phys)
         ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
                 "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
+        for end in self._hardware_ends(spec):
+            # the clicks drawn for a station's end, for a stand-in telescope: only while read
+            topic = common.topic_emulated_clicks(lid, end)
+            pub = self.pubs.get(topic)
+            if pub is not None and pub.get_subscription_count() > 0:
+                clicks, angles, lt, lr = ends[end]
+                self._send(topic, clicks_msg(
+                    lid, end, spec.end_ids[0 if end == "a" else 1], t0, t1, k,
+                    self._next_seq(lid, "emulated_" + end), lt, lr, angles, clicks.times_ps,
+                    clicks.setting, clicks.outcome))
         for end in spec.emulated_ends:
             clicks, angles, lt, lr = ends[end]
             seq = self._next_seq(lid, end)

@@ -16,7 +16,8 @@ __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLO
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
            "TOPIC_LINK_GEOMETRY", "geometry_shard", "namespace_args", "per_link_bell_id",
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
-           "topic_counts_batch", "topic_link_geometry", "topic_shadow"]
+           "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
+           "topic_shadow"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -56,6 +57,13 @@ def geometry_shard(topic: str, namespace: str) -> Shard | None:
 def topic_clicks(link_id: str, end: str) -> str:
     """DetectorClicks of end ``a`` or ``b`` of a link."""
     return f"links/{link_id}/clicks/{end}"
+
+
+def topic_emulated_clicks(link_id: str, end: str) -> str:
+    """DetectorClicks the emulator draws for end ``a`` or ``b`` of a click-mode link when that
+    end is a hardware-in-the-loop station's: not used by the graph (the station publishes the
+    end's clicks); a stand-in telescope for a station without one, or a reference."""
+    return f"links/{link_id}/emulated_clicks/{end}"
 
 
 def topic_counts(link_id: str) -> str:
