@@ -13,8 +13,9 @@ Publishes
   /diagnostics                   once a wall second
 
 Names are relative to the node's namespace. Parameters: every key of the sources section,
-read-only. Not in ``launch.nodes`` by default: add ``markers`` to it to drive RViz or Foxglove
-(``config/foxglove_layout.json``).
+read-only. In ``launch.nodes`` by default and in ``config/default.yaml``'s, for RViz and
+Foxglove (``config/foxglove_layout.json``, whose 3D display frame is ``earth``: Foxglove makes
+the frame from the markers' ``frame_id``, no ``/tf`` needed).
 """
 
 from __future__ import annotations
