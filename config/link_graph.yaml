@@ -2,7 +2,7 @@
 # Washington DC and Boston (paper Sec. V A); the graph emulates each visible link, pairs clicks,
 # and publishes rolling CHSH Bell tests per link (/links/<id>/bell) and for all (/bell_tests).
 #   bellshadow launch config/link_graph.yaml
-#   python examples/ground_station_client.py --config config/link_graph.yaml \
+#   python examples/ground_station_client.py \
 #       --id philly --latitude-deg 39.9526 --longitude-deg -75.1652 --duration-s 700
 # Every key, its unit and its range: `bellshadow config --defaults` (schema: bellshadow_ros/core/config/schema.py).
 seed: 20261212
