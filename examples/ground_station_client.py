@@ -55,10 +55,14 @@ class StandInTelescope:
         self.station, self.log = station, log
         self.windows = 0
 
-    def on_window(self, m) -> None:
-        """One emulated window (DetectorClicks): the station's clicks of window m.window_index."""
+    def on_window(self, link: str, m) -> None:
+        """One emulated window of ``link`` (DetectorClicks): the station's clicks of window
+        ``m.window_index``."""
         sch = self.station.schedule
         k = int(m.window_index)
+        if m.link_id != link:
+            self.log(f"warning: {link}: a window of link {m.link_id!r} on its topic: skipped")
+            return
         if m.window_start_ns != sch.start_ns(k) or not sch.is_active(k):
             self.log(f"warning: {m.link_id} window {k} is not one of the schedule's: skipped")
             return
@@ -66,8 +70,12 @@ class StandInTelescope:
             self.log(f"warning: {m.link_id} window {k}: the graph's angles "
                      f"{list(m.setting_angles_deg)} are not this station's: skipped")
             return
-        self.station.publish_clicks(m.link_id, k, m.time_tags_ps, m.setting_index, m.outcome,
-                                    m.light_time_s, m.light_time_rate)
+        try:
+            self.station.publish_clicks(m.link_id, k, m.time_tags_ps, m.setting_index,
+                                        m.outcome, m.light_time_s, m.light_time_rate)
+        except (ValueError, TypeError, AssertionError) as e:   # a message no station could send
+            self.log(f"warning: {m.link_id} window {k}: not republished ({e})")
+            return
         self.windows += 1
 
 
@@ -159,7 +167,7 @@ def main(argv=None) -> int:
         telescope = StandInTelescope(station, log)
         for lid in links:      # before the JOIN: verdict topics are volatile
             station.watch_verdicts(lid, on_bell)
-            station.watch_emulated_clicks(lid, telescope.on_window)
+            station.watch_emulated_clicks(lid, lambda m, lid=lid: telescope.on_window(lid, m))
         station.watch_geometry(Passes(schedule.epoch_ns, log).on_geometry)
         station.join()
         log(f"registered {args.id} at {args.latitude_deg:.4f}, {args.longitude_deg:.4f} "

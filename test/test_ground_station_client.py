@@ -121,6 +121,7 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
             assert p.alive(), p.output()[-2000:]
         assert "registered philly" in out and "left the registry: ok" in out
         assert f"pass: {LINK} up at sim" in out, out
+        published = int(out.split("done: ")[1].split(" windows published")[0])
         assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0), \
             procs["link_emulator"].output()[-3000:]
     finally:
@@ -157,6 +158,8 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
                                            hardware_in_the_loop=True,
                                            source_node="/station_philly")))
     assert all(m.source == "click" for m in counts.msgs)
+    # every table pairs a window the station published (its stand-in republished it)
+    assert 0 < len({m.window_index for m in counts.msgs}) <= published
     for m in counts.msgs[:: max(1, len(counts.msgs) // 100)]:
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
     by_index = {m.window_index: counts_table(m) for m in counts.msgs}
