@@ -1,7 +1,8 @@
 """The example ground-station client as an external process, in a Python where only the
 station kit (bellshadow_station) and the messages import, never bellshadow_ros: it registers a
 hardware station, publishes its own clicks, and receives verdicts equal to the library's replay
-of its windows. And the kit's names, QoS and schedule are the graph's."""
+of its windows. The kit's names, QoS and schedule are the graph's, and docs/station.md's quick
+start runs as written."""
 
 from __future__ import annotations
 
@@ -172,3 +173,27 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
             assert t.passed == bool(res.passed)
     high = [t for t in tests.msgs if lib.elevation_deg(LINK, t.window_start_ns) >= 60.0]
     assert high and all(t.passed for t in high)
+
+
+def test_the_quick_start_runs_as_written(tmp_path):
+    """docs/station.md's quick start, as written, against a graph (ephemeris, link_emulator), in
+    a Python without bellshadow_ros: it learns the schedule and satellites, joins and leaves."""
+    text = open(os.path.join(REPO, "docs", "station.md"), encoding="utf-8").read()
+    block = text.split("## Quick start", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    script = tmp_path / "quick_start.py"
+    script.write_text(block + "print('quick start:', schedule.t_acq_s, station.registered)\n")
+    path = write_config(tmp_path)
+    procs = {n: NodeProcess(n, path) for n in ("link_emulator", "ephemeris")}
+    try:
+        assert procs["link_emulator"].wait_for_output("t_acq", 30.0), \
+            procs["link_emulator"].output()
+        r = subprocess.run([sys.executable, "-c", BLOCKED, str(script)], capture_output=True,
+                           text=True, timeout=120)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "quick start: 0.001 False" in r.stdout, r.stdout + r.stderr
+        eph = procs["ephemeris"]
+        assert eph.wait_for_output("station 'philly' left", 5.0), eph.output()[-3000:]
+        assert "station 'philly' joined" in eph.output()
+    finally:
+        for p in procs.values():
+            p.stop()
