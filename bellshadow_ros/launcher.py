@@ -10,6 +10,8 @@ When a node exits, its restart policy (``launch.restart``, ``launch.restart_over
 ``bellshadow launch --restart``) decides (:func:`decide`): ``on-failure`` (the default) restarts
 it after a non-zero exit code or a signal, ``always`` after any exit, ``never`` stops the graph.
 The clock owner's exit with 0 (its sim duration reached) always ends the graph, with code 0;
+on a host without the clock owner, a node's exit 0 as it ended with the run (the clock
+owner's announcement of its end, or /clock silent :data:`CLOCK_SILENCE_S`) does the same;
 exit code 2 (configuration refused) always stops it: a restart would be refused the same way.
 Restarts wait :class:`Backoff` (0.5 s, doubling up to 8 s); a node's 6th exit within 60 s stops
 the graph. A restarted ephemeris resumes sim time where it stopped (:func:`resume_config`), a
@@ -39,7 +41,7 @@ from .core.config import NODE_NAMES, load_config
 from .core.earth.time import utc_to_unix_ns
 from .core.procs import die_with_parent, hold_stop_signals
 from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
-from .nodes.common.names import namespace_args
+from .nodes.common.names import RUN_END_MARK, namespace_args
 
 #: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
 #: bellshadow_ros.nodes.
@@ -53,6 +55,11 @@ DEFAULT_RESTART = "on-failure"
 EXIT_CONFIG_REFUSED = 2
 #: What the clock owner logs right after its sim clock starts (ephemeris_node.py).
 SIM_START_MARK = "sim start "
+#: On a host without the clock owner, each node ends with the run (nodes/common/run.py
+#: RunEnd): when the clock owner announces the end on ``run_end``, or when /clock has been
+#: silent this many wall seconds after it had run (the clock owner stopped or lost; above the
+#: longest restart back-off, 8 s, and a restarted clock owner's start-up).
+CLOCK_SILENCE_S = 20.0
 
 
 #: A ROS 2 namespace: tokens of letters, digits and underscores (not starting with a digit).
@@ -377,6 +384,7 @@ class NodeRun:
     returncode: int | None = None
     ended: float | None = None
     output_closed_at: float | None = None   # monotonic s: its output closed (it had exited)
+    run_ended: str | None = None            # its line saying it ended with the run
     clock_started_at: float | None = None   # monotonic s: the clock owner's sim clock started
 
 
@@ -420,6 +428,9 @@ class _Supervisor:
     # -------------------------------------------------------------- one start
     def _forward(self, run: NodeRun, stream) -> None:
         for line in iter(stream.readline, ""):
+            if run.run_ended is None and RUN_END_MARK in line:
+                run.run_ended = line.split(RUN_END_MARK, 1)[1].strip().removesuffix(
+                    ": stopping")
             if run.name == CLOCK_OWNER and run.clock_started_at is None \
                     and SIM_START_MARK in line:
                 run.clock_started_at = time.monotonic()
@@ -444,6 +455,8 @@ class _Supervisor:
     def start(self, node: _Node) -> None:
         params = dict(self.extra.get(node.name, {}))
         config_path = self.config_path
+        if CLOCK_OWNER not in self.nodes:    # it runs elsewhere: end with its run
+            params.setdefault("clock_silence_s", CLOCK_SILENCE_S)
         note = ""
         if node.name == CLOCK_OWNER and node.attempt > 0:
             config_path = self._write_resume_config(node)
@@ -510,6 +523,10 @@ class _Supervisor:
         what = decide(node.policy, node.name, rc)
         if what == "finished":
             self.say(f"{node.name} finished its sim duration: stopping the graph ({who})")
+            return 0
+        if rc == 0 and run.run_ended is not None:      # a host without the clock owner
+            self.say(f"{node.name} ended with the run ({RUN_END_MARK} {run.run_ended}): "
+                     f"stopping the graph ({who})")
             return 0
         verb = "exited" if rc == 0 else "died"
         head = f"{node.name} {verb} ({how_it_ended(rc)})"
@@ -616,6 +633,10 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
         sup.say(f"shard {share}: {', '.join(shard_node_name(n, share) for n in sharded)} own "
                 f"satellites {share.index}, {share.index + share.count}, ... of the "
                 "constellation; the other shards must run on this domain and namespace")
+    if CLOCK_OWNER not in names:
+        sup.say(f"no {CLOCK_OWNER} here: the nodes end with the run (when the clock owner "
+                f"announces its end, or when /clock has been silent {CLOCK_SILENCE_S:g} s "
+                "after it had run)")
     if namespace != "/":
         sup.say(f"namespace {namespace}: topics, services and the sim clock under it "
                 f"({namespace}/bell_tests, {namespace}/clock, ...)")

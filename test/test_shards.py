@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import signal
 
 import numpy as np
@@ -203,3 +204,70 @@ def test_n_shards_on_one_domain_give_the_single_process_run(tmp_path, probe, n):
     assert {"ring_00__nyc", "ring_01__antipode"} <= set(visible), visible
     assert compared_tests >= 20, compared_tests
     assert compared_windows >= 600, compared_windows
+
+
+def test_a_shard_host_without_the_clock_owner_ends_with_the_clock_owners_run(tmp_path):
+    """``--shard 2/2 --nodes link_emulator,bell_test`` has no clock: its nodes end when the
+    clock owner (the ``--shard 1/2`` launch, on the same domain and namespace) announces the
+    end of its run, and that launcher with code 0."""
+    path = write_graph_config(tmp_path, config(time={"start_utc": START, "time_scale": 10.0,
+                                                     "duration_s": 120.0}))
+    other = LaunchRun(path, "--namespace", "runend", "--nodes", "link_emulator,bell_test",
+                      "--shard", "2/2")
+    owner = None
+    try:
+        assert other.wait_line(r"^\[launch\] no ephemeris here: the nodes end with the run",
+                               30)[0] is not None, other.text()
+        owner = LaunchRun(path, "--namespace", "runend", "--shard", "1/2")
+        assert owner.finish(timeout_s=150) == 0, owner.text()[-3000:]
+        assert "[launch] ephemeris finished its sim duration" in owner.text()
+        # within 30 s of the clock owner's end (a bound on the wait, not a measurement)
+        code = other.finish(timeout_s=30)
+    finally:
+        for r in (other, owner):
+            if r is not None and r.proc.poll() is None:
+                r.proc.send_signal(signal.SIGINT)
+                r.finish()
+    text = other.text()
+    assert code == 0, text[-3000:]
+    # at the sim time the clock owner ended: START + 120 s (to its /clock's resolution)
+    m = re.search(r"^\[launch\] (link_emulator|bell_test) ended with the run \(the run ended at "
+                  r"sim 2026-06-21T00:07:00\.\d{3}Z \(the clock owner announced its end\)\): "
+                  r"stopping the graph \(pid \d+, attempt 1\)$", text, re.M)
+    assert m, text[-3000:]
+    assert re.search(rf"^\[{m.group(1)}\] .*: the run ended at sim 2026-06-21T00:07:00\.\d{{3}}Z "
+                     r"\(the clock owner announced its end\): stopping$", text, re.M), text
+    assert "Traceback" not in text and "[FATAL]" not in text, text[-3000:]
+    assert "bell_test_shard2of2" in text and "refused" not in text, text[-3000:]
+
+
+def test_a_shard_host_without_the_clock_owner_ends_when_the_clock_falls_silent(tmp_path):
+    """The clock owner's launcher is killed (SIGKILL) mid-run: its ephemeris is stopped by the
+    kernel's parent-death signal and announces no end; the host without it ends once its
+    /clock has been silent launcher.CLOCK_SILENCE_S (20 s) after it had run."""
+    from bellshadow_ros.launcher import CLOCK_SILENCE_S
+    path = write_graph_config(tmp_path, config(time={"start_utc": START, "time_scale": 10.0,
+                                                     "duration_s": 0.0}))
+    other = LaunchRun(path, "--namespace", "silent", "--nodes", "link_emulator,bell_test",
+                      "--shard", "2/2")
+    owner = None
+    try:
+        assert other.wait_line(r"^\[launch\] no ephemeris here", 30)[0] is not None, other.text()
+        owner = LaunchRun(path, "--namespace", "silent", "--shard", "1/2")
+        # sim time runs on the host without the clock: its link emulator planned ring_01's links
+        assert other.wait_line(r"^\[link_emulator\] .*links planned", 90)[0] is not None, \
+            (other.text()[-3000:], owner.text()[-3000:])
+        owner.proc.kill()
+        owner.finish()
+        code = other.finish(timeout_s=CLOCK_SILENCE_S + 40)
+    finally:
+        for r in (other, owner):
+            if r is not None and r.proc.poll() is None:
+                r.proc.send_signal(signal.SIGINT)
+                r.finish()
+    text = other.text()
+    assert code == 0, text[-3000:]
+    assert re.search(r"^\[launch\] (link_emulator|bell_test) ended with the run \(the run ended "
+                     r"after sim 2026-06-21T[\d:.]+Z: /clock silent for 20 s \(the clock owner "
+                     r"stopped or is unreachable\)\): stopping the graph", text, re.M), text
+    assert "Traceback" not in text and "[FATAL]" not in text, text[-3000:]

@@ -7,6 +7,8 @@ Publishes
   links/geometry/shard<k>of<N>  the same, only the links shard k/N owns, for each such topic
                             that has readers (a link emulator shard's; core/shard.py)
   ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
+  run_end                   rosgraph_msgs/Clock, transient local: the sim time the run ended at
+                            (time.duration_s reached), once, just before this node exits
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 Serves
   ground_stations/register  bellshadow_msgs/srv/RegisterGroundStation
@@ -25,6 +27,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -47,7 +50,7 @@ from .common.convert import (
 )
 from .common.diagnostics import ERROR, OK, WARN, clip, diagnostic_status, publish_diagnostics
 from .common.geometry_cdr import GeometryEncoder
-from .common.names import geometry_shard, topic_link_geometry
+from .common.names import TOPIC_RUN_END, geometry_shard, topic_link_geometry
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
@@ -55,6 +58,8 @@ from .common.run import run
 #: at least MIN_CATCH_UP of them; samples further behind are skipped (and counted).
 CATCH_UP_WALL_S = 0.25
 MIN_CATCH_UP = 4
+#: Wall seconds the end of the run may wait for its readers' acknowledgements.
+RUN_END_ACK_S = 2.0
 
 
 class EphemerisNode(Node):
@@ -84,6 +89,7 @@ class EphemerisNode(Node):
         self._next_progress_s = 0.0
 
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK)
+        self.run_end_pub = self.create_publisher(Clock, TOPIC_RUN_END, common.LATCHED)
         self.ephemeris_pub = self.create_publisher(Ephemeris, common.TOPIC_EPHEMERIS,
                                                    common.RELIABLE)
         self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
@@ -195,7 +201,16 @@ class EphemerisNode(Node):
             self._next_progress_s += progress_step_s
         if duration_s > 0 and elapsed_s >= duration_s:
             self.get_logger().info(f"sim duration {duration_s:g} s reached; stopping")
+            self._announce_end(now_ns)
             self.done = True
+
+    def _announce_end(self, now_ns: int) -> None:
+        """The end of the run on ``run_end`` (for the nodes of hosts without this one), held
+        until every reader has it (at most RUN_END_ACK_S: this process exits next)."""
+        self.run_end_pub.publish(Clock(clock=time_msg(now_ns)))
+        if not self.run_end_pub.wait_for_all_acked(Duration(seconds=RUN_END_ACK_S)):
+            self.get_logger().warning(f"run_end: not every reader acknowledged the end of the "
+                                      f"run within {RUN_END_ACK_S:g} s")
 
     def _publish_state(self, unix_ns: int) -> None:
         state, links = self.model.at_unix_ns(unix_ns)

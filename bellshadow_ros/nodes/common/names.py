@@ -27,6 +27,11 @@ TOPIC_GROUND_STATIONS = "ground_stations"
 SERVICE_REGISTER = "ground_stations/register"
 TOPIC_BELL_TESTS = "bell_tests"
 SERVICE_COMPUTE = "shadows/compute"
+#: rosgraph_msgs/Clock, transient local: the sim time at which the clock owner ended the run
+#: (``time.duration_s`` reached); nodes whose clock owner runs elsewhere end on it (run.py).
+TOPIC_RUN_END = "run_end"
+#: What such a node logs as it ends with the run (the launcher's sign that the graph ended).
+RUN_END_MARK = "the run ended"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
 _GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
 _PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts_batch|counts|clicks_batch|clicks)"

@@ -9,16 +9,20 @@ import sys
 import time
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import (
     ExternalShutdownException,
     MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 
 from ...core.config import ConfigError
 from ...core.procs import STOP_SIGNALS
 from .diagnostics import LogLimiter
+from .names import RUN_END_MARK, TOPIC_RUN_END
+from .qos import LATCHED
 
 
 def shutdown_safe(fn):
@@ -54,6 +58,73 @@ class CallbackGuard:
             self.logger.error(line)
 
 
+#: The parameter every node with sim time has: see :class:`RunEnd`.
+CLOCK_SILENCE_PARAM = "clock_silence_s"
+#: Wall seconds a node spins on once the clock owner announced the end (the last windows'
+#: messages still in flight are taken).
+RUN_END_GRACE_S = 1.0
+
+
+class RunEnd:
+    """The end of the run, for a node whose clock owner runs elsewhere (``bellshadow launch``
+    on a host without the ephemeris sets ``clock_silence_s``): the clock owner's announcement
+    on ``run_end`` (transient local: a node started after it still hears it while the clock
+    owner lives), or its /clock silent ``silence_s`` wall seconds after sim time had advanced
+    (the clock owner was stopped or lost). :meth:`poll` gives why the run ended, or None."""
+
+    def __init__(self, node, silence_s: float, clock=time.monotonic):
+        self.node, self.silence_s, self._wall = node, float(silence_s), clock
+        self._announced = None         # (wall s it came, sim ns it names)
+        self._sim_ns = 0
+        self._first_ns = None
+        self._advanced = False
+        self._changed_at = clock()
+        node.create_subscription(Clock, TOPIC_RUN_END, self._on_end, LATCHED)
+
+    def _on_end(self, msg) -> None:
+        if self._announced is None:
+            self._announced = (self._wall(), msg.clock.sec * 10**9 + msg.clock.nanosec)
+
+    def poll(self) -> str | None:
+        now = self._wall()
+        if self._announced is not None:
+            came, end_ns = self._announced
+            if now - came >= RUN_END_GRACE_S:
+                return f"at sim {_utc(end_ns)} (the clock owner announced its end)"
+            return None
+        sim_ns = self.node.get_clock().now().nanoseconds
+        if sim_ns != self._sim_ns:
+            self._sim_ns, self._changed_at = sim_ns, now
+            if self._first_ns is None:
+                self._first_ns = sim_ns
+            elif sim_ns != self._first_ns:
+                self._advanced = True       # held at start_utc by the start gate: not yet
+        elif self._advanced and now - self._changed_at >= self.silence_s:
+            return (f"after sim {_utc(sim_ns)}: /clock silent for {self.silence_s:g} s (the "
+                    "clock owner stopped or is unreachable)")
+        return None
+
+
+def _utc(unix_ns: int) -> str:
+    """``2026-06-21T00:07:00.200Z``."""
+    return (time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(unix_ns // 10**9))
+            + f".{unix_ns % 10**9 // 10**6:03d}Z")
+
+
+def run_end_of(node) -> RunEnd | None:
+    """The :class:`RunEnd` of a node with sim time whose ``clock_silence_s`` parameter is
+    above 0 (declared here, default 0: the node runs until stopped), else None."""
+    if not node.get_parameter("use_sim_time").value:
+        return None
+    silence_s = node.declare_parameter(
+        CLOCK_SILENCE_PARAM, 0.0, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE, read_only=True,
+            description="the clock owner runs elsewhere: end when it announces the end of the "
+                        "run, or when /clock has been silent this long after it had run "
+                        "[wall s]; 0: run until stopped")).value
+    return RunEnd(node, silence_s) if silence_s > 0 else None
+
+
 class _StopSignal:
     """SIGINT and SIGTERM. Before the spin (start-up) they raise KeyboardInterrupt at once; while
     the node spins the first one only sets :attr:`requested`, and the spin loop ends between two
@@ -83,7 +154,8 @@ def run(node_class, args=None, executor: str = "single") -> int:
     EventsExecutor, several times the message rate for nodes that take thousands of messages a
     second) or ``"multi"`` (a MultiThreadedExecutor of two threads, for a node whose long
     service calls run in their own callback group); the environment variable
-    ``BELLSHADOW_EXECUTOR`` overrides it.
+    ``BELLSHADOW_EXECUTOR`` overrides it. A node whose clock owner runs elsewhere ends with
+    the run (:class:`RunEnd`, exit code 0).
     """
     stop = _StopSignal()
     signal.signal(signal.SIGINT, stop)
@@ -106,15 +178,20 @@ def run(node_class, args=None, executor: str = "single") -> int:
             spinner = SingleThreadedExecutor()
         spinner.add_node(node)
         guard = CallbackGuard(node.get_logger())
+        run_end, why = run_end_of(node), None
         stop.spinning = True
         while rclpy.ok() and not stop.requested and not getattr(node, "done", False):
+            why = run_end.poll() if run_end is not None else None
+            if why is not None:
+                node.get_logger().info(f"{RUN_END_MARK} {why}: stopping")
+                break
             try:
                 spinner.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
             except Exception as e:            # a callback failed: this node keeps running
                 guard.failed(e)
-        code = 0 if stop.requested else getattr(node, "exit_code", 0)
+        code = 0 if stop.requested or why is not None else getattr(node, "exit_code", 0)
     except ConfigError as e:
         print(f"[{node_class.__name__}] configuration refused: {e}", file=sys.stderr, flush=True)
         code = 2
