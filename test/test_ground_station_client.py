@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import textwrap
 
 import numpy as np
 from conftest import REPO
@@ -180,6 +181,8 @@ def test_the_quick_start_runs_as_written(tmp_path):
     a Python without bellshadow_ros: it learns the schedule and satellites, joins and leaves."""
     text = open(os.path.join(REPO, "docs", "station.md"), encoding="utf-8").read()
     block = text.split("## Quick start", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    # the kit's module docstring carries the same quick start
+    assert textwrap.indent(block, "    ") in kit.__doc__
     script = tmp_path / "quick_start.py"
     script.write_text(block + "print('quick start:', schedule.t_acq_s, station.registered)\n")
     path = write_config(tmp_path)
