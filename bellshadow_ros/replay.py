@@ -7,11 +7,19 @@ as the bytes were recorded, in log-time order, paced at ``time.time_scale`` sim 
 second; its outputs (Bell tests, shadows, diagnostics, markers) are left out, so the nodes
 make them anew. The nodes run in their own processes, told that ``replay`` is the source of
 the streams (``sources.*``); bell_test has no randomness, so the replayed windows give the
-recorded verdicts, test by test.
+recorded verdicts, test by test: the replay compares them (each recorded test whose windows are
+all in the bag) and prints ``replayed N tests, M equal to the recorded`` and any difference.
+
+The bag is read through once before any node starts: a damaged bag (no directory, no or a
+broken ``metadata.yaml``, a truncated or corrupted MCAP) is refused with one line naming it and
+what is wrong (ValueError; ``bellshadow replay`` exits with code 2). The replay's recorder never
+writes into the bag it replays: when the config's ``recorder.bag_path`` exists already (the
+config that recorded it), the replay is recorded to ``<bag_path>.replay`` (``.replay2``, ...).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -62,6 +70,120 @@ def replayed_topics(topics, namespace: str = "/") -> list[str]:
     return out
 
 
+def _recorder_bag(cfg) -> str | None:
+    """Where the replay's recorder writes its bag: the config's ``recorder.bag_path``, or when
+    that exists already, the first of ``<bag_path>.replay``, ``.replay2``, ... that does not
+    (None without a bag_path)."""
+    path = cfg["recorder"]["bag_path"]
+    if not path or not os.path.exists(path):
+        return None
+    path = os.path.abspath(path)
+    k = 1
+    while os.path.exists(f"{path}.replay{k if k > 1 else ''}"):
+        k += 1
+    return f"{path}.replay{k if k > 1 else ''}"
+
+
+def _one_line(e: BaseException) -> str:
+    """An exception as one line: its type and message."""
+    return " ".join(f"{type(e).__name__}: {e}".split())
+
+
+def _is_bell(topic: str) -> bool:
+    return topic.startswith("/") and topic.rsplit("/", 1)[-1] == "bell" and "/links/" in topic
+
+
+def _verdict(t) -> tuple:
+    """What a replay must reproduce of a BellTest: S mean and sigma, passed, runs, undefined
+    runs, S per run."""
+    return (float(t.s_mean), float(t.s_sigma), bool(t.passed), int(t.n_runs),
+            int(t.n_undefined_runs), tuple(float(x) for x in t.s_per_run))
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """Equal verdicts (an undefined run's S is NaN in both)."""
+    def eq(x, y):
+        return x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+    return a[2:5] == b[2:5] and eq(a[0], b[0]) and eq(a[1], b[1]) and len(a[5]) == len(b[5]) \
+        and all(eq(x, y) for x, y in zip(a[5], b[5]))
+
+
+class BagContents:
+    """What a replay needs of a bag, read through once (so a damaged one is refused before a
+    node starts): its connections, per link the windows it holds, and the recorded Bell tests
+    by (link, first window, last window)."""
+
+    def __init__(self, bag_path: str):
+        from rclpy.serialization import deserialize_message
+        from rosbags.rosbag2 import Reader
+        self.path = bag_path
+        if not os.path.isdir(bag_path):
+            raise ValueError(f"{bag_path}: no such bag (not a directory)")
+        if not os.path.isfile(os.path.join(bag_path, "metadata.yaml")):
+            raise ValueError(f"{bag_path}: not a rosbag2 bag (no metadata.yaml)")
+        self.windows: dict[str, set] = {}      # link id -> window indices in the bag
+        self.tests: dict[tuple, tuple] = {}    # (link, first, last) -> _verdict
+        self.n_messages = 0
+        try:
+            reader = Reader(bag_path)
+            reader.open()
+        except Exception as e:  # noqa: BLE001 - rosbags raises many kinds for a damaged bag
+            raise ValueError(f"{bag_path}: damaged bag, cannot be opened: {_one_line(e)}") \
+                from None
+        try:
+            self.topics = [c.topic for c in reader.connections]
+            types = {}
+            for c in reader.connections:
+                if _is_counts(c.topic) or _is_bell(c.topic):
+                    types[c.id] = get_message(c.msgtype)
+            for conn, _, raw in reader.messages():
+                self.n_messages += 1
+                cls = types.get(conn.id)
+                if cls is None:
+                    continue
+                msg = deserialize_message(bytes(raw), cls)
+                if _is_bell(conn.topic):
+                    self.tests.setdefault((msg.link_id, int(msg.first_window_index),
+                                           int(msg.last_window_index)), _verdict(msg))
+                else:
+                    idx = msg.window_index
+                    self.windows.setdefault(msg.link_id, set()).update(
+                        [int(idx)] if isinstance(idx, int) else (int(i) for i in idx))
+        except Exception as e:  # noqa: BLE001 - a truncated or corrupted MCAP, bad CDR
+            raise ValueError(f"{bag_path}: damaged bag, unreadable after {self.n_messages} "
+                             f"messages: {_one_line(e)}") from None
+        finally:
+            try:
+                reader.close()
+            except Exception:  # noqa: BLE001 - it was refused already
+                pass
+
+    def replayable(self) -> dict:
+        """The recorded tests whose windows all are in the bag (the others began before it)."""
+        return {k: v for k, v in self.tests.items()
+                if all(i in self.windows.get(k[0], ()) for i in range(k[1], k[2] + 1))}
+
+
+def compare(recorded: dict, replayed: dict) -> tuple[int, list[str]]:
+    """``(exit code, lines)``: ``replayed N tests, M equal to the recorded`` and a line per
+    difference (a test that differs, a recorded test not replayed); 1 when any."""
+    both = sorted(set(recorded) & set(replayed))
+    differ = [k for k in both if not _same(recorded[k], replayed[k])]
+    missing = sorted(set(recorded) - set(replayed))
+    lines = [f"replayed {len(both)} tests, {len(both) - len(differ)} equal to the recorded"]
+    for lid, a, b in differ[:20]:
+        r, p = recorded[(lid, a, b)], replayed[(lid, a, b)]
+        lines.append(f"  {lid} windows {a}-{b}: recorded S {r[0]:.6f} +- {r[1]:.6f} "
+                     f"passed {r[2]}, replayed S {p[0]:.6f} +- {p[1]:.6f} passed {p[2]}")
+    if len(differ) > 20:
+        lines.append(f"  ... and {len(differ) - 20} more that differ")
+    if missing:
+        lines.append(f"  {len(missing)} recorded tests (their windows all in the bag) were not "
+                     "replayed: " + ", ".join(f"{lid} {a}-{b}" for lid, a, b in missing[:10])
+                     + (" ..." if len(missing) > 10 else ""))
+    return (1 if differ or missing else 0), lines
+
+
 def _pump(name, stream, out):
     for line in stream:
         out.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
@@ -79,10 +201,12 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
     out = out or sys.stdout
     cfg = load_config(config_path)
     scale = float(time_scale or cfg["time"]["time_scale"])
-    if not os.path.isfile(os.path.join(bag_path, "metadata.yaml")):
-        raise ValueError(f"{bag_path}: not a rosbag2 bag (no metadata.yaml)")
+    contents = BagContents(bag_path)
     reader = Reader(bag_path)
-    reader.open()
+    try:
+        reader.open()
+    except Exception as e:  # noqa: BLE001 - it changed since it was read
+        raise ValueError(f"{bag_path}: damaged bag: {_one_line(e)}") from None
     try:
         conns = [c for c in reader.connections if c.topic in set(replayed_topics(
             [c.topic for c in reader.connections]))]
@@ -90,10 +214,16 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
             raise ValueError(f"{bag_path}: no links/<id>/counts windows to replay")
         extra = {f"sources.{role}": REPLAY_NAME
                  for role in ("ephemeris", "link_emulator", "coincidence")}
+        recorder_extra = {}
+        own_bag = _recorder_bag(cfg)
+        if own_bag is not None and "rerun_recorder" in nodes:
+            recorder_extra["recorder.bag_path"] = own_bag
+            out.write(f"[replay] {cfg['recorder']['bag_path']} exists already: the replay is "
+                      f"recorded to {own_bag}\n")
         env = node_env()
         procs, pumps = {}, []
         for name in nodes:
-            params = dict(extra) if name != "rerun_recorder" else {}
+            params = dict(extra) if name != "rerun_recorder" else recorder_extra
             procs[name] = subprocess.Popen(
                 node_command(name, config_path, params), stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT, text=True, bufsize=1, env=env,
@@ -107,13 +237,24 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
                for s in (signal.SIGINT, signal.SIGTERM)}
         rclpy.init()
         node = Node(REPLAY_NAME)
+        verdicts = _Verdicts([t for t in contents.topics if _is_bell(t)], common)
+        expected = contents.replayable() if "bell_test" in procs else {}
         try:
             code = _publish(node, reader, conns, scale, common, out, stopped,
-                            [p for p in procs.values()], started=tuple(procs))
+                            [p for p in procs.values()], started=tuple(procs),
+                            done=lambda: set(expected) <= set(verdicts.tests),
+                            progress=lambda: len(verdicts.tests))
+            verdicts.stop()
+            if "bell_test" in procs and not stopped and not code:
+                result, lines = compare(expected, verdicts.tests)
+                for line in lines:
+                    out.write(f"[replay] {line}\n")
+                code = code or result
         finally:
+            verdicts.stop()
             node.destroy_node()
             rclpy.try_shutdown()
-            stop_processes(procs)
+            stop_processes(procs, timeout_s=STOP_TIMEOUT_S)
             for t in pumps:
                 t.join(timeout=5)
             for s, h in old.items():
@@ -124,6 +265,48 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
         return code or next((c for c in codes.values() if c not in (0, None)), 0)
     finally:
         reader.close()
+
+
+class _Verdicts:
+    """The replayed Bell tests (per-link topics ``topics``), taken by a node and executor of
+    their own in a thread, so a busy publishing loop never holds bell_test back."""
+
+    def __init__(self, topics, common):
+        import threading
+
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        from bellshadow_msgs.msg import BellTest
+        self.tests: dict[tuple, tuple] = {}
+        self._node = Node(f"{REPLAY_NAME}_verdicts")
+        for t in topics:
+            self._node.create_subscription(BellTest, t, self._on_test, common.STREAM)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self._node)
+        self._stopping = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _on_test(self, t) -> None:
+        self.tests.setdefault((t.link_id, int(t.first_window_index), int(t.last_window_index)),
+                              _verdict(t))
+
+    def _spin(self) -> None:
+        while not self._stopping:
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - the context is going away
+                return
+
+    def stop(self) -> None:
+        if self._thread is None:
+            return
+        self._stopping = True
+        self._thread.join(timeout=2.0)
+        self._thread = None
+        self._executor.shutdown(timeout_sec=0.5)
+        self._node.destroy_node()
 
 
 def _consumer_reads(node, topic: str) -> bool:
@@ -170,7 +353,20 @@ def _state_readers_ready(node, pubs, started) -> bool:
     return True
 
 
-def _publish(node, reader, conns, scale, common, out, stopped, procs, started=()) -> int:
+#: After the last message, the nodes have at least FINISH_S wall seconds to make their last tests
+#: and shadows; then the replay waits for every recorded test to come back while they keep
+#: coming (a busy bell_test works through its queue: FINISH_IDLE_S without a new one ends the
+#: wait), at most FINISH_MAX_S.
+FINISH_S = 3.0
+FINISH_IDLE_S = 15.0
+FINISH_MAX_S = 600.0
+#: Wall seconds the replay's nodes have to stop (SIGINT) before SIGTERM: the recorder finishes
+#: its bag, then compacts its .rrd, which takes seconds on a loaded machine.
+STOP_TIMEOUT_S = 15.0
+
+
+def _publish(node, reader, conns, scale, common, out, stopped, procs, started=(),
+             done=lambda: True, progress=lambda: 0) -> int:
     import rclpy
 
     pubs = {}
@@ -212,9 +408,15 @@ def _publish(node, reader, conns, scale, common, out, stopped, procs, started=()
         pub.publish(bytes(raw))
         n += 1
     # let the nodes finish what they were given (their last tests and shadows)
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end and not stopped:
+    t0 = last = time.monotonic()
+    seen = progress()
+    while not stopped and time.monotonic() < t0 + FINISH_MAX_S and (
+            time.monotonic() < t0 + FINISH_S or not done()):
         rclpy.spin_once(node, timeout_sec=0.05)
+        if progress() != seen:
+            seen, last = progress(), time.monotonic()
+        elif time.monotonic() > max(last, t0 + FINISH_S) + FINISH_IDLE_S:
+            break
     span = (last_log - first_log) / 1e9 if first_log is not None else 0.0
     out.write(f"[replay] published {n} messages on {len(pubs)} topics, {span:g} sim s of the "
               f"bag at time scale {scale:g}\n")

@@ -40,6 +40,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as Clock_
 
 from bellshadow_msgs.msg import (
@@ -55,7 +56,7 @@ from bellshadow_msgs.msg import (
     LinkGeometryArray,
 )
 
-from ..core.config import ConfigError
+from ..core.config import ConfigError, check_recording
 from ..core.earth.time import utc_to_unix_ns
 from ..core.graph.summary import RunSummary, summary_path
 from ..viz import SceneRecorder
@@ -73,9 +74,10 @@ _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
 #: At stop, the bag's subscriptions are still taken until none has had a message for
 #: BAG_IDLE_S, at most BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued
 #: (the rest is counted as dropped). Together well within the launcher's 5 s stop timeout.
-BAG_IDLE_S = 0.3
-BAG_DRAIN_S = 1.5
+BAG_IDLE_S = 0.2
+BAG_DRAIN_S = 1.0
 BAG_CLOSE_S = 2.0
+BAG_TAKE_BURST = 64
 
 
 def _type_name(msg_type) -> str:
@@ -124,6 +126,7 @@ class RerunRecorderNode(Node):
         cfg = self.cfg = self.config.cfg
         rc = cfg["recorder"]
         mode = rc["mode"]
+        check_recording(cfg)     # an existing bag: refused before any file is opened
 
         look_at = _look_at(cfg["ground_stations"])
         try:
@@ -134,6 +137,9 @@ class RerunRecorderNode(Node):
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
         self.summary = RunSummary()        # written next to the recording when the node ends
+        # with a bag, the summary is fed by the bag's thread (everything recorded), else here
+        self._summaries = {BellTest: self._summarise_test, BellTestArray: self._summarise_tests,
+                           BellShadow: self._summarise_shadow}
         self.bag = None
         self._start_ns = utc_to_unix_ns(cfg["time"]["start_utc"])
         bag_path = rc["bag_path"]
@@ -194,6 +200,7 @@ class RerunRecorderNode(Node):
         self._bag_executor = SingleThreadedExecutor()
         self._bag_executor.add_node(self._bag_node)
         self._bag_heard = time.monotonic()
+        self._bag_subs = []                # (raw subscription, its writer)
         self._bag_drain_by = None
         self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
                                             daemon=True)
@@ -228,7 +235,8 @@ class RerunRecorderNode(Node):
             connect_url=self.cfg["recorder"]["connect_url"],
             grpc_port=self.cfg["recorder"]["grpc_port"],
             web_port=self.cfg["recorder"]["web_port"],
-            blueprint=default_blueprint(*look_at),
+            blueprint=default_blueprint(*look_at,
+                                        playback_speed=self.cfg["time"]["time_scale"]),
             server_memory_limit=self.cfg["recorder"]["server_memory_limit"],
             optimize=self.cfg["recorder"]["optimize_rrd"])
 
@@ -249,26 +257,51 @@ class RerunRecorderNode(Node):
                 self.counts["errors"] += 1
                 self.last_error = f"{topic}: {type(e).__name__}: {e}"
                 self.get_logger().error(f"could not record a message: {self.last_error}")
-        self._record(msg_type, topic, qos)
+        self._record(msg_type, topic, qos, summarise=self._summaries.get(msg_type))
         self.create_subscription(msg_type, topic, callback, qos)
 
-    def _record(self, msg_type, topic, qos, offered=None) -> None:
+    def _record(self, msg_type, topic, qos, offered=None, summarise=None) -> None:
         """With a bag: a raw subscription of ``topic`` on the bag's node (read with ``qos``;
         its publishers offer ``offered``, default the same) whose CDR bytes go to the bag's
-        writer as they came (no deserialising), logged at their header stamp (sim time)."""
+        writer as they came (no deserialising), logged at their header stamp (sim time).
+        ``summarise``: the run summary's handler of the message (Bell tests and shadows are
+        summarised from what the bag records, all of it, not from what Rerun got to)."""
         if self.bag is None:
             return
         fq = self.resolve_topic_name(topic)
         self.bag.add_topic(fq, _type_name(msg_type), _offered(offered or qos))
 
         def write(data, fq=fq):
-            self._bag_heard = time.monotonic()
             try:
-                self.bag.offer(fq, data)
+                if self.bag.offer(fq, data) and summarise is not None:
+                    summarise(deserialize_message(data, msg_type))
             except Exception as e:  # noqa: BLE001 - reported, the recording goes on
                 self.counts["errors"] += 1
                 self.last_error = f"{fq}: bag: {type(e).__name__}: {e}"
-        self._bag_node.create_subscription(msg_type, fq, write, qos, raw=True)
+
+        def woken(data, write=write):    # the executor's callback: this one, then all waiting
+            write(data)
+            self._take_all_bag_messages()
+        sub = self._bag_node.create_subscription(msg_type, fq, woken, qos, raw=True)
+        self._bag_subs.append((sub, write))
+
+    def _take_all_bag_messages(self) -> None:
+        """Take every message waiting in the bag's subscriptions (at most BAG_TAKE_BURST of a
+        topic in a row): one wake-up of the executor records a burst of all topics, not one
+        message (each wake-up in a busy process costs a wait for the GIL)."""
+        self._bag_heard = until = time.monotonic()
+        until += 0.25                    # then back to the spin loop (a stop is seen there)
+        took = True
+        while took and time.monotonic() < until:
+            took = False
+            for sub, write in list(self._bag_subs):
+                for _ in range(BAG_TAKE_BURST):
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    took = True
+                    write(got[0])
 
     def _scan_link_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -342,8 +375,23 @@ class RerunRecorderNode(Node):
         self.newest_ns = max(self.newest_ns, ns)
         self.scene.bell_test(ns, t.link_id, t.s_mean, t.s_sigma, t.n_sigma, t.passed, t.qber,
                              t.coincidence_rate_hz, t.n_undefined_runs)
+        if self.bag is None:
+            self._summarise_test(t, fallback_stamp)
+
+    def _summarise_test(self, t: BellTest, fallback_stamp=None) -> None:
+        ns = time_ns(t.header.stamp)
+        if ns == 0 and fallback_stamp is not None:
+            ns = time_ns(fallback_stamp)
         self.summary.bell_test(t.link_id, ns, t.passed, t.s_mean, t.s_sigma, t.n_sigma, t.qber,
                                t.n_undefined_runs)
+
+    def _summarise_tests(self, msg: BellTestArray) -> None:
+        for t in msg.tests:
+            self._summarise_test(t, msg.header.stamp)
+
+    def _summarise_shadow(self, msg: BellShadow) -> None:
+        self.summary.shadow(msg.scenario or "unnamed", time_ns(msg.header.stamp),
+                            msg.shadow_area_m2)
 
     def _on_bell_tests(self, msg: BellTestArray) -> None:
         self._seen(msg.header.stamp)
@@ -359,7 +407,8 @@ class RerunRecorderNode(Node):
                           msg.grid_step_deg, msg.shadow_area_m2, msg.visibility_area_m2,
                           np.asarray(msg.pass_probability, float),
                           msg.expected_shadow_area_m2, msg.expected_shadow_area_sd_m2)
-        self.summary.shadow(msg.scenario or "unnamed", ns, msg.shadow_area_m2)
+        if self.bag is None:
+            self._summarise_shadow(msg)
 
     def _next_part(self) -> None:
         """Close the current .rrd part and go on in the next (bounded memory: rerun keeps an
