@@ -1,16 +1,15 @@
 """bellshadow_ros: an ament_python package (colcon) that also installs with pip.
 
-In a colcon workspace the interface package ``bellshadow_msgs`` (``msg_defs/``, ament_cmake)
-is built here too: colcon stops looking for packages at this directory's package.xml, so it
-never finds ``msg_defs/`` on its own. ``setup.py install`` and ``setup.py develop`` (what
-colcon runs for an ament_python package, with and without ``--symlink-install``) configure,
-build and install ``msg_defs/`` with CMake into the same install prefix, before this package;
-the prefix's environment hooks (PYTHONPATH, LD_LIBRARY_PATH, AMENT_PREFIX_PATH) then cover
-both. A wheel (pip) never builds them: the venv bootstrap builds them on its own.
+The interfaces are a package of their own, ``bellshadow_msgs`` (``msg_defs/``, ament_cmake),
+that this one depends on (package.xml). colcon stops looking for packages at this directory's
+package.xml, so a workspace names ``msg_defs/`` as a base path too (docs/workspace.md):
+``colcon build --base-paths src src/bellshadow/msg_defs`` builds bellshadow_msgs into its own
+prefix first. In a colcon build (``setup.py install`` or ``develop`` with a build directory)
+a bellshadow_msgs found on no AMENT_PREFIX_PATH entry stops the build with an error saying
+so, instead of an install whose nodes cannot import their messages. A wheel (pip) never builds
+the interfaces: the venv bootstrap builds them with CMake on its own.
 """
 import os
-import subprocess
-import sys
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -18,43 +17,37 @@ from setuptools.command.develop import develop
 from setuptools.command.install import install
 
 package_name = "bellshadow_ros"
-HERE = os.path.dirname(os.path.realpath(__file__))
+INTERFACES = "bellshadow_msgs"
+INTERFACES_MISSING = (
+    f"{package_name}: the interface package {INTERFACES} is in no prefix of AMENT_PREFIX_PATH. "
+    "colcon does not look inside this package's folder for msg_defs/: name it as a base path "
+    "too, e.g. `colcon build --base-paths src src/bellshadow/msg_defs` (docs/workspace.md), "
+    f"or build {INTERFACES} into an underlay first")
 
 
-def build_interfaces(prefix: str, build_dir: str) -> None:
-    """Configure, build and install msg_defs/ (bellshadow_msgs) into ``prefix``."""
-    src = os.path.join(HERE, "msg_defs")
-    os.makedirs(build_dir, exist_ok=True)
-    print(f"bellshadow_msgs: building {src} into {prefix} (build in {build_dir})", flush=True)
-    for cmd in (["cmake", "-S", src, "-B", build_dir, f"-DCMAKE_INSTALL_PREFIX={prefix}",
-                 f"-DPython3_EXECUTABLE={sys.executable}", "-DBUILD_TESTING=OFF"],
-                ["cmake", "--build", build_dir, "-j", str(os.cpu_count() or 1)],
-                ["cmake", "--install", build_dir]):
-        subprocess.run(cmd, check=True)
+def interfaces_found() -> bool:
+    """Whether a prefix of AMENT_PREFIX_PATH has bellshadow_msgs in its ament index."""
+    return any(os.path.exists(os.path.join(p, "share", "ament_index", "resource_index",
+                                           "packages", INTERFACES))
+               for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p)
 
 
-class InstallWithInterfaces(install):
-    """``setup.py install`` (colcon without --symlink-install): bellshadow_msgs first."""
+class InstallChecked(install):
+    """``setup.py install`` (colcon without --symlink-install): bellshadow_msgs must be there."""
 
     def run(self):
-        if self.root is None:         # a wheel or an --root staging install: not a workspace
-            build_base = self.get_finalized_command("build").build_base
-            build_interfaces(os.path.abspath(self.prefix),
-                             os.path.join(os.path.abspath(build_base), "bellshadow_msgs"))
+        if self.root is None and not interfaces_found():   # a wheel stages with --root
+            raise SystemExit(INTERFACES_MISSING)
         super().run()
 
 
-class DevelopWithInterfaces(develop):
-    """``setup.py develop`` (colcon --symlink-install): bellshadow_msgs first."""
+class DevelopChecked(develop):
+    """``setup.py develop`` (colcon --symlink-install): bellshadow_msgs must be there."""
 
     def run(self):
-        # colcon passes --build-directory; pip's editable install (the venv bootstrap) does
-        # not, and the bootstrap builds the interfaces on its own
-        if not self.uninstall and self.build_directory:
-            prefix = self.get_finalized_command("install").prefix
-            # colcon runs develop in the package's build directory
-            build_interfaces(os.path.abspath(prefix),
-                             os.path.join(os.getcwd(), "bellshadow_msgs"))
+        # colcon passes --build-directory; pip's editable install (the venv bootstrap) does not
+        if not self.uninstall and self.build_directory and not interfaces_found():
+            raise SystemExit(INTERFACES_MISSING)
         super().run()
 
 
@@ -73,7 +66,9 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
-    cmdclass={"install": InstallWithInterfaces, "develop": DevelopWithInterfaces},
+    # colcon test runs pytest only for a package that names it as a test dependency
+    extras_require={"test": ["pytest"]},
+    cmdclass={"install": InstallChecked, "develop": DevelopChecked},
     zip_safe=True,
     maintainer="bellshadow maintainers",
     maintainer_email="maintainers@bellshadow.dev",

@@ -55,6 +55,7 @@ CHECKS = [
     # the workspace block: test_colcon_workspace reads that block from docs/workspace.md and
     # runs it
     (r"^(mkdir -p ws/src|source /opt/ros|rosdep install|pip install skyfield|colcon build|"
+     r"pip install \"pydantic>=2\"|colcon test|"
      r"ros2 launch bellshadow_ros|ros2 run bellshadow_ros)", "test_colcon_workspace.py",
      '"docs", "workspace.md"'),
 ]
