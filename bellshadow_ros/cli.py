@@ -21,13 +21,15 @@ import runpy
 import sys
 import time
 
-from .core.config import ConfigError, load_config
+from .core.config import ConfigError, check_recording, load_config
 
 
 def _cmd_launch(args) -> int:
     from .launcher import RECORDER, launch, recordings_report
     cfg = load_config(args.config)
     nodes = args.nodes.split(",") if args.nodes else cfg["launch"]["nodes"]
+    if RECORDER in nodes:
+        check_recording(cfg)     # refused before any node starts (exit code 2)
     started = time.time()
     runs = []
     code = launch(args.config, nodes, restart=args.restart, runs=runs,
@@ -75,6 +77,7 @@ def _cmd_check(args) -> int:
     from .core.graph.ephemeris import EphemerisModel
     try:
         cfg = load_config(args.config)
+        check_recording(cfg)
         model = EphemerisModel.from_config(cfg)
     except ValueError as e:  # ConfigError, and the model's own (OrbitError, StationError...)
         text = str(e).replace("\r", " ").replace("\n", " ")

@@ -17,7 +17,7 @@ from bellshadow_ros.core.earth.stations import GroundStation
 from bellshadow_ros.core.shadow import GroundEnd, ShadowParams, compute_shadows
 
 QUIET = dict(ground=GroundEnd(background_rate_hz=0.0, dark_count_rate_hz=0.0),
-             sat_dark_count_rate_hz=0.0, t_acq_s=1e-2)
+             sat_dark_count_rate_hz=0.0, t_acq_s=1e-2, space_links=True)
 
 
 def equator_three():
@@ -51,7 +51,7 @@ def ring10():
     st = c.at(timescale().utc(2026, 6, 21, 0, 0))
     out = {}
     for reading in sh.params.CONSTELLATION_READINGS:
-        p = ShadowParams(t_acq_s=1e-3, swap_probability=0.9,
+        p = ShadowParams(t_acq_s=1e-3, swap_probability=0.9, space_links=True,
                          constellation_reading=reading).with_(background_rate_hz=1e4)
         out[reading] = compute_shadows(np.random.default_rng(7), "constellation", list(st.ids),
                                        st.position_ecef_m, st.velocity_ecef_mps, 0,
@@ -59,9 +59,10 @@ def ring10():
     return out
 
 
-def test_default_reading_is_the_swap_test_with_links():
+def test_default_reading_is_the_swap_test_without_links():
+    """The schema's defaults (links.space_links: false, as the ephemeris node's)."""
     p = ShadowParams()
-    assert p.constellation_reading == "swap_test" and p.space_links is True
+    assert p.constellation_reading == "swap_test" and p.space_links is False
 
 
 def test_connectivity_contains_the_swap_test_shadow(ring10):
@@ -120,8 +121,8 @@ def test_without_space_links_only_the_reference_satellite_connects(reading):
     # with links the far cells connect; an explicit adjacency does not bring them back
     assert with_links.passed[near(with_links, 60.0)].all()
     pos, vel, ref = equator_three()
-    p = ShadowParams(**QUIET, swap_probability=1.0, constellation_reading=reading,
-                     space_links=False)
+    p = ShadowParams(**{**QUIET, "space_links": False}, swap_probability=1.0,
+                     constellation_reading=reading)
     forced = sh.constellation_shadow(np.random.default_rng(2), ["s0", "s1", "s2"], pos, vel, 0,
                                      make_grid(2.0), p, ref, adjacency=np.ones((3, 3), bool))
     np.testing.assert_array_equal(forced.passed, s.passed)

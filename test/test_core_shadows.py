@@ -281,7 +281,7 @@ def test_constellation_shadow_of_three_satellites():
     grid = make_grid(2.0)
 
     def run(swap_probability):
-        p = ShadowParams(t_acq_s=1e-2, swap_probability=swap_probability,
+        p = ShadowParams(t_acq_s=1e-2, swap_probability=swap_probability, space_links=True,
                          ground=GroundEnd(background_rate_hz=0.0, dark_count_rate_hz=0.0),
                          sat_dark_count_rate_hz=0.0)
         return sh.constellation_shadow(np.random.default_rng(2), ["s0", "s1", "s2"], pos, vel,

@@ -110,7 +110,7 @@ def test_the_constellation_shadow_runs_in_the_tabulated_engine():
     shadow has no pass probability of its own (each satellite's single shadow has)."""
     c = Constellation(polar_ring(6, 500e3, "2026-06-21T00:00:00Z"))
     st = c.at(timescale().utc(2026, 6, 21, 0, 0))
-    p = ShadowParams(engine="tabulated", swap_probability=1.0)
+    p = ShadowParams(engine="tabulated", swap_probability=1.0, space_links=True)
     out = compute_shadows(np.random.default_rng(2), "constellation", list(st.ids),
                           st.position_ecef_m, st.velocity_ecef_mps, 0, GRID, p, SUBSATELLITE)[0]
     assert out.pass_probability is None and 0 < out.fraction < 1

@@ -12,6 +12,8 @@ the maximum 90``).
   bounded in size, depth and values and YAML aliases are refused (:mod:`.limits`,
   :mod:`.yamlread`), echoed values are cut short, and the keys that name other things
   (stations, satellites, nodes) are checked against them (:mod:`.crossref`).
+* :func:`check_recording` refuses to start a recording over an existing bag
+  (``recorder.bag_path``): ``bellshadow check``, ``bellshadow launch`` and the recorder node.
 * :func:`check_value` validates one value against the schema of a dotted key, for requests
   that carry configuration values at run time (the shadow node's ComputeShadow)::
 
@@ -25,6 +27,7 @@ the maximum 90``).
 Nothing here imports rclpy or rerun.
 """
 
+from .crossref import check_recording
 from .emit import defaults_yaml, json_schema, json_schema_text
 from .errors import ConfigError
 from .load import check_value, load_config, read_yaml
@@ -32,6 +35,6 @@ from .schema import NODE_NAMES, RECORDER_MODES, STATION_REQUIRED, Config, Statio
 
 __all__ = [
     "Config", "ConfigError", "NODE_NAMES", "RECORDER_MODES", "STATION_REQUIRED", "Station",
-    "StationDefaults", "check_value", "defaults_yaml", "json_schema", "json_schema_text",
-    "load_config", "read_yaml",
+    "StationDefaults", "check_recording", "check_value", "defaults_yaml", "json_schema",
+    "json_schema_text", "load_config", "read_yaml",
 ]

@@ -17,8 +17,12 @@ boston)``), instead of a node crashing, hanging or silently ignoring a key:
   names one: that reads the TLE files);
 * ``link_emulator.test_period_s``: room for ``bell.n_runs`` windows of ``bell.t_acq_s``;
 * ``shadow.grid_step_deg``: 180 / step whole, at most :data:`.limits.MAX_GRID_CELLS` cells;
-* ``recorder.rrd_path``: not a directory (``recorder.bag_path`` must not exist when the
-  recorder starts: it says so then).
+* ``recorder.rrd_path``: not a directory.
+
+:func:`check_recording` checks what only starting a recording needs: ``recorder.bag_path``
+must not exist yet (a bag is written anew). ``bellshadow check``, ``bellshadow launch`` (with
+the recorder) and the recorder node call it; loading does not (a replay reads that bag with
+the same file, and the other nodes of a run load it after the recorder made its bag).
 
 The rules restate those of the code that relies on them (``graph/schedule.py``
 ``WindowSchedule.from_config``, ``graph/plan.py`` ``parse_pairs`` and link ids,
@@ -179,6 +183,17 @@ def _recorder(cfg: dict, path: str) -> None:
     if target and os.path.isdir(target):
         raise ConfigError(f"{path}: recorder.rrd_path: {echo(target)} is a directory: give "
                           "the path of a file")
+
+
+def check_recording(cfg: dict, path: str | None = None) -> None:
+    """Refuse to start a recording that would overwrite one: ``recorder.bag_path`` (when set)
+    must not exist (ConfigError naming ``path``, default the config's, and the key)."""
+    bag = cfg["recorder"]["bag_path"]
+    if bag and os.path.lexists(bag):
+        kind = "a directory" if os.path.isdir(bag) else "a file"
+        raise ConfigError(f"{path or cfg.get('_path', 'config')}: recorder.bag_path: "
+                          f"{echo(bag)} exists already ({kind}): a bag is written anew, never "
+                          "appended to; remove it or name a new one")
 
 
 def check_references(cfg: dict, path: str) -> None:

@@ -7,6 +7,7 @@ its description. Choices that exist elsewhere in the core are imported from ther
 it (:mod:`.emit`).
 """
 
+import re
 from typing import Annotated, Optional
 
 from pydantic import AfterValidator, Field, create_model
@@ -16,16 +17,19 @@ from ..earth.grid import GRID_KINDS
 from ..earth.orbits import ID_PREFIX_PATTERN, OrbitError, check_id_prefix
 from ..earth.stations import STATION_REQUIRED, Station
 from ..earth.time import TimeError, check_ros_time, utc_to_unix_ns
-from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Text, Whole
+from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Text, Whole, echo
 from ..physics.channel import AIR_MASS_MODELS
 from ..physics.rates import ACCIDENTAL_MODELS
-from ..physics.scenarios import LINK_SCENARIOS, SHADOW_SCENARIOS, SINGLE_DOWNLINK, SUBSATELLITE
-from ..shadow.params import (
+from ..physics.scenarios import (
     BACKGROUND_MODELS,
     CONSTANT_BACKGROUND,
     CONSTELLATION_READINGS,
     ENGINES,
+    LINK_SCENARIOS,
     MONTE_CARLO,
+    SHADOW_SCENARIOS,
+    SINGLE_DOWNLINK,
+    SUBSATELLITE,
     SWAP_TEST,
 )
 from ..shard import Shard
@@ -77,6 +81,68 @@ def _shard(value: str) -> str:
                                   {"reason": str(e).split(": ", 1)[1]}) from None
 
 
+#: A memory size as rerun reads it (``re_memory::MemoryLimit``): a number and one of these
+#: units (case as written), or a percentage of the machine's RAM ("25%").
+MEMORY_UNITS = {"B": 1, "kB": 10**3, "MB": 10**6, "GB": 10**9, "TB": 10**12,
+                "KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40}
+#: The range of ``recorder.server_memory_limit``, bytes (and percent of the RAM).
+SERVER_MEMORY_MIN_BYTES, SERVER_MEMORY_MAX_BYTES = 2**20, 2**40
+SERVER_MEMORY_MIN_PERCENT, SERVER_MEMORY_MAX_PERCENT = 1.0, 100.0
+MEMORY_SIZE_PATTERN = (r"^\s*[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]+)?\s*"
+                       r"(B|kB|MB|GB|TB|KiB|MiB|GiB|TiB|%)\s*$")
+_MEMORY_SIZE = re.compile(r"^\s*([+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)\s*"
+                          r"([A-Za-z%]*)\s*$")
+
+
+def memory_size_bytes(value: str) -> tuple[float, str]:
+    """``(amount, unit)`` of a memory size: bytes, or a percentage with unit ``"%"``;
+    ValueError saying what is wrong with it (its range is not checked)."""
+    units = f"{', '.join(MEMORY_UNITS)} (as written) or %"
+    m = _MEMORY_SIZE.match(value)
+    if m is None:
+        raise ValueError(f"is not a memory size: a number and a unit, {units}")
+    number, unit = float(m.group(1)), m.group(2)
+    if not unit:
+        raise ValueError(f"has no unit: give one of {units}")
+    if unit == "%":
+        return number, unit
+    if unit not in MEMORY_UNITS:
+        raise ValueError(f"has the unit {unit!r}: give one of {units}")
+    return number * MEMORY_UNITS[unit], unit
+
+
+def _memory_size(value: str) -> str:
+    try:
+        amount, unit = memory_size_bytes(value)
+    except ValueError as e:
+        raise PydanticCustomError("memory_size", "{got} {reason}, e.g. 64MiB, 1GiB, 10%",
+                                  {"got": echo(value), "reason": str(e)}) from None
+    if unit == "%":
+        lo, hi = SERVER_MEMORY_MIN_PERCENT, SERVER_MEMORY_MAX_PERCENT
+        shown = (f"{lo:g}%", f"{hi:g}%")
+    else:
+        lo, hi = SERVER_MEMORY_MIN_BYTES, SERVER_MEMORY_MAX_BYTES
+        shown = ("1MiB", "1TiB")
+    if not amount >= lo:   # NaN too
+        raise PydanticCustomError("memory_size", "{got} is below the minimum {lo}",
+                                  {"got": echo(value), "lo": shown[0]})
+    if not amount <= hi:
+        raise PydanticCustomError("memory_size", "{got} is above the maximum {hi}",
+                                  {"got": echo(value), "hi": shown[1]})
+    return "".join(value.split())     # rerun reads it as written, without spaces
+
+
+#: The shortest ``recorder.rrd_part_s`` but 0, s: each part is a file, closed and compacted.
+MIN_RRD_PART_S = 10.0
+
+
+def _rrd_part(value: float) -> float:
+    if 0.0 < value < MIN_RRD_PART_S:
+        raise PydanticCustomError("rrd_part", "{got} is below the minimum {lo} (0: one file)",
+                                  {"got": f"{value:g}", "lo": f"{MIN_RRD_PART_S:g}"})
+    return value
+
+
 #: An ISO 8601 UTC instant; :data:`SimUtc`: one ROS time can carry (1970 .. 2038-01-19).
 Utc = Annotated[Text, AfterValidator(_utc)]
 SimUtc = Annotated[Text, AfterValidator(_ros_utc)]
@@ -84,6 +150,10 @@ SimUtc = Annotated[Text, AfterValidator(_ros_utc)]
 IdPrefix = Annotated[Text, AfterValidator(_id_prefix)]
 #: ``k/N``: shard k of N (``core/shard.py``).
 ShardText = Annotated[Text, AfterValidator(_shard)]
+#: A memory size rerun reads (:data:`MEMORY_UNITS`), 1MiB .. 1TiB or 1% .. 100% of the RAM.
+MemorySize = Annotated[Text, AfterValidator(_memory_size)]
+#: Wall seconds per .rrd part: 0 (one file) or :data:`MIN_RRD_PART_S` .. 1e7.
+RrdPartSeconds = Annotated[Number(0.0, 1e7), AfterValidator(_rrd_part)]
 
 
 class Synthetic(Section):
@@ -316,14 +386,17 @@ class Recorder(Section):
                                          "recorder writes <bag_path>.1, .2, ...")
     track_s: Number(0.0, 1e6) = Key(5700.0, "sim seconds of past orbit track [s]")
     track_step_s: Number(0.1, 1e5) = Key(30.0, "sim seconds between kept orbit-track points [s]")
-    server_memory_limit: Text = Key("64MiB", "memory the gRPC server (serve) keeps for late "
-                                             "viewers; older data is dropped from it, never "
-                                             "from the .rrd [bytes, e.g. 64MiB, 1GiB]")
-    rrd_part_s: Number(0.0, 1e7) = Key(
+    server_memory_limit: MemorySize = Key(
+        "64MiB", "memory the gRPC server (serve) keeps for late viewers; older data is "
+                 "dropped from it, never from the .rrd: a number and a unit (B, kB, MB, GB, "
+                 "TB, KiB, MiB, GiB, TiB), 1MiB .. 1TiB, or a share of the RAM, 1% .. 100% "
+                 "[bytes, e.g. 64MiB, 1GiB]",
+        json_schema_extra={"pattern": MEMORY_SIZE_PATTERN})
+    rrd_part_s: RrdPartSeconds = Key(
         120.0, "wall seconds per .rrd part: then the recording goes on in <stem>.part2.rrd, "
                "<stem>.part3.rrd, ... (rerun keeps an index entry per chunk in memory until a "
                "file is closed; parts bound it); the viewer opens all parts as one recording; "
-               "0: one file [s]")
+               f"0: one file, else at least {MIN_RRD_PART_S:g} [s]")
     optimize_rrd: Flag = Key(True, "when a .rrd (part) is closed, compact its chunks "
                                    "(rerun rrd optimize: the same rows in a few large chunks, "
                                    "a quarter of the size); kept as written if that fails")

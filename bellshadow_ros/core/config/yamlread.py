@@ -6,7 +6,8 @@ building anything: no aliases (``*name``: a few hundred bytes of them expand to 
 nesting at most :data:`.limits.MAX_YAML_DEPTH` deep, at most :data:`.limits.MAX_YAML_NODES`
 values. Building the values refuses keys that are not strings, numbers longer than
 :data:`.limits.MAX_NUMBER_CHARS` characters and values YAML's own constructors choke on
-(``!!timestamp 2026-02-30``), each naming the line.
+(``!!timestamp 2026-02-30``), each naming the line, and a key given twice in one mapping
+(YAML keeps the last one, silently), naming the key and both lines.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import yaml
 
 from ..earth.orbits import read_text_file
 from ..fields import clip, echo
-from .errors import ConfigError, shown_path
+from .errors import ConfigError, key_text, shown_path
 from .limits import MAX_CONFIG_BYTES, MAX_NUMBER_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
 
 #: libyaml's parser when PyYAML has it (ten times faster), else PyYAML's own.
@@ -102,14 +103,46 @@ def _yaml_error(e: yaml.YAMLError, text: str, where: str) -> ConfigError:
     return ConfigError(f"{where}{line}: not valid YAML: {clip(' '.join(problem.split()), 120)}")
 
 
+def _key_path(path: str, key) -> str:
+    return f"{path}.{key_text(key)}" if path else key_text(key)
+
+
+def _check_duplicate_keys(node, where: str, path: str = "") -> None:
+    """Refuse a mapping that holds a key twice (YAML's last one would win, silently), naming
+    the key and both lines; ``path`` is the dotted key of ``node``."""
+    if isinstance(node, yaml.MappingNode):
+        seen = {}
+        for key_node, value_node in node.value:
+            if isinstance(key_node, yaml.ScalarNode) and key_node.tag != "tag:yaml.org,2002:merge":
+                key = key_node.value
+                if (key_node.tag, key) in seen:
+                    first = seen[(key_node.tag, key)].line + 1
+                    raise ConfigError(
+                        f"{where}:{key_node.start_mark.line + 1}: {_key_path(path, key)}: "
+                        f"duplicate key (first at {where}:{first}; YAML would keep the last "
+                        "silently)")
+                seen[(key_node.tag, key)] = key_node.start_mark
+                _check_duplicate_keys(value_node, where, _key_path(path, key))
+            else:
+                _check_duplicate_keys(value_node, where, path)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _check_duplicate_keys(item, where, f"{path}[{i}]")
+
+
 def parse_yaml(text: str, where: str):
-    """The value of one YAML document (``text``); errors start with ``where``."""
+    """The value of one YAML document (``text``); errors start with ``where``. A key given
+    twice in one mapping is refused, naming both lines."""
     try:
         _check_events(text, where)
         loader = _Loader(text)
         loader.where = where
         try:
-            return loader.get_single_data()
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            _check_duplicate_keys(node, where)
+            return loader.construct_document(node)
         finally:
             loader.dispose()
     except yaml.YAMLError as e:

@@ -41,6 +41,17 @@ REFERENCED = (DOUBLE_DOWNLINK, SWAP, QBER, CONSTELLATION)
 #: The reference name of the sub-satellite point at the shadow's instant.
 SUBSATELLITE = "subsatellite"
 
+#: How a shadow is computed, as named in the config (``shadow.engine``,
+#: ``background.model``, ``shadow.constellation_reading``), here so that the schema and
+#: ``shadow/params.py`` (which takes its defaults from the schema) share them without a
+#: cycle; ``shadow/params.py`` documents them.
+MONTE_CARLO, TABULATED, ASYMPTOTIC = "monte_carlo", "tabulated", "asymptotic"
+ENGINES = (MONTE_CARLO, TABULATED, ASYMPTOTIC)
+CONSTANT_BACKGROUND, SUN_BACKGROUND = "constant", "sun"
+BACKGROUND_MODELS = (CONSTANT_BACKGROUND, SUN_BACKGROUND)
+CONNECTIVITY, SWAP_TEST = "connectivity", "swap_test"
+CONSTELLATION_READINGS = (CONNECTIVITY, SWAP_TEST)
+
 
 def verdict_n_sigma(scenario: str, n_sigma: float) -> float:
     """Confidence of a scenario's Bell verdict, in standard deviations: ``n_sigma``, except the

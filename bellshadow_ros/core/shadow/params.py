@@ -6,19 +6,73 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..config.schema import Config
 from ..physics import channel
 from ..physics.bell import Settings
+from ..physics.scenarios import (  # noqa: F401 - named here too, documented below
+    ASYMPTOTIC,
+    BACKGROUND_MODELS,
+    CONNECTIVITY,
+    CONSTANT_BACKGROUND,
+    CONSTELLATION_READINGS,
+    ENGINES,
+    MONTE_CARLO,
+    SUN_BACKGROUND,
+    SWAP_TEST,
+    TABULATED,
+)
+
+#: Every configuration key's default (:class:`..config.schema.Config`, the one home of every
+#: default): the defaults of :class:`GroundEnd` and :class:`ShadowParams` are read from it.
+SCHEMA_DEFAULTS = Config().model_dump()
+
+
+def schema_default(dotted_key: str):
+    """The schema's default of ``dotted_key``, e.g. ``"links.space_links"``."""
+    value = SCHEMA_DEFAULTS
+    for part in dotted_key.split("."):
+        value = value[part]
+    return value
+
+
+#: The config key of each :class:`ShadowParams` field that has one (its default is that key's).
+CONFIG_KEYS = {
+    "sat_background_rate_hz": "hardware.sat_background_rate_hz",
+    "sat_dark_count_rate_hz": "hardware.sat_dark_count_rate_hz",
+    "t_acq_s": "bell.t_acq_s",
+    "n_runs": "bell.n_runs",
+    "n_sigma": "bell.n_sigma",
+    "coincidence_window_s": "bell.coincidence_window_s",
+    "accidental_model": "bell.accidental_model",
+    **{k: f"shadow.{k}" for k in (
+        "swap_probability", "qber_max", "qber_min_key_coincidences", "qcs_n_min",
+        "qcs_target_s", "max_elements", "skip_below_probability", "pairs_per_task", "workers",
+        "engine", "constellation_reading")},
+    "atmosphere_margin_m": "links.atmosphere_margin_m",
+    "space_links": "links.space_links",
+    "background_model": "background.model",
+    "day_background_rate_hz": "background.day_rate_hz",
+}
+
+
+def _default(name: str):
+    return schema_default(CONFIG_KEYS[name])
+
+
+def _ground(name: str):
+    return schema_default(f"station_defaults.{name}")
 
 
 @dataclass(frozen=True)
 class GroundEnd:
-    """Receiving hardware and noise of a ground end (a grid cell or a station)."""
+    """Receiving hardware and noise of a ground end (a grid cell or a station); defaults: the
+    schema's ``station_defaults``."""
 
-    telescope_radius_m: float = 0.60
-    detector_efficiency: float = 0.5
-    background_rate_hz: float = 1e3
-    dark_count_rate_hz: float = 100.0
-    elevation_mask_deg: float = 0.0
+    telescope_radius_m: float = _ground("telescope_radius_m")
+    detector_efficiency: float = _ground("detector_efficiency")
+    background_rate_hz: float = _ground("background_rate_hz")
+    dark_count_rate_hz: float = _ground("dark_count_rate_hz")
+    elevation_mask_deg: float = _ground("elevation_mask_deg")
 
     @classmethod
     def from_station(cls, st) -> "GroundEnd":
@@ -28,27 +82,18 @@ class GroundEnd:
         return cls(**{k: get(k) for k in cls.__dataclass_fields__})
 
 
-#: Shadow engines (:attr:`ShadowParams.engine`, docs/physics.md §4.1).
-MONTE_CARLO = "monte_carlo"
-TABULATED = "tabulated"
-ASYMPTOTIC = "asymptotic"
-ENGINES = (MONTE_CARLO, TABULATED, ASYMPTOTIC)
-
-#: Sky-background models at the ground (:attr:`ShadowParams.background_model`, config
-#: ``background.model``): ``"constant"``, every end's ``background_rate_hz``; ``"sun"``, that
-#: rate at night rising to ``day_background_rate_hz`` with the Sun's elevation at the end
-#: (:func:`..physics.noise.background_from_sun_hz`).
-CONSTANT_BACKGROUND = "constant"
-SUN_BACKGROUND = "sun"
-BACKGROUND_MODELS = (CONSTANT_BACKGROUND, SUN_BACKGROUND)
-
-#: Readings of the constellation shadow (:attr:`ShadowParams.constellation_reading`,
-#: docs/physics.md §5.5): ``"connectivity"``, a cell passes when it and the reference each
-#: pass a single-downlink test with satellites joined by space links (the paper's figure);
-#: ``"swap_test"``, a connected cell must also pass the end-to-end swap test over its route.
-CONNECTIVITY = "connectivity"
-SWAP_TEST = "swap_test"
-CONSTELLATION_READINGS = (CONNECTIVITY, SWAP_TEST)
+# Shadow engines (:attr:`ShadowParams.engine`, docs/physics.md §4.1): ENGINES.
+#
+# Sky-background models at the ground (:attr:`ShadowParams.background_model`, config
+# ``background.model``): ``"constant"``, every end's ``background_rate_hz``; ``"sun"``, that
+# rate at night rising to ``day_background_rate_hz`` with the Sun's elevation at the end
+# (:func:`..physics.noise.background_from_sun_hz`): BACKGROUND_MODELS.
+#
+# Readings of the constellation shadow (:attr:`ShadowParams.constellation_reading`,
+# docs/physics.md §5.5): ``"connectivity"``, a cell passes when it and the reference each
+# pass a single-downlink test with satellites joined by space links (the paper's figure);
+# ``"swap_test"``, a connected cell must also pass the end-to-end swap test over its route:
+# CONSTELLATION_READINGS. The names live in :mod:`..physics.scenarios`.
 
 #: Quantities a shadow request may set (:meth:`ShadowParams.overridden`), and the config key
 #: whose type and range they take.
@@ -65,7 +110,9 @@ OVERRIDABLE = {
 
 @dataclass(frozen=True)
 class ShadowParams:
-    """Everything a shadow depends on besides geometry; SI units.
+    """Everything a shadow depends on besides geometry; SI units. Each default is the
+    schema's (:data:`CONFIG_KEYS`); ``hardware``: the schema's ``hardware`` section with the
+    ``station_defaults`` telescope and detectors, as :meth:`from_config` makes it.
 
     ``hardware``: satellite side and source (its ground ``telescope_radius_m`` and
     ``detector_efficiency`` are replaced by each ground end's); ``ground``: the grid cells'
@@ -92,31 +139,34 @@ class ShadowParams:
     each instant by :func:`.engine.compute_shadows`).
     """
 
-    hardware: channel.Hardware = channel.Hardware()
+    hardware: channel.Hardware = replace(
+        channel.hardware_from_config(SCHEMA_DEFAULTS),
+        telescope_radius_m=_ground("telescope_radius_m"),
+        detector_efficiency=_ground("detector_efficiency"))
     ground: GroundEnd = GroundEnd()
-    sat_background_rate_hz: float = 0.0
-    sat_dark_count_rate_hz: float = 100.0
-    t_acq_s: float = 1e-3
-    n_runs: int = 30
-    n_sigma: float = 1.0
-    coincidence_window_s: float = 1e-9
-    accidental_model: str = "physical"
+    sat_background_rate_hz: float = _default("sat_background_rate_hz")
+    sat_dark_count_rate_hz: float = _default("sat_dark_count_rate_hz")
+    t_acq_s: float = _default("t_acq_s")
+    n_runs: int = _default("n_runs")
+    n_sigma: float = _default("n_sigma")
+    coincidence_window_s: float = _default("coincidence_window_s")
+    accidental_model: str = _default("accidental_model")
     settings: Settings | None = None
-    swap_probability: float = 0.9
-    qber_max: float = 0.11
-    qber_min_key_coincidences: int = 1
-    qcs_n_min: float = 30.0
-    qcs_target_s: float = 1e-9
-    atmosphere_margin_m: float = 100e3
-    max_elements: int = 1 << 22
-    skip_below_probability: float = 1e-12
-    pairs_per_task: int = 4096
-    workers: int = 1
-    engine: str = MONTE_CARLO
-    constellation_reading: str = SWAP_TEST
-    space_links: bool = True
-    background_model: str = CONSTANT_BACKGROUND
-    day_background_rate_hz: float = 1e5
+    swap_probability: float = _default("swap_probability")
+    qber_max: float = _default("qber_max")
+    qber_min_key_coincidences: int = _default("qber_min_key_coincidences")
+    qcs_n_min: float = _default("qcs_n_min")
+    qcs_target_s: float = _default("qcs_target_s")
+    atmosphere_margin_m: float = _default("atmosphere_margin_m")
+    max_elements: int = _default("max_elements")
+    skip_below_probability: float = _default("skip_below_probability")
+    pairs_per_task: int = _default("pairs_per_task")
+    workers: int = _default("workers")
+    engine: str = _default("engine")
+    constellation_reading: str = _default("constellation_reading")
+    space_links: bool = _default("space_links")
+    background_model: str = _default("background_model")
+    day_background_rate_hz: float = _default("day_background_rate_hz")
     sun_direction_ecef: tuple | None = None
 
     def __post_init__(self):
@@ -200,20 +250,12 @@ class ShadowParams:
         sd = cfg["station_defaults"]
         hw = replace(channel.hardware_from_config(cfg), telescope_radius_m=sd["telescope_radius_m"],
                      detector_efficiency=sd["detector_efficiency"])
-        b, s = cfg["bell"], cfg["shadow"]
-        same = ("swap_probability", "qber_max", "qber_min_key_coincidences", "qcs_n_min",
-                "qcs_target_s", "max_elements", "skip_below_probability", "pairs_per_task",
-                "workers", "engine", "constellation_reading")
+
+        def value(dotted_key):
+            section, key = dotted_key.split(".")
+            return cfg[section][key]
         return cls(
             hardware=hw, ground=GroundEnd.from_station(sd),
-            sat_background_rate_hz=cfg["hardware"]["sat_background_rate_hz"],
-            sat_dark_count_rate_hz=cfg["hardware"]["sat_dark_count_rate_hz"],
-            t_acq_s=b["t_acq_s"], n_runs=b["n_runs"], n_sigma=b["n_sigma"],
-            coincidence_window_s=b["coincidence_window_s"], accidental_model=b["accidental_model"],
-            settings=Settings.qkd() if b["key_settings"] else Settings.chsh(),
-            atmosphere_margin_m=cfg["links"]["atmosphere_margin_m"],
-            space_links=bool(cfg["links"]["space_links"]),
-            background_model=cfg["background"]["model"],
-            day_background_rate_hz=cfg["background"]["day_rate_hz"],
-            **{k: s[k] for k in same})
+            settings=Settings.qkd() if cfg["bell"]["key_settings"] else Settings.chsh(),
+            **{name: value(key) for name, key in CONFIG_KEYS.items()})
 

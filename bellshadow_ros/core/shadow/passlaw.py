@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import os
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -337,10 +338,24 @@ def cache_dir() -> Path:
     return Path(base) / "bellshadow"
 
 
-def provide_table(what: str, cls, name: str, key: tuple, build):
+def _progress(what: str, key: tuple, started: float):
+    """A ``progress(done, total)`` that logs every tenth of a table's build."""
+    state = {"next": 10}
+
+    def progress(done: int, total: int) -> None:
+        pct = 100 * done // max(total, 1)
+        if pct >= state["next"] or done == total:
+            state["next"] = pct // 10 * 10 + 10
+            log.warning("%s for n_runs=%d, n_sigma=%g: %d%% (%d of %d rows, %.0f s)", what,
+                        key[0], key[1], pct, done, total, time.monotonic() - started)
+    return progress
+
+
+def provide_table(what: str, cls, name: str, key: tuple, build, seconds: float | None = None):
     """A table of ``cls`` for ``key = (n_runs, n_sigma)``: kept in memory, else the package's
-    (``data/name``), else the cache's (:func:`cache_dir`), else ``build()`` now, cached
-    (written whole, then renamed); ``what`` names it in the log."""
+    (``data/name``), else the cache's (:func:`cache_dir`), else ``build(progress)`` now,
+    logging where it will be cached, how long it takes (``seconds``, an estimate) and its
+    progress, then cached (written whole, then renamed); ``what`` names it in the log."""
     if (what, key) in _TABLES:
         return _TABLES[(what, key)]
     for path in (_DATA / name, cache_dir() / name):
@@ -355,9 +370,11 @@ def provide_table(what: str, cls, name: str, key: tuple, build):
                 return t
             log.warning("%s: holds n_runs %d, n_sigma %g; building it again", path,
                         t.n_runs, t.n_sigma)
-    log.warning("building the %s of n_runs %d, n_sigma %g (once; it is cached in %s)", what,
-                key[0], key[1], cache_dir())
-    t = build()
+    about = f"about {max(1, round(seconds / 60))} min" if seconds else "once"
+    log.warning("building %s for n_runs=%d, n_sigma=%g (%s, then cached), cache: %s", what,
+                key[0], key[1], about, cache_dir() / name)
+    started = time.monotonic()
+    t = build(_progress(what, key, started))
     try:
         cache_dir().mkdir(parents=True, exist_ok=True)
         tmp = cache_dir() / f".{name}.{os.getpid()}.npz"
@@ -369,12 +386,23 @@ def provide_table(what: str, cls, name: str, key: tuple, build):
     return t
 
 
+#: CPU seconds per run of the test to build a pass table of :data:`BUILD_N_TESTS` tests an
+#: entry (one core, 2026: 2.5 min for 30 runs); the log's estimate.
+BUILD_S_PER_RUN = 5.0
+#: The ``(n_runs, n_sigma)`` of the pass tables shipped in ``data/``
+#: (``tools/build_pass_table.py`` builds them).
+SHIPPED = ((30, 1.0), (30, 2.0), (30, 3.0))
+
+
 def table_for(n_runs: int, n_sigma: float) -> PassTable:
     """The pass table of ``(n_runs, n_sigma)`` (:func:`provide_table`): shipped for 30 runs at
-    1 sigma, else cached, else built now (about 5 s per run of the test on this machine:
-    2.5 min for 30 runs, from :func:`table_seed`, :data:`BUILD_N_TESTS` tests an entry)."""
+    1, 2 and 3 sigma (:data:`SHIPPED`), else cached, else built now (about
+    :data:`BUILD_S_PER_RUN` s per run of the test: 2.5 min for 30 runs, from
+    :func:`table_seed`, :data:`BUILD_N_TESTS` tests an entry), with its progress logged."""
     n = _check(n_runs, n_sigma)
     key = (n, float(n_sigma))
     return provide_table("pass table", PassTable, table_file_name(*key), key,
-                         lambda: PassTable.build(table_seed(*key), n, key[1],
-                                                 n_tests=BUILD_N_TESTS))
+                         lambda progress: PassTable.build(table_seed(*key), n, key[1],
+                                                          n_tests=BUILD_N_TESTS,
+                                                          progress=progress),
+                         seconds=BUILD_S_PER_RUN * n)

@@ -250,11 +250,18 @@ def swap_table_seed(n_runs: int, n_sigma: float) -> np.random.Generator:
         [0x5A4B, int(n_runs), int(round(float(n_sigma) * 1e6))]))
 
 
+#: CPU seconds per run of the test to build a swap table (one core; the log's estimate).
+SWAP_BUILD_S_PER_RUN = 12.0
+
+
 def swap_table_for(n_runs: int, n_sigma: float) -> SwapPassTable:
     """The swap table of ``(n_runs, n_sigma)`` (:func:`.passlaw.provide_table`): shipped for
-    30 runs at 1 sigma, else cached, else built now (about 12 s per run of the test)."""
+    30 runs at 1 sigma, else cached, else built now (about :data:`SWAP_BUILD_S_PER_RUN` s per
+    run of the test), with its progress logged."""
     n = _check(n_runs, n_sigma)
     key = (n, float(n_sigma))
     return provide_table("swap pass table", SwapPassTable, swap_table_file_name(*key), key,
-                         lambda: SwapPassTable.build(swap_table_seed(*key), n, key[1],
-                                                     n_tests=SWAP_N_TESTS))
+                         lambda progress: SwapPassTable.build(swap_table_seed(*key), n, key[1],
+                                                              n_tests=SWAP_N_TESTS,
+                                                              progress=progress),
+                         seconds=SWAP_BUILD_S_PER_RUN * n)
