@@ -48,7 +48,7 @@ CHECKS = [
     (r"^--nodes link_emulator,bell_test,shadow$", "test_shards.py", "--nodes"),
     (r"^bellshadow bench [a-z_]+$", "here", ""),
     (r"^bellshadow bench NAME$", "here", ""),
-    (r"^bellshadow replay out/run_bag config/default\.yaml", "here", ""),
+    (r"^bellshadow replay( out/run_bag config/default\.yaml|$)", "here", ""),
     (r"^bellshadow reproduce", "here", ""),
     (r"^\.venv/bin/python examples/ground_station_client\.py", "test_ground_station_client.py",
      "ground_station_client.py"),
