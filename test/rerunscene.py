@@ -2,6 +2,7 @@
 a known scene, published by a probe node to a recorder node, and the recorder's config."""
 
 import math
+import os
 
 import numpy as np
 import rclpy
@@ -181,3 +182,77 @@ def publish_everything(node, proc):
     for p in pubs.values():
         node.destroy_publisher(p)
     return sent
+
+
+#: The default run, shortened to 120 sim s inside the pass (links are up from about 106 s to
+#: 849 s after the default start; NYC is overhead at 450 s): the orbit is the default's (its
+#: element-set epoch kept at the default start), the run starts 240 s later.
+SHORT_RUN_START_UTC = "2026-06-21T00:04:00Z"
+SHORT_RUN_DURATION_S = 120.0
+
+
+def short_default_run_config(tmp, repo) -> str:
+    """config/default.yaml as `make run` runs it, but for 120 sim s within the pass, saving
+    its .rrd to ``tmp/bellshadow.rrd`` (mode save: no ports); the config's path."""
+    with open(os.path.join(repo, "config", "default.yaml")) as f:
+        cfg = yaml.safe_load(f)
+    start = cfg["time"]["start_utc"]
+    cfg["time"].update(start_utc=SHORT_RUN_START_UTC, duration_s=SHORT_RUN_DURATION_S)
+    for ring in cfg["constellation"]["synthetic"]:
+        ring["epoch_utc"] = start
+    cfg["ground_stations_file"] = os.path.join(repo, "config", cfg["ground_stations_file"])
+    cfg["recorder"].update(mode="save", rrd_path=str(tmp / "bellshadow.rrd"))
+    path = tmp / "short_default.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    return str(path)
+
+
+def blueprint_rows(rrd_path: str, entity: str) -> dict:
+    """The newest value of every component of a blueprint entity (e.g. ``/time_panel``) as the
+    .rrd holds it (its blueprint store, read with Rerun's own reader): ``{component: value}``."""
+    from rerun.chunk import RrdReader
+    reader = RrdReader(rrd_path)
+    stores = reader.blueprints()
+    assert stores, f"{rrd_path}: no blueprint store"
+    store = reader.store(store=stores[-1]).stream().collect()
+    table = store.reader(index="blueprint", contents=entity).to_arrow_table()
+    out = {}
+    for name in table.column_names:
+        if name.startswith(f"{entity}:"):
+            values = [v for v in table.column(name).to_pylist() if v]
+            if values:   # a batch of one
+                out[name.split(":")[-1]] = values[-1][0] if len(values[-1]) == 1 else values[-1]
+    return out
+
+
+class ServedRrd:
+    """`rerun --serve-web --bind 127.0.0.1 FILE.rrd` on free ports (the rerun binary itself,
+    so that stopping it by pid stops the server); ``url`` opens its web viewer."""
+
+    def __init__(self, rrd_path: str):
+        import subprocess
+        import urllib.parse
+
+        from rosproc import free_port
+
+        from bellshadow_ros.viz.sinks import rerun_cli
+        self.grpc_port, self.web_port = free_port(), free_port()
+        self.proc = subprocess.Popen(
+            [rerun_cli(), "--serve-web", "--bind", "127.0.0.1", "--port", str(self.grpc_port),
+             "--web-viewer-port", str(self.web_port), rrd_path],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            env=dict(os.environ, BROWSER="true"))
+        self.pid = self.proc.pid
+        grpc = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
+        self.url = (f"http://127.0.0.1:{self.web_port}/?url="
+                    + urllib.parse.quote(grpc, safe=""))
+
+    def close(self) -> None:
+        import subprocess
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)

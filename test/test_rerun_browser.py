@@ -1,5 +1,7 @@
 """A headless Chromium loads the web viewer served by the rerun_recorder node (serve mode),
-connects to its gRPC server and renders; the screenshot is kept for a person to look at.
+connects to its gRPC server and renders; and the first look at the default run's recording
+served as a user serves it (`rerun --serve-web`): on sim_time, the satellite, its links and its
+shadow drawn, the map over the pass. The screenshots are kept for a person to look at.
 
 Chromium's one-shot ``--screenshot`` fires at the page's load event, before the viewer's Wasm
 has compiled (the picture is "Loading Application Bundle..."; ``--virtual-time-budget`` does not
@@ -18,12 +20,22 @@ import time
 import psutil
 import pytest
 from conftest import REPO
-from rerunscene import make_config, publish_everything
-from rosproc import NodeProcess, free_port
+from rerunscene import (
+    ServedRrd,
+    blueprint_rows,
+    make_config,
+    publish_everything,
+    short_default_run_config,
+)
+from rosproc import LaunchRun, NodeProcess, free_port
+
+from bellshadow_ros.viz import style
+from bellshadow_ros.viz.blueprint import TIMELINE
 
 CHROMIUM = "/usr/bin/chromium"
 #: Where the last screenshot is copied (for a person to look at).
 SCREENSHOT_COPY = os.path.join(REPO, "out", "rerun_web_viewer.png")
+FIRST_LOOK_COPY = os.path.join(REPO, "out", "rerun_first_look.png")
 
 
 @pytest.fixture(scope="session")
@@ -115,7 +127,7 @@ class Chromium:
                                               "returnByValue": True})["result"].get("value")
 
     def screenshot(self, path):
-        data = self.call("Page.captureScreenshot", {"format": "png"}, timeout_s=60.0)["data"]
+        data = self.call("Page.captureScreenshot", {"format": "png"}, timeout_s=120.0)["data"]
         with open(path, "wb") as f:
             f.write(base64.b64decode(data))
 
@@ -185,3 +197,109 @@ def test_web_viewer_loads_connects_and_renders(chromium, ros, tmp_path):
             browser.close()
         code = proc.stop()
     assert code == 0, proc.output()
+
+
+def colour_mask(img, rgb, tol):
+    """Pixels (bool, h x w) within ``tol`` (RGB distance) of ``rgb``."""
+    import numpy as np
+    a = np.asarray(img.convert("RGB"), float)
+    return np.linalg.norm(a - np.asarray(rgb, float)[:3], axis=-1) <= tol
+
+
+def ramp_mask(img, tol):
+    """Pixels within ``tol`` of the Bell shadow's colour ramp (style.CELL_RAMP_LO..HI)."""
+    import numpy as np
+    a = np.asarray(img.convert("RGB"), float)
+    lo, d = style.CELL_RAMP_LO, style.CELL_RAMP_HI - style.CELL_RAMP_LO
+    f = np.clip(((a - lo) @ d) / (d @ d), 0.0, 1.0)
+    return np.linalg.norm(a - (lo + f[..., None] * d), axis=-1) <= tol
+
+
+#: Panels of the default layout in a 1280 x 800 page, (x0, y0, x1, y1) pixels, inside their
+#: borders: the globe (left, over the legend) and the map (top right).
+GLOBE_BOX = (10, 60, 760, 560)
+MAP_BOX = (780, 70, 1270, 420)
+
+
+def first_look(img):
+    """What the default layout shows: pixel counts of the shadow ramp on the map, of the
+    satellite on the globe, of link colours on the globe; the stations' centroid on the map as
+    fractions of the map box."""
+    import numpy as np
+
+    def crop(mask, box):
+        x0, y0, x1, y1 = box
+        return mask[y0:y1, x0:x1]
+    out = {"shadow_on_map": int(crop(ramp_mask(img, 12.0), MAP_BOX).sum()),
+           "satellite_on_globe": int(crop(colour_mask(img, style.SATELLITE, 20.0),
+                                          GLOBE_BOX).sum()),
+           "links_on_globe": int(sum(crop(colour_mask(img, c, 12.0), GLOBE_BOX).sum()
+                                     for c in (style.PASS, style.FAIL)))}
+    ys, xs = np.nonzero(crop(colour_mask(img, style.STATION, 20.0), MAP_BOX))
+    x0, y0, x1, y1 = MAP_BOX
+    out["stations_on_map"] = int(xs.size)
+    out["stations_at"] = ((float(xs.mean()) / (x1 - x0), float(ys.mean()) / (y1 - y0))
+                          if xs.size else None)
+    return out
+
+
+def test_default_run_first_look(chromium, tmp_path):
+    """The default run (shortened to 120 sim s in the pass), recorded by `bellshadow launch`
+    and served by `rerun --serve-web`: its blueprint (read back from the .rrd) opens the time
+    panel on sim_time, and headless Chromium shows the shadow on the map, the satellite and
+    its links on the globe, and the map over the stations."""
+    from PIL import Image
+
+    run = LaunchRun(short_default_run_config(tmp_path, REPO))
+    try:
+        code = run.proc.wait(timeout=150)
+    finally:
+        if run.proc.poll() is None:
+            run.proc.send_signal(2)
+            run.proc.wait(timeout=30)
+    assert code == 0, "\n".join(run.lines[-30:])
+    rrd = str(tmp_path / "bellshadow.rrd")
+    panel = blueprint_rows(rrd, "/time_panel")
+    assert panel.get("timeline") == TIMELINE, panel
+    import rerun.blueprint.components as rbc
+    # played from the start at the run's pace (Rerun would follow a served file's end)
+    assert panel.get("play_state") == rbc.PlayState.Playing.value, panel
+    assert panel.get("playback_speed") == 10.0, panel     # config/default.yaml time_scale
+
+    served = ServedRrd(rrd)
+    browser = None
+    try:
+        browser = Chromium(chromium, str(tmp_path / "chromium-profile"))
+        browser.open(served.url)
+        deadline = time.monotonic() + 180.0
+        while time.monotonic() < deadline and not (
+                any("Wasm loaded" in line for line in browser.console)
+                and grpc_clients(served.pid, served.grpc_port)):
+            browser.pump(1.0)
+        assert grpc_clients(served.pid, served.grpc_port), browser.console[-20:]
+        # The viewer plays the recording from its start at the run's pace: look until every
+        # part is drawn (the first shadow comes 10 sim s in), within a bound.
+        shot = tmp_path / "first_look.png"
+        seen = None
+        deadline = time.monotonic() + 180.0      # software WebGL on a loaded machine is slow
+        while time.monotonic() < deadline:
+            browser.pump(5.0)
+            browser.screenshot(str(shot))
+            seen = first_look(Image.open(shot))
+            if (seen["shadow_on_map"] >= 100 and seen["satellite_on_globe"] >= 10
+                    and seen["links_on_globe"] >= 10 and seen["stations_on_map"]):
+                break
+        os.makedirs(os.path.dirname(FIRST_LOOK_COPY), exist_ok=True)
+        shutil.copy(shot, FIRST_LOOK_COPY)
+        print(f"first look: {FIRST_LOOK_COPY}: {seen}")
+        assert seen["shadow_on_map"] >= 100, seen
+        assert seen["satellite_on_globe"] >= 10, seen
+        assert seen["links_on_globe"] >= 10, seen
+        # the map over the pass: the stations (NYC, Boston, Washington) in its middle
+        assert seen["stations_at"] is not None, seen
+        fx, fy = seen["stations_at"]
+        assert 0.25 <= fx <= 0.75 and 0.2 <= fy <= 0.8, seen
+    finally:
+        if browser is not None:
+            browser.close()
+        served.close()

@@ -1,4 +1,5 @@
-"""The viewer's legend: what the colours and points mean, as a static Markdown document."""
+"""The viewer's legend: what the colours and points mean, as a static Markdown document (a
+one-paragraph key first: the legend's panel shows its first lines)."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import rerun as rr
 
 from . import style
 
-#: Entity of the legend (the blueprint's "Legend" tab).
+#: Entity of the legend (the blueprint's "Legend" panel, under the globe).
 LEGEND_ENTITY = "/legend"
 
 
@@ -18,7 +19,11 @@ def legend_markdown() -> str:
     """The legend's text; colours from :mod:`.style`, so it says what is drawn."""
     lo, hi = style.CELL_RAMP_LO, style.CELL_RAMP_HI
     stops = style.PROBABILITY_STOPS
-    return f"""# bellshadow: what you see
+    return f"""**Key** — satellite: yellow · station: blue · link: green passed, red failed, grey no
+test yet · Bell shadow: amber (S ≈ 2) to green (S = 2√2) · visible, failing: light slate ·
+visibility shadow: white (globe) / dark (map) outline · time: sim_time (bottom bar)
+
+# bellshadow: what you see
 
 **Globe and map**
 - satellites: yellow ({_hex(style.SATELLITE)}) points with their past ground track

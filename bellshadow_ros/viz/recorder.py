@@ -11,11 +11,11 @@ import rerun as rr
 
 from ..core.earth.geometry import geodetic_to_ecef
 from . import plots, scene, shadows
+from .blueprint import TIMELINE, log_map_region
 from .earth import log_earth
 from .legend import log_legend
 
-#: The timeline everything is logged on: sim time (UTC) from the message header stamps.
-TIMELINE = "sim_time"
+__all__ = ["SceneRecorder", "TIMELINE"]
 
 
 class SceneRecorder:
@@ -48,10 +48,12 @@ class SceneRecorder:
         self.rec.set_time(TIMELINE, timestamp=np.datetime64(int(unix_ns), "ns"))
 
     def start(self, look_at_deg: tuple | None = None) -> None:
-        """Static content: the Earth (city labels near ``look_at_deg`` = (lat, lon) if given)
-        and the plot styles of the reference lines."""
+        """Static content: the Earth (city labels near ``look_at_deg`` = (lat, lon) if given),
+        the map's region around it (:func:`.blueprint.log_map_region`), the legend and the
+        plot styles of the reference lines."""
         self._look_at = look_at_deg
         log_earth(self.rec, label_near_deg=look_at_deg)
+        log_map_region(self.rec, look_at_deg)
         log_legend(self.rec)
         plots.log_reference_styles(self.rec)
 
@@ -59,6 +61,7 @@ class SceneRecorder:
         """Log the static content and the latest stations again to ``rec`` (a new .rrd part,
         so that it opens on its own too)."""
         log_earth(rec, label_near_deg=getattr(self, "_look_at", None))
+        log_map_region(rec, getattr(self, "_look_at", None))
         log_legend(rec)
         plots.log_reference_styles(rec)
         if self._last_stations is not None:
