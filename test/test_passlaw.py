@@ -159,3 +159,53 @@ def test_a_table_built_on_demand_is_cached_and_a_broken_cache_rebuilt(tmp_path, 
         rebuilt = passlaw.table_for(3, 1.5)
     assert "not a pass-probability table" in caplog.text
     np.testing.assert_array_equal(rebuilt.p, first.p)     # same seed, same table
+
+
+@pytest.mark.parametrize("kind", ["pass", "swap"])
+def test_a_table_built_on_demand_says_how_long_where_it_goes_and_how_far_it_is(
+        tmp_path, monkeypatch, caplog, kind):
+    """The first use of settings no shipped table covers builds one (minutes at 30 runs):
+    one line says so, with the estimate and the cache file, then its progress by tenths."""
+    from bellshadow_ros.core.shadow import passlaw, swaplaw
+    monkeypatch.setenv("BELLSHADOW_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(passlaw, "BUILD_N_TESTS", 40)
+    monkeypatch.setattr(swaplaw, "SWAP_N_TESTS", 20)
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    with caplog.at_level("WARNING", logger="bellshadow.passlaw"):
+        if kind == "pass":
+            passlaw.table_for(3, 1.5)
+            what, name, est = "pass table", passlaw.table_file_name(3, 1.5), "about 15 s"
+        else:
+            swaplaw.swap_table_for(3, 1.5)
+            what, name, est = ("swap pass table", swaplaw.swap_table_file_name(3, 1.5),
+                               "about 36 s")
+    lines = [r.getMessage() for r in caplog.records]
+    assert lines[0] == (f"building {what} for n_runs=3, n_sigma=1.5 ({est}, then cached), "
+                        f"cache: {tmp_path / name}")
+    progress = lines[1:]
+    assert len(progress) >= 10, lines
+    pcts = [int(line.split(": ")[1].split("%")[0]) for line in progress]
+    assert all(line.startswith(f"{what} for n_runs=3, n_sigma=1.5: ") for line in progress)
+    assert pcts == sorted(pcts) and pcts[-1] == 100 and " rows, " in progress[-1]
+    assert (tmp_path / name).is_file()
+    caplog.clear()
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    with caplog.at_level("WARNING", logger="bellshadow.passlaw"):   # cached: no build
+        (passlaw.table_for if kind == "pass" else swaplaw.swap_table_for)(3, 1.5)
+    assert caplog.records == []
+
+
+def test_the_common_settings_ship_their_tables(tmp_path, monkeypatch, caplog):
+    """30 runs at 1, 2 and 3 sigma: read from the package, nothing built, nothing cached."""
+    from bellshadow_ros.core.shadow import passlaw
+    monkeypatch.setenv("BELLSHADOW_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(passlaw, "_TABLES", {})
+    with caplog.at_level("WARNING", logger="bellshadow.passlaw"):
+        for n_runs, n_sigma in passlaw.SHIPPED:
+            t = passlaw.table_for(n_runs, n_sigma)
+            assert (t.n_runs, t.n_sigma, t.n_tests) == (n_runs, n_sigma, passlaw.SHIPPED_N_TESTS)
+            path = passlaw._DATA / passlaw.table_file_name(n_runs, n_sigma)
+            assert path.stat().st_size < 50_000
+            np.testing.assert_array_equal(t.p, PassTable.load(path).p)
+    assert (2.0 in [s for _, s in passlaw.SHIPPED]) and (3.0 in [s for _, s in passlaw.SHIPPED])
+    assert caplog.records == [] and not (tmp_path / "cache").exists()

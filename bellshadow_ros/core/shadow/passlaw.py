@@ -370,7 +370,8 @@ def provide_table(what: str, cls, name: str, key: tuple, build, seconds: float |
                 return t
             log.warning("%s: holds n_runs %d, n_sigma %g; building it again", path,
                         t.n_runs, t.n_sigma)
-    about = f"about {max(1, round(seconds / 60))} min" if seconds else "once"
+    about = ("once" if not seconds else f"about {seconds:.0f} s" if seconds < 90
+             else f"about {seconds / 60:.0f} min")
     log.warning("building %s for n_runs=%d, n_sigma=%g (%s, then cached), cache: %s", what,
                 key[0], key[1], about, cache_dir() / name)
     started = time.monotonic()
