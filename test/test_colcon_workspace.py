@@ -88,7 +88,11 @@ def rosdep_env(tmp_path_factory):
     (d / "sources.list.d").mkdir()
     (d / "sources.list.d" / "20-bellshadow.list").write_text(
         f"yaml file://{os.path.join(DATA, 'rosdep', 'python.yaml')}\n")
-    env = dict(UNDERLAY, ROSDEP_SOURCE_PATH=str(d / "sources.list.d"), ROS_DISTRO="kilted",
+    # no underlay: a machine with no ROS package installed yet (--ignore-src also skips the
+    # packages an AMENT_PREFIX_PATH prefix has, and the venv's would then be skipped)
+    env = {k: v for k, v in UNDERLAY.items()
+           if k not in ("AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH")}
+    env.update(ROSDEP_SOURCE_PATH=str(d / "sources.list.d"), ROS_DISTRO="kilted",
                ROS_HOME=str(d / "ros_home"),
                ROSDISTRO_INDEX_URL="file://" + os.path.join(DATA, "rosdep", "index-v4.yaml"))
     r = subprocess.run(["rosdep", "update"], env=env, capture_output=True, text=True,
