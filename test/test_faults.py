@@ -310,7 +310,11 @@ def sim_times(store, entity):
 
 
 def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path, launched):
-    run = launched(tmp_path, graph_config(tmp_path))
+    # Time scale 5 (90 s wall for the run): five kills, restarts and start-ups fit in the
+    # pass on a loaded machine too (at 10 the run ended before the last kill, twice).
+    run = launched(tmp_path, graph_config(tmp_path, time={"start_utc": START,
+                                                          "time_scale": 5.0,
+                                                          "duration_s": 450.0}))
     for name in GRAPH:
         i, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)
         assert i is not None, run.text()
