@@ -442,10 +442,9 @@ def test_a_recording_in_parts_closes_each_part_and_reads_back_as_one(tmp_path, m
     a stream of its own, so the server goes on untouched."""
     from rerun.chunk import RrdReader
 
-    from bellshadow_ros.viz.sinks import rrd_has_footer, rrd_parts
     from bellshadow_ros.viz import SceneRecorder
     from bellshadow_ros.viz.blueprint import default_blueprint
-    from bellshadow_ros.viz.sinks import open_sinks
+    from bellshadow_ros.viz.sinks import open_sinks, rrd_has_footer, rrd_parts
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     path = tmp_path / "rec.rrd"
