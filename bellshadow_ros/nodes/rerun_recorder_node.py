@@ -37,7 +37,7 @@ import time
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -78,6 +78,7 @@ BAG_IDLE_S = 0.2
 BAG_DRAIN_S = 1.0
 BAG_CLOSE_S = 2.0
 BAG_TAKE_BURST = 64
+BAG_SUBSCRIBE_S = 0.2
 
 
 def _type_name(msg_type) -> str:
@@ -157,6 +158,7 @@ class RerunRecorderNode(Node):
         self._busy_s = 0.0
         self._busy_t0 = time.monotonic()
         self._link_topics: set[str] = set()
+        self._pending_topics: dict[str, str] = {}    # per-link topics to subscribe to, kind
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
                         self._on_links)
@@ -197,10 +199,9 @@ class RerunRecorderNode(Node):
         self._bag_node = Node("rerun_recorder_bag", namespace=self.get_namespace(),
                               use_global_arguments=False, start_parameter_services=False,
                               enable_rosout=False)
-        self._bag_executor = SingleThreadedExecutor()
+        self._bag_executor = EventsExecutor()     # no wait set rebuilt per message
         self._bag_executor.add_node(self._bag_node)
         self._bag_heard = time.monotonic()
-        self._bag_subs = []                # (raw subscription, its writer)
         self._bag_drain_by = None
         self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
                                             daemon=True)
@@ -279,29 +280,20 @@ class RerunRecorderNode(Node):
                 self.counts["errors"] += 1
                 self.last_error = f"{fq}: bag: {type(e).__name__}: {e}"
 
-        def woken(data, write=write):    # the executor's callback: this one, then all waiting
-            write(data)
-            self._take_all_bag_messages()
-        sub = self._bag_node.create_subscription(msg_type, fq, woken, qos, raw=True)
-        self._bag_subs.append((sub, write))
+        subs = []
 
-    def _take_all_bag_messages(self) -> None:
-        """Take every message waiting in the bag's subscriptions (at most BAG_TAKE_BURST of a
-        topic in a row): one wake-up of the executor records a burst of all topics, not one
-        message (each wake-up in a busy process costs a wait for the GIL)."""
-        self._bag_heard = until = time.monotonic()
-        until += 0.25                    # then back to the spin loop (a stop is seen there)
-        took = True
-        while took and time.monotonic() < until:
-            took = False
-            for sub, write in list(self._bag_subs):
-                for _ in range(BAG_TAKE_BURST):
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, True)
-                    if got is None:
-                        break
-                    took = True
-                    write(got[0])
+        def woken(data, write=write):    # the executor's callback: this one, then a burst
+            self._bag_heard = time.monotonic()
+            write(data)
+            sub = subs[0] if subs else None
+            # what else waits on the topic, taken in one hold of the GIL
+            for _ in range(BAG_TAKE_BURST if sub is not None else 0):
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                write(got[0])
+        subs.append(self._bag_node.create_subscription(msg_type, fq, woken, qos, raw=True))
 
     def _scan_link_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -312,7 +304,8 @@ class RerunRecorderNode(Node):
                 continue
             if kind != "bell" and self.bag is None:
                 continue
-            self._link_topic(name, kind)
+            self._pending_topics.setdefault(name, kind)
+        self._subscribe_pending()
 
     def _link_topic(self, name: str, kind: str) -> None:
         self._link_topics.add(name)
@@ -360,7 +353,19 @@ class RerunRecorderNode(Node):
             for rel in rels:
                 name = self.resolve_topic_name(rel)
                 if name not in self._link_topics:
-                    self._link_topic(name, common.per_link_kind(name, ns))
+                    self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
+        self._subscribe_pending()
+
+    def _subscribe_pending(self) -> None:
+        """Subscribe to the per-link topics waiting for it, for at most BAG_SUBSCRIBE_S wall
+        seconds a call (a geometry of thousands of links would hold this thread, and a stop,
+        for many seconds; the scan timer goes on with the rest)."""
+        until = time.monotonic() + BAG_SUBSCRIBE_S
+        while self._pending_topics and time.monotonic() < until:
+            name, kind = next(iter(self._pending_topics.items()))
+            del self._pending_topics[name]
+            if name not in self._link_topics:
+                self._link_topic(name, kind)
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         st = msg.stations
@@ -461,6 +466,7 @@ class RerunRecorderNode(Node):
             super().destroy_node()
             return
         problems = []
+        t0 = time.monotonic()
         try:
             if getattr(self, "bag", None) is not None:
                 try:
@@ -473,7 +479,8 @@ class RerunRecorderNode(Node):
                     self.get_logger().info(
                         f"bag {self.bag.path}: {self.bag.count} messages, "
                         f"{sum(w['recorded'] for w in windows.values())} windows, "
-                        f"{sum(w['dropped'] for w in windows.values())} windows dropped")
+                        f"{sum(w['dropped'] for w in windows.values())} windows dropped; "
+                        f"finished {time.monotonic() - t0:.1f} s after the stop")
                 except Exception as e:  # noqa: BLE001 - report, then go on closing
                     problems.append(f"bag: {type(e).__name__}: {e}")
             if not getattr(self, "_started", False):   # refused at start-up, after the sinks

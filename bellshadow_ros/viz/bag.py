@@ -128,20 +128,23 @@ def window_sequences(cdr: bytes, n_strings: int, batch: bool) -> tuple:
 
 
 class _Windows:
-    """One window topic's tally: windows recorded (written to the bag), dropped (a gap in the
-    sequence numbers, a full queue, or not written when the bag closed)."""
+    """One window topic's tally: windows ``published`` (up to the last one heard, by their
+    sequence numbers), ``recorded`` (written to the bag) and dropped: ``missed`` (a gap in the
+    sequence numbers: never heard) or ``overflow`` (heard; the queue was full, or the bag
+    closed first). ``published == recorded + missed + overflow`` once the queue is written."""
 
-    __slots__ = ("recorded", "missed", "overflow", "next_seq")
+    __slots__ = ("published", "recorded", "missed", "overflow", "next_seq")
 
     def __init__(self):
-        self.recorded = self.missed = self.overflow = 0
+        self.published = self.recorded = self.missed = self.overflow = 0
         self.next_seq = 0
 
     def heard(self, seqs) -> None:
         for s in seqs:
-            if s >= self.next_seq:
-                self.missed += s - self.next_seq     # never reached the recorder
-            # s < next_seq: a restarted publisher begins again at 0 (no window is lost)
+            if s < self.next_seq:      # a restarted publisher begins again at 0
+                self.next_seq = 0
+            self.missed += s - self.next_seq
+            self.published += s - self.next_seq + 1
             self.next_seq = s + 1
 
 
@@ -164,6 +167,9 @@ class BagLog:
         self._writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections = {}
+        self._declared = {}                # topic -> (type name, offered QoS)
+        self._defs = {}                    # type name -> (message definition, RIHS01 hash)
+        self._io = threading.Lock()        # the MCAP writer, used from two threads
         self._layouts = {}                 # window topic -> (strings, batch)
         self.windows: dict[str, _Windows] = {}
         self.count = 0
@@ -183,16 +189,32 @@ class BagLog:
         self._thread.start()
 
     def add_topic(self, topic: str, type_name: str, offered_qos: Qos | None = None) -> None:
-        """Declare ``topic`` (fully qualified) of ROS type ``type_name``; again: no-op."""
-        if topic in self._connections or self._closed:
+        """Declare ``topic`` (fully qualified) of ROS type ``type_name``; again: no-op. The
+        bag gets the topic with its first message (adding one costs milliseconds: a recorder
+        declares thousands of per-link topics, many of which never carry a message)."""
+        if topic in self._declared or self._closed:
             return
-        self._connections[topic] = self._writer.add_connection(
-            topic, type_name, typestore=self.typestore,
-            offered_qos_profiles=[offered_qos] if offered_qos is not None else [])
+        self._declared[topic] = (type_name, offered_qos)
         self.per_topic[topic] = 0
         if type_name in WINDOW_LAYOUTS:
             self._layouts[topic] = WINDOW_LAYOUTS[type_name]
             self.windows[topic] = _Windows()
+
+    def _connection(self, topic: str):
+        """The bag's connection of a declared topic, added at its first message (writer
+        thread)."""
+        conn = self._connections.get(topic)
+        if conn is None:
+            type_name, offered_qos = self._declared[topic]
+            if type_name not in self._defs:   # hashing a definition costs ~10 ms: once a type
+                self._defs[type_name] = (
+                    self.typestore.generate_msgdef(type_name, ros_version=2)[0],
+                    self.typestore.hash_rihs01(type_name))
+            msgdef, rihs01 = self._defs[type_name]
+            conn = self._connections[topic] = self._writer.add_connection(
+                topic, type_name, msgdef=msgdef, rihs01=rihs01,
+                offered_qos_profiles=[offered_qos] if offered_qos is not None else [])
+        return conn
 
     def offer(self, topic: str, cdr: bytes) -> bool:
         """Queue one serialized message of a declared topic for the writer thread, logged at
@@ -244,7 +266,8 @@ class BagLog:
                 topic, cdr, log_ns, n = self._queue.popleft()
                 self._queued_bytes -= len(cdr)
             try:
-                self._writer.write(self._connections[topic], int(log_ns), bytes(cdr))
+                with self._io:
+                    self._writer.write(self._connection(topic), int(log_ns), bytes(cdr))
                 self.count += 1
                 self.per_topic[topic] += 1
                 if n:
@@ -256,10 +279,12 @@ class BagLog:
                     self.windows[topic].overflow += n
 
     def window_counts(self) -> dict:
-        """Per window topic: ``recorded`` windows (in the bag) and ``dropped`` ones (``missed``:
-        a gap in the sequence numbers, never heard; ``overflow``: heard, not written)."""
-        return {t: {"recorded": w.recorded, "dropped": w.missed + w.overflow,
-                    "missed": w.missed, "overflow": w.overflow}
+        """Per window topic: windows ``published`` (up to the last one heard), ``recorded``
+        (in the bag) and ``dropped`` (``missed``: a gap in the sequence numbers, never heard;
+        ``overflow``: heard, not written)."""
+        return {t: {"published": w.published, "recorded": w.recorded,
+                    "dropped": w.missed + w.overflow, "missed": w.missed,
+                    "overflow": w.overflow}
                 for t, w in sorted(self.windows.items())}
 
     def close(self, timeout_s: float = 3.0) -> None:
@@ -272,4 +297,5 @@ class BagLog:
             self._wake.notify()
         self._thread.join()
         self._closed = True
-        self._writer.close()
+        with self._io:
+            self._writer.close()

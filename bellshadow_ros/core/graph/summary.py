@@ -59,9 +59,11 @@ class RunSummary:
 
     def bag(self, path: str, messages: int, dropped_messages: int, windows: dict) -> None:
         """The bag of the run: ``messages`` written, ``dropped_messages`` not, and per window
-        topic ``{"recorded": n, "dropped": n, ...}`` (:meth:`.viz.bag.BagLog.window_counts`)."""
+        topic ``{"published": n, "recorded": n, "dropped": n, ...}`` (windows published up to
+        the last one heard, in the bag, not in it: :meth:`.viz.bag.BagLog.window_counts`)."""
         self._bag = {"path": path, "messages": int(messages),
                      "dropped_messages": int(dropped_messages),
+                     "windows_published": sum(w.get("published", 0) for w in windows.values()),
                      "windows_recorded": sum(w["recorded"] for w in windows.values()),
                      "windows_dropped": sum(w["dropped"] for w in windows.values()),
                      "windows": {t: dict(w) for t, w in sorted(windows.items())}}
@@ -143,9 +145,10 @@ def format_summary(d: dict) -> str:
                      f"{_hms(v['peak_utc'])} ({v['snapshots']} snapshots)")
     bag = d.get("bag")
     if bag:
-        lines.append(f"  bag {bag['path']}: {bag['messages']} messages, "
-                     f"{bag['windows_recorded']} windows recorded, {bag['windows_dropped']} "
-                     f"dropped ({bag['dropped_messages']} messages not written)")
+        lines.append(f"  bag {bag['path']}: {bag['messages']} messages; of "
+                     f"{bag.get('windows_published', '?')} windows published, "
+                     f"{bag['windows_recorded']} recorded, {bag['windows_dropped']} dropped "
+                     f"({bag['dropped_messages']} messages not written)")
         for topic, w in bag["windows"].items():
             if w["dropped"]:
                 lines.append(f"    {topic}: {w['recorded']} recorded, {w['dropped']} dropped "
