@@ -167,8 +167,9 @@ def test_the_default_run_publishes_every_topic_of_the_foxglove_layout(tmp_path):
     of its own (its recorder's fixed ports and its topics meet no other run), with a probe node
     in another process there: every topic the layout reads has a publisher of the type the
     panel reads, from the node that makes it, and the markers are in the 3D panel's display
-    frame. No /tf is needed: Foxglove's 3D panel makes a frame of every frame_id it sees, and
-    the one frame `earth` is its display frame (``followTf``)."""
+    frame. The layout names no frame to follow (``followTf``), so it needs no /tf or /tf_static
+    (tf2_msgs has no PyPI wheel): Foxglove's 3D panel makes a frame of every frame_id it sees,
+    and every marker is in the one frame `earth`, which it then displays."""
     import re
     import shutil
     import signal
@@ -183,7 +184,7 @@ def test_the_default_run_publishes_every_topic_of_the_foxglove_layout(tmp_path):
     for topic in topics:
         assert sum(bool(re.fullmatch(p, topic)) for p, _, _ in LAYOUT_TOPICS) == 1, topic
     three_d = next(v for k, v in layout["configById"].items() if k.startswith("3D!"))
-    assert three_d["followTf"] == "earth" and "/markers" in three_d["topics"]
+    assert "followTf" not in three_d and "/markers" in three_d["topics"]
 
     run_dir = tmp_path / "config"
     shutil.copytree(os.path.join(REPO, "config"), run_dir)
@@ -223,4 +224,4 @@ def test_the_default_run_publishes_every_topic_of_the_foxglove_layout(tmp_path):
     for topic in sorted(topics):
         _, type_, node = next(t for t in LAYOUT_TOPICS if re.fullmatch(t[0], topic))
         assert [node, type_] in heard["publishers"][topic], (topic, heard, launch_out[-3000:])
-    assert heard["marker_arrays"] > 0 and heard["frames"] == [three_d["followTf"]], heard
+    assert heard["marker_arrays"] > 0 and heard["frames"] == ["earth"], heard
