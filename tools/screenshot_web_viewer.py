@@ -1,13 +1,14 @@
 """Screenshot Rerun's web viewer with headless Chromium (for the README and for a person).
 
-    .venv/bin/python tools/screenshot_web_viewer.py URL|FILE.rrd OUT.png [SECONDS] [--when UTC]
+    .venv/bin/python tools/screenshot_web_viewer.py URL|FILE.rrd OUT.png [SECONDS]
 
 URL is a served web viewer (e.g. from `rerun --serve-web --bind 127.0.0.1 out/bellshadow.rrd`);
 FILE.rrd is served here the same way (free ports on 127.0.0.1, stopped afterwards). The
 picture is taken SECONDS (default 25) after the viewer has loaded and connected (at most 180 s
 of waiting for that). The default layout plays the recording from its start at the run's
-pace; ``--when 2026-06-21T00:07:00Z`` opens it at that sim time instead (the viewer URL's
-``#when=sim_time@...``), for a picture that does not depend on how fast the machine draws.
+pace, as fast as the machine draws (headless software WebGL on a loaded machine: a few sim s
+per wall s), so the picture shows the recording near its start. (The viewer URL's
+``#when=sim_time@...`` does not move the cursor of a served recording in rerun 0.41: tried.)
 Uses the DevTools-driven Chromium of test/test_rerun_browser.py (the viewer's Wasm must finish
 compiling before the picture is taken).
 """
@@ -23,17 +24,13 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 from rerunscene import ServedRrd  # noqa: E402
 from test_rerun_browser import CHROMIUM, Chromium, grpc_clients  # noqa: E402
 
-from bellshadow_ros.viz.blueprint import TIMELINE  # noqa: E402
-
 #: Longest wait for the viewer's Wasm to load and connect, s.
 CONNECT_TIMEOUT_S = 180.0
 
 
-def main(source, out, seconds=25.0, when=None):
+def main(source, out, seconds=25.0):
     served = ServedRrd(source) if source.endswith(".rrd") else None
     url = served.url if served else source
-    if when:
-        url += f"#when={TIMELINE}@{when}"
     try:
         with tempfile.TemporaryDirectory() as profile:
             browser = Chromium(CHROMIUM, profile)
@@ -60,6 +57,5 @@ if __name__ == "__main__":
     ap.add_argument("out", help="the PNG to write")
     ap.add_argument("seconds", nargs="?", type=float, default=25.0,
                     help="seconds between the viewer's start and the picture (default 25)")
-    ap.add_argument("--when", help="sim time (UTC, ISO 8601) to open the recording at")
     a = ap.parse_args()
-    main(a.source, a.out, a.seconds, a.when)
+    main(a.source, a.out, a.seconds)

@@ -17,6 +17,8 @@ Entity paths (3D in ECEF kilometres under ``/world``, the 2D map under ``/map``,
   /world/shadows/<scenario>/<sat>/visibility_outline  LineStrips3D
                                              (<sat>: the satellite id, or "constellation")
   /map/{cities,stations,satellites,ground_tracks}  GeoPoints / GeoLineStrings
+  /map/earth/{coastlines,borders}            static, the world (off the default map)
+  /map/region/{coastlines,borders}           static, around the stations (the default map)
   /map/shadows/<scenario>/<sat>/{cells,visibility_outline}
   /plots/s/<link_id>/{mean,lower,upper}, /plots/s/local_bound (S = 2)
   /plots/qber/<link_id>, /plots/qber/security_limit (0.11)
