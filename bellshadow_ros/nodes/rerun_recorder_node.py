@@ -30,6 +30,7 @@ Parameters: every key of the recorder and shadow sections, read-only.
 
 from __future__ import annotations
 
+import collections
 import re
 import threading
 import time
@@ -138,6 +139,8 @@ class RerunRecorderNode(Node):
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
         self.summary = RunSummary()        # written next to the recording when the node ends
+        self.counts = {"messages": 0, "errors": 0}
+        self.last_error = ""
         # with a bag, the summary is fed by the bag's thread (everything recorded), else here
         self._summaries = {BellTest: self._summarise_test, BellTestArray: self._summarise_tests,
                            BellShadow: self._summarise_shadow}
@@ -151,8 +154,6 @@ class RerunRecorderNode(Node):
                 raise ConfigError(f"{cfg['_path']}: recorder.bag_path: {e}") from None
             self._start_bag_node()
 
-        self.counts = {"messages": 0, "errors": 0}
-        self.last_error = ""
         self.newest_ns = 0
         self._lags_s = []
         self._busy_s = 0.0
@@ -202,6 +203,7 @@ class RerunRecorderNode(Node):
         self._bag_executor = EventsExecutor()     # no wait set rebuilt per message
         self._bag_executor.add_node(self._bag_node)
         self._bag_heard = time.monotonic()
+        self._bag_new = collections.deque()   # subscriptions for the bag's thread to make
         self._bag_drain_by = None
         self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
                                             daemon=True)
@@ -209,6 +211,13 @@ class RerunRecorderNode(Node):
 
     def _spin_bag(self) -> None:
         while True:
+            until = time.monotonic() + BAG_SUBSCRIBE_S
+            while self._bag_new and time.monotonic() < until:
+                try:
+                    self._bag_new.popleft()()
+                except Exception as e:  # noqa: BLE001 - reported; the others go on
+                    self.counts["errors"] += 1
+                    self.last_error = f"bag subscription: {type(e).__name__}: {e}"
             if self._bag_drain_by is not None:
                 now = time.monotonic()
                 if now > self._bag_drain_by or now - self._bag_heard > BAG_IDLE_S:
@@ -222,13 +231,20 @@ class RerunRecorderNode(Node):
                     return
 
     def _stop_bag_node(self) -> None:
-        """Take what the bag's subscriptions still hold (until they are idle, bounded), stop
-        their thread and node."""
+        """Take what the bag's subscriptions still hold (until they are idle, bounded) and
+        stop their thread (their node goes last, :meth:`_destroy_bag_node`: destroying
+        thousands of subscriptions takes seconds)."""
         self._bag_drain_by = time.monotonic() + BAG_DRAIN_S
         self._bag_thread.join(timeout=BAG_DRAIN_S + 1.0)
-        if not self._bag_thread.is_alive():
+
+    def _destroy_bag_node(self) -> None:
+        if getattr(self, "_bag_thread", None) is None or self._bag_thread.is_alive():
+            return
+        try:
             self._bag_executor.shutdown(timeout_sec=0.5)
             self._bag_node.destroy_node()
+        except Exception as e:  # noqa: BLE001 - the bag is written already
+            self.get_logger().warning(f"bag node: {type(e).__name__}: {e}")
 
     def _open_sinks(self, mode, look_at):
         return open_sinks(
@@ -293,7 +309,9 @@ class RerunRecorderNode(Node):
                 if got is None:
                     break
                 write(got[0])
-        subs.append(self._bag_node.create_subscription(msg_type, fq, woken, qos, raw=True))
+        # made by the bag's thread (it is not the one that waits behind Rerun's backlog)
+        self._bag_new.append(lambda: subs.append(self._bag_node.create_subscription(
+            msg_type, fq, woken, qos, raw=True)))
 
     def _scan_link_topics(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -504,6 +522,7 @@ class RerunRecorderNode(Node):
                 f"recorder stopped: {self.counts['messages']} messages recorded, "
                 f"{self.counts['errors']} refused; {self.sinks.describe()}")
         finally:
+            self._destroy_bag_node()
             super().destroy_node()
 
 
