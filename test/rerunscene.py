@@ -256,3 +256,25 @@ class ServedRrd:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=5)
+
+
+def blueprint_views(rrd_path: str) -> dict:
+    """The views of the .rrd's blueprint by display name: ``{name: {"contents": [query
+    lines], "class": view class}}``."""
+    from rerun.chunk import RrdReader
+    reader = RrdReader(rrd_path)
+    store = reader.store(store=reader.blueprints()[-1]).stream().collect()
+    table = store.reader(index="blueprint", contents="/view/**").to_arrow_table()
+
+    def last(col):
+        values = [v for v in table.column(col).to_pylist() if v]
+        return values[-1] if values else None
+    views = {}
+    for col in table.column_names:
+        if col.endswith(":ViewBlueprint:display_name"):
+            entity = col.split(":")[0]
+            contents = f"{entity}/ViewContents:ViewContents:query"
+            views[last(col)[0]] = {
+                "contents": last(contents) if contents in table.column_names else None,
+                "class": last(f"{entity}:ViewBlueprint:class_identifier")}
+    return views

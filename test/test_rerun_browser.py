@@ -23,6 +23,7 @@ from conftest import REPO
 from rerunscene import (
     ServedRrd,
     blueprint_rows,
+    blueprint_views,
     make_config,
     publish_everything,
     short_default_run_config,
@@ -265,6 +266,9 @@ def test_default_run_first_look(chromium, tmp_path):
     # played from the start at the run's pace (Rerun would follow a served file's end)
     assert panel.get("play_state") == rbc.PlayState.Playing.value, panel
     assert panel.get("playback_speed") == 10.0, panel     # config/default.yaml time_scale
+    views = blueprint_views(rrd)
+    assert "Legend" in views, sorted(views)            # a panel of its own, not a hidden tab
+    assert "- /map/earth/**" in views["Map"]["contents"], views["Map"]
 
     served = ServedRrd(rrd)
     browser = None
@@ -303,3 +307,21 @@ def test_default_run_first_look(chromium, tmp_path):
         if browser is not None:
             browser.close()
         served.close()
+
+
+def test_map_region_outlines_stay_in_their_box():
+    """The map's region outlines (what the default map centres on): every point within the box
+    around the point given, pieces split where they leave it, none across the antimeridian;
+    a box over the antimeridian keeps both sides."""
+    import numpy as np
+
+    from bellshadow_ros.viz.blueprint import MAP_REGION_HALF_DEG, map_region_outlines
+    for la0, lo0 in ((40.2, -74.0), (-20.0, 178.0)):
+        parts = map_region_outlines((la0, lo0))
+        assert len(parts["coastlines"]) > 5 and all(len(p) > 1 for p in parts["coastlines"])
+        pts = np.vstack(parts["coastlines"] + parts["borders"])
+        assert np.all(np.abs(pts[:, 0] - la0) <= MAP_REGION_HALF_DEG[0])
+        assert np.all(np.abs((pts[:, 1] - lo0 + 180.0) % 360.0 - 180.0) <= MAP_REGION_HALF_DEG[1])
+        assert all(np.all(np.abs(np.diff(p[:, 1])) < 180.0) for p in parts["coastlines"])
+    lons = np.vstack(map_region_outlines((-20.0, 178.0))["coastlines"])[:, 1]
+    assert lons.min() < -170.0 and lons.max() > 170.0        # Fiji/Tonga both sides
