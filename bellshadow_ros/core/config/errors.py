@@ -62,7 +62,7 @@ def reason(err: dict, tp) -> str:
     """One pydantic error (``ValidationError.errors()`` item) in the project's words."""
     kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
     if kind == "extra_forbidden":
-        return f"unknown key (known: {', '.join(_known_keys(tp, err['loc'][:-1]))})"
+        return f"unknown key (known: {clip(', '.join(_known_keys(tp, err['loc'][:-1])), 200)})"
     if kind == "missing":
         return "required key is missing"
     if kind in ("greater_than_equal", "greater_than"):

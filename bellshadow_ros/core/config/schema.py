@@ -107,7 +107,7 @@ def memory_size_bytes(value: str) -> tuple[float, str]:
     if unit == "%":
         return number, unit
     if unit not in MEMORY_UNITS:
-        raise ValueError(f"has the unit {unit!r}: give one of {units}")
+        raise ValueError(f"has the unit {echo(unit, 20)}: give one of {units}")
     return number * MEMORY_UNITS[unit], unit
 
 
@@ -116,7 +116,7 @@ def _memory_size(value: str) -> str:
         amount, unit = memory_size_bytes(value)
     except ValueError as e:
         raise PydanticCustomError("memory_size", "{got} {reason}, e.g. 64MiB, 1GiB, 10%",
-                                  {"got": echo(value), "reason": str(e)}) from None
+                                  {"got": echo(value, 60), "reason": str(e)}) from None
     if unit == "%":
         lo, hi = SERVER_MEMORY_MIN_PERCENT, SERVER_MEMORY_MAX_PERCENT
         shown = (f"{lo:g}%", f"{hi:g}%")
@@ -125,10 +125,10 @@ def _memory_size(value: str) -> str:
         shown = ("1MiB", "1TiB")
     if not amount >= lo:   # NaN too
         raise PydanticCustomError("memory_size", "{got} is below the minimum {lo}",
-                                  {"got": echo(value), "lo": shown[0]})
+                                  {"got": echo(value, 60), "lo": shown[0]})
     if not amount <= hi:
         raise PydanticCustomError("memory_size", "{got} is above the maximum {hi}",
-                                  {"got": echo(value), "hi": shown[1]})
+                                  {"got": echo(value, 60), "hi": shown[1]})
     return "".join(value.split())     # rerun reads it as written, without spaces
 
 

@@ -16,7 +16,7 @@ import yaml
 
 from ..earth.orbits import read_text_file
 from ..fields import clip, echo
-from .errors import ConfigError, key_text, shown_path
+from .errors import MAX_KEY_TEXT, ConfigError, key_text, shown_path
 from .limits import MAX_CONFIG_BYTES, MAX_NUMBER_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
 
 #: libyaml's parser when PyYAML has it (ten times faster), else PyYAML's own.
@@ -104,7 +104,7 @@ def _yaml_error(e: yaml.YAMLError, text: str, where: str) -> ConfigError:
 
 
 def _key_path(path: str, key) -> str:
-    return f"{path}.{key_text(key)}" if path else key_text(key)
+    return clip(f"{path}.{key_text(key)}" if path else key_text(key), MAX_KEY_TEXT)
 
 
 def _check_duplicate_keys(node, where: str, path: str = "") -> None:
@@ -127,7 +127,7 @@ def _check_duplicate_keys(node, where: str, path: str = "") -> None:
                 _check_duplicate_keys(value_node, where, path)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _check_duplicate_keys(item, where, f"{path}[{i}]")
+            _check_duplicate_keys(item, where, clip(f"{path}[{i}]", MAX_KEY_TEXT))
 
 
 def parse_yaml(text: str, where: str):
