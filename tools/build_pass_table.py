@@ -5,7 +5,11 @@
 Writes ``bellshadow_ros/core/shadow/data/pass_n<runs>_sigma<k>.npz`` (``--swap``:
 ``swap_n<runs>_sigma<k>.npz``, 3000 tests an entry by default) from the table's own seed
 (:func:`bellshadow_ros.core.shadow.passlaw.table_seed`, ``swaplaw.swap_table_seed``), so a
-rebuild gives the same file.
+rebuild gives the same file. The shipped pass tables (30 runs at 1, 2 and 3 sigma,
+``passlaw.SHIPPED``) take about 6 CPU minutes each (the 2 sigma one: 337 s user + 43 s
+system on one core); run it niced on a shared machine::
+
+    nice -n 10 python tools/build_pass_table.py --n-runs 30 --n-sigma 3
 """
 
 import argparse
