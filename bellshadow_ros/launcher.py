@@ -4,7 +4,10 @@ and supervise them.
 Each node runs as ``python -m bellshadow_ros.nodes.<name>_node`` in its own session, with
 ``config_file`` set and (except the clock owner, ephemeris) ``use_sim_time``. Their output is
 forwarded line by line behind ``[name]``; the launcher's own lines start with ``[launch]``. Ctrl-C
-(SIGINT) or SIGTERM stops them all.
+(SIGINT) or SIGTERM stops them all, the producers first (:data:`PRODUCERS`: ephemeris,
+link_emulator, coincidence), then, once they have exited (bounded), the consumers, so that the
+recorder drains what they sent and has the emulators' final window tallies before it closes its
+bag.
 
 When a node exits, its restart policy (``launch.restart``, ``launch.restart_overrides``,
 ``bellshadow launch --restart``) decides (:func:`decide`): ``on-failure`` (the default) restarts
@@ -48,6 +51,9 @@ from .nodes.common.names import RUN_END_MARK, namespace_args
 NODES = {name: f"{name}_node" for name in NODE_NAMES}
 CLOCK_OWNER = "ephemeris"
 RECORDER = "rerun_recorder"
+#: The nodes that make the graph's data: at a stop they go first, the rest (bell_test,
+#: shadow, markers, rerun_recorder: what reads it) once they have exited.
+PRODUCERS = ("ephemeris", "link_emulator", "coincidence")
 #: Restart policies (the schema's ``launch.restart`` choices).
 RESTART_POLICIES = ("on-failure", "never", "always")
 DEFAULT_RESTART = "on-failure"
@@ -582,7 +588,10 @@ class _Supervisor:
     def shutdown(self) -> None:
         live = {n.name: n.proc for n in self.nodes.values() if n.proc is not None}
         t0 = time.monotonic()
-        stop_processes(live)
+        # producers first (each stage of stop_processes bounded: a stuck one is killed), then
+        # the consumers, which take what the producers sent before they end
+        stop_processes({k: p for k, p in live.items() if k in PRODUCERS})
+        stop_processes({k: p for k, p in live.items() if k not in PRODUCERS})
         for node in self.nodes.values():
             if node.thread is not None:
                 node.thread.join(timeout=2.0)

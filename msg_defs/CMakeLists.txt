@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BellTest.msg"
   "msg/BellTestArray.msg"
   "msg/BellShadow.msg"
+  "msg/WindowTally.msg"
   "srv/RegisterGroundStation.srv"
   "srv/ComputeShadow.srv"
   DEPENDENCIES std_msgs builtin_interfaces

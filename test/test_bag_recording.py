@@ -1,14 +1,16 @@
 """The bag under load: `bellshadow launch` stopped with SIGINT while its recorder writes a bag
 for many links at a high time scale (two busy processes beside it), the bag read back with
-`rosbags`; every window the emulator published is in it or counted as dropped. The bag's
-pieces without ROS processes (the CDR sequence reader, the writer thread's tally), and
-`bellshadow replay` with the recording's own config and of damaged bags."""
+`rosbags`; every window the emulator published (its own count, logged at its stop) is in it or
+counted as dropped. The bag's pieces without ROS processes (the CDR sequence reader, the writer
+thread's tally, the emulators' tallies), and `bellshadow replay` with the recording's own
+config and of damaged bags."""
 
 from __future__ import annotations
 
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -97,6 +99,39 @@ def test_a_bag_log_counts_every_window_recorded_or_dropped(tmp_path):
     assert len(seqs) == w["recorded"] and set(seqs) <= set(sent)
 
 
+def test_windows_an_emulator_tallied_and_the_bag_never_heard_are_dropped(tmp_path):
+    """Two emulators' tallies (one of them restarted: its runs add up) against what the bag
+    heard: a topic heard in part, a topic never heard; windows after the last one heard are
+    'unheard' while the bag is open, dropped once it is closed; a final tally is not replaced
+    by an older periodic one."""
+    from bellshadow_ros.viz.bag import BagLog, qos
+    bag = BagLog(str(tmp_path / "bag"), fallback_ns=T0_NS)
+    heard, never = "/links/sat__nyc/counts", "/links/sat__bos/counts"
+    bag.add_topic(heard, "bellshadow_msgs/msg/CoincidenceCounts", qos(True, False, True, 0))
+    assert bag.tally_state == "none"
+    for s in range(10):
+        bag.offer(heard, _bytes(counts_msg(s, stamp_ns=T0_NS + s * 10**6)))
+    bag.tally("/link_emulator_shard1of2", 1, False, [heard], [12])
+    bag.tally("/link_emulator_shard2of2", 1, False, [never], [5])
+    assert bag.tally_state == "periodic" and not bag.all_heard()
+    bag.tally("/link_emulator_shard1of2", 1, True, [heard], [15])
+    bag.tally("/link_emulator_shard1of2", 1, False, [heard], [13])     # older: ignored
+    bag.tally("/link_emulator_shard2of2", 1, True, [never], [5])
+    bag.tally("/link_emulator_shard2of2", 2, True, [never], [3])       # its restart
+    assert bag.tally_state == "final" and not bag.all_heard()
+    with pytest.raises(ValueError, match="2 topics, 1 counts"):
+        bag.tally("/x", 1, True, [heard, never], [1])
+    open_counts = bag.window_counts()
+    assert open_counts[heard]["published"] == 15 and open_counts[heard]["unheard"] == 5
+    assert open_counts[never]["unheard"] == 8 and open_counts[never]["dropped"] == 0
+    bag.close()
+    w = bag.window_counts()
+    assert w[heard] == {"published": 15, "recorded": 10, "dropped": 5, "missed": 5,
+                        "overflow": 0, "unheard": 0}
+    assert w[never] == {"published": 8, "recorded": 0, "dropped": 8, "missed": 8,
+                        "overflow": 0, "unheard": 0}
+
+
 # ---------------------------------------------------------------------- the graph under load
 
 def load_config(tmp_path, bag: str, time_scale: float) -> dict:
@@ -140,13 +175,13 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
     try:
         run = LaunchRun(write_graph_config(tmp_path, load_config(tmp_path, bag, 50.0)),
                         "--summary-json", str(summary_json))
-        # under way: the bag's MCAP has grown past 48 MB (windows of many links; bounded wait)
+        # under way: the bag's MCAP has grown past 16 MB (windows of many links; bounded wait)
         deadline = time.monotonic() + 300.0
         grown = False
         while time.monotonic() < deadline and run.proc.poll() is None and not grown:
             mcaps = [os.path.join(bag, f) for f in os.listdir(bag) if f.endswith(".mcap")] \
                 if os.path.isdir(bag) else []
-            grown = any(os.path.getsize(f) > 48 * 2**20 for f in mcaps)
+            grown = any(os.path.getsize(f) > 16 * 2**20 for f in mcaps)
             time.sleep(0.2)
         assert grown, run.text()[-5000:]
         os.kill(run.proc.pid, signal.SIGINT)
@@ -176,18 +211,31 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
             ns = stamp_ns(m)
             if ns:      # every message's log time is its header stamp
                 assert log_ns == ns, (conn.topic, log_ns, ns)
-            else:       # a status before the clock started: at the newest stamp before it
-                unstamped += 1
-                assert conn.topic == "/diagnostics" and log_ns >= T0_NS, (conn.topic, log_ns)
+            else:       # a status (or an empty final tally) before the clock started: at
+                unstamped += 1    # the newest stamp before it
+                assert conn.topic in ("/diagnostics", "/link_emulator/windows_published") \
+                    and log_ns >= T0_NS, (conn.topic, log_ns)
             if conn.msgtype in WINDOW_LAYOUTS:
                 s = m.sequence
                 seqs.setdefault(conn.topic, []).extend([s] if isinstance(s, int) else list(s))
-    assert unstamped <= len(by_topic.get("/diagnostics", []))
+    assert unstamped <= len(by_topic.get("/diagnostics", [])) + 1
+
+    # the emulator's own count, logged at its stop (independent of the recorder)
+    said = [re.search(r"published (\d+) windows on (\d+) topics", x) for x in run.lines
+            if x.startswith("[link_emulator]")]
+    said = [m for m in said if m]
+    assert len(said) == 1, text[-3000:]
+    n_published, n_topics = int(said[0].group(1)), int(said[0].group(2))
+    assert n_published > 0 and n_topics > 0, said[0].group(0)
 
     # every window the emulator published is in the bag or counted as dropped
     summary = json.loads(summary_json.read_text())
+    assert summary["bag"]["tally"] is True, summary["bag"]
     windows = summary["bag"]["windows"]
-    counts_topics = [t for t in windows if t.endswith("/counts")]
+    # count-mode links only: their counts are the only window topics (no clicks subscribed)
+    assert windows and all(t.endswith("/counts") for t in windows), sorted(windows)[:20]
+    assert len(windows) == n_topics, (len(windows), n_topics)
+    counts_topics = list(windows)
     assert len([t for t in counts_topics if seqs.get(t)]) >= 3, sorted(windows)
     for topic, w in windows.items():
         got = seqs.get(topic, [])
@@ -197,14 +245,9 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
         assert not got or got[-1] < w["published"], (topic, w, got[-1])
         assert w["published"] - len(got) == w["dropped"], (topic, w)
     total = sum(w["published"] for w in windows.values())
-    assert total == summary["bag"]["windows_published"]
+    assert total == summary["bag"]["windows_published"] == n_published, (total, n_published)
     assert summary["bag"]["windows_recorded"] == sum(len(v) for v in seqs.values())
-    # ... against the emulator's own count: its next-to-last status in the bag (sent a wall
-    # second before its last one, long before the recorder stopped taking messages)
-    emulated = [int(d["counts_published"]) for d in diagnostics(by_topic, "link_emulator")
-                if "counts_published" in d]
-    assert len(emulated) >= 2, emulated
-    assert 0 < emulated[-2] <= total, (emulated[-2:], total)
+    assert summary["bag"]["windows_recorded"] + summary["bag"]["windows_dropped"] == n_published
     # ... and on /diagnostics: the recorder's last status counts no more than the summary
     rec = [d for d in diagnostics(by_topic, "rerun_recorder") if "bag_windows_recorded" in d]
     assert rec, sorted(by_topic)

@@ -21,6 +21,11 @@ Publishes
                                link's hardware-in-the-loop end while something reads it: the
                                clicks the emulator draws for that end and the graph does not
                                use (a stand-in telescope, examples/ground_station_client.py)
+  link_emulator/windows_published  bellshadow_msgs/WindowTally, transient local: the windows
+                               published per window topic so far, once a wall second and,
+                               final, at the stop (held until its readers have it, at most
+                               TALLY_ACK_S); the stop also logs "published N windows on M
+                               topics"
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
@@ -37,6 +42,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
@@ -46,6 +52,7 @@ from bellshadow_msgs.msg import (
     DetectorClicksBatch,
     GroundStationArray,
     LinkGeometryArray,
+    WindowTally,
 )
 
 from ..core.config import ConfigError
@@ -84,6 +91,7 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
+TALLY_ACK_S = 2.0    # wall time the stop waits for the readers of the windows and the tally
 #: The geometry a window uses, checked finite: LinkSample's numbers.
 SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
                                                 "light_time_s", "eta_total")]
@@ -135,6 +143,8 @@ class LinkEmulatorNode(Node):
         self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
         self._unsent = LogLimiter()
         self.seq = {}                # (link id, end or "counts") -> next sequence number
+        self.tally = {}              # window topic (fully qualified) -> windows published
+        self._started_unix_ns = time.time_ns()
         self._counts_msgs = {}       # link id -> (spec, settings, its last CoincidenceCounts)
         self.last_k = None           # last window index processed
         self.visible_links = 0
@@ -153,6 +163,8 @@ class LinkEmulatorNode(Node):
                                self._on_stations, common.LATCHED, self.stats.refuse, "stations")
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
+        self.tally_pub = self.create_publisher(WindowTally, common.TOPIC_WINDOW_TALLY,
+                                               common.TALLY)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.02, self._step, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -397,7 +409,7 @@ class LinkEmulatorNode(Node):
                 self._send(topic, clicks_msg(
                     lid, end, spec.end_ids[0 if end == "a" else 1], t0, t1, k,
                     self._next_seq(lid, "emulated_" + end), lt, lr, angles, clicks.times_ps,
-                    clicks.setting, clicks.outcome))
+                    clicks.setting, clicks.outcome), windows=0)
         for end in spec.emulated_ends:
             clicks, angles, lt, lr = ends[end]
             seq = self._next_seq(lid, end)
@@ -428,7 +440,8 @@ class LinkEmulatorNode(Node):
         cols = list(zip(*held))
         msg = clicks_batch_msg(lid, end, held[0][6], cols[1], cols[2], cols[0], cols[3],
                                cols[4], cols[5], held[0][7], cols[8])
-        if self._send(common.topic_clicks_batch(lid, end), msg, first_k=held[0][0]):
+        if self._send(common.topic_clicks_batch(lid, end), msg, first_k=held[0][0],
+                      windows=len(held)):
             self.stats.add("clicks_messages_published")
             self.stats.add("clicks_published", len(msg.time_tags_ps))
 
@@ -453,13 +466,17 @@ class LinkEmulatorNode(Node):
         msg.accidentals_expected = float(cw.accidentals_expected)
         return msg
 
-    def _send(self, topic: str, msg, first_k=None) -> bool:
-        """Publish one window (or a batch of windows from ``first_k`` on). A publish that
-        fails (a reader killed without leaving keeps a reliable keep-all history full until DDS
+    def _send(self, topic: str, msg, first_k=None, windows: int = 1) -> bool:
+        """Publish one window (or a batch of ``windows`` windows from ``first_k`` on; counted
+        in the tally, :meth:`_publish_tally`; 0: not a window topic). A publish that fails
+        (a reader killed without leaving keeps a reliable keep-all history full until DDS
         drops it) counts the window as unsent and the emulation goes on: its sequence numbers
         are spent, so readers count the gap as lost."""
         try:
             self.pubs[topic].publish(msg)
+            if windows:
+                fq = self.resolve_topic_name(topic)
+                self.tally[fq] = self.tally.get(fq, 0) + windows
             return True
         except _rclpy.RCLError as e:
             if not rclpy.ok():
@@ -479,9 +496,45 @@ class LinkEmulatorNode(Node):
         self.seq[(lid, end)] = s + 1
         return s
 
+    # ------------------------------------------------------------------ tally, stop
+    def _publish_tally(self, final: bool = False) -> None:
+        """The windows published so far per window topic, on ``link_emulator/windows_published``
+        (a recorder counts from it the windows it never heard)."""
+        topics = sorted(self.tally)
+        msg = WindowTally(node=self.get_fully_qualified_name(),
+                          started_unix_ns=self._started_unix_ns, final=final, topics=topics,
+                          windows_published=[self.tally[t] for t in topics])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.tally_pub.publish(msg)
+
+    def destroy_node(self):
+        """At the stop: wait (at most TALLY_ACK_S) until the readers have every window sent,
+        publish the final tally and wait (at most TALLY_ACK_S) until its readers have it, log
+        "published N windows on M topics"."""
+        try:
+            deadline = time.monotonic() + TALLY_ACK_S
+            unacked = 0
+            for pub in list(self.pubs.values()):
+                left = deadline - time.monotonic()
+                if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    unacked += 1
+            self._publish_tally(final=True)
+            acked = self.tally_pub.wait_for_all_acked(Duration(seconds=TALLY_ACK_S))
+            self.get_logger().info(
+                f"published {sum(self.tally.values())} windows on {len(self.tally)} topics"
+                + ("" if acked else f"; the final tally was not acknowledged by every reader "
+                                    f"within {TALLY_ACK_S:g} s")
+                + (f"; {unacked} window topics not acknowledged by every reader within "
+                   f"{TALLY_ACK_S:g} s" if unacked else ""))
+        except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
+            self.get_logger().warning(f"final window tally: {type(e).__name__}: {e}")
+        super().destroy_node()
+
     # ------------------------------------------------------------------ diagnostics
     @shutdown_safe
     def _publish_diagnostics(self) -> None:
+        if self.tally:                # from the first window on (sim time runs then)
+            self._publish_tally()
         now = self._sim_now_ns()
         lag = ((now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None
                else float("nan"))

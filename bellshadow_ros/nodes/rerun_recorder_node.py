@@ -7,15 +7,22 @@ Subscribes
   bell_tests                bellshadow_msgs/BellTestArray
   links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
   shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
-  with recorder.bag_path, for the bag only: /clock, /diagnostics, links/<id>/counts and
-  links/<id>/clicks/<a|b> (the scan then runs every 0.25 wall s)
+  with recorder.bag_path, for the bag only: /clock, /diagnostics, the window topics of each
+  link as the emulators plan it (core.graph.plan: a count-mode link's links/<id>/counts; a
+  click-mode link's links/<id>/clicks/<a|b> and links/<id>/counts, or their batch topics),
+  any other per-link topic the scan finds (it then runs every 0.25 wall s), and
+  link_emulator/windows_published (bellshadow_msgs/WindowTally: the windows each emulator
+  published per topic; one it names and the recorder lacks is subscribed to at once)
 
 The bag is recorded as rosbag2's recorder does it: raw subscriptions (the CDR bytes, never
 deserialised) of a node of its own (``rerun_recorder_bag``), spun in a thread of its own, hand
 the bytes to the bag's writer thread, which logs each message at its header stamp. The Rerun
-side may lag behind; the bag keeps up, and each window of a link is in it or counted as dropped
-(/diagnostics, the run summary). On SIGINT/SIGTERM the bag is finished first (what is queued,
-the MCAP footer, metadata.yaml), within a few seconds.
+side may lag behind; the bag keeps up, and each window an emulator published (its tally) is in
+it or counted as dropped (/diagnostics, the run summary). On SIGINT/SIGTERM the bag is finished
+first (what its subscriptions hold, until every emulator's final tally is in and each window it
+counts heard, or idle, bounded; what is queued, the MCAP footer, metadata.yaml), within a few
+seconds; ``bellshadow launch`` stops the producers first, so that the recorder has their last
+windows and final tallies.
 Publishes
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 
@@ -55,10 +62,13 @@ from bellshadow_msgs.msg import (
     Ephemeris,
     GroundStationArray,
     LinkGeometryArray,
+    WindowTally,
 )
 
 from ..core.config import ConfigError, check_recording
+from ..core.earth.stations import station_from_dict
 from ..core.earth.time import utc_to_unix_ns
+from ..core.graph.plan import plan_links
 from ..core.graph.summary import RunSummary, summary_path
 from ..viz import SceneRecorder
 from ..viz.bag import BagLog
@@ -66,20 +76,29 @@ from ..viz.bag import qos as bag_qos
 from ..viz.blueprint import default_blueprint
 from ..viz.sinks import open_sinks
 from . import common
-from .common.convert import time_ns
+from .common.convert import stations_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
 _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
-#: At stop, the bag's subscriptions are still taken until none has had a message for
-#: BAG_IDLE_S, at most BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued
-#: (the rest is counted as dropped). Together well within the launcher's 5 s stop timeout.
+#: At stop, the bag's subscriptions are still taken until every emulator's final tally is in
+#: and each window it counts heard, or none has had a message for BAG_IDLE_S (BAG_IDLE_FINAL_S
+#: once the final tallies are in: what is missing is then known to be on its way), at most
+#: BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued (the rest is counted
+#: as dropped). Together within the launcher's 5 s stop timeout.
 BAG_IDLE_S = 0.2
-BAG_DRAIN_S = 1.0
+BAG_IDLE_FINAL_S = 0.5
+BAG_DRAIN_S = 2.0
 BAG_CLOSE_S = 2.0
 BAG_TAKE_BURST = 64
 BAG_SUBSCRIBE_S = 0.2
+
+
+#: How the windows published are known, by :attr:`BagLog.tally_state`.
+_TALLY_NOTE = {"final": "every emulator's final tally",
+               "periodic": "an emulator's final tally missing: its last periodic one",
+               "none": "no emulator tally heard: by the sequence numbers heard"}
 
 
 def _type_name(msg_type) -> str:
@@ -160,6 +179,12 @@ class RerunRecorderNode(Node):
         self._busy_t0 = time.monotonic()
         self._link_topics: set[str] = set()
         self._pending_topics: dict[str, str] = {}    # per-link topics to subscribe to, kind
+        # the links the emulators plan (the same rule, core.graph.plan): their window topics
+        self._plan_sats: list = []
+        self._configured = {d["id"]: station_from_dict(d) for d in cfg["ground_stations"]}
+        self._plan_stations = dict(self._configured)
+        self._plan_key = None
+        self._tally_topics = collections.deque()     # topics a tally named, from its thread
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
                         self._on_links)
@@ -180,6 +205,13 @@ class RerunRecorderNode(Node):
                                     durability=common.CLOCK.durability), offered=common.CLOCK)
             self._record(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                          QoSProfile(depth=common.DIAGNOSTICS))
+            self._record(WindowTally, common.TOPIC_WINDOW_TALLY, common.TALLY)
+            # deep: every shard's tally (each latched, one per publisher) is taken
+            tally_qos = QoSProfile(depth=100, reliability=common.TALLY.reliability,
+                                   durability=common.TALLY.durability)
+            self._bag_new.append(lambda: self._bag_node.create_subscription(
+                WindowTally, self.resolve_topic_name(common.TOPIC_WINDOW_TALLY),
+                self._on_tally, tally_qos))
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         # per-link topics appear with their links: scanned often when a bag records them
         self.create_timer(0.25 if self.bag is not None else 2.0, self._scan_link_topics,
@@ -220,7 +252,9 @@ class RerunRecorderNode(Node):
                     self.last_error = f"bag subscription: {type(e).__name__}: {e}"
             if self._bag_drain_by is not None:
                 now = time.monotonic()
-                if now > self._bag_drain_by or now - self._bag_heard > BAG_IDLE_S:
+                final = self.bag.tally_state == "final"
+                if now > self._bag_drain_by or (final and self.bag.all_heard()) \
+                        or now - self._bag_heard > (BAG_IDLE_FINAL_S if final else BAG_IDLE_S):
                     return
             try:
                 self._bag_executor.spin_once(timeout_sec=0.05)
@@ -313,7 +347,27 @@ class RerunRecorderNode(Node):
         self._bag_new.append(lambda: subs.append(self._bag_node.create_subscription(
             msg_type, fq, woken, qos, raw=True)))
 
+    def _on_tally(self, msg: WindowTally) -> None:
+        """An emulator's window tally (the bag's thread): kept by the bag; a window topic it
+        names that the recorder lacks is subscribed to (by the scan's timer)."""
+        try:
+            self.bag.tally(msg.node, msg.started_unix_ns, msg.final, list(msg.topics),
+                           list(msg.windows_published))
+        except ValueError as e:
+            self.counts["errors"] += 1
+            self.last_error = f"{common.TOPIC_WINDOW_TALLY}: {e}"
+            return
+        self._bag_heard = time.monotonic()
+        ns = self.get_namespace()
+        self._tally_topics.extend(t for t in msg.topics if t not in self._link_topics
+                                  and common.per_link_kind(t, ns) not in (None, "bell"))
+
     def _scan_link_topics(self) -> None:
+        while self._tally_topics:
+            name = self._tally_topics.popleft()
+            if name not in self._link_topics:
+                self._pending_topics.setdefault(name, common.per_link_kind(
+                    name, self.get_namespace()))
         for name, types in self.get_topic_names_and_types():
             if name in self._link_topics:
                 continue
@@ -356,22 +410,31 @@ class RerunRecorderNode(Node):
                          [bool(link.visible) for link in links])
 
     def _record_links(self, link_ids) -> None:
-        """With a bag: subscribe to every per-link topic of the links the geometry names, so
-        that the bag has their windows and tests from the first (the topic scan finds the
-        others: links of two stations)."""
-        ns = self.get_namespace()
-        for lid in link_ids:
-            if not _LINK_ID.match(lid) or len(self._link_topics) >= MAX_LINK_TOPICS:
-                continue
-            rels = [common.topic_counts(lid), common.topic_bell(lid),
-                    common.topic_clicks(lid, "a"), common.topic_clicks(lid, "b")]
-            if self.cfg["link_emulator"]["click_batch_windows"] > 1:   # click links' batches
-                rels += [common.topic_counts_batch(lid), common.topic_clicks_batch(lid, "a"),
-                         common.topic_clicks_batch(lid, "b")]
-            for rel in rels:
-                name = self.resolve_topic_name(rel)
-                if name not in self._link_topics:
-                    self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
+        """With a bag: plan the links as the emulators do (core.graph.plan, from the
+        satellites the geometry names and the stations) and subscribe to each one's test and
+        the window topics its mode uses, so that the bag has their windows and tests from the
+        first (the topic scan and the emulators' tallies find the others)."""
+        self._plan_sats = sorted({lid.split("__")[0] for lid in link_ids if _LINK_ID.match(lid)})
+        key = (tuple(self._plan_sats), tuple(sorted(
+            (s.id, s.hardware_in_the_loop) for s in self._plan_stations.values())))
+        if key != self._plan_key:
+            self._plan_key = key
+            le = self.cfg["link_emulator"]
+            try:
+                specs = plan_links(le, self._plan_sats, list(self._plan_stations.values()))
+            except ValueError as e:      # the emulators refuse such a config at start-up
+                specs = []
+                self.last_error = f"link plan: {e}"
+            ns = self.get_namespace()
+            for spec in specs:
+                if len(self._link_topics) + len(self._pending_topics) >= MAX_LINK_TOPICS:
+                    break
+                rels = [common.topic_bell(spec.link_id)] + common.window_topics(
+                    spec.mode, spec.link_id, le["click_batch_windows"] > 1)
+                for rel in rels:
+                    name = self.resolve_topic_name(rel)
+                    if name not in self._link_topics:
+                        self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
         self._subscribe_pending()
 
     def _subscribe_pending(self) -> None:
@@ -387,6 +450,8 @@ class RerunRecorderNode(Node):
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         st = msg.stations
+        if self.bag is not None:     # the link plan's stations (their modes: hardware ends)
+            self._plan_stations = stations_from_msg(msg, lambda *_: None, self._configured)
         self.scene.stations(self._seen(msg.header.stamp), [s.id for s in st],
                             [s.latitude_deg for s in st], [s.longitude_deg for s in st],
                             [s.height_m for s in st])
@@ -465,8 +530,11 @@ class RerunRecorderNode(Node):
                 bag_messages=self.bag.count, bag_queued=self.bag.queued,
                 bag_dropped_messages=self.bag.dropped_messages, bag_errors=self.bag.errors,
                 bag_last_error=self.bag.last_error,
+                bag_tally=self.bag.tally_state,
+                bag_windows_published=sum(w["published"] for w in windows.values()),
                 bag_windows_recorded=sum(w["recorded"] for w in windows.values()),
                 bag_windows_dropped=sum(dropped.values()),
+                bag_windows_unheard=sum(w["unheard"] for w in windows.values()),
                 bag_windows_overflow=sum(w["overflow"] for w in windows.values()))
             # the links with dropped windows (at most 50 named; the summary names them all)
             values.update({f"bag_dropped {t}": n for t, n in sorted(dropped.items())[:50]})
@@ -492,12 +560,16 @@ class RerunRecorderNode(Node):
                         self._stop_bag_node()
                     self.bag.close(timeout_s=BAG_CLOSE_S)
                     windows = self.bag.window_counts()
+                    tally = self.bag.tally_state
                     self.summary.bag(self.bag.path, self.bag.count, self.bag.dropped_messages,
-                                     windows)
+                                     windows, tally=tally == "final",
+                                     tally_heard=tally != "none")
                     self.get_logger().info(
-                        f"bag {self.bag.path}: {self.bag.count} messages, "
-                        f"{sum(w['recorded'] for w in windows.values())} windows, "
-                        f"{sum(w['dropped'] for w in windows.values())} windows dropped; "
+                        f"bag {self.bag.path}: {self.bag.count} messages; of "
+                        f"{sum(w['published'] for w in windows.values())} windows published "
+                        f"({_TALLY_NOTE[tally]}), "
+                        f"{sum(w['recorded'] for w in windows.values())} recorded, "
+                        f"{sum(w['dropped'] for w in windows.values())} dropped; "
                         f"finished {time.monotonic() - t0:.1f} s after the stop")
                 except Exception as e:  # noqa: BLE001 - report, then go on closing
                     problems.append(f"bag: {type(e).__name__}: {e}")

@@ -10,7 +10,10 @@ standard types plus this project's messages, read from the installed ``bellshado
 A writer thread writes the bag (as rosbag2's recorder does): :meth:`BagLog.offer` only queues
 the bytes with their log time (the header stamp: sim time, whatever the writer's backlog), and
 counts each window of a per-link window topic as recorded or dropped (a sequence gap: never
-heard; a full queue; not written when the bag closed).
+heard; a full queue; not written when the bag closed). The windows published come from the
+source as well: :meth:`BagLog.tally` takes a link emulator's own count per topic (its
+``WindowTally``), so that the windows of a topic never heard, or heard too late, are dropped
+windows too.
 """
 
 from __future__ import annotations
@@ -172,6 +175,8 @@ class BagLog:
         self._io = threading.Lock()        # the MCAP writer, used from two threads
         self._layouts = {}                 # window topic -> (strings, batch)
         self.windows: dict[str, _Windows] = {}
+        # the emulators' tallies: (node, started) -> (final, {topic: windows published})
+        self._tallies: dict[tuple, tuple] = {}
         self.count = 0
         self.per_topic = {}
         self.dropped_messages = 0
@@ -278,14 +283,62 @@ class BagLog:
                 if n:
                     self.windows[topic].overflow += n
 
+    def tally(self, node: str, started_unix_ns: int, final: bool, topics, published) -> None:
+        """A link emulator's tally (its ``WindowTally``): ``published[i]`` windows on
+        ``topics[i]`` (fully qualified) since it started at ``started_unix_ns``; ``final``: its
+        last, at its stop. Each run of each emulator keeps its newest tally; a topic's
+        published windows are their sum over them. ValueError when the lists differ in length."""
+        if len(topics) != len(published):
+            raise ValueError(f"tally of {node}: {len(topics)} topics, {len(published)} counts")
+        key = (str(node), int(started_unix_ns))
+        old = self._tallies.get(key)
+        if old is not None and old[0] and not final:
+            return                     # a final tally is never replaced by an older one
+        self._tallies[key] = (bool(final), {str(t): int(n) for t, n in zip(topics, published)})
+
+    @property
+    def tally_state(self) -> str:
+        """``final`` (every emulator heard of sent its final tally), ``periodic`` (some tally,
+        not every one final: an emulator was killed, or its stop was not heard) or ``none``."""
+        if not self._tallies:
+            return "none"
+        return "final" if all(f for f, _ in self._tallies.values()) else "periodic"
+
+    def tallied(self) -> dict:
+        """Windows published per topic by the emulators' tallies (summed over them)."""
+        out = {}
+        for _, counts in list(self._tallies.values()):
+            for t, n in counts.items():
+                out[t] = out.get(t, 0) + n
+        return out
+
+    def all_heard(self) -> bool:
+        """Every emulator's final tally is in, and every window it counts was heard (in the
+        bag, queued or dropped from the queue): nothing more is on its way."""
+        if self.tally_state != "final":
+            return False
+        empty = _Windows()
+        return all(self.windows.get(t, empty).published >= n for t, n in self.tallied().items())
+
     def window_counts(self) -> dict:
-        """Per window topic: windows ``published`` (up to the last one heard), ``recorded``
-        (in the bag) and ``dropped`` (``missed``: a gap in the sequence numbers, never heard;
-        ``overflow``: heard, not written)."""
-        return {t: {"published": w.published, "recorded": w.recorded,
-                    "dropped": w.missed + w.overflow, "missed": w.missed,
-                    "overflow": w.overflow}
-                for t, w in sorted(self.windows.items())}
+        """Per window topic: windows ``published`` (the emulators' tally, or more: up to the
+        last sequence number heard), ``recorded`` (in the bag) and ``dropped`` (``missed``:
+        never heard, a gap in the sequence numbers; ``overflow``: heard, not written).
+        ``unheard``: tallied windows after the last one heard (a topic never heard: all of
+        them); while the bag is open they may still come, once it is closed they are missed,
+        and then ``published == recorded + dropped`` on every topic."""
+        tallied = self.tallied()
+        empty = _Windows()
+        out = {}
+        for t in sorted(set(self.windows) | set(tallied)):
+            w = self.windows.get(t, empty)
+            published = max(w.published, tallied.get(t, 0))
+            unheard = published - w.published
+            missed = w.missed + (unheard if self._closed else 0)
+            out[t] = {"published": published, "recorded": w.recorded,
+                      "dropped": missed + w.overflow, "missed": missed, "overflow": w.overflow,
+                      "unheard": 0 if self._closed else unheard}
+        return out
 
     def close(self, timeout_s: float = 3.0) -> None:
         """Write what is queued (at most ``timeout_s``; the rest is counted as dropped), then

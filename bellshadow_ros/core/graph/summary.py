@@ -11,8 +11,10 @@ the tests with every run defined and when, the mean QBER over the tests that hav
 Per scenario: the largest Bell-shadow area at
 one instant (summed over the satellites' shadows of that instant) and when.
 With a bag (``recorder.bag_path``): its messages, and per window topic (a link's counts or
-clicks) the windows in the bag and those dropped (never heard: a gap in the sequence numbers;
-heard and not written: the writer's queue was full, or the bag closed first).
+clicks) the windows published (the link emulators' own tally, ``tally``: whether every
+emulator's final one arrived), those in the bag and those dropped (never heard: a gap in the
+sequence numbers, after the last one heard, or a topic never heard; heard and not written: the
+writer's queue was full, or the bag closed first).
 """
 
 from __future__ import annotations
@@ -57,12 +59,19 @@ class RunSummary:
         by_t = self._areas.setdefault(scenario, {})
         by_t[int(unix_ns)] = by_t.get(int(unix_ns), 0.0) + float(shadow_area_m2)
 
-    def bag(self, path: str, messages: int, dropped_messages: int, windows: dict) -> None:
+    def bag(self, path: str, messages: int, dropped_messages: int, windows: dict,
+            tally: bool = False, tally_heard: bool = False) -> None:
         """The bag of the run: ``messages`` written, ``dropped_messages`` not, and per window
-        topic ``{"published": n, "recorded": n, "dropped": n, ...}`` (windows published up to
-        the last one heard, in the bag, not in it: :meth:`.viz.bag.BagLog.window_counts`)."""
+        topic ``{"published": n, "recorded": n, "dropped": n, ...}`` (windows published, in
+        the bag, not in it: :meth:`.viz.bag.BagLog.window_counts`). ``tally``: the windows
+        published are every link emulator's final count; else, with ``tally_heard``, an
+        emulator's last periodic count (it was killed, or its stop was not heard), without it
+        the sequence numbers heard alone."""
         self._bag = {"path": path, "messages": int(messages),
                      "dropped_messages": int(dropped_messages),
+                     "tally": bool(tally),
+                     "published_from": ("final tally" if tally else "periodic tally"
+                                        if tally_heard else "sequence numbers"),
                      "windows_published": sum(w.get("published", 0) for w in windows.values()),
                      "windows_recorded": sum(w["recorded"] for w in windows.values()),
                      "windows_dropped": sum(w["dropped"] for w in windows.values()),
@@ -145,8 +154,10 @@ def format_summary(d: dict) -> str:
                      f"{_hms(v['peak_utc'])} ({v['snapshots']} snapshots)")
     bag = d.get("bag")
     if bag:
+        src = "" if bag.get("tally", True) else \
+            f" (by the {bag.get('published_from', 'sequence numbers')}: no final tally)"
         lines.append(f"  bag {bag['path']}: {bag['messages']} messages; of "
-                     f"{bag.get('windows_published', '?')} windows published, "
+                     f"{bag.get('windows_published', '?')} windows published{src}, "
                      f"{bag['windows_recorded']} recorded, {bag['windows_dropped']} dropped "
                      f"({bag['dropped_messages']} messages not written)")
         for topic, w in bag["windows"].items():

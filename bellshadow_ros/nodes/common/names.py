@@ -14,10 +14,11 @@ from ...core.shard import Shard
 
 __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
-           "TOPIC_LINK_GEOMETRY", "geometry_shard", "namespace_args", "per_link_bell_id",
+           "TOPIC_LINK_GEOMETRY", "TOPIC_WINDOW_TALLY", "geometry_shard", "namespace_args",
+           "per_link_bell_id",
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
            "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
-           "topic_shadow"]
+           "topic_shadow", "window_topics"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -32,10 +33,26 @@ SERVICE_COMPUTE = "shadows/compute"
 TOPIC_RUN_END = "run_end"
 #: What such a node logs as it ends with the run (the launcher's sign that the graph ended).
 RUN_END_MARK = "the run ended"
+#: bellshadow_msgs/WindowTally, transient local (qos.TALLY): the windows a link emulator has
+#: published per window topic, about once a wall second and once more at its stop (every shard
+#: on this one topic, each message naming its node).
+TOPIC_WINDOW_TALLY = "link_emulator/windows_published"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
 _GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
 _PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts_batch|counts|clicks_batch|clicks)"
                        r"(/[ab])?$")
+
+
+def window_topics(mode: str, link_id: str, batch: bool) -> list[str]:
+    """The window topics of a link: ``mode`` count: its counts; click: both ends' clicks and
+    the counts the coincidence node makes of them (their batch topics with ``batch``:
+    ``link_emulator.click_batch_windows`` > 1)."""
+    if mode == "count":
+        return [topic_counts(link_id)]
+    if batch:
+        return [topic_clicks_batch(link_id, "a"), topic_clicks_batch(link_id, "b"),
+                topic_counts_batch(link_id)]
+    return [topic_clicks(link_id, "a"), topic_clicks(link_id, "b"), topic_counts(link_id)]
 
 
 def topic_link_geometry(shard: Shard) -> str:

@@ -2,7 +2,7 @@
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["CLOCK", "DIAGNOSTICS", "LATCHED", "RELIABLE", "SERVICE", "STREAM"]
+__all__ = ["CLOCK", "DIAGNOSTICS", "LATCHED", "RELIABLE", "SERVICE", "STREAM", "TALLY"]
 
 #: Data that must not be lost (ephemerides, geometry, tests, shadows): reliable, volatile.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
@@ -12,6 +12,9 @@ RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: A link emulator's window tally: only its newest matters, and a late joiner (a recorder that
+#: starts after it) gets it at once: LATCHED's profile.
+TALLY = LATCHED
 #: /clock: only the newest value matters.
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.RELIABLE,
