@@ -42,6 +42,7 @@ from ..physics.scenarios import SUBSATELLITE
 from ..units import NS_PER_S
 from .errors import ConfigError
 from .limits import MAX_GRID_CELLS
+from .satellites import satellites_from_config
 from .schema import NODE_NAMES
 
 _ID = re.compile(STATION_ID_PATTERN)
@@ -142,9 +143,7 @@ def _satellites(cfg: dict, path: str) -> None:
     le = cfg["link_emulator"]
     if not (le["satellite_ids"] or le["click_links"]):
         return
-    # The ephemeris model's own satellite list (TLE files read, patterns built). graph
-    # imports config, so it is imported here, when it is needed.
-    from ..graph.ephemeris import satellites_from_config
+    # The ephemeris model's own satellite list (TLE files read, patterns built).
     sats = {s.id for s in satellites_from_config(cfg)}
     stations = {st["id"] for st in cfg["ground_stations"]}
     for i, sid in enumerate(le["satellite_ids"]):

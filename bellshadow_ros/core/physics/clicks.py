@@ -43,7 +43,8 @@ import numpy as np
 
 from ..units import PS_PER_S
 from .bell import Settings, true_pair_outcome_probabilities
-from .randbits import random_words
+from .randbits import random_outcomes, random_words
+from .scratch import scratch
 
 
 class EndClicks(NamedTuple):
@@ -55,19 +56,25 @@ class EndClicks(NamedTuple):
 
 class _SimEnd(EndClicks):
     """:class:`EndClicks` made by :func:`simulate_window`: read-only arrays, settings below
-    ``n_settings``, so the coincidence finder may skip its input checks."""
-    n_settings = None  # set per instance (lost in a copy or pickle: then checked as usual)
-
-
-_SIM_END = _SimEnd
+    the ``n_settings`` :func:`_sim_end` records (read it with :func:`simulated_n_settings`)."""
 
 
 def _sim_end(times, setting, outcome, n_settings):
     for x in (times, setting, outcome):
         x.flags.writeable = False
     e = _SimEnd(times, setting, outcome)
-    e.n_settings = n_settings
+    e.__dict__["n_settings"] = int(n_settings)
     return e
+
+
+def simulated_n_settings(end) -> int | None:
+    """The setting count :func:`simulate_window` vouches for in ``end`` (its clicks are valid
+    for settings with at least that many, so the coincidence finder may skip its checks);
+    None for any other end, one ``_replace``-d, or one whose arrays are writeable (a deep copy
+    or a pickle): those are checked as usual."""
+    if type(end) is not _SimEnd or any(x.flags.writeable for x in end):
+        return None
+    return end.__dict__.get("n_settings")
 
 
 class LinkState(NamedTuple):
@@ -196,7 +203,7 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
         s = (u >= cum[0]).astype(np.uint8)
         for c in cum[1:]:
             s += u >= c
-        return s, (_random_outcomes(rng, n) if with_outcomes else None)
+        return s, (random_outcomes(rng, n) if with_outcomes else None)
     if bits == 0 and not with_outcomes:
         return np.zeros(n, dtype=np.uint8), None
     raw = random_words(rng, (n + 7) // 8).view(np.uint8)[:n]
@@ -211,15 +218,6 @@ def _settings_outcomes(rng, n, probs, with_outcomes=True):
     o = raw.view(np.int8) >> np.int8(7)    # top bit: 0 or -1 (arithmetic shift)
     o |= np.int8(1)                         # -> +1 or -1
     return s, o
-
-
-def _random_outcomes(rng, n):
-    """Uniform +1/-1 as int8 (one random bit each)."""
-    words = random_words(rng, (n + 63) // 64)
-    bits = np.unpackbits(words.view(np.uint8))[:n].view(np.int8)
-    bits *= -2
-    bits += 1
-    return bits
 
 
 _ARANGE1 = np.arange(1, 1, dtype=np.int64)
@@ -503,10 +501,9 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         len_g[k] = int(mean + 6.0 * math.sqrt(mean) + 16)
     end_g = np.cumsum(len_g)
     start_g = end_g - len_g
-    from .coincidence import _scratch  # reusable work arrays (coincidence imports this module)
-    u = _scratch(("batch", "u"), int(end_c[-1]), float)
+    u = scratch(("batch", "u"), int(end_c[-1]), float)
     u = np.empty(int(end_c[-1])) if u is None else u
-    gap = _scratch(("batch", "gap"), int(end_g[-1]), float)
+    gap = scratch(("batch", "gap"), int(end_g[-1]), float)
     gap = np.empty(int(end_g[-1])) if gap is None else gap
     for k, g in enumerate(rngs):
         if len_c[k]:

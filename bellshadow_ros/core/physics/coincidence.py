@@ -22,13 +22,14 @@ exactly as :func:`window_coincidences` would (each window's own generator).
 
 from __future__ import annotations
 
-import threading
 from typing import NamedTuple
 
 import numpy as np
 
 from ..units import PS_PER_S
-from .clicks import _SIM_END, Window, _random_outcomes, light_time_offset_ps
+from .clicks import Window, light_time_offset_ps, simulated_n_settings
+from .randbits import random_outcomes
+from .scratch import scratch
 
 
 class Coincidences(NamedTuple):
@@ -38,29 +39,6 @@ class Coincidences(NamedTuple):
     singles_b: np.ndarray      # int64 (nB, 2)
     index_a: np.ndarray        # indices (into the merged A clicks) of each coincidence
     index_b: np.ndarray
-
-
-_SCRATCH_MIN = 8192  # elements: smaller temporaries are cheap to allocate
-_local = threading.local()
-
-
-def _scratch(key, n, dtype=np.int64):
-    """A reusable (per thread) length-``n`` work array, or None when ``n`` is small.
-
-    Large temporaries (a 10 ms window holds ~5e4 clicks: 400 kB of int64) would otherwise
-    be fresh memory from the OS, page faults included, in every window.  Only for arrays
-    that never leave this module.
-    """
-    if key is None or n < _SCRATCH_MIN:
-        return None
-    bufs = getattr(_local, "bufs", None)
-    if bufs is None:
-        bufs = _local.bufs = {}
-    buf = bufs.get(key)
-    if buf is None or buf.size < n or buf.dtype != dtype:
-        buf = bufs[key] = np.empty(max(n, int(1.25 * (0 if buf is None else buf.size))),
-                                   dtype=dtype)
-    return buf[:n]
 
 
 def _check_end(name, times_ps, setting, outcome, n_settings):
@@ -76,7 +54,7 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
             raise ValueError(f"times_{name}_ps contains NaN")
         raise ValueError(f"times_{name}_ps must be integer picoseconds")
     t = t.astype(np.int64, copy=False)
-    d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
+    d = np.subtract(t[1:], t[:-1], out=scratch(("d", name), t.size - 1))
     if d.size and d.min() < 0:
         raise ValueError(f"times_{name}_ps must be sorted (non-decreasing)")
     if s.dtype.kind not in "iu" or (s.size and ((s.dtype.kind == "i" and s.min() < 0)
@@ -89,7 +67,7 @@ def _check_end(name, times_ps, setting, outcome, n_settings):
 
 def _offset(name, times, offset_ps):
     off = np.asarray(offset_ps)
-    out = _scratch(("t", name), times.size)
+    out = scratch(("t", name), times.size)
     if off.ndim == 0:
         return np.subtract(times, int(off), out=out)
     if off.shape != times.shape:
@@ -105,7 +83,7 @@ def _apply_offset(name, t, s, o, d, offset_ps):
         return t, s, o, d
     t = _offset(name, t, offset_ps)
     if per_click:  # a scalar offset keeps the order and the differences
-        d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
+        d = np.subtract(t[1:], t[:-1], out=scratch(("d", name), t.size - 1))
         if d.size and d.min() < 0:  # per-click offsets may (rarely) reorder
             order = np.argsort(t, kind="stable")
             t, s, o = t[order], s[order], o[order]
@@ -128,7 +106,7 @@ def _merge(rng, t, s, o, d, tau_c_ps):
     cl = later - np.arange(1, later.size + 1)
     if cl.size > 1:
         cl = cl[np.concatenate(([True], cl[1:] != cl[:-1]))]
-    om[cl] = _random_outcomes(rng, cl.size)
+    om[cl] = random_outcomes(rng, cl.size)
     return tm, sm, om
 
 
@@ -173,7 +151,7 @@ def _padded(name, t, tb, h):
     if lo < -_PAD_LIMIT or hi > _PAD_LIMIT:
         return None
     n = t.size
-    tp = _scratch(("p", name), n + 2)
+    tp = scratch(("p", name), n + 2)
     if tp is None:
         tp = np.empty(n + 2, dtype=np.int64)
     tp[0] = lo
@@ -202,7 +180,7 @@ def _core(rng, ta, sa, oa, da, tb, sb, ob, db, tau_ps, na, nb):
             firsts = later[new_run] - 1                 # first click of each multi-click cluster
             cluster = np.cumsum(new_run) - 1
             first_a = firsts[cluster]
-            new = _random_outcomes(rng, firsts.size)
+            new = random_outcomes(rng, firsts.size)
             cf = code_a[firsts]
             cf &= ~1 if cf.dtype != np.uint8 else np.uint8(0xFE)
             cf |= new < 0
@@ -299,8 +277,8 @@ def window_coincidences(rng, window: Window, settings, coincidence_window_s=1e-9
     lk = window.link
     n_a, n_b = settings.n_a, settings.n_b
     a, b = window.a, window.b
-    if (type(a) is _SIM_END and type(b) is _SIM_END and a.n_settings is not None
-            and b.n_settings is not None and a.n_settings <= n_a and b.n_settings <= n_b
+    sim_a, sim_b = simulated_n_settings(a), simulated_n_settings(b)
+    if (sim_a is not None and sim_b is not None and sim_a <= n_a and sim_b <= n_b
             and isinstance(rng, np.random.Generator)):
         # clicks of simulate_window (read-only arrays, valid by construction): no checks
         tau = float(coincidence_window_s)
@@ -310,7 +288,7 @@ def window_coincidences(rng, window: Window, settings, coincidence_window_s=1e-9
         for name, end, lt, rate in (("a", a, lk.light_time_a_s, lk.light_time_rate_a),
                                     ("b", b, lk.light_time_b_s, lk.light_time_rate_b)):
             t = end.times_ps
-            d = np.subtract(t[1:], t[:-1], out=_scratch(("d", name), t.size - 1))
+            d = np.subtract(t[1:], t[:-1], out=scratch(("d", name), t.size - 1))
             off = (light_time_offset_ps(t, window.t_start_s, lt, rate) if rate
                    else int(round(lt * PS_PER_S)))
             ends.append(_apply_offset(name, t, end.setting, end.outcome, d, off))
@@ -347,9 +325,11 @@ def _segment_counts(code, n_cells, starts, lengths):
 def _window_ends_fast(windows, settings):
     """True when every window holds clicks of :func:`clicks.simulate_window` valid for
     ``settings`` (the fast path of :func:`window_coincidences`)."""
-    return all(type(w.a) is _SIM_END and type(w.b) is _SIM_END and w.a.n_settings is not None
-               and w.b.n_settings is not None and w.a.n_settings <= settings.n_a
-               and w.b.n_settings <= settings.n_b for w in windows)
+    for w in windows:
+        sim_a, sim_b = simulated_n_settings(w.a), simulated_n_settings(w.b)
+        if sim_a is None or sim_b is None or sim_a > settings.n_a or sim_b > settings.n_b:
+            return False
+    return True
 
 
 def _corrected_end(windows, end, sizes):
@@ -357,7 +337,7 @@ def _corrected_end(windows, end, sizes):
     concatenated, each as :func:`window_coincidences` corrects it; None if a window's
     per-click correction reorders its clicks.  ``sizes``: the windows' click counts."""
     times = np.concatenate([getattr(w, end).times_ps for w in windows],
-                           out=_scratch(("batch", end), int(np.sum(sizes))))
+                           out=scratch(("batch", end), int(np.sum(sizes))))
     lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
     rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
     flat = [int(round(x * PS_PER_S)) for x in lt]
@@ -449,8 +429,8 @@ def windows_coincidences(rngs, windows, settings, coincidence_window_s=1e-9):
     oa = np.concatenate([w.a.outcome for w in windows])
     sb = np.concatenate([w.b.setting for w in windows])
     ob = np.concatenate([w.b.outcome for w in windows])
-    da = np.subtract(ta[1:], ta[:-1], out=_scratch(("batch d", "a"), ta.size - 1))
-    db = np.subtract(tb[1:], tb[:-1], out=_scratch(("batch d", "b"), tb.size - 1))
+    da = np.subtract(ta[1:], ta[:-1], out=scratch(("batch d", "a"), ta.size - 1))
+    db = np.subtract(tb[1:], tb[:-1], out=scratch(("batch d", "b"), tb.size - 1))
 
     # multi-click clusters of both ends, and their outcome draws window by window (A, then B)
     code_a = _codes(sa, oa, na)
@@ -477,9 +457,9 @@ def windows_coincidences(rngs, windows, settings, coincidence_window_s=1e-9):
     new_a, new_b = [], []
     for k, g in enumerate(rngs):
         if n_cl_a[k]:
-            new_a.append(_random_outcomes(g, int(n_cl_a[k])))
+            new_a.append(random_outcomes(g, int(n_cl_a[k])))
         if n_cl_b[k]:
-            new_b.append(_random_outcomes(g, int(n_cl_b[k])))
+            new_b.append(random_outcomes(g, int(n_cl_b[k])))
     if later_a.size:
         new = np.concatenate(new_a)
         cf = code_a[firsts]
@@ -498,7 +478,7 @@ def windows_coincidences(rngs, windows, settings, coincidence_window_s=1e-9):
     ia = ib = hit = _NO_INDEX
     if ta.size and tb.size:
         h = tau_ps // 2
-        tp = _scratch(("batch p", "a"), ta.size + 2)
+        tp = scratch(("batch p", "a"), ta.size + 2)
         if tp is None:
             tp = np.empty(ta.size + 2, dtype=np.int64)
         tp[0] = min(int(ta[0]), int(tb[0])) - h - 1

@@ -14,21 +14,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from ..physics.bell import Settings, correlation
+from ..physics.bell import Settings
 from ..physics.rates import LinkBudget, SwapBudget, coincidence_rates, swap_pair_law
 from ..physics.scenarios import QBER
 from .params import ShadowParams
 from .passlaw import PassTable, pass_probability, table_for
 from .swaplaw import swap_pair_coordinate, swap_pass_probability, swap_table_for
-
-
-def _pair_terms(settings, pairs):
-    """``(w, e)`` of setting pairs ``[(i, j), ...]``: each pair's share of the coincidences
-    (``p_a p_b``) and its unit-visibility correlator."""
-    e = correlation(settings, 1.0)
-    pa, pb = np.asarray(settings.probs_a), np.asarray(settings.probs_b)
-    return (np.array([pa[i] * pb[j] for i, j in pairs]),
-            np.array([e[i, j] for i, j in pairs]))
+from .terms import chsh_terms, pair_terms
 
 
 def _rates(budget, p: ShadowParams, what: str):
@@ -40,20 +32,6 @@ def _rates(budget, p: ShadowParams, what: str):
     return coincidence_rates(budget.eta_a, budget.eta_b, budget.noise_a_hz, budget.noise_b_hz,
                              p.hardware.source_rate_hz, p.coincidence_window_s,
                              p.accidental_model)
-
-
-def chsh_terms(settings) -> tuple[float, float]:
-    """``(w, e)``: the share of coincidences each CHSH setting pair gets (``p_a p_b``) and
-    each term's unit-visibility correlator signed as it enters S; ``ValueError`` when the four
-    terms differ (non-uniform setting choice, other angles): their law then needs all four."""
-    (a1, a2), (b1, b2) = settings.chsh_a, settings.chsh_b
-    w, e = _pair_terms(settings, ((a1, b1), (a1, b2), (a2, b1), (a2, b2)))
-    ee = settings.chsh_sign * np.array([1.0, 1.0, -1.0, 1.0]) * e
-    if np.ptp(w) > 1e-12 or np.ptp(ee) > 1e-12:
-        raise ValueError("the tabulated pass probability needs four alike CHSH terms (uniform "
-                         f"setting choice, ideal angles); got shares {w.round(6).tolist()} and "
-                         f"correlators {ee.round(6).tolist()}")
-    return float(w[0]), float(ee[0])
 
 
 def chsh_term_parameters(budget: LinkBudget, settings, p: ShadowParams, rates=None):
@@ -90,7 +68,7 @@ def qber_terms(settings) -> tuple[np.ndarray, np.ndarray]:
     and its unit-visibility correlator (-1: equal angles, opposite outcomes)."""
     if not settings.key_pairs:
         raise ValueError("the settings have no key-basis pair: no QBER")
-    return _pair_terms(settings, settings.key_pairs)
+    return pair_terms(settings, settings.key_pairs)
 
 
 def qber_pass_probability(budget: LinkBudget, settings, p: ShadowParams):
