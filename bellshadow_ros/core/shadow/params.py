@@ -21,6 +21,7 @@ from ..physics.scenarios import (  # noqa: F401 - named here too, documented bel
     SWAP_TEST,
     TABULATED,
 )
+from .terms import chsh_terms
 
 #: Every configuration key's default (:class:`..config.schema.Config`, the one home of every
 #: default): the defaults of :class:`GroundEnd` and :class:`ShadowParams` are read from it.
@@ -187,7 +188,6 @@ class ShadowParams:
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.engine in (TABULATED, ASYMPTOTIC):
-            from .tabulated import chsh_terms
             try:
                 chsh_terms(self.bell_settings)
             except ValueError as e:
