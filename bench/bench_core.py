@@ -32,6 +32,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
+from bellshadow_ros.core.config import Config  # noqa: E402
 from bellshadow_ros.core.physics import (  # noqa: E402
     bell,
     clicks,
@@ -44,6 +45,9 @@ from bellshadow_ros.core.physics import (  # noqa: E402
 from bellshadow_ros.core.physics.channel import Hardware, light_time_s  # noqa: E402
 
 R_EARTH_M = 6371e3
+
+#: The coincidence window, the schema's default (bell.coincidence_window_s).
+TAU_C_S = Config().bell.coincidence_window_s
 
 
 def slant_range_m(elevation_rad, altitude_m=500e3):
@@ -68,7 +72,7 @@ def bench_click(seconds, t_acq_s, repeats=3):
         n_clicks = n_coinc = 0
         for w in streams.stream_windows(rng, [link] * n_win, t_acq_s, st, hw.source_rate_hz,
                                        float(b.noise_a_hz), float(b.noise_b_hz)):
-            c = coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s)
+            c = coincidence.window_coincidences(rng, w, st, TAU_C_S)
             n_clicks += w.a.times_ps.size + w.b.times_ps.size
             n_coinc += int(c.table.sum())
         dt = min(dt, time.perf_counter() - t0)
@@ -90,7 +94,7 @@ def bench_click(seconds, t_acq_s, repeats=3):
             ws = clicks.simulate_windows(gens, [link] * (k1 - k0), t_acq_s, st,
                                          hw.source_rate_hz, float(b.noise_a_hz),
                                          float(b.noise_b_hz), [k * t_acq_s for k in range(k0, k1)])
-            for c in coincidence.windows_coincidences(gens, ws, st, hw.coincidence_window_s):
+            for c in coincidence.windows_coincidences(gens, ws, st, TAU_C_S):
                 n_coinc_b += int(c.table.sum())
         dt_b = min(dt_b, time.perf_counter() - t0)
     target = "  (target >= 5x)" if t_acq_s <= 1e-3 else ""
@@ -170,7 +174,7 @@ def bench_memory(minutes_list, t_acq_s, rate_hz):
         t0 = time.perf_counter()
         total = np.zeros((st.n_a, st.n_b, 2, 2), dtype=np.int64)
         for w in streams.stream_windows(rng, link, t_acq_s, st, rate_hz, n_windows=n_win):
-            total += coincidence.window_coincidences(rng, w, st, hw.coincidence_window_s).table
+            total += coincidence.window_coincidences(rng, w, st, TAU_C_S).table
         dt = time.perf_counter() - t0
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()

@@ -103,7 +103,7 @@ def pass_data(ctx, name: str = NAME) -> dict:
                eta_a=b.eta_a, eta_b=b.eta_b, noise_b_hz=b.noise_b_hz, models={})
     for model in ctx.bar(MODELS, f"{name}: accidental models"):
         r = coincidence_rates(b.eta_a, b.eta_b, b.noise_a_hz, b.noise_b_hz,
-                              hw.source_rate_hz, hw.coincidence_window_s, model)
+                              hw.source_rate_hz, params(model).coincidence_window_s, model)
         vis = expected_visibility(r)
         res = pair_series(ctx.rng(name, model), "single_downlink", pos, vel, nyc, params(model))
         nu = res["n_undefined"]

@@ -18,7 +18,7 @@ from ..earth.orbits import ID_PREFIX_PATTERN, OrbitError, check_id_prefix
 from ..earth.stations import STATION_REQUIRED, Station
 from ..earth.time import TimeError, check_ros_time, utc_to_unix_ns
 from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Text, Whole, echo
-from ..physics.channel import AIR_MASS_MODELS
+from ..physics.channel import HardwareKeys
 from ..physics.rates import ACCIDENTAL_MODELS
 from ..physics.scenarios import (
     BACKGROUND_MODELS,
@@ -202,20 +202,8 @@ class Constellation(Section):
     ids: list[Text] = Key([], "keep only these satellite ids (empty: all)")
 
 
-class Hardware(Section):
+class Hardware(HardwareKeys):
     """Satellite and source hardware, and the atmosphere (paper Table I)."""
-
-    wavelength_m: Number(1e-7, 1e-5) = Key(810e-9, "photon wavelength [m]")
-    sat_telescope_radius_m: Number(1e-3, 10.0) = Key(0.10, "satellite telescope aperture "
-                                                           "radius [m]")
-    sat_detector_efficiency: Number(0.0, 1.0) = Key(0.5, "satellite detector efficiency")
-    sat_dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the satellite "
-                                                        "detectors [Hz]")
-    sat_background_rate_hz: Number(0.0, 1e9) = Key(0.0, "background click rate at a receiving "
-                                                        "satellite telescope [Hz]")
-    source_rate_hz: Number(0.0, 1e12) = Key(1e7, "entangled-pair rate of the source [Hz]")
-    eta_zenith: Number(0.0, 1.0) = Key(0.5, "atmospheric transmittance at zenith")
-    air_mass: Choice(AIR_MASS_MODELS) = Key("secz", "air-mass model of the atmosphere")
 
 
 class Links(Section):

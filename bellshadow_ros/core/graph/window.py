@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..config.schema import Bell
 from ..physics.bell import Settings
 from ..physics.clicks import light_time_offset_ps, simulate_window
 from ..physics.coincidence import find_coincidences
@@ -36,7 +37,7 @@ class PhysicsParams:
     t_acq_s: float
     source_rate_hz: float
     coincidence_window_s: float
-    accidental_model: str = "physical"
+    accidental_model: str = Bell.model_fields["accidental_model"].default
 
     @classmethod
     def from_config(cls, cfg: dict) -> "PhysicsParams":

@@ -24,44 +24,67 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..earth.stations import Station
+from ..fields import Choice, Key, Number, Section
 from ..units import SPEED_OF_LIGHT_M_S
 from .checks import check_nonneg, check_probability
 
 AIR_MASS_MODELS = ("secz", "kasten_young")
 
 
+
+class HardwareKeys(Section):
+    """Satellite and source hardware, and the atmosphere (paper Table I): the fields of the
+    config's ``hardware`` section (:class:`..config.schema.Hardware`), declared here so that
+    :class:`Hardware` takes its defaults from them."""
+
+    wavelength_m: Number(1e-7, 1e-5) = Key(810e-9, "photon wavelength [m]")
+    sat_telescope_radius_m: Number(1e-3, 10.0) = Key(0.10, "satellite telescope aperture "
+                                                           "radius [m]")
+    sat_detector_efficiency: Number(0.0, 1.0) = Key(0.5, "satellite detector efficiency")
+    sat_dark_count_rate_hz: Number(0.0, 1e9) = Key(1e2, "dark-count rate of the satellite "
+                                                        "detectors [Hz]")
+    sat_background_rate_hz: Number(0.0, 1e9) = Key(0.0, "background click rate at a receiving "
+                                                        "satellite telescope [Hz]")
+    source_rate_hz: Number(0.0, 1e12) = Key(1e7, "entangled-pair rate of the source [Hz]")
+    eta_zenith: Number(0.0, 1.0) = Key(0.5, "atmospheric transmittance at zenith")
+    air_mass: Choice(AIR_MASS_MODELS) = Key("secz", "air-mass model of the atmosphere")
+
+
+def _key(name: str):
+    return HardwareKeys.model_fields[name].default
+
+
+def _station(name: str):
+    return Station.model_fields[name].default
+
+
 @dataclass(frozen=True)
 class Hardware:
-    """Link hardware, defaults from the paper's Table I.
+    """Link hardware; every default is the schema's (paper Table I): the ``hardware`` section
+    (:class:`HardwareKeys`) and, for the ground end's ``telescope_radius_m`` and
+    ``detector_efficiency``, a station's (:class:`..earth.stations.Station`).
 
-    ``wavelength_m`` 810 nm; telescope radii ``sat_telescope_radius_m`` = 10 cm and
-    ``telescope_radius_m`` = 60 cm (the transmitter radius is the beam waist w0);
-    detector efficiencies ``sat_detector_efficiency``, ``detector_efficiency`` = 0.5; zenith
-    atmospheric transmittance ``eta_zenith`` = 0.5; pair rate
-    ``source_rate_hz`` = 1e7; ``sat_dark_count_rate_hz`` of the satellite's detectors;
-    a ground end's defaults ``background_rate_hz`` (per receiving telescope, paper range
-    1-100 kHz) and ``dark_count_rate_hz`` (per detector, paper range 0.1-10 kHz) where a
-    scenario is given none; coincidence window ``coincidence_window_s`` = 1 ns; satellite altitude
-    ``altitude_m`` (informational: geometry comes from elsewhere).
+    ``wavelength_m``; telescope radii ``sat_telescope_radius_m`` and ``telescope_radius_m`` (the
+    transmitter radius is the beam waist w0); detector efficiencies ``sat_detector_efficiency``,
+    ``detector_efficiency``; zenith atmospheric transmittance ``eta_zenith``; pair rate
+    ``source_rate_hz``; ``sat_dark_count_rate_hz`` of the satellite's detectors. A ground end's
+    noise is the ground end's own (a station's or :class:`..shadow.params.GroundEnd`'s).
     """
 
-    wavelength_m: float = 810e-9
-    sat_telescope_radius_m: float = 0.10
-    telescope_radius_m: float = 0.60
-    sat_detector_efficiency: float = 0.5
-    detector_efficiency: float = 0.5
-    eta_zenith: float = 0.5
-    source_rate_hz: float = 1e7
-    background_rate_hz: float = 1e3
-    dark_count_rate_hz: float = 100.0
-    sat_dark_count_rate_hz: float = 100.0
-    coincidence_window_s: float = 1e-9
-    altitude_m: float = 500e3
-    air_mass: str = "secz"
+    wavelength_m: float = _key("wavelength_m")
+    sat_telescope_radius_m: float = _key("sat_telescope_radius_m")
+    telescope_radius_m: float = _station("telescope_radius_m")
+    sat_detector_efficiency: float = _key("sat_detector_efficiency")
+    detector_efficiency: float = _station("detector_efficiency")
+    eta_zenith: float = _key("eta_zenith")
+    source_rate_hz: float = _key("source_rate_hz")
+    sat_dark_count_rate_hz: float = _key("sat_dark_count_rate_hz")
+    air_mass: str = _key("air_mass")
 
     def __post_init__(self):
         for name in ("wavelength_m", "sat_telescope_radius_m", "telescope_radius_m",
-                     "source_rate_hz", "coincidence_window_s"):
+                     "source_rate_hz"):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
@@ -69,45 +92,38 @@ class Hardware:
             v = getattr(self, name)
             if not (0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1], got {v!r}")
-        for name in ("background_rate_hz", "dark_count_rate_hz", "sat_dark_count_rate_hz",
-                     "altitude_m"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.sat_dark_count_rate_hz
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"sat_dark_count_rate_hz must be a finite number >= 0, got {v!r}")
         if self.air_mass not in AIR_MASS_MODELS:
             raise ValueError(
                 f"air_mass must be one of {AIR_MASS_MODELS}, got {self.air_mass!r}")
 
 
 def hardware_from_config(cfg: dict) -> Hardware:
-    """The :class:`Hardware` of a loaded config's ``hardware`` section (same key names)."""
+    """The :class:`Hardware` of a loaded config: its ``hardware`` section (same key names) and
+    the ``station_defaults`` telescope and detector efficiency (where ``cfg`` has them)."""
     hw = cfg["hardware"]
-    return Hardware(
-        wavelength_m=hw["wavelength_m"],
-        sat_telescope_radius_m=hw["sat_telescope_radius_m"],
-        sat_detector_efficiency=hw["sat_detector_efficiency"],
-        eta_zenith=hw["eta_zenith"],
-        source_rate_hz=hw["source_rate_hz"],
-        sat_dark_count_rate_hz=hw["sat_dark_count_rate_hz"],
-        air_mass=hw["air_mass"],
-    )
+    sd = cfg.get("station_defaults", {})
+    return Hardware(**{k: hw[k] for k in Hardware.__dataclass_fields__ if k in hw},
+                    **{k: sd[k] for k in ("telescope_radius_m", "detector_efficiency") if k in sd})
 
 
-def rayleigh_range_m(w0_m, wavelength_m=810e-9):
+def rayleigh_range_m(w0_m, wavelength_m=Hardware.wavelength_m):
     """Rayleigh range ``pi w0**2 / lambda`` of a Gaussian beam of waist ``w0_m``."""
     w0 = check_nonneg("w0_m", w0_m)
     lam = check_nonneg("wavelength_m", wavelength_m)
     return np.pi * w0 ** 2 / lam
 
 
-def beam_radius_m(range_m, w0_m, wavelength_m=810e-9):
+def beam_radius_m(range_m, w0_m, wavelength_m=Hardware.wavelength_m):
     """Beam radius ``w(L) = w0 sqrt(1 + (L/zR)**2)`` at distance ``range_m``."""
     L = check_nonneg("range_m", range_m)
     zr = rayleigh_range_m(w0_m, wavelength_m)
     return np.asarray(w0_m, dtype=float) * np.sqrt(1.0 + (L / zr) ** 2)
 
 
-def eta_fs(range_m, w0_m, r_rx_m, wavelength_m=810e-9):
+def eta_fs(range_m, w0_m, r_rx_m, wavelength_m=Hardware.wavelength_m):
     """Diffraction transmittance ``1 - exp(-2 r**2 / w(L)**2)``.
 
     ``w0_m`` is the transmitter aperture radius (beam waist), ``r_rx_m``
@@ -118,7 +134,7 @@ def eta_fs(range_m, w0_m, r_rx_m, wavelength_m=810e-9):
     return -np.expm1(-2.0 * r ** 2 / w ** 2)
 
 
-def air_mass(zenith_rad, model="secz"):
+def air_mass(zenith_rad, model=Hardware.air_mass):
     """Relative air mass X at zenith angle ``zenith_rad``.
 
     ``model="secz"``: ``X = 1 / cos z`` (the paper; diverges at the horizon).
@@ -144,7 +160,7 @@ def air_mass(zenith_rad, model="secz"):
     return np.where(below, np.inf, x)
 
 
-def eta_atm(zenith_rad, eta_zenith=0.5, model="secz"):
+def eta_atm(zenith_rad, eta_zenith=Hardware.eta_zenith, model=Hardware.air_mass):
     """Atmospheric transmittance ``eta_zenith ** X(z)``; 0 below the horizon."""
     ez = check_probability("eta_zenith", eta_zenith)
     x = air_mass(zenith_rad, model)

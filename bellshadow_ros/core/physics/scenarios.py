@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..earth.stations import Station
 from ..units import SPEED_OF_LIGHT_M_S
 from .channel import Hardware, downlink_transmittance, uplink_transmittance
 from .checks import check_nonneg, check_probability
@@ -65,8 +66,12 @@ def is_qcs(scenario: str) -> bool:
 
 
 def _noise(hw, background_rate_hz, dark_count_rate_hz):
-    bkg = hw.background_rate_hz if background_rate_hz is None else background_rate_hz
-    dc = hw.dark_count_rate_hz if dark_count_rate_hz is None else dark_count_rate_hz
+    """A ground end's noise; None: a station's default (:class:`..earth.stations.Station`)."""
+    fields = Station.model_fields
+    bkg = fields["background_rate_hz"].default if background_rate_hz is None \
+        else background_rate_hz
+    dc = fields["dark_count_rate_hz"].default if dark_count_rate_hz is None \
+        else dark_count_rate_hz
     return bkg, dc
 
 

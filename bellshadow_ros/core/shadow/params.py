@@ -140,10 +140,7 @@ class ShadowParams:
     each instant by :func:`.engine.compute_shadows`).
     """
 
-    hardware: channel.Hardware = replace(
-        channel.hardware_from_config(SCHEMA_DEFAULTS),
-        telescope_radius_m=_ground("telescope_radius_m"),
-        detector_efficiency=_ground("detector_efficiency"))
+    hardware: channel.Hardware = channel.Hardware()
     ground: GroundEnd = GroundEnd()
     sat_background_rate_hz: float = _default("sat_background_rate_hz")
     sat_dark_count_rate_hz: float = _default("sat_dark_count_rate_hz")
@@ -248,8 +245,7 @@ class ShadowParams:
         """From a loaded project config: ``hardware``, ``station_defaults``, ``bell``,
         ``links`` and ``shadow`` sections."""
         sd = cfg["station_defaults"]
-        hw = replace(channel.hardware_from_config(cfg), telescope_radius_m=sd["telescope_radius_m"],
-                     detector_efficiency=sd["detector_efficiency"])
+        hw = channel.hardware_from_config(cfg)
 
         def value(dotted_key):
             section, key = dotted_key.split(".")
