@@ -22,8 +22,15 @@ def diagnostic_status(node, name: str, level: int, message: str, values: dict) -
 
 
 def publish_diagnostics(node, publisher, statuses, stamp) -> None:
-    """Publish ``statuses`` as one DiagnosticArray stamped ``stamp``."""
-    msg = DiagnosticArray(status=list(statuses))
+    """Publish ``statuses`` as one DiagnosticArray stamped ``stamp``; with them, once a callback
+    of the node failed, the ``callbacks`` status of its :class:`.run.CallbackGuard` (ERROR naming
+    the exception of a bug)."""
+    statuses = list(statuses)
+    guard = getattr(node, "callback_guard", None)
+    status = guard.status() if guard is not None else None
+    if status is not None:
+        statuses.append(diagnostic_status(node, "callbacks", *status))
+    msg = DiagnosticArray(status=statuses)
     msg.header.stamp = stamp
     publisher.publish(msg)
 

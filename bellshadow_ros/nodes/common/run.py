@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import collections
 import functools
 import os
 import signal
 import sys
 import time
+import traceback
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -19,8 +21,11 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from ...core.config import ConfigError
+from ...core.earth.orbits import OrbitError
+from ...core.earth.stations import StationError
+from ...core.earth.time import TimeError
 from ...core.procs import STOP_SIGNALS
-from .diagnostics import LogLimiter
+from .diagnostics import ERROR, OK, LogLimiter
 from .names import RUN_END_MARK, TOPIC_RUN_END
 from .qos import LATCHED
 
@@ -39,23 +44,99 @@ def shutdown_safe(fn):
     return wrapper
 
 
-class CallbackGuard:
-    """What the spin loop does with an exception out of a callback (one bad message, e.g. a
-    /clock with negative seconds, raises in rclpy's own time source): count it and log it
-    with its type, a kind at most a few times per period (:class:`.diagnostics.LogLimiter`);
-    the node keeps spinning."""
+#: A bug (an exception that is no refusal) repeated this many times within
+#: :data:`BUG_PERIOD_S` wall seconds ends the node (exit code :data:`BUG_EXIT_CODE`), so that
+#: the launcher's restart policy acts.
+BUG_REPEATS = 20
+BUG_PERIOD_S = 10.0
+#: Exit code of a node ended by a repeating bug (on-failure restarts it).
+BUG_EXIT_CODE = 1
+#: The project's own refusals of bad input: raised out of a callback they are counted, not bugs.
+REFUSALS = (ConfigError, StationError, OrbitError, TimeError)
 
-    def __init__(self, logger, clock=time.monotonic):
+
+def is_hostile_clock(error: BaseException) -> bool:
+    """True for an exception raised in rclpy's own time source (a /clock message it cannot
+    take, e.g. negative seconds): hostile input, not a bug of the node."""
+    tb = error.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename.replace("\\", "/").endswith("rclpy/time_source.py"):
+            return True
+        tb = tb.tb_next
+    return False
+
+
+class CallbackGuard:
+    """What the spin loop does with an exception out of a callback.
+
+    A refusal (:data:`REFUSALS`, or a /clock rclpy's time source cannot take:
+    :func:`is_hostile_clock`) is counted and logged with its type, a kind at most a few times per
+    period (:class:`.diagnostics.LogLimiter`); the node keeps spinning. Any other exception is a
+    bug: counted per kind (its type and where it was raised), the node's /diagnostics turn ERROR
+    naming it (:meth:`status`), and :meth:`failed` returns True once one kind has repeated
+    :data:`BUG_REPEATS` times within :data:`BUG_PERIOD_S`: the caller ends the node."""
+
+    def __init__(self, logger, clock=time.monotonic, repeats: int = BUG_REPEATS,
+                 period_s: float = BUG_PERIOD_S):
         self.logger = logger
-        self.count = 0
+        self.count = 0                                  # every exception taken
+        self.refused = collections.Counter()            # refusal kind -> count
+        self.bugs = collections.Counter()               # bug kind -> count
+        self.last_bug = ""
+        self.repeats, self.period_s, self._time = repeats, period_s, clock
+        self._recent = {}                               # bug kind -> deque of wall times
         self._limit = LogLimiter(clock=clock, max_causes=100)
 
-    def failed(self, error: Exception) -> None:
+    @staticmethod
+    def kind(error: BaseException) -> str:
+        """``ValueError at window.py:123``: the type and the innermost frame it was raised in."""
+        tb, where = error.__traceback__, ""
+        while tb is not None:
+            where = f" at {os.path.basename(tb.tb_frame.f_code.co_filename)}:{tb.tb_lineno}"
+            tb = tb.tb_next
+        return f"{type(error).__name__}{where}"
+
+    def failed(self, error: Exception) -> bool:
+        """Take one exception out of a callback; True: a bug has repeated enough to end the
+        node (its traceback is logged, once)."""
         self.count += 1
-        kind = f"{type(error).__name__}: {str(error)[:80]}"
-        line = self._limit(kind, f"a callback failed and was skipped: {kind}")
+        text = f"{type(error).__name__}: {str(error)[:80]}"
+        if isinstance(error, REFUSALS) or is_hostile_clock(error):
+            self.refused[type(error).__name__] += 1
+            line = self._limit(text, f"a callback failed and was skipped: {text}")
+            if line is not None:
+                self.logger.error(line)
+            return False
+        kind = self.kind(error)
+        self.bugs[kind] += 1
+        self.last_bug = f"{kind}: {str(error)[:200]}"
+        now = self._time()
+        recent = self._recent.setdefault(kind, collections.deque())
+        recent.append(now)
+        while recent and now - recent[0] > self.period_s:
+            recent.popleft()
+        if len(recent) >= self.repeats:
+            trace = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+            self.logger.fatal(f"a callback bug repeated {len(recent)} times in "
+                              f"{self.period_s:g} s, ending the node (exit code "
+                              f"{BUG_EXIT_CODE}): {self.last_bug}\n{trace}")
+            return True
+        line = self._limit(kind, f"a callback failed (a bug): {self.last_bug}")
         if line is not None:
             self.logger.error(line)
+        return False
+
+    def status(self) -> tuple[int, str, dict] | None:
+        """``(level, message, values)`` for /diagnostics: ERROR naming the last bug once a bug
+        happened, OK with the counts when only refusals were skipped, None when nothing was."""
+        if not self.count:
+            return None
+        values = {"skipped_total": self.count,
+                  **{f"refused {k}": v for k, v in sorted(self.refused.items())},
+                  **{f"bug {k}": v for k, v in sorted(self.bugs.items())}}
+        if self.bugs:
+            return ERROR, f"callback bug: {self.last_bug}", values
+        return OK, "", values
 
 
 #: The parameter every node with sim time has: see :class:`RunEnd`.
@@ -177,8 +258,8 @@ def run(node_class, args=None, executor: str = "single") -> int:
         else:
             spinner = SingleThreadedExecutor()
         spinner.add_node(node)
-        guard = CallbackGuard(node.get_logger())
-        run_end, why = run_end_of(node), None
+        guard = node.callback_guard = CallbackGuard(node.get_logger())
+        run_end, why, bug = run_end_of(node), None, False
         stop.spinning = True
         while rclpy.ok() and not stop.requested and not getattr(node, "done", False):
             why = run_end.poll() if run_end is not None else None
@@ -189,9 +270,12 @@ def run(node_class, args=None, executor: str = "single") -> int:
                 spinner.spin_once(timeout_sec=0.1)
             except (KeyboardInterrupt, ExternalShutdownException):
                 raise
-            except Exception as e:            # a callback failed: this node keeps running
-                guard.failed(e)
-        code = 0 if stop.requested or why is not None else getattr(node, "exit_code", 0)
+            except Exception as e:            # a callback failed: a bug that repeats ends it
+                if guard.failed(e):
+                    bug = True
+                    break
+        code = BUG_EXIT_CODE if bug else 0 if stop.requested or why is not None \
+            else getattr(node, "exit_code", 0)
     except ConfigError as e:
         print(f"[{node_class.__name__}] configuration refused: {e}", file=sys.stderr, flush=True)
         code = 2
