@@ -181,7 +181,7 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
         while time.monotonic() < deadline and run.proc.poll() is None and not grown:
             mcaps = [os.path.join(bag, f) for f in os.listdir(bag) if f.endswith(".mcap")] \
                 if os.path.isdir(bag) else []
-            grown = any(os.path.getsize(f) > 16 * 2**20 for f in mcaps)
+            grown = any(os.path.getsize(f) > 48 * 2**20 for f in mcaps)
             time.sleep(0.2)
         assert grown, run.text()[-5000:]
         os.kill(run.proc.pid, signal.SIGINT)
@@ -234,7 +234,8 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
     windows = summary["bag"]["windows"]
     # count-mode links only: their counts are the only window topics (no clicks subscribed)
     assert windows and all(t.endswith("/counts") for t in windows), sorted(windows)[:20]
-    assert len(windows) == n_topics, (len(windows), n_topics)
+    # the topics the emulator published on (the others: links not visible in the run)
+    assert len([t for t, w in windows.items() if w["published"]]) == n_topics, n_topics
     counts_topics = list(windows)
     assert len([t for t in counts_topics if seqs.get(t)]) >= 3, sorted(windows)
     for topic, w in windows.items():
@@ -248,6 +249,9 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
     assert total == summary["bag"]["windows_published"] == n_published, (total, n_published)
     assert summary["bag"]["windows_recorded"] == sum(len(v) for v in seqs.values())
     assert summary["bag"]["windows_recorded"] + summary["bag"]["windows_dropped"] == n_published
+    print(f"emulator: {n_published} windows on {n_topics} topics; bag: "
+          f"{summary['bag']['windows_recorded']} recorded, "
+          f"{summary['bag']['windows_dropped']} dropped")
     # ... and on /diagnostics: the recorder's last status counts no more than the summary
     rec = [d for d in diagnostics(by_topic, "rerun_recorder") if "bag_windows_recorded" in d]
     assert rec, sorted(by_topic)

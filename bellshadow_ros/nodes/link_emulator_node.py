@@ -91,7 +91,8 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
-TALLY_ACK_S = 2.0    # wall time the stop waits for the readers of the windows and the tally
+WINDOWS_ACK_S = 1.0  # wall time the stop waits for the readers of the windows sent
+TALLY_ACK_S = 2.0    # and then for the readers of the final tally
 #: The geometry a window uses, checked finite: LinkSample's numbers.
 SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
                                                 "light_time_s", "eta_total")]
@@ -508,11 +509,11 @@ class LinkEmulatorNode(Node):
         self.tally_pub.publish(msg)
 
     def destroy_node(self):
-        """At the stop: wait (at most TALLY_ACK_S) until the readers have every window sent,
+        """At the stop: wait (at most WINDOWS_ACK_S) until the readers have every window sent,
         publish the final tally and wait (at most TALLY_ACK_S) until its readers have it, log
         "published N windows on M topics"."""
         try:
-            deadline = time.monotonic() + TALLY_ACK_S
+            deadline = time.monotonic() + WINDOWS_ACK_S
             unacked = 0
             for pub in list(self.pubs.values()):
                 left = deadline - time.monotonic()
@@ -525,7 +526,7 @@ class LinkEmulatorNode(Node):
                 + ("" if acked else f"; the final tally was not acknowledged by every reader "
                                     f"within {TALLY_ACK_S:g} s")
                 + (f"; {unacked} window topics not acknowledged by every reader within "
-                   f"{TALLY_ACK_S:g} s" if unacked else ""))
+                   f"{WINDOWS_ACK_S:g} s" if unacked else ""))
         except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
             self.get_logger().warning(f"final window tally: {type(e).__name__}: {e}")
         super().destroy_node()

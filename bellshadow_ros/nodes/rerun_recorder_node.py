@@ -43,8 +43,10 @@ import threading
 import time
 
 import numpy as np
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -117,7 +119,7 @@ def _offered(qos):
 #: Per-link topics found by the topic scan: (pattern suffix, type, type name). Every one goes to
 #: the bag; BellTest also to Rerun.
 _LINK_ID = re.compile(r"^[A-Za-z0-9_]{1,200}$")
-MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (4 per link)
+MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
 _PER_LINK = {"bell": (BellTest, _BELL_TYPE),
              "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
              "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks"),
@@ -206,12 +208,7 @@ class RerunRecorderNode(Node):
             self._record(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                          QoSProfile(depth=common.DIAGNOSTICS))
             self._record(WindowTally, common.TOPIC_WINDOW_TALLY, common.TALLY)
-            # deep: every shard's tally (each latched, one per publisher) is taken
-            tally_qos = QoSProfile(depth=100, reliability=common.TALLY.reliability,
-                                   durability=common.TALLY.durability)
-            self._bag_new.append(lambda: self._bag_node.create_subscription(
-                WindowTally, self.resolve_topic_name(common.TOPIC_WINDOW_TALLY),
-                self._on_tally, tally_qos))
+            self._start_tally_node()
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         # per-link topics appear with their links: scanned often when a bag records them
         self.create_timer(0.25 if self.bag is not None else 2.0, self._scan_link_topics,
@@ -240,6 +237,47 @@ class RerunRecorderNode(Node):
         self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
                                             daemon=True)
         self._bag_thread.start()
+
+    def _start_tally_node(self) -> None:
+        """The emulators' tallies on a node, executor and thread of their own: the bag's
+        thread may be many windows behind under load, and the final tallies must not wait
+        behind them (a deep queue: every shard's latched tally is taken)."""
+        self._tally_node = Node("rerun_recorder_tally", namespace=self.get_namespace(),
+                                use_global_arguments=False, start_parameter_services=False,
+                                enable_rosout=False)
+        self._tally_node.create_subscription(
+            WindowTally, self.resolve_topic_name(common.TOPIC_WINDOW_TALLY), self._on_tally,
+            QoSProfile(depth=100, reliability=common.TALLY.reliability,
+                       durability=common.TALLY.durability))
+        self._tally_executor = SingleThreadedExecutor()
+        self._tally_executor.add_node(self._tally_node)
+        self._tally_stop = threading.Event()
+        self._tally_thread = threading.Thread(target=self._spin_tally, name="bag-tallies",
+                                              daemon=True)
+        self._tally_thread.start()
+
+    def _spin_tally(self) -> None:
+        while not self._tally_stop.is_set():
+            try:
+                self._tally_executor.spin_once(timeout_sec=0.05)
+            except Exception as e:  # noqa: BLE001 - the context went away, or one bad message
+                self.counts["errors"] += 1
+                self.last_error = f"tallies: {type(e).__name__}: {e}"
+                if not rclpy.ok():
+                    return
+
+    def _stop_tally_node(self) -> None:
+        if getattr(self, "_tally_thread", None) is None:
+            return
+        self._tally_stop.set()
+        self._tally_thread.join(timeout=1.0)
+        if self._tally_thread.is_alive():
+            return
+        try:
+            self._tally_executor.shutdown(timeout_sec=0.5)
+            self._tally_node.destroy_node()
+        except Exception as e:  # noqa: BLE001 - the bag is written already
+            self.get_logger().warning(f"tally node: {type(e).__name__}: {e}")
 
     def _spin_bag(self) -> None:
         while True:
@@ -348,8 +386,8 @@ class RerunRecorderNode(Node):
             msg_type, fq, woken, qos, raw=True)))
 
     def _on_tally(self, msg: WindowTally) -> None:
-        """An emulator's window tally (the bag's thread): kept by the bag; a window topic it
-        names that the recorder lacks is subscribed to (by the scan's timer)."""
+        """An emulator's window tally (the tallies' thread): kept by the bag; a window topic
+        it names that the recorder lacks is subscribed to (by the scan's timer)."""
         try:
             self.bag.tally(msg.node, msg.started_unix_ns, msg.final, list(msg.topics),
                            list(msg.windows_published))
@@ -357,7 +395,6 @@ class RerunRecorderNode(Node):
             self.counts["errors"] += 1
             self.last_error = f"{common.TOPIC_WINDOW_TALLY}: {e}"
             return
-        self._bag_heard = time.monotonic()
         ns = self.get_namespace()
         self._tally_topics.extend(t for t in msg.topics if t not in self._link_topics
                                   and common.per_link_kind(t, ns) not in (None, "bell"))
@@ -426,15 +463,16 @@ class RerunRecorderNode(Node):
                 specs = []
                 self.last_error = f"link plan: {e}"
             ns = self.get_namespace()
-            for spec in specs:
+            # the window topics first (the bag's), then the tests (Rerun's and the bag's)
+            rels = [rel for spec in specs for rel in common.window_topics(
+                spec.mode, spec.link_id, le["click_batch_windows"] > 1)]
+            rels += [common.topic_bell(spec.link_id) for spec in specs]
+            for rel in rels:
                 if len(self._link_topics) + len(self._pending_topics) >= MAX_LINK_TOPICS:
                     break
-                rels = [common.topic_bell(spec.link_id)] + common.window_topics(
-                    spec.mode, spec.link_id, le["click_batch_windows"] > 1)
-                for rel in rels:
-                    name = self.resolve_topic_name(rel)
-                    if name not in self._link_topics:
-                        self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
+                name = self.resolve_topic_name(rel)
+                if name not in self._link_topics:
+                    self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
         self._subscribe_pending()
 
     def _subscribe_pending(self) -> None:
@@ -558,6 +596,7 @@ class RerunRecorderNode(Node):
                 try:
                     if getattr(self, "_bag_thread", None) is not None:
                         self._stop_bag_node()
+                    self._stop_tally_node()
                     self.bag.close(timeout_s=BAG_CLOSE_S)
                     windows = self.bag.window_counts()
                     tally = self.bag.tally_state
