@@ -42,7 +42,7 @@ import yaml
 
 from .core.config import NODE_NAMES, load_config
 from .core.earth.time import utc_to_unix_ns
-from .core.procs import die_with_parent, hold_stop_signals
+from .core.procs import die_with_parent, hold_stop_signals, stop_processes
 from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
 from .nodes.common.names import RUN_END_MARK, namespace_args
 
@@ -54,6 +54,10 @@ RECORDER = "rerun_recorder"
 #: The nodes that make the graph's data: at a stop they go first, the rest (bell_test,
 #: shadow, markers, rerun_recorder: what reads it) once they have exited.
 PRODUCERS = ("ephemeris", "link_emulator", "coincidence")
+#: Wall seconds the recorder has after SIGINT to finish its files (drain and close the bag,
+#: write the summary, close and compact the .rrd) before SIGTERM: on a loaded machine that
+#: takes longer than a node's 5 s.
+RECORDER_FINISH_S = 30.0
 #: Restart policies (the schema's ``launch.restart`` choices).
 RESTART_POLICIES = ("on-failure", "never", "always")
 DEFAULT_RESTART = "on-failure"
@@ -132,25 +136,6 @@ def _node_preexec() -> None:
     and hold the stop signals until the node can take them (``core.procs.quiet_start``)."""
     die_with_parent(signal.SIGTERM)
     hold_stop_signals()
-
-
-def stop_processes(procs: dict, timeout_s: float = 5.0) -> None:
-    """SIGINT every live process, then SIGTERM, then SIGKILL, each stage bounded in time."""
-    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-        live = [p for p in procs.values() if p.poll() is None]
-        if not live:
-            return
-        for p in live:
-            try:
-                p.send_signal(sig)
-            except ProcessLookupError:
-                pass
-        deadline = time.monotonic() + wait_s
-        for p in live:
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
 
 
 # ---------------------------------------------------------------------- restart policy
@@ -591,7 +576,8 @@ class _Supervisor:
         # producers first (each stage of stop_processes bounded: a stuck one is killed), then
         # the consumers, which take what the producers sent before they end
         stop_processes({k: p for k, p in live.items() if k in PRODUCERS})
-        stop_processes({k: p for k, p in live.items() if k not in PRODUCERS})
+        stop_processes({k: p for k, p in live.items() if k not in PRODUCERS},
+                       finish_s={RECORDER: RECORDER_FINISH_S})
         for node in self.nodes.values():
             if node.thread is not None:
                 node.thread.join(timeout=2.0)

@@ -29,7 +29,8 @@ import threading
 import time
 
 from .core.config import load_config
-from .launcher import node_command, node_env, stop_processes
+from .core.procs import stop_processes
+from .launcher import node_command, node_env
 
 #: Nodes a replay runs by default; the replay node's name (their streams' source).
 REPLAY_NODES = ("bell_test", "shadow", "rerun_recorder")

@@ -24,9 +24,9 @@ MAX_LINES = 450
 LONG_FILES = {
     "core/physics/clicks.py": 692,
     "core/physics/coincidence.py": 549,
-    "launcher.py": 668,
-    "nodes/link_emulator_node.py": 570,
-    "nodes/rerun_recorder_node.py": 606,
+    "launcher.py": 654,
+    "nodes/link_emulator_node.py": 571,
+    "nodes/rerun_recorder_node.py": 645,
     "nodes/common/windows.py": 459,
 }
 

@@ -5,8 +5,10 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import subprocess
 import sys
 import threading
+import time
 
 _PR_SET_PDEATHSIG = 1
 
@@ -65,3 +67,28 @@ def session_domain_id(environ=None) -> str:
     if value.strip().isdigit() and 0 <= int(value) <= 101:
         return str(int(value))
     return str(random.SystemRandom().randint(1, 101))
+
+
+def stop_processes(procs: dict, timeout_s: float = 5.0,
+                   finish_s: dict[str, float] | None = None) -> None:
+    """SIGINT every live process, then SIGTERM, then SIGKILL, each stage bounded in time: the
+    SIGINT stage ``timeout_s``, or ``finish_s[name]`` for a process that finishes files at its
+    stop (the recorder: the bag, the summary, the .rrd and its compaction)."""
+    finish_s = finish_s or {}
+    for stage, (sig, wait_s) in enumerate(((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0),
+                                           (signal.SIGKILL, 2.0))):
+        live = {k: p for k, p in procs.items() if p.poll() is None}
+        if not live:
+            return
+        for p in live.values():
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        t0 = time.monotonic()
+        for name, p in live.items():
+            limit = max(wait_s, finish_s.get(name, 0.0)) if stage == 0 else wait_s
+            try:
+                p.wait(timeout=max(0.0, t0 + limit - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
