@@ -14,7 +14,9 @@ The bag is read through once before any node starts: a damaged bag (no directory
 broken ``metadata.yaml``, a truncated or corrupted MCAP) is refused with one line naming it and
 what is wrong (ValueError; ``bellshadow replay`` exits with code 2). The replay's recorder never
 writes into the bag it replays: when the config's ``recorder.bag_path`` exists already (the
-config that recorded it), the replay is recorded to ``<bag_path>.replay`` (``.replay2``, ...).
+config that recorded it), the replay is recorded to ``<bag_path>.replay`` (``.replay2``, ...),
+and likewise an existing ``recorder.rrd_path`` to ``<stem>.replay.rrd``: a replay never
+overwrites the recording or its run summary.
 """
 
 from __future__ import annotations
@@ -83,6 +85,20 @@ def _recorder_bag(cfg) -> str | None:
     while os.path.exists(f"{path}.replay{k if k > 1 else ''}"):
         k += 1
     return f"{path}.replay{k if k > 1 else ''}"
+
+
+def _recorder_rrd(cfg) -> str | None:
+    """Where the replay's recorder writes its .rrd (and so its run summary): the config's
+    ``recorder.rrd_path``, or when that exists already (the recording's own), the first of
+    ``<stem>.replay.rrd``, ``<stem>.replay2.rrd``, ... that does not (None: keep the config's)."""
+    path = cfg["recorder"]["rrd_path"]
+    if not path or not os.path.exists(path):
+        return None
+    stem = os.path.splitext(os.path.abspath(path))[0]
+    k = 1
+    while os.path.exists(f"{stem}.replay{k if k > 1 else ''}.rrd"):
+        k += 1
+    return f"{stem}.replay{k if k > 1 else ''}.rrd"
 
 
 def _one_line(e: BaseException) -> str:
@@ -221,6 +237,11 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
             recorder_extra["recorder.bag_path"] = own_bag
             out.write(f"[replay] {cfg['recorder']['bag_path']} exists already: the replay is "
                       f"recorded to {own_bag}\n")
+        own_rrd = _recorder_rrd(cfg)
+        if own_rrd is not None and "rerun_recorder" in nodes:
+            recorder_extra["recorder.rrd_path"] = own_rrd
+            out.write(f"[replay] {cfg['recorder']['rrd_path']} exists already: the replay's "
+                      f"recording (and run summary) go to {own_rrd}\n")
         env = node_env()
         procs, pumps = {}, []
         for name in nodes:

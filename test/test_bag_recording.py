@@ -302,6 +302,9 @@ def recorded(tmp_path_factory):
 
 def test_replay_with_the_recording_config_compares_the_verdicts(recorded):
     bag, config = recorded
+    rrd = os.path.join(os.path.dirname(bag), "out", "small.rrd")
+    summary = os.path.join(os.path.dirname(bag), "out", "small.summary.json")
+    before = {p: open(p, "rb").read() for p in (rrd, summary)}
     out = replay_cli(bag, config, "--nodes", "bell_test,rerun_recorder")
     assert out.returncode == 0, out.stdout[-5000:] + out.stderr[-3000:]
     assert "Traceback" not in out.stdout + out.stderr
@@ -312,6 +315,11 @@ def test_replay_with_the_recording_config_compares_the_verdicts(recorded):
     n, m = int(words[2]), int(words[4])
     assert n == m and n >= 20, line[0]
     assert os.path.isfile(os.path.join(f"{bag}.replay", "metadata.yaml"))
+    # the recording and its run summary are left as they were; the replay's are beside them
+    assert {p: open(p, "rb").read() for p in (rrd, summary)} == before
+    assert f"the replay's recording (and run summary) go to {rrd[:-4]}.replay.rrd" in out.stdout
+    assert os.path.isfile(rrd[:-4] + ".replay.rrd") and os.path.isfile(
+        rrd[:-4] + ".replay.summary.json"), os.listdir(os.path.dirname(rrd))
 
 
 def damaged(tmp_path, good: str, kind: str) -> str:
