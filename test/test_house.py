@@ -26,7 +26,7 @@ LONG_FILES = {
     "core/physics/coincidence.py": 549,
     "launcher.py": 654,
     "nodes/link_emulator_node.py": 571,
-    "nodes/rerun_recorder_node.py": 645,
+    "nodes/rerun_recorder_node.py": 644,
     "nodes/common/windows.py": 459,
 }
 

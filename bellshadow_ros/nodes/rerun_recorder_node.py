@@ -271,13 +271,8 @@ class RerunRecorderNode(Node):
             return
         self._tally_stop.set()
         self._tally_thread.join(timeout=1.0)
-        if self._tally_thread.is_alive():
-            return
-        try:
-            self._tally_executor.shutdown(timeout_sec=0.5)
-            self._tally_node.destroy_node()
-        except Exception as e:  # noqa: BLE001 - the bag is written already
-            self.get_logger().warning(f"tally node: {type(e).__name__}: {e}")
+        if not self._tally_thread.is_alive():
+            self._end_side_node(self._tally_executor, self._tally_node, "tally")
 
     def _spin_bag(self) -> None:
         while True:
@@ -310,13 +305,17 @@ class RerunRecorderNode(Node):
         self._bag_thread.join(timeout=BAG_DRAIN_S + 1.0)
 
     def _destroy_bag_node(self) -> None:
-        if getattr(self, "_bag_thread", None) is None or self._bag_thread.is_alive():
-            return
+        if getattr(self, "_bag_thread", None) is not None and not self._bag_thread.is_alive():
+            self._end_side_node(self._bag_executor, self._bag_node, "bag")
+
+    def _end_side_node(self, executor, node, what: str) -> None:
+        """Shut down one of the recorder's own side nodes (bag, tally) and its executor, once
+        its thread has ended; a failure is only logged (the bag is written already)."""
         try:
-            self._bag_executor.shutdown(timeout_sec=0.5)
-            self._bag_node.destroy_node()
+            executor.shutdown(timeout_sec=0.5)
+            node.destroy_node()
         except Exception as e:  # noqa: BLE001 - the bag is written already
-            self.get_logger().warning(f"bag node: {type(e).__name__}: {e}")
+            self.get_logger().warning(f"{what} node: {type(e).__name__}: {e}")
 
     def _open_sinks(self, mode, look_at):
         return open_sinks(
