@@ -58,6 +58,10 @@ PRODUCERS = ("ephemeris", "link_emulator", "coincidence")
 #: write the summary, close and compact the .rrd) before SIGTERM: on a loaded machine that
 #: takes longer than a node's 5 s.
 RECORDER_FINISH_S = 30.0
+#: Wall seconds the link emulator has after SIGINT: its readers acknowledge the windows sent
+#: and then the final window tally (link_emulator_node.WINDOWS_ACK_S + TALLY_ACK_S, each
+#: returning as soon as every reader has them).
+EMULATOR_FINISH_S = 15.0
 #: Restart policies (the schema's ``launch.restart`` choices).
 RESTART_POLICIES = ("on-failure", "never", "always")
 DEFAULT_RESTART = "on-failure"
@@ -575,7 +579,8 @@ class _Supervisor:
         t0 = time.monotonic()
         # producers first (each stage of stop_processes bounded: a stuck one is killed), then
         # the consumers, which take what the producers sent before they end
-        stop_processes({k: p for k, p in live.items() if k in PRODUCERS})
+        stop_processes({k: p for k, p in live.items() if k in PRODUCERS},
+                       finish_s={"link_emulator": EMULATOR_FINISH_S})
         stop_processes({k: p for k, p in live.items() if k not in PRODUCERS},
                        finish_s={RECORDER: RECORDER_FINISH_S})
         for node in self.nodes.values():

@@ -230,7 +230,9 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
 
     # every window the emulator published is in the bag or counted as dropped
     summary = json.loads(summary_json.read_text())
-    assert summary["bag"]["tally"] is True, summary["bag"]
+    told = [x for x in run.lines if x.startswith(("[link_emulator]", "[rerun_recorder]"))
+            and ("tally" in x or "windows" in x or "bag " in x)]
+    assert summary["bag"]["tally"] is True, (summary["bag"], told[-10:])
     windows = summary["bag"]["windows"]
     # count-mode links only: their counts are the only window topics (no clicks subscribed)
     assert windows and all(t.endswith("/counts") for t in windows), sorted(windows)[:20]

@@ -91,8 +91,9 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
-WINDOWS_ACK_S = 1.0  # wall time the stop waits for the readers of the windows sent
-TALLY_ACK_S = 2.0    # and then for the readers of the final tally
+WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
+TALLY_ACK_S = 8.0    # and then for the readers of the final tally (a loaded reader acks late;
+                     # the launcher's stop gives the emulator EMULATOR_FINISH_S for both)
 #: The geometry a window uses, checked finite: LinkSample's numbers.
 SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
                                                 "light_time_s", "eta_total")]

@@ -88,10 +88,13 @@ _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
 #: and each window it counts heard, or none has had a message for BAG_IDLE_S (BAG_IDLE_FINAL_S
 #: once the final tallies are in: what is missing is then known to be on its way), at most
 #: BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued (the rest is counted
-#: as dropped). Together within the launcher's 5 s stop timeout.
+#: as dropped). While an emulator's tally was heard and its final one not yet, idleness does
+#: not end the drain: the emulators stop before the recorder, so a final tally still missing
+#: is in the tally thread's queue (on a loaded machine that thread is late), or its emulator
+#: was killed. Together within the launcher's RECORDER_FINISH_S.
 BAG_IDLE_S = 0.2
 BAG_IDLE_FINAL_S = 0.5
-BAG_DRAIN_S = 2.0
+BAG_DRAIN_S = 5.0
 BAG_CLOSE_S = 2.0
 BAG_TAKE_BURST = 64
 BAG_SUBSCRIBE_S = 0.2
@@ -285,9 +288,11 @@ class RerunRecorderNode(Node):
                     self.last_error = f"bag subscription: {type(e).__name__}: {e}"
             if self._bag_drain_by is not None:
                 now = time.monotonic()
-                final = self.bag.tally_state == "final"
+                state = self.bag.tally_state
+                final = state == "final"
+                idle = now - self._bag_heard > (BAG_IDLE_FINAL_S if final else BAG_IDLE_S)
                 if now > self._bag_drain_by or (final and self.bag.all_heard()) \
-                        or now - self._bag_heard > (BAG_IDLE_FINAL_S if final else BAG_IDLE_S):
+                        or (idle and state != "periodic"):
                     return
             try:
                 self._bag_executor.spin_once(timeout_sec=0.05)
