@@ -25,7 +25,8 @@ from .core.config import ConfigError, check_recording, load_config
 
 
 def _cmd_launch(args) -> int:
-    from .launcher import RECORDER, launch, recordings_report
+    from .launcher import RECORDER, launch
+    from .viz.recordings import recordings_report
     cfg = load_config(args.config)
     nodes = args.nodes.split(",") if args.nodes else cfg["launch"]["nodes"]
     if RECORDER in nodes:

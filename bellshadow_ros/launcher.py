@@ -19,6 +19,8 @@ exit code 2 (configuration refused) always stops it: a restart would be refused 
 Restarts wait :class:`Backoff` (0.5 s, doubling up to 8 s); a node's 6th exit within 60 s stops
 the graph. A restarted ephemeris resumes sim time where it stopped (:func:`resume_config`), a
 restarted rerun_recorder records to a new file (:func:`recording_path`).
+These decisions are ``core/graph/supervision.py``'s (tested there without processes); what
+the recorder's runs left is reported by ``viz/recordings.py`` (``bellshadow launch`` prints it).
 
 The nodes discover each other on this host only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
 unless the environment sets the range (``SUBNET`` for several hosts) or ``ROS_LOCALHOST_ONLY``.
@@ -36,12 +38,22 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import yaml
 
 from .core.config import NODE_NAMES, load_config
-from .core.earth.time import utc_to_unix_ns
+from .core.graph.supervision import (
+    CLOCK_OWNER,
+    EXIT_CONFIG_REFUSED,
+    Backoff,
+    NodeRun,
+    decide,
+    how_it_ended,
+    recording_path,
+    restart_policies,
+    resume_config,
+)
 from .core.procs import die_with_parent, hold_stop_signals, stop_processes
 from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
 from .nodes.common.names import RUN_END_MARK, namespace_args
@@ -49,7 +61,6 @@ from .nodes.common.names import RUN_END_MARK, namespace_args
 #: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
 #: bellshadow_ros.nodes.
 NODES = {name: f"{name}_node" for name in NODE_NAMES}
-CLOCK_OWNER = "ephemeris"
 RECORDER = "rerun_recorder"
 #: The nodes that make the graph's data: at a stop they go first, the rest (bell_test,
 #: shadow, markers, rerun_recorder: what reads it) once they have exited.
@@ -62,11 +73,6 @@ RECORDER_FINISH_S = 30.0
 #: and then the final window tally (link_emulator_node.WINDOWS_ACK_S + TALLY_ACK_S, each
 #: returning as soon as every reader has them).
 EMULATOR_FINISH_S = 15.0
-#: Restart policies (the schema's ``launch.restart`` choices).
-RESTART_POLICIES = ("on-failure", "never", "always")
-DEFAULT_RESTART = "on-failure"
-#: Exit code of a node whose configuration was refused at start-up (nodes/common/run.py).
-EXIT_CONFIG_REFUSED = 2
 #: What the clock owner logs right after its sim clock starts (ephemeris_node.py).
 SIM_START_MARK = "sim start "
 #: On a host without the clock owner, each node ends with the run (nodes/common/run.py
@@ -142,246 +148,7 @@ def _node_preexec() -> None:
     hold_stop_signals()
 
 
-# ---------------------------------------------------------------------- restart policy
-
-def how_it_ended(returncode: int) -> str:
-    """``exit code 1``, or ``signal 9`` for Popen's -9."""
-    return f"exit code {returncode}" if returncode >= 0 else f"signal {-returncode}"
-
-
-def decide(policy: str, name: str, returncode: int) -> str:
-    """What to do when node ``name`` exited with ``returncode`` under ``policy``: ``finished``
-    (the clock owner ended its sim duration: the graph ends with code 0), ``restart``, or
-    ``stop`` (the graph stops with a non-zero code)."""
-    if policy not in RESTART_POLICIES:
-        raise ValueError(f"restart policy {policy!r} is not one of {', '.join(RESTART_POLICIES)}")
-    if name == CLOCK_OWNER and returncode == 0:
-        return "finished"
-    if returncode == EXIT_CONFIG_REFUSED or policy == "never":
-        return "stop"
-    if policy == "on-failure" and returncode == 0:
-        return "stop"
-    return "restart"
-
-
-@dataclass
-class Backoff:
-    """Delays between the restarts of one node: ``first_s``, doubling up to ``max_s``, counted
-    over the restarts of the last ``window_s`` (a node that has run quietly that long starts
-    again at ``first_s``); once ``limit`` restarts fall within ``window_s``, :meth:`next_delay`
-    gives None: the launcher gives up and stops the graph. Times are monotonic seconds."""
-
-    first_s: float = 0.5
-    max_s: float = 8.0
-    limit: int = 5
-    window_s: float = 60.0
-    restarts: list = field(default_factory=list)
-
-    def recent(self, now: float) -> int:
-        """Restarts within the last ``window_s``."""
-        return sum(1 for t in self.restarts if now - t < self.window_s)
-
-    def next_delay(self, now: float) -> float | None:
-        """The delay before the next restart, or None when the limit is reached."""
-        n = self.recent(now)
-        if n >= self.limit:
-            return None
-        return min(self.max_s, self.first_s * 2.0 ** n)
-
-    def restart(self, now: float) -> float | None:
-        """:meth:`next_delay`, and count the restart when there is one."""
-        delay = self.next_delay(now)
-        if delay is not None:
-            self.restarts.append(now)
-        return delay
-
-
-def restart_policies(cfg: dict, names: list[str], override: str | None = None) -> dict:
-    """The restart policy of every node in ``names``: ``override`` (``--restart``) for all, else
-    ``launch.restart_overrides`` and ``launch.restart`` of ``cfg``."""
-    if override is not None:
-        if override not in RESTART_POLICIES:
-            raise ValueError(f"--restart: {override!r} is not one of "
-                             f"{', '.join(RESTART_POLICIES)}")
-        return {n: override for n in names}
-    launch_cfg = cfg.get("launch", {})
-    default = launch_cfg.get("restart") or DEFAULT_RESTART
-    per_node = launch_cfg.get("restart_overrides") or {}
-    return {n: per_node.get(n) or default for n in names}
-
-
-# ---------------------------------------------------------------------- restarted nodes' inputs
-
-def recording_path(base: str, restarts: int) -> str:
-    """The .rrd of the recorder after ``restarts`` restarts, absolute: ``base`` first, then
-    ``<stem>.1.rrd``, ``<stem>.2.rrd`` ... (a restarted recorder never overwrites a
-    recording)."""
-    base = os.path.abspath(base)
-    if restarts == 0:
-        return base
-    stem, ext = os.path.splitext(base)
-    return f"{stem}.{restarts}{ext or '.rrd'}"
-
-
-def _without_private(node):
-    if isinstance(node, dict):
-        return {k: _without_private(v) for k, v in node.items() if not str(k).startswith("_")}
-    if isinstance(node, list):
-        return [_without_private(v) for v in node]
-    return node
-
-
-def resume_config(cfg: dict, offset_s: int) -> dict:
-    """The configuration of a clock owner restarted ``offset_s`` whole sim seconds after
-    ``time.start_utc``, from ``cfg`` as :func:`load_config` returns it: sim time starts there,
-    every synthetic pattern keeps the original start as its element-set epoch (the same orbits),
-    ``time.duration_s`` is what was left of it (at least 1 ms; 0 stays unbounded), and the
-    stations are inline (paths are absolute already). A YAML mapping, for a file."""
-    out = _without_private(cfg)
-    start_ns = utc_to_unix_ns(cfg["time"]["start_utc"], "time.start_utc")
-    resumed = time.gmtime(start_ns // 1_000_000_000 + int(offset_s))
-    out["time"]["start_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", resumed)
-    duration = cfg["time"]["duration_s"]
-    if duration > 0:
-        out["time"]["duration_s"] = max(duration - offset_s, 1e-3)
-    for spec in out["constellation"]["synthetic"]:
-        if not spec.get("epoch_utc"):
-            spec["epoch_utc"] = cfg["time"]["start_utc"]
-    out["ground_stations_file"] = None
-    return out
-
-
-# ---------------------------------------------------------------------- recordings
-
-# The checks of the files themselves are viz.sinks' (rrd_has_footer, rrd_parts, bag_problem,
-# view_hint), imported when a report is written: rerun is no import of the launcher's start.
-
-def _report_last(run, path: str, size: str, lines: list, cut: list) -> None:
-    """The line of a run's last (or only) file: complete, or cut short by the recorder's end."""
-    from .viz.sinks import rrd_has_footer
-    ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
-    if rrd_has_footer(path):
-        state = "complete" if run.returncode == 0 else f"complete (recorder: {ended})"
-    elif run.returncode == 0:
-        state = ("NOT FINALISED: no footer although the recorder stopped cleanly: see its "
-                 "lines above")
-        cut.append(path)
-    else:
-        state = f"CUT SHORT: the recorder died ({ended}) before writing the footer"
-        cut.append(path)
-    lines.append(f"  {path} ({size}): {state}")
-
-
-def _bag_lines(runs, started: float) -> tuple[list, list]:
-    """``(lines, problems)``: each recorder run's bag (``recorder.bag_path``; a restarted
-    recorder writes ``<bag_path>.1``, ...), finished or not (:func:`viz.sinks.bag_problem`)."""
-    from .viz.sinks import bag_problem
-    lines, problems = [], []
-    for run in runs:
-        if not run.bag:
-            continue
-        problem = bag_problem(run.bag)
-        if problem is None and os.path.getmtime(os.path.join(run.bag, "metadata.yaml")) < started:
-            problem = "metadata.yaml is older than this run: not this run's bag"
-        if problem is None:
-            lines.append(f"  {run.bag}: complete")
-            continue
-        ended = "still running" if run.returncode is None else how_it_ended(run.returncode)
-        lines.append(f"  {run.bag}: NOT FINALISED ({problem}; recorder attempt {run.attempt}: "
-                     f"{ended})")
-        problems.append(run.bag)
-    return lines, problems
-
-
-def recordings_report(runs, started: float, rrd: bool = True) -> tuple[str, bool]:
-    """What the recorder's runs left: ``(text, all finished)``. Each run has its own .rrd
-    (a restarted recorder writes a new one), and its own bag with ``recorder.bag_path``.
-    ``all finished`` is False when there is no recording, or one of them was not finalised:
-    an .rrd without its footer (the recorder died, or was killed at the stop timeout), a bag
-    without ``metadata.yaml`` or whose MCAP has no footer; the text names each.
-    ``rrd``: False when the recorder saves no .rrd (``recorder.mode`` serve, connect...)."""
-    from .viz.sinks import rrd_has_footer, rrd_parts, view_hint
-    viewer = os.path.join(os.path.dirname(sys.executable), "rerun")
-    bag_lines, bad_bags = _bag_lines(runs, started)
-    lines, paths, cut = [], [], []
-    for run in runs if rrd else []:
-        path = run.recording
-        if not (path and os.path.exists(path) and os.path.getsize(path) > 0
-                and os.path.getmtime(path) >= started):
-            lines.append(f"  {path}: none (attempt {run.attempt}; see the rerun_recorder lines "
-                         "above)")
-            continue
-        for path, last in rrd_parts(path):
-            paths.append(path)
-            size = f"{os.path.getsize(path) / 1e6:.1f} MB"
-            if not last:     # closed when the next part began
-                if rrd_has_footer(path):
-                    lines.append(f"  {path} ({size}): complete")
-                else:
-                    lines.append(f"  {path} ({size}): NOT FINALISED: no footer: see the "
-                                 "rerun_recorder lines above")
-                    cut.append(path)
-                continue
-            _report_last(run, path, size, lines, cut)
-    text = []
-    if rrd and not paths:
-        text = ["", "No recording: see the rerun_recorder lines above"] + lines
-    elif rrd and len(paths) == 1 and not cut:
-        text = ["", f"Recording: {paths[0]} ({os.path.getsize(paths[0]) / 1e6:.1f} MB)",
-                view_hint(viewer, paths)]
-    elif rrd:
-        if len(runs) > 1:
-            text = ["", f"Recordings of this run (rerun_recorder ran {len(runs)} times, one "
-                        "recording each):"]
-        else:
-            text = ["", "Recording of this run, in parts (recorder.rrd_part_s):"]
-        text += lines
-        text.append(view_hint(viewer, paths))
-        text.append("  (each run of the recorder is a recording of its own in the viewer; the "
-                    "parts of one run open as one)")
-        if cut:
-            text += [
-                "A recording cut short holds what was written until a few seconds before the "
-                "recorder died.",
-                f"The viewer and `rerun rrd print FILE` read it as it is (rerun: {viewer});",
-                "`rerun rrd verify FILE` fails on the missing footer, and `rerun rrd merge FILE "
-                "-o FIXED.rrd`",
-                "writes a copy with one. In Python, rerun.chunk.RrdReader(FILE).stream() reads "
-                "both; .store() needs the footer."]
-    if bag_lines:
-        text += ["", f"Bag{'s' if len(bag_lines) > 1 else ''} (recorder.bag_path):"] + bag_lines
-        if bad_bags:
-            text.append("A bag without metadata.yaml or its MCAP's footer was not closed: "
-                        "rosbag2 readers (rosbags, ros2 bag, bellshadow replay) refuse it.")
-    unfinished = len(cut) + len(bad_bags)
-    if unfinished:
-        text.append(f"{unfinished} file(s) of this run's recording were not finalised "
-                    "(above): the launcher exits with code 1.")
-    ok = not unfinished and (bool(paths) or not rrd) and (rrd or bool(bag_lines))
-    return "\n".join(text), ok
-
-
 # ---------------------------------------------------------------------- the supervisor
-
-@dataclass
-class NodeRun:
-    """One process of one node: ``attempt`` 1 is the first start. ``returncode`` is None while
-    it runs; ``recording`` is the .rrd of a rerun_recorder run, ``bag`` its bag (absolute;
-    ``recorder.bag_path``)."""
-
-    name: str
-    attempt: int
-    pid: int
-    started: float
-    params: dict
-    recording: str | None = None
-    bag: str | None = None                 # the rosbag2 bag of a rerun_recorder run
-    returncode: int | None = None
-    ended: float | None = None
-    output_closed_at: float | None = None   # monotonic s: its output closed (it had exited)
-    run_ended: str | None = None            # its line saying it ended with the run
-    clock_started_at: float | None = None   # monotonic s: the clock owner's sim clock started
-
 
 @dataclass
 class _Node:

@@ -23,18 +23,18 @@ from bellshadow_ros.core.config.schema import Launch
 from bellshadow_ros.core.earth.time import utc_to_unix_ns
 from bellshadow_ros.core.fields import choices_of
 from bellshadow_ros.core.graph.ephemeris import EphemerisModel
-from bellshadow_ros.launcher import (
+from bellshadow_ros.core.graph.supervision import (
+    RESTART_POLICIES,
     Backoff,
     NodeRun,
     decide,
-    discovery_range,
-    node_env,
     recording_path,
-    recordings_report,
     restart_policies,
     resume_config,
 )
-from bellshadow_ros.viz.sinks import bag_problem, rerun_cli, rrd_has_footer
+from bellshadow_ros.launcher import discovery_range, node_env
+from bellshadow_ros.viz.recordings import bag_problem, recordings_report, rrd_has_footer
+from bellshadow_ros.viz.sinks import rerun_cli
 
 START = "2026-06-21T00:05:00Z"
 STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
@@ -123,9 +123,9 @@ def test_policies_from_the_config_and_the_command_line(tmp_path):
 
 def test_the_schema_knows_every_node_and_policy():
     assert set(Launch.RestartOverrides.model_fields) == set(launcher.NODES)
-    assert choices_of(Launch.model_fields["restart"].annotation) == launcher.RESTART_POLICIES
+    assert choices_of(Launch.model_fields["restart"].annotation) == RESTART_POLICIES
     for f in Launch.RestartOverrides.model_fields.values():
-        assert choices_of(f.annotation) == launcher.RESTART_POLICIES
+        assert choices_of(f.annotation) == RESTART_POLICIES
 
 
 class _Done(threading.Thread):

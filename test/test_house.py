@@ -24,7 +24,6 @@ MAX_LINES = 450
 LONG_FILES = {
     "core/physics/clicks.py": 692,
     "core/physics/coincidence.py": 549,
-    "launcher.py": 654,
     "nodes/link_emulator_node.py": 571,
     "nodes/rerun_recorder_node.py": 644,
     "nodes/common/windows.py": 459,

@@ -444,7 +444,8 @@ def test_a_recording_in_parts_closes_each_part_and_reads_back_as_one(tmp_path, m
 
     from bellshadow_ros.viz import SceneRecorder
     from bellshadow_ros.viz.blueprint import default_blueprint
-    from bellshadow_ros.viz.sinks import open_sinks, rrd_has_footer, rrd_parts
+    from bellshadow_ros.viz.recordings import rrd_has_footer, rrd_parts
+    from bellshadow_ros.viz.sinks import open_sinks
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     path = tmp_path / "rec.rrd"

@@ -4,14 +4,13 @@
 ``serve`` where there is none. Serving binds the gRPC server (in this process) and the web
 viewer (a ``rerun --web-viewer`` child, which only hosts HTML/JS/Wasm) to 127.0.0.1 only; the
 child dies with this process (PR_SET_PDEATHSIG) and is stopped by :meth:`Sinks.close`. A
-spawned native viewer also listens on 127.0.0.1 only, and outlives the node.
+spawned native viewer also listens on 127.0.0.1 only, and outlives the node. What the files
+left hold (footer, parts) and where there is a display are :mod:`viz.recordings`'.
 """
 
 from __future__ import annotations
 
-import glob
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -23,6 +22,7 @@ import rerun as rr
 import rerun_bindings
 
 from ..core.procs import die_with_parent
+from .recordings import has_display, part_path, rrd_has_footer
 
 LOOPBACK = "127.0.0.1"
 #: How often the .rrd's own stream (save + serve) cuts its chunks, s. The file sink keeps an
@@ -30,15 +30,6 @@ LOOPBACK = "127.0.0.1"
 #: nobody watches the file live (viewers watch the server's stream, cut at Rerun's 0.2 s).
 FILE_FLUSH_TICK_S = 2.0
 from ..core.config import RECORDER_MODES as MODES  # noqa: E402 - declared in the schema
-
-#: What Rerun writes last in an .rrd when it closes it (a recording cut short has none).
-RRD_FOOTER = b"RRF2FOOT"
-
-
-def has_display(environ=None) -> bool:
-    """True where a native viewer can open: ``$DISPLAY`` or ``$WAYLAND_DISPLAY`` set."""
-    env = os.environ if environ is None else environ
-    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
 
 
 def resolve_mode(mode: str, environ=None) -> list[str]:
@@ -48,59 +39,6 @@ def resolve_mode(mode: str, environ=None) -> list[str]:
     if mode == "auto":
         return ["spawn"] if has_display(environ) else ["save", "serve"]
     return [mode]
-
-
-# ---------------------------------------------------------------------- the files left
-
-def rrd_has_footer(path: str) -> bool:
-    """True when the .rrd ends with Rerun's footer (written when the recorder closes it; a
-    recorder killed before that leaves none)."""
-    with open(path, "rb") as f:
-        f.seek(max(0, os.path.getsize(path) - 64))
-        return RRD_FOOTER in f.read()
-
-
-def rrd_parts(path: str) -> list:
-    """``[(file, is_last)]``: a recording's .rrd and its later parts (:func:`part_path`:
-    ``<stem>.part2.rrd``..., written when ``recorder.rrd_part_s`` passed), in order."""
-    stem, ext = os.path.splitext(path)
-    found = []
-    for p in glob.glob(glob.escape(stem) + ".part*" + ext):
-        m = re.fullmatch(r"\.part(\d+)", p[len(stem):len(p) - len(ext)])
-        if m:
-            found.append((int(m.group(1)), p))
-    files = [path] + [p for _, p in sorted(found)]
-    return [(f, i == len(files) - 1) for i, f in enumerate(files)]
-
-
-def bag_problem(path: str) -> str | None:
-    """Why the rosbag2 bag at ``path`` is not a finished one (read with `rosbags`, as its
-    readers read it), or None when it is: a directory with ``metadata.yaml`` (written when the
-    recorder closes the bag) whose MCAP files end with their summary and footer."""
-    if not os.path.isdir(path):
-        return "no bag (the directory does not exist)"
-    if not os.path.isfile(os.path.join(path, "metadata.yaml")):
-        return "no metadata.yaml: the bag was never closed"
-    from rosbags.rosbag2 import Reader
-    try:
-        reader = Reader(path)
-        reader.open()
-        reader.close()
-    except Exception as e:  # noqa: BLE001 - rosbags' ReaderError, a bad YAML, an OSError ...
-        return f"unreadable: {type(e).__name__}: {e}"
-    return None
-
-
-def view_hint(viewer: str, paths: list) -> str:
-    """How to open recordings: the native viewer where there is a display, else the web
-    viewer served on loopback, and the ssh tunnel that reaches it from another machine."""
-    files = " ".join(paths)
-    if has_display():
-        return f"Open {'it' if len(paths) == 1 else 'them'} with: {viewer} {files}"
-    return (f"No display here: serve {'it' if len(paths) == 1 else 'them'} with\n"
-            f"    {viewer} --serve-web --bind 127.0.0.1 {files}\n"
-            "and open http://127.0.0.1:9090 in a browser on this machine, or from another "
-            "one through\n    ssh -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 THIS_HOST")
 
 
 def rerun_cli() -> str:
@@ -183,12 +121,6 @@ def optimize_rrd(path: str, timeout_s: float = 300.0) -> tuple[int, int]:
         if os.path.exists(tmp):
             os.remove(tmp)
     return before, os.path.getsize(path)
-
-
-def part_path(rrd_path: str, part: int) -> str:
-    """``out/x.rrd`` -> ``out/x.part2.rrd`` for part 2 (part 1 is ``rrd_path`` itself)."""
-    stem, ext = os.path.splitext(rrd_path)
-    return rrd_path if part <= 1 else f"{stem}.part{part}{ext or '.rrd'}"
 
 
 @dataclass
