@@ -19,10 +19,12 @@ def feed(asm, windows, key=KEY):
 
 
 def test_assembly_gives_a_test_per_block_of_n_runs():
-    asm = LinkTestAssembly(n_runs=3)
+    from bellshadow_ros.core.graph.schedule import WindowSchedule
+    asm = LinkTestAssembly(n_runs=3, schedule=WindowSchedule(0, 1_000_000, 3, 10))
     out = feed(asm, [(0, 0), (1, 1), (2, 2), (10, 3), (11, 4), (12, 5)])
     assert [o.ready for o in out] == [None, None, (0, 1, 2), None, None, (10, 11, 12)]
-    assert asm.windows_lost == 0
+    assert asm.windows_lost == 0 and asm.windows_unused == 0
+    assert not any(o.unpublished for o in out)     # the windows between periods are inactive
 
 
 def test_assembly_stride_publishes_a_rolling_test():
@@ -33,9 +35,11 @@ def test_assembly_stride_publishes_a_rolling_test():
 
 def test_assembly_sequence_gap_counts_lost_windows_and_restarts_the_test():
     asm = LinkTestAssembly(n_runs=3)
-    out = feed(asm, [(0, 0), (1, 1), (5, 5), (6, 6), (7, 7)])
+    out = feed(asm, [(0, 0), (1, 1), (5, 5), (6, 6), (7, 7), (8, 8)])
     assert out[2].lost == 3 and asm.windows_lost == 3
-    assert out[-1].ready == (5, 6, 7)        # the test never spans the gap
+    assert out[2].unused == 2                # windows 0 and 1: their test 0-2 is not made
+    assert [o.ready for o in out] == [None] * 5 + [(6, 7, 8)]   # on the grid, after the gap
+    assert out[-1].unused == 1 and asm.windows_unused == 3     # window 5 (of test 3-5)
 
 
 def test_windows_published_before_the_first_one_seen_are_counted_as_lost():
@@ -60,15 +64,18 @@ def test_assembly_refuses_windows_from_the_past_and_sees_restarts():
     feed(asm, [(15, 10), (16, 11)])
     assert "window from the past" in asm.add(16, 12, KEY, 16).refused
     r = asm.add(17, 0, KEY, 17)              # a later window, a smaller sequence: restarted
-    assert r.restarted and not r.lost and r.ready is None
-    assert asm.add(18, 1, KEY, 18).ready == (17, 18)
+    assert r.restarted and not r.lost and r.ready is None and r.unused == 2
+    assert asm.add(18, 1, KEY, 18).ready is None       # test 16-17 was cut by the restart
+    assert asm.add(19, 2, KEY, 19).ready == (18, 19)
 
 
 def test_assembly_settings_change_starts_a_new_test():
     asm = LinkTestAssembly(n_runs=2)
     feed(asm, [(0, 0)])
-    assert asm.add(1, 1, ("other",), 1).ready is None
-    assert asm.add(2, 2, ("other",), 2).ready == (1, 2)
+    r = asm.add(1, 1, ("other",), 1)
+    assert r.ready is None and r.unused == 1
+    assert asm.add(2, 2, ("other",), 2).ready is None
+    assert asm.add(3, 3, ("other",), 3).ready == (2, 3)
 
 
 def test_pairing_pairs_both_ends_of_a_window():
@@ -236,11 +243,12 @@ def test_the_start_gate_waits_for_the_nodes_and_matched_readers_then_its_limit()
 @pytest.mark.parametrize("model", ["physical", "paper"])
 def test_count_windows_draws_exactly_what_count_window_draws(model):
     from bellshadow_ros.core.graph.link_state import WindowLink
+    from bellshadow_ros.core.graph.schedule import WindowSchedule
     from bellshadow_ros.core.graph.window import PhysicsParams, count_window, count_windows
     from bellshadow_ros.core.physics.bell import Settings
     from bellshadow_ros.core.physics.rates import LinkBudget, SwapBudget
     settings = Settings(angles_a_deg=(0.0, 45.0), angles_b_deg=(22.5, -22.5, 67.5))
-    p = PhysicsParams(1e-3, 1e7, 1e-9, model)
+    p = PhysicsParams(WindowSchedule(0, 1_000_000, n_runs=30), 1e7, 1e-9, model)
     etas = [0.0, 1e-9, 3.3e-3, 0.5, 1.0, 0.123456789]
     wls = [WindowLink(LinkBudget(0.6, e, 200.0, 1e4 + 17 * i), 0.0, 0.0, 0.0, 0.0)
            for i, e in enumerate(etas)]

@@ -1,9 +1,11 @@
 """bell_test: turns each link's coincidence tables into CHSH Bell tests.
 
-Tests are assembled per link by :class:`core.graph.assembly.LinkTestAssembly` (n_runs
-consecutive windows; a sequence gap is reported as lost windows and a test never spans it),
-published every ``bell.publish_stride_runs`` runs (0: every n_runs runs, one test per block of
-n_runs windows); statistics and verdicts come from :func:`core.physics.bell.bell_test`.
+Tests are assembled per link by :class:`core.graph.assembly.LinkTestAssembly` on the
+schedule's grid of window indices (a test period's n_runs active windows; continuous: test j
+holds windows j * stride to j * stride + n_runs - 1, ``bell.publish_stride_runs``, 0: n_runs), so
+the same seed gives the same tests however late the windows arrive; a sequence gap is reported
+as lost windows, a test never spans it, and the windows of a test not made are counted
+(``windows_in_no_test``); statistics and verdicts come from :func:`core.physics.bell.bell_test`.
 
 Subscribes
   constellation/ephemeris,          to know the links (core.graph.plan.plan_links, the
@@ -182,20 +184,24 @@ class BellTestNode(Node):
             self.stats.add("sequence_restarts")
             self.get_logger().warning(
                 f"{lid}: sequence restarted at window {m.window_index} (sequence "
-                f"{m.sequence}): its publisher restarted; the current test restarts")
+                f"{m.sequence}): its publisher restarted; the tests it cut are not made")
+        if added.unused:
+            self.stats.add("windows_in_no_test", added.unused)
+        if added.unpublished:
+            self.stats.add("windows_not_published", added.unpublished)
         if added.before_start:
             self.stats.add("windows_lost", added.lost)
             self.stats.add("windows_before_start", added.before_start)
             self.get_logger().warning(
                 f"{lid}: {added.before_start} window(s) were published before the first this "
                 f"node heard (sequence {m.sequence}): it restarted or started late; counted as "
-                "lost")
+                "lost; its tests begin at the next test of the schedule")
         elif added.lost:
             self.stats.add("windows_lost", added.lost)
             self.stats.add("gaps")
             self.get_logger().warning(
                 f"{lid}: {added.lost} window(s) lost before sequence {m.sequence}; "
-                "the current test restarts")
+                "the tests that hold them are not made")
         self.stats.add("windows_received")
         self.last_end_ns = m.window_end_ns
         if added.ready:
