@@ -1,11 +1,14 @@
 """The house rules of docs/architecture.md, executable: ``core/`` imports without ROS, no core
 module names ROS, Rerun, the messages or the rooms above it, no import circles anywhere in
-``bellshadow_ros/``, and no file grows past 450 lines (today's longer files capped where they are).
+``bellshadow_ros/``, every import between rooms one the doc's table allows, and no file grows past
+450 lines (today's longer files capped where they are).
 """
 
 import ast
+import fnmatch
 import importlib.metadata
 import os
+import re
 import subprocess
 import sys
 
@@ -241,3 +244,70 @@ def test_no_file_over_450_lines_but_the_shrinking_list():
     assert not over and not grown, "\n".join(over + grown)
     for rel in LONG_FILES:
         assert os.path.exists(os.path.join(PACKAGE, rel)), f"{rel} is gone: take it off the list"
+
+
+def _rooms_table():
+    """The rooms table of docs/architecture.md: ``[(members, names it may import)]``, bottom
+    up. Column 1's backticked paths are the room (relative to bellshadow_ros/; a trailing / is
+    a folder, ``*`` a wildcard); column 3's backticked names are the rooms it may import
+    (``earth`` is ``core/earth/``; a name is its whole row; "everything above": every row
+    before it)."""
+    with open(os.path.join(REPO, "docs", "architecture.md"), encoding="utf-8") as f:
+        text = f.read()
+    section = text.split("## The rooms", 1)[1].split("\n## ", 1)[0]
+    rows = []
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) != 3 or cells[0] in ("room", "---") or set(cells[0]) <= {"-"}:
+            continue
+        members = re.findall(r"`([^`]+)`", cells[0])
+        names = re.findall(r"`([^`]+)`", cells[2])
+        names = [f"core/{n}/" if n in ("earth", "physics", "config", "graph", "shadow")
+                 else n for n in names]
+        rows.append((members, names, "everything above" in cells[2]))
+    return rows
+
+
+def _matches(rel, pattern):
+    if pattern.endswith("/"):
+        return rel.startswith(pattern)
+    return fnmatch.fnmatch(rel, pattern) or rel.startswith(pattern.rstrip("/") + "/")
+
+
+def test_the_architecture_table_is_the_imports():
+    """Every import between two rooms of docs/architecture.md's table runs down the table to a
+    room its row names (or the first row, which every room may import); every module with an
+    import of the package is in a room; no node module imports another."""
+    rows = _rooms_table()
+    assert len(rows) >= 10 and rows[0][0][0] == "core/units.py", rows
+    rel_of = {_module_name(p): os.path.relpath(p, PACKAGE).replace(os.sep, "/")
+              for p in _sources(PACKAGE)}
+
+    def row_of(module):
+        rel = rel_of[module]
+        found = [i for i, (members, _, _) in enumerate(rows)
+                 if any(_matches(rel, m) for m in members)]
+        return found[0] if found else None
+
+    graph = _module_graph()
+    wrong = []
+    for module, targets in sorted(graph.items()):
+        here = row_of(module)
+        if here is None:
+            if targets:
+                wrong.append(f"{rel_of[module]} is in no room of the table but imports "
+                             f"{sorted(targets)}")
+            continue
+        _, names, everything = rows[here]
+        for target in sorted(targets):
+            there = row_of(target)
+            if there is None or there == here:
+                if there == here and _matches(rel_of[module], "nodes/*_node.py") \
+                        and _matches(rel_of[target], "nodes/*_node.py"):
+                    wrong.append(f"{rel_of[module]} imports another node, {rel_of[target]}")
+                continue
+            named = any(_matches(m, n) for m in rows[there][0] for n in names)
+            if there > here or not (there == 0 or everything or named):
+                wrong.append(f"{rel_of[module]} ({rows[here][0][0]}) imports {rel_of[target]} "
+                             f"({rows[there][0][0]}): not what the table says it may")
+    assert not wrong, "\n".join(wrong)
