@@ -17,6 +17,7 @@ from bellshadow_ros.core.earth.time import timescale
 from bellshadow_ros.core.physics import (
     bell,
     channel,
+    click_draws,
     clicks,
     coincidence,
     noise,
@@ -539,6 +540,6 @@ def test_batched_windows_equal_window_by_window(settings, monkeypatch):
     # a first draw of 16 gaps only: most windows draw on, in both paths alike
     import math
     import types
-    monkeypatch.setattr(clicks, "math", types.SimpleNamespace(
+    monkeypatch.setattr(click_draws, "math", types.SimpleNamespace(
         sqrt=lambda x: -x / 6.0, log1p=math.log1p, isfinite=math.isfinite))
     check(1e7, 1e-9)

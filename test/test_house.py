@@ -25,11 +25,7 @@ MAX_LINES = 450
 # Files over MAX_LINES today, each capped at its line count of the day it was listed: the list
 # only shrinks (a listed file may not grow; split it and take it off the list).
 LONG_FILES = {
-    "core/physics/clicks.py": 692,
     "core/physics/coincidence.py": 549,
-    "nodes/link_emulator_node.py": 571,
-    "nodes/rerun_recorder_node.py": 644,
-    "nodes/common/windows.py": 459,
 }
 
 
