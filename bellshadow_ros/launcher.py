@@ -391,8 +391,7 @@ def launch(config_path: str, nodes: list[str] | None = None, out=None,
                              f"(known: {', '.join(NODES)})")
     policies = restart_policies(cfg, names, restart)
     namespace = check_namespace(namespace)
-    share = Shard.parse(shard if shard is not None else cfg["shard"],
-                        "--shard" if shard is not None else f"{cfg['_path']}: shard")
+    share = cfg["shard"] if shard is None else Shard.parse(shard, "--shard")
     sup = _Supervisor(config_path, cfg, names, out, extra_params, policies, runs, backoff,
                       namespace, share)
     sharded = [n for n in names if n in SHARDED_NODES]

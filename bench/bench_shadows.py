@@ -66,7 +66,7 @@ def one(case, step, kind, engine, workers):
     ts = timescale()
     rng = np.random.default_rng(20261212)
     # (engine left out for the Monte Carlo: the script also times revisions before engines)
-    params = ShadowParams(workers=workers, **({} if engine == "monte_carlo" else
+    params = ShadowParams(key_settings=False, workers=workers, **({} if engine == "monte_carlo" else
                                               {"engine": engine}))
     grid = make_grid(step, kind)
     st = c.at(ts.utc(2026, 6, 21, 0, 0, 0.0))

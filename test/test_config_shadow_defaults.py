@@ -48,11 +48,22 @@ def test_ground_end_defaults_are_the_station_defaults():
 
 
 def test_default_params_are_those_of_a_config_that_sets_nothing(tmp_path):
-    """ShadowParams() and ShadowParams.from_config of a file with no key of its sections agree
-    on everything but the Bell settings (None: CHSH; the config's bell.key_settings: true)."""
+    """ShadowParams() is ShadowParams.from_config of a file with no key of its sections, the
+    Bell settings included (bell.key_settings: true, CHSH and key settings)."""
     path = tmp_path / "c.yaml"
     path.write_text("constellation: {synthetic: [{kind: polar_ring}]}\n")
     cfg = load_config(str(path))
-    from_cfg = ShadowParams.from_config(cfg)
-    assert from_cfg.settings == Settings.qkd() and ShadowParams().settings is None
-    assert dataclasses.replace(from_cfg, settings=None) == ShadowParams()
+    assert ShadowParams.from_config(cfg) == ShadowParams()
+    assert ShadowParams().bell_settings == Settings.qkd()
+
+
+def test_key_settings_choose_the_bell_settings(tmp_path):
+    """bell.key_settings false: CHSH settings only, from a config and as a field alike; given
+    settings replace the choice."""
+    path = tmp_path / "c.yaml"
+    path.write_text("constellation: {synthetic: [{kind: polar_ring}]}\n"
+                    "bell: {key_settings: false}\n")
+    p = ShadowParams.from_config(load_config(str(path)))
+    assert p == ShadowParams(key_settings=False) and p.bell_settings == Settings.chsh()
+    odd = Settings.chsh(angles_b_deg=(-20.0, 20.0))
+    assert ShadowParams(settings=odd).bell_settings == odd

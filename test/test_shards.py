@@ -99,7 +99,7 @@ def test_the_shards_partition_the_satellites_and_their_links(tmp_path):
     for n in (1, 2, 3, 7):
         shares, plans = [], []
         for k in range(1, n + 1):
-            share = share_of(dict(cfg, shard=f"{k}/{n}"))
+            share = share_of(dict(cfg, shard=Shard(k, n)))
             shares.append(set(sats) if share is None else share)
             p = LinkPlanner(cfg["link_emulator"], share=share)
             p.set_satellites(sats)
@@ -112,7 +112,7 @@ def test_the_shards_partition_the_satellites_and_their_links(tmp_path):
         assert sum(len(p) for p in plans) == len(whole.plan)
         assert max(len(s) for s in shares) - min(len(s) for s in shares) <= 1   # balanced
     # a satellite_ids share narrowed to the shard
-    assert share_of(dict(cfg, shard="1/2"), ["ring_00", "ring_01"]) == {"ring_00"}
+    assert share_of(dict(cfg, shard=Shard(1, 2)), ["ring_00", "ring_01"]) == {"ring_00"}
 
 
 def test_a_shard_of_the_satellites_draws_their_shadows_exactly(tmp_path):

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-from dataclasses import dataclass
 
 _TEXT = re.compile(r"^\s*(\d{1,4})\s*/\s*(\d{1,4})\s*$")
 _SUFFIX = re.compile(r"_shard(\d{1,4})of(\d{1,4})$")
@@ -29,16 +28,40 @@ def stable_hash(text: str) -> int:
     return int.from_bytes(hashlib.blake2b(text.encode("utf-8"), digest_size=8).digest(), "little")
 
 
-@dataclass(frozen=True)
 class Shard:
-    """Shard ``index`` of ``count`` (1-based)."""
+    """Shard ``index`` of ``count`` (1-based); immutable, equal and hashed by value.
 
-    index: int = 1
-    count: int = 1
+    A plain class, not a dataclass: the config keeps it as the typed value of its ``shard``
+    key (pydantic would dump a dataclass to a dict)."""
+
+    __slots__ = ("index", "count")
+
+    def __init__(self, index: int = 1, count: int = 1):
+        object.__setattr__(self, "index", int(index))
+        object.__setattr__(self, "count", int(count))
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"Shard is immutable (tried to set {name})")
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Shard) and (self.index, self.count) == (other.index,
+                                                                          other.count)
+
+    def __hash__(self) -> int:
+        return hash((self.index, self.count))
+
+    def __repr__(self) -> str:
+        return f"Shard(index={self.index}, count={self.count})"
+
+    def __reduce__(self):
+        return (Shard, (self.index, self.count))
 
     @classmethod
     def parse(cls, text, key: str = "shard") -> "Shard":
-        """``"k/N"`` -> ``Shard(k, N)``; ``ValueError`` naming ``key`` for anything else."""
+        """``"k/N"`` -> ``Shard(k, N)`` (a Shard as it is); ``ValueError`` naming ``key`` for
+        anything else."""
+        if isinstance(text, Shard):
+            return text
         m = _TEXT.match(str(text)) if isinstance(text, str) else None
         if m is None:
             raise ValueError(f"{key}: {str(text)[:40]!r} is not k/N (for example 1/2)")

@@ -62,7 +62,7 @@ from ..core.graph.link_state import GeometryHistory, SunBackgrounds, window_budg
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
 from ..core.graph.window import PhysicsParams, click_window, count_windows
 from ..core.physics.channel import hardware_from_config
-from ..core.shard import Shard, is_shard_of
+from ..core.shard import is_shard_of
 from . import common
 from .common.convert import (
     configured_inputs,
@@ -155,7 +155,7 @@ class LinkEmulatorNode(Node):
         # keep-all on the reader side: a busy step must not make the reader drop samples
         # both from the ephemeris only (common.sources)
         self.sources = Sources(self, cfg["sources"])
-        self.geometry_topic = topic_link_geometry(Shard.parse(cfg["shard"]))
+        self.geometry_topic = topic_link_geometry(cfg["shard"])
         # raw: the bytes are read with numpy (geometry_cdr), not one Python object per link
         self.geometry = GeometryDecoder()
         self.sources.subscribe(LinkGeometryArray, self.geometry_topic, "ephemeris",

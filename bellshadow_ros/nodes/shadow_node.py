@@ -41,7 +41,6 @@ from ..core.earth.stations import StationError, StationRegistry, station_from_di
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import future_problem
 from ..core.physics.scenarios import CONSTELLATION, REFERENCED, SHADOW_SCENARIOS, SUBSATELLITE
-from ..core.shard import Shard
 from . import common
 from .common.convert import station_from_msg, time_ns
 from .common.diagnostics import (
@@ -81,7 +80,7 @@ class ShadowNode(Node):
         self.known_satellites = set(self.model.constellation.ids)
         # this node's shard (core/shard.py): its satellites' shadows; the constellation's
         # shadow and the compute service on shard 1
-        self.shard = Shard.parse(cfg["shard"], f"{path}: shard")
+        self.shard = cfg["shard"]
         self.owned = set(self.shard.satellites(self.model.constellation.ids))
         self.registry = StationRegistry(station_from_dict(d) for d in cfg["ground_stations"])
         self.latest = None          # (unix_ns, ids, pos, vel) of the newest ephemeris

@@ -34,7 +34,7 @@ MODELS = ("paper", "physical")
 
 
 def params(accidental_model: str, cell_noise_hz: float) -> ShadowParams:
-    return ShadowParams(t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
+    return ShadowParams(key_settings=False, t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
                         accidental_model=accidental_model).with_(
         background_rate_hz=cell_noise_hz, dark_count_rate_hz=0.0)
 

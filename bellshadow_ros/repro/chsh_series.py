@@ -48,7 +48,7 @@ def station() -> GroundStation:
 def params(model: str) -> ShadowParams:
     # skip_below_probability 0: every test is drawn, also the hopeless ones at the pass
     # edges, so the figure shows their S (the verdict does not change: they fail).
-    return ShadowParams(t_acq_s=T_ACQ_S, n_runs=N_RUNS, n_sigma=1.0,
+    return ShadowParams(key_settings=False, t_acq_s=T_ACQ_S, n_runs=N_RUNS, n_sigma=1.0,
                         sat_dark_count_rate_hz=SAT_DARK_HZ, accidental_model=model,
                         skip_below_probability=0.0)
 

@@ -41,7 +41,8 @@ WORLD = (-180, 180, -90, 90)
 
 def single_params(reading: str, accidental_model: str = "physical") -> ShadowParams:
     """Single downlinks joined by swaps: 1 ms, 10 kHz background, 100 Hz dark counts."""
-    return ShadowParams(t_acq_s=1e-3, n_runs=30, n_sigma=1.0, swap_probability=P_SW,
+    return ShadowParams(key_settings=False, t_acq_s=1e-3, n_runs=30, n_sigma=1.0,
+                        swap_probability=P_SW,
                         sat_dark_count_rate_hz=100.0, accidental_model=accidental_model,
                         constellation_reading=reading, space_links=True).with_(
         background_rate_hz=1e4, dark_count_rate_hz=100.0)
@@ -49,7 +50,7 @@ def single_params(reading: str, accidental_model: str = "physical") -> ShadowPar
 
 def dd_params(accidental_model: str = "physical") -> ShadowParams:
     """Double downlinks: 10 ms memories, 10 kHz background (100 Hz dark counts)."""
-    return ShadowParams(t_acq_s=1e-2, n_runs=30, n_sigma=1.0,
+    return ShadowParams(key_settings=False, t_acq_s=1e-2, n_runs=30, n_sigma=1.0,
                         accidental_model=accidental_model).with_(background_rate_hz=1e4,
                                                                  dark_count_rate_hz=100.0)
 

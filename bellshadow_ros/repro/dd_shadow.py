@@ -41,7 +41,7 @@ EARTH_R_M = 6371.0e3
 def params(accidental_model: str = "paper") -> ShadowParams:
     """The setting of this figure (the paper gives no t_acq for it: we take the 10 ms and
     1 kHz of its double-downlink network figure, fig:q_net_compare)."""
-    return ShadowParams(t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
+    return ShadowParams(key_settings=False, t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
                         accidental_model=accidental_model).with_(
         background_rate_hz=BACKGROUND_HZ, dark_count_rate_hz=DARK_HZ)
 

@@ -43,7 +43,7 @@ SNAP_COLORS = ("tab:blue", "tab:green", "tab:red")
 
 
 def params(model: str) -> ShadowParams:
-    return ShadowParams(t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
+    return ShadowParams(key_settings=False, t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
                         accidental_model=model).with_(background_rate_hz=BACKGROUND_HZ)
 
 

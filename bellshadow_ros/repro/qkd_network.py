@@ -31,7 +31,8 @@ PEAK_MIN_PASS_S = 10.0
 
 
 def params(model: str) -> ShadowParams:
-    return ShadowParams(t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0, accidental_model=model,
+    return ShadowParams(key_settings=False, t_acq_s=T_ACQ_S, n_runs=30, n_sigma=1.0,
+                        accidental_model=model,
                         skip_below_probability=0.0)
 
 

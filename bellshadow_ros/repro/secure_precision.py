@@ -45,7 +45,7 @@ def params(n_min: float, t_acq_s: float = T_ACQ_S, accidental_model: str = "pape
     """The figure's setting: 1 ns target, 1e7 pairs/s, ground 1 kHz background and 100 Hz
     dark counts (defaults; the uplink's ground end is local, so only its dark counts
     matter), satellite 100 Hz dark counts and no background."""
-    return ShadowParams(t_acq_s=t_acq_s, qcs_n_min=n_min, qcs_target_s=TARGET_S,
+    return ShadowParams(key_settings=False, t_acq_s=t_acq_s, qcs_n_min=n_min, qcs_target_s=TARGET_S,
                         accidental_model=accidental_model)
 
 

@@ -30,7 +30,8 @@ LATITUDES_DEG = (-40.0, 0.0, 40.0)
 
 def params(accidental_model: str = "paper") -> ShadowParams:
     """The paper's setting of this figure."""
-    return ShadowParams(t_acq_s=1e-3, n_runs=30, n_sigma=1.0, sat_dark_count_rate_hz=1e3,
+    return ShadowParams(key_settings=False, t_acq_s=1e-3, n_runs=30, n_sigma=1.0,
+                        sat_dark_count_rate_hz=1e3,
                         accidental_model=accidental_model).with_(background_rate_hz=1e4)
 
 

@@ -43,7 +43,7 @@ EPOCH = "2026-06-21T00:00:00Z"
 
 
 def params(model: str, **kw) -> ShadowParams:
-    return ShadowParams(accidental_model="paper", background_model=model,
+    return ShadowParams(key_settings=False, accidental_model="paper", background_model=model,
                         day_background_rate_hz=DAY_HZ, **kw).with_(background_rate_hz=NIGHT_HZ)
 
 

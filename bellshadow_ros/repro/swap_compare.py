@@ -36,7 +36,8 @@ S_MAX = 2 * np.sqrt(2)
 
 def params(accidental_model: str = "paper", swap_probability: float = 0.9) -> ShadowParams:
     """The figure's setting: the same noise and t_acq for both scenarios."""
-    return ShadowParams(t_acq_s=1e-2, n_runs=30, n_sigma=1.0, sat_dark_count_rate_hz=100.0,
+    return ShadowParams(key_settings=False, t_acq_s=1e-2, n_runs=30, n_sigma=1.0,
+                        sat_dark_count_rate_hz=100.0,
                         accidental_model=accidental_model,
                         swap_probability=swap_probability).with_(background_rate_hz=1e3,
                                                                  dark_count_rate_hz=100.0)

@@ -39,7 +39,7 @@ BASE = dict(t_acq_s=0.5e-3, background_rate_hz=1e3, n_sigma=1.0)
 def params(accidental_model: str = "paper", **kw) -> ShadowParams:
     """The paper's setting of one panel (``kw``: t_acq_s, background_rate_hz, n_sigma)."""
     v = {**BASE, **kw}
-    return ShadowParams(t_acq_s=v["t_acq_s"], n_runs=30, n_sigma=v["n_sigma"],
+    return ShadowParams(key_settings=False, t_acq_s=v["t_acq_s"], n_runs=30, n_sigma=v["n_sigma"],
                         sat_dark_count_rate_hz=DARK_HZ,
                         accidental_model=accidental_model).with_(
         background_rate_hz=v["background_rate_hz"], dark_count_rate_hz=DARK_HZ)

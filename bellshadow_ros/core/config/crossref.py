@@ -24,9 +24,10 @@ must not exist yet (a bag is written anew). ``bellshadow check``, ``bellshadow l
 the recorder) and the recorder node call it; loading does not (a replay reads that bag with
 the same file, and the other nodes of a run load it after the recorder made its bag).
 
-The rules restate those of the code that relies on them (``graph/schedule.py``
-``WindowSchedule.from_config``, ``graph/plan.py`` ``parse_pairs`` and link ids,
-``earth/grid.py`` ``make_grid``); the satellite ids are the ephemeris model's own.
+The schedule's rule is this module's (:func:`acquisition_ns`, :func:`period_windows`), which
+``graph/schedule.py`` ``WindowSchedule.from_config`` calls; the others restate those of the
+code that relies on them (``graph/plan.py`` ``parse_pairs`` and link ids, ``earth/grid.py``
+``make_grid``); the satellite ids are the ephemeris model's own.
 """
 
 from __future__ import annotations
@@ -156,14 +157,33 @@ def _satellites(cfg: dict, path: str) -> None:
             raise ConfigError(f"{path}: link_emulator.click_links[{i}]: {problem}")
 
 
-def _schedule(cfg: dict, path: str) -> None:
+def acquisition_ns(cfg: dict) -> int:
+    """``bell.t_acq_s`` in whole nanoseconds: the length of every acquisition window, the one
+    home of the quantity (the schedule's, a window's physics' and a config's shadows'
+    ``t_acq_s`` are this over :data:`~..units.NS_PER_S`)."""
+    return int(round(cfg["bell"]["t_acq_s"] * NS_PER_S))
+
+
+def period_windows(cfg: dict) -> int:
+    """Windows per test period (0: continuous acquisition): ``link_emulator.test_period_s`` over
+    the window length; ValueError naming the key when a period holds fewer than
+    ``bell.n_runs`` windows. The rule of ``graph/schedule.py`` ``WindowSchedule.from_config``
+    and of loading alike."""
     bell, period = cfg["bell"], cfg["link_emulator"]["test_period_s"]
-    if period > 0:   # as graph/schedule.py WindowSchedule.from_config
-        t_acq_ns = int(round(bell["t_acq_s"] * NS_PER_S))
-        if int(round(period * NS_PER_S / t_acq_ns)) < bell["n_runs"]:
-            raise ConfigError(f"{path}: link_emulator.test_period_s: {period:g} s is shorter "
-                              f"than bell.n_runs * bell.t_acq_s = "
-                              f"{bell['n_runs'] * bell['t_acq_s']:g} s")
+    if period <= 0:
+        return 0
+    windows = int(round(period * NS_PER_S / acquisition_ns(cfg)))
+    if windows < bell["n_runs"]:
+        raise ValueError(f"link_emulator.test_period_s: {period:g} s is shorter than "
+                         f"bell.n_runs * bell.t_acq_s = {bell['n_runs'] * bell['t_acq_s']:g} s")
+    return windows
+
+
+def _schedule(cfg: dict, path: str) -> None:
+    try:
+        period_windows(cfg)
+    except ValueError as e:
+        raise ConfigError(f"{path}: {e}") from None
 
 
 def _grid(cfg: dict, path: str) -> None:

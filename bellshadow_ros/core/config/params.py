@@ -20,6 +20,7 @@ from typing import get_args, get_origin
 import yaml
 
 from ..fields import choices_of, item_model, unwrap, value_range
+from ..shard import Shard
 from .crossref import check_references
 from .errors import ConfigError, shown_path
 from .load import check_value
@@ -108,6 +109,8 @@ def _spec(dotted: str, field, value, live: bool) -> ParamSpec | None:
     nullable = type(None) in get_args(field.annotation)
     if value is None:
         value = ""
+    elif isinstance(value, Shard):     # a typed value: its text, as the parameter is given
+        value = str(value)
     return ParamSpec(dotted, kind, value, field.description or "", unit.group(1) if unit else "",
                      lo, hi, choices_of(field.annotation), nullable, live)
 

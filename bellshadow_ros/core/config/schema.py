@@ -10,7 +10,14 @@ it (:mod:`.emit`).
 import re
 from typing import Annotated, Optional
 
-from pydantic import AfterValidator, Field, create_model
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    Field,
+    PlainSerializer,
+    SerializationInfo,
+    create_model,
+)
 from pydantic_core import PydanticCustomError
 
 from ..earth.grid import GRID_KINDS
@@ -73,12 +80,20 @@ def _id_prefix(value: str) -> str:
                                   {"reason": str(e).split(": ", 1)[1]}) from None
 
 
-def _shard(value: str) -> str:
+def _shard(value: str) -> Shard:
     try:
-        return str(Shard.parse(value, ""))
+        return Shard.parse(value, "")
     except ValueError as e:
         raise PydanticCustomError("shard", "{reason}",
                                   {"reason": str(e).split(": ", 1)[1]}) from None
+
+
+def _shard_in(value):
+    return str(value) if isinstance(value, Shard) else value
+
+
+def _shard_out(value, info: SerializationInfo):
+    return str(value) if info.mode_is_json() else value
 
 
 #: A memory size as rerun reads it (``re_memory::MemoryLimit``): a number and one of these
@@ -148,8 +163,9 @@ Utc = Annotated[Text, AfterValidator(_utc)]
 SimUtc = Annotated[Text, AfterValidator(_ros_utc)]
 #: A synthetic pattern's satellite id prefix (``earth/orbits.py``: ID_PREFIX_PATTERN).
 IdPrefix = Annotated[Text, AfterValidator(_id_prefix)]
-#: ``k/N``: shard k of N (``core/shard.py``).
-ShardText = Annotated[Text, AfterValidator(_shard)]
+#: ``k/N``: shard k of N, parsed once, at load: a :class:`~..shard.Shard` (its text in JSON).
+ShardSpec = Annotated[Text, AfterValidator(_shard), BeforeValidator(_shard_in),
+                      PlainSerializer(_shard_out)]
 #: A memory size rerun reads (:data:`MEMORY_UNITS`), 1MiB .. 1TiB or 1% .. 100% of the RAM.
 MemorySize = Annotated[Text, AfterValidator(_memory_size)]
 #: Wall seconds per .rrd part: 0 (one file) or :data:`MIN_RRD_PART_S` .. 1e7.
@@ -398,11 +414,11 @@ class Config(Section):
     """A bellshadow project configuration (one YAML file per scenario)."""
 
     seed: Whole(0, 2**63 - 1) = Key(20261212, "seeds every random generator")
-    shard: ShardText = Key("1/1", "this process's share of the satellites, k/N: shard k of N "
+    shard: ShardSpec = Key("1/1", "this process's share of the satellites, k/N: shard k of N "
                                   "owns the satellites at positions k-1, k-1+N, ... of the "
                                   "constellation and their links (link_emulator, coincidence, "
                                   "bell_test and shadow; bellshadow launch --shard)",
-                           examples=["1/2"])
+                           examples=["1/2"], validate_default=True)
     time: Time = _section(Time)
     constellation: Constellation = _section(Constellation)
     hardware: Hardware = _section(Hardware)

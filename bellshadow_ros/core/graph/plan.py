@@ -211,7 +211,7 @@ def share_of(cfg: dict, satellite_ids=None):
     """The satellite ids a node plans: ``satellite_ids`` (None: every satellite) narrowed to
     the config's ``shard`` (:class:`~..shard.Shard`; its share of the constellation in the
     config's order); None when that is every satellite."""
-    shard = Shard.parse(cfg["shard"], f"{cfg.get('_path', 'config')}: shard")
+    shard = cfg["shard"]
     if shard.whole:
         return None if satellite_ids is None else set(satellite_ids)
     owned = owned_satellites(cfg, shard)

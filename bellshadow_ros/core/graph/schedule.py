@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config.crossref import acquisition_ns, period_windows
 from ..earth.time import utc_to_unix_ns
 from ..shard import stable_hash  # noqa: F401 - part of this module's API
 from ..units import NS_PER_S
@@ -22,9 +23,6 @@ from ..units import NS_PER_S
 #: RNG streams of one window: emission (emulator), coincidence search (multi-click outcomes).
 STREAM_EMIT = 0
 STREAM_COINCIDE = 1
-
-
-
 
 
 def window_rng(seed: int, link_id: str, window_index: int, stream: int = STREAM_EMIT):
@@ -51,21 +49,16 @@ class WindowSchedule:
 
     @classmethod
     def from_config(cls, cfg: dict, epoch_ns: int) -> "WindowSchedule":
-        bell, le = cfg["bell"], cfg["link_emulator"]
-        t_acq_ns = int(round(bell["t_acq_s"] * NS_PER_S))
-        period = le["test_period_s"]
-        if period > 0:
-            pw = int(round(period * NS_PER_S / t_acq_ns))
-            if pw < bell["n_runs"]:
-                raise ValueError(f"link_emulator.test_period_s: {period:g} s is shorter than "
-                                 f"bell.n_runs * bell.t_acq_s = "
-                                 f"{bell['n_runs'] * bell['t_acq_s']:g} s")
-        else:
-            pw = 0
-        return cls(int(epoch_ns), t_acq_ns, int(bell["n_runs"]), pw)
+        """The schedule of a loaded config from ``epoch_ns``: windows of ``bell.t_acq_s`` in
+        whole ns (:func:`..config.crossref.acquisition_ns`), test periods by
+        :func:`..config.crossref.period_windows` (ValueError naming the key)."""
+        return cls(int(epoch_ns), acquisition_ns(cfg), int(cfg["bell"]["n_runs"]),
+                   period_windows(cfg))
 
     @property
     def t_acq_s(self) -> float:
+        """The window length, s: the one ``t_acq_s`` of the live graph (a window's physics,
+        :class:`..graph.window.PhysicsParams`, reads it from here)."""
         return self.t_acq_ns / NS_PER_S
 
     def start_ns(self, k: int) -> int:

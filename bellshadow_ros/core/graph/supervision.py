@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 
 from ..earth.time import utc_to_unix_ns
+from ..shard import Shard
 
 #: The node that owns sim time: its exit with 0 (its sim duration reached) ends the graph.
 CLOCK_OWNER = "ephemeris"
@@ -103,7 +104,7 @@ def _without_private(node):
         return {k: _without_private(v) for k, v in node.items() if not str(k).startswith("_")}
     if isinstance(node, list):
         return [_without_private(v) for v in node]
-    return node
+    return str(node) if isinstance(node, Shard) else node   # a typed value: its YAML text
 
 
 def resume_config(cfg: dict, offset_s: int) -> dict:

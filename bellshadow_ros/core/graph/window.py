@@ -19,7 +19,13 @@ from ..physics.coincidence import find_coincidences
 from ..physics.rates import SwapBudget, cell_means, coincidence_rates
 from ..physics.tables import sample_swap_tables
 from .link_state import WindowLink
-from .schedule import STREAM_COINCIDE, STREAM_EMIT, window_rng
+from .schedule import (
+    STREAM_COINCIDE,
+    STREAM_EMIT,
+    WindowSchedule,
+    schedule_from_config,
+    window_rng,
+)
 
 
 # ----------------------------------------------------------------------------- one window
@@ -33,16 +39,25 @@ class CountWindow(NamedTuple):
 
 @dataclass(frozen=True)
 class PhysicsParams:
-    """The ``bell`` / ``hardware`` numbers a window needs."""
-    t_acq_s: float
+    """The ``bell`` / ``hardware`` numbers a window needs; its ``t_acq_s`` is the
+    ``schedule``'s window length (one home: the two cannot disagree)."""
+    schedule: WindowSchedule
     source_rate_hz: float
     coincidence_window_s: float
     accidental_model: str = Bell.model_fields["accidental_model"].default
 
     @classmethod
-    def from_config(cls, cfg: dict) -> "PhysicsParams":
-        return cls(cfg["bell"]["t_acq_s"], cfg["hardware"]["source_rate_hz"],
-                   cfg["bell"]["coincidence_window_s"], cfg["bell"]["accidental_model"])
+    def from_config(cls, cfg: dict, schedule: WindowSchedule | None = None) -> "PhysicsParams":
+        """From a loaded config; ``schedule`` default: the config's
+        (:func:`.schedule.schedule_from_config`)."""
+        return cls(schedule if schedule is not None else schedule_from_config(cfg),
+                   cfg["hardware"]["source_rate_hz"], cfg["bell"]["coincidence_window_s"],
+                   cfg["bell"]["accidental_model"])
+
+    @property
+    def t_acq_s(self) -> float:
+        """The acquisition time of a window, s (the schedule's)."""
+        return self.schedule.t_acq_s
 
 
 def expected_accidentals(singles_a, singles_b, coincidence_window_s, t_acq_s) -> float:

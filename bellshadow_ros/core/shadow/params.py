@@ -6,6 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..config.crossref import acquisition_ns
 from ..config.schema import Config
 from ..physics import channel
 from ..physics.bell import Settings
@@ -21,6 +22,7 @@ from ..physics.scenarios import (  # noqa: F401 - named here too, documented bel
     SWAP_TEST,
     TABULATED,
 )
+from ..units import NS_PER_S
 from .terms import chsh_terms
 
 #: Every configuration key's default (:class:`..config.schema.Config`, the one home of every
@@ -45,6 +47,7 @@ CONFIG_KEYS = {
     "n_sigma": "bell.n_sigma",
     "coincidence_window_s": "bell.coincidence_window_s",
     "accidental_model": "bell.accidental_model",
+    "key_settings": "bell.key_settings",
     **{k: f"shadow.{k}" for k in (
         "swap_probability", "qber_max", "qber_min_key_coincidences", "qcs_n_min",
         "qcs_target_s", "max_elements", "skip_below_probability", "pairs_per_task", "workers",
@@ -119,7 +122,9 @@ class ShadowParams:
     ``detector_efficiency`` are replaced by each ground end's); ``ground``: the grid cells'
     :class:`GroundEnd`; ``sat_background_rate_hz`` / ``sat_dark_count_rate_hz``: noise at the
     satellite's receiving telescope / detectors.
-    ``settings`` None: :meth:`Settings.chsh` (``qber`` always uses :meth:`Settings.qkd`).
+    ``key_settings``: the setting choice, :meth:`Settings.qkd` (CHSH and key settings) or
+    :meth:`Settings.chsh`; ``settings``, when given, replaces it (``qber`` always uses
+    :meth:`Settings.qkd`): :attr:`bell_settings`.
     ``max_elements``: bound on table entries (cells x runs x table size) held at once.
     ``skip_below_probability``: pairs whose chance of passing is provably below it are not sampled
     (:func:`pass_probability_bound`; they fail, with ``sampled`` False and S NaN).
@@ -149,6 +154,7 @@ class ShadowParams:
     n_sigma: float = _default("n_sigma")
     coincidence_window_s: float = _default("coincidence_window_s")
     accidental_model: str = _default("accidental_model")
+    key_settings: bool = _default("key_settings")
     settings: Settings | None = None
     swap_probability: float = _default("swap_probability")
     qber_max: float = _default("qber_max")
@@ -209,7 +215,11 @@ class ShadowParams:
 
     @property
     def bell_settings(self) -> Settings:
-        return Settings.chsh() if self.settings is None else self.settings
+        """The setting choice of the Bell tests: ``settings``, or by ``key_settings``
+        :meth:`Settings.qkd` / :meth:`Settings.chsh`."""
+        if self.settings is not None:
+            return self.settings
+        return Settings.qkd() if self.key_settings else Settings.chsh()
 
     def with_(self, **kw) -> "ShadowParams":
         """A copy with fields replaced; ``background_rate_hz``, ``dark_count_rate_hz``,
@@ -243,15 +253,14 @@ class ShadowParams:
     @classmethod
     def from_config(cls, cfg: dict) -> "ShadowParams":
         """From a loaded project config: ``hardware``, ``station_defaults``, ``bell``,
-        ``links`` and ``shadow`` sections."""
+        ``links`` and ``shadow`` sections; ``t_acq_s`` is the windows' length
+        (:func:`..config.crossref.acquisition_ns`, the live graph's)."""
         sd = cfg["station_defaults"]
         hw = channel.hardware_from_config(cfg)
 
         def value(dotted_key):
             section, key = dotted_key.split(".")
             return cfg[section][key]
-        return cls(
-            hardware=hw, ground=GroundEnd.from_station(sd),
-            settings=Settings.qkd() if cfg["bell"]["key_settings"] else Settings.chsh(),
-            **{name: value(key) for name, key in CONFIG_KEYS.items()})
-
+        values = {name: value(key) for name, key in CONFIG_KEYS.items()}
+        values["t_acq_s"] = acquisition_ns(cfg) / NS_PER_S
+        return cls(hardware=hw, ground=GroundEnd.from_station(sd), **values)
