@@ -63,13 +63,15 @@ def clicks_msg(link_id, end, frame_id, start_ns, end_ns, window_index, sequence,
     return m
 
 
+def _np(values, dtype) -> np.ndarray:
+    """A numpy view of a primitive array field (an empty array for an empty field)."""
+    return np.frombuffer(values, dtype=dtype) if len(values) else np.empty(0, dtype)
+
+
 def clicks_arrays(m: DetectorClicks):
     """``(times_ps int64, setting uint8, outcome int8)`` views of a DetectorClicks message."""
-    return (np.frombuffer(m.time_tags_ps, dtype=np.int64) if len(m.time_tags_ps) else
-            np.empty(0, np.int64),
-            np.frombuffer(m.setting_index, dtype=np.uint8) if len(m.setting_index) else
-            np.empty(0, np.uint8),
-            np.frombuffer(m.outcome, dtype=np.int8) if len(m.outcome) else np.empty(0, np.int8))
+    return (_np(m.time_tags_ps, np.int64), _np(m.setting_index, np.uint8),
+            _np(m.outcome, np.int8))
 
 
 def _check_window(m, link_id, t_acq_ns, epoch_ns):
@@ -95,30 +97,7 @@ def check_clicks(m: DetectorClicks, link_id: str, end: str, n_settings: int, t_a
     why = _check_window(m, link_id, t_acq_ns, epoch_ns)
     if why:
         return why
-    if not (n[0] == n[1] == n[2]):
-        return (f"array lengths differ: time_tags_ps {n[0]}, setting_index {n[1]}, "
-                f"outcome {n[2]}")
-    for name in ("light_time_s", "light_time_rate"):
-        v = getattr(m, name)
-        if not math.isfinite(v):
-            return f"{name} is {v!r}, not a finite number"
-    if m.light_time_s < 0 or abs(m.light_time_rate) >= 1:
-        return "light_time_s must be >= 0 and |light_time_rate| < 1"
-    if len(m.setting_angles_deg) != n_settings:
-        return (f"setting_angles_deg has {len(m.setting_angles_deg)} angles, the link's end "
-                f"{end} has {n_settings}")
-    t, s, o = clicks_arrays(m)
-    if t.size:
-        if t[0] < 0:
-            return f"negative time tag {int(t.min())} ps"
-        if t.size > 1 and (np.diff(t) < 0).any():
-            i = int(np.flatnonzero(np.diff(t) < 0)[0])
-            return f"time_tags_ps not sorted at index {i + 1} ({int(t[i])} > {int(t[i + 1])})"
-        if int(s.max()) >= n_settings:
-            return f"setting_index {int(s.max())} out of range for {n_settings} settings"
-        if not (np.abs(o.astype(np.int16)) == 1).all():
-            return "outcome must be +1 or -1"
-    return ""
+    return _check_clicks(m, n_settings, end, max_clicks, batch=False)
 
 
 def counts_msg(link_id, scenario, source, start_ns, end_ns, window_index, sequence, settings,
@@ -249,11 +228,6 @@ class CountsWindow(NamedTuple):
     accidentals_expected: float
 
 
-def _np(values, dtype) -> np.ndarray:
-    """A numpy view of a primitive array field (an empty array for an empty field)."""
-    return np.frombuffer(values, dtype=dtype) if len(values) else np.empty(0, dtype)
-
-
 def clicks_batch_msg(link_id, end, frame_id, starts_ns, ends_ns, window_indices, sequences,
                      light_times_s, light_time_rates, angles_deg, clicks) -> DetectorClicksBatch:
     """DetectorClicksBatch of consecutive windows; ``clicks``: per window
@@ -326,39 +300,53 @@ def check_clicks_batch(m: DetectorClicksBatch, link_id: str, end: str, n_setting
                                ("light_time_s", "light_time_rate"))
     if why:
         return why
-    n = len(m.window_index)
+    return _check_clicks(m, n_settings, end, max_clicks, batch=True)
+
+
+def _check_clicks(m, n_settings: int, end: str, max_clicks: int, batch: bool) -> str:
+    """The click checks, one implementation for a DetectorClicks (``batch`` False: one window)
+    and a DetectorClicksBatch (its click offsets too): equal array lengths, finite light
+    times, the end's number of angles, time tags >= 0 and sorted within each window, setting
+    indices in range, outcomes +1 or -1."""
     nt = (len(m.time_tags_ps), len(m.setting_index), len(m.outcome))
     if not (nt[0] == nt[1] == nt[2]):
         return (f"array lengths differ: time_tags_ps {nt[0]}, setting_index {nt[1]}, "
                 f"outcome {nt[2]}")
-    if len(m.click_offsets) != n + 1:
-        return f"click_offsets has {len(m.click_offsets)} entries, not n + 1 = {n + 1}"
-    off = _np(m.click_offsets, np.uint32).astype(np.int64)
-    if off[0] != 0:
-        return f"click_offsets[0] is {int(off[0])}, not 0"
-    sizes = np.diff(off)
-    if (sizes < 0).any():
-        i = int(np.flatnonzero(sizes < 0)[0]) + 1
-        return f"click_offsets not monotone at entry {i} ({int(off[i - 1])} > {int(off[i])})"
-    if off[-1] != nt[0]:
-        return f"click_offsets[{n}] is {int(off[-1])}, not len(time_tags_ps) = {nt[0]}"
-    if int(sizes.max()) > max_clicks:
-        i = int(np.argmax(sizes))
-        return (f"click_offsets: {int(sizes[i])} clicks in window entry {i}, more than "
-                f"max_clicks_per_window={max_clicks}")
-    lt, lr = _np(m.light_time_s, np.float64), _np(m.light_time_rate, np.float64)
+    off = np.array([0, nt[0]], np.int64)
+    if batch:
+        n = len(m.window_index)
+        if len(m.click_offsets) != n + 1:
+            return f"click_offsets has {len(m.click_offsets)} entries, not n + 1 = {n + 1}"
+        off = _np(m.click_offsets, np.uint32).astype(np.int64)
+        sizes = np.diff(off)
+        if off[0] != 0:
+            return f"click_offsets[0] is {int(off[0])}, not 0"
+        if (sizes < 0).any():
+            i = int(np.flatnonzero(sizes < 0)[0]) + 1
+            return f"click_offsets not monotone at entry {i} ({int(off[i - 1])} > {int(off[i])})"
+        if off[-1] != nt[0]:
+            return f"click_offsets[{n}] is {int(off[-1])}, not len(time_tags_ps) = {nt[0]}"
+        if int(sizes.max()) > max_clicks:
+            i = int(np.argmax(sizes))
+            return (f"click_offsets: {int(sizes[i])} clicks in window entry {i}, more than "
+                    f"max_clicks_per_window={max_clicks}")
+    lt = _np(m.light_time_s, np.float64) if batch else np.array([m.light_time_s], np.float64)
+    lr = (_np(m.light_time_rate, np.float64) if batch else
+          np.array([m.light_time_rate], np.float64))
     if not (np.isfinite(lt).all() and np.isfinite(lr).all()):
-        return "light_time_s / light_time_rate must be finite numbers"
+        if batch:
+            return "light_time_s / light_time_rate must be finite numbers"
+        name = "light_time_s" if not math.isfinite(m.light_time_s) else "light_time_rate"
+        return f"{name} is {getattr(m, name)!r}, not a finite number"
     if (lt < 0).any() or (np.abs(lr) >= 1).any():
         return "light_time_s must be >= 0 and |light_time_rate| < 1"
     if len(m.setting_angles_deg) != n_settings:
         return (f"setting_angles_deg has {len(m.setting_angles_deg)} angles, the link's end "
                 f"{end} has {n_settings}")
-    t = _np(m.time_tags_ps, np.int64)
+    t, s, o = clicks_arrays(m)
     if t.size:
-        s, o = _np(m.setting_index, np.uint8), _np(m.outcome, np.int8)
-        if int(t.min()) < 0:
-            return f"time_tags_ps: negative time tag {int(t.min())} ps"
+        if int(t.min() if batch else t[0]) < 0:      # one window: sorted, or refused below
+            return f"{'time_tags_ps: ' if batch else ''}negative time tag {int(t.min())} ps"
         back = np.diff(t) < 0
         inner = off[1:-1]                   # a window's first click may precede the last one's
         inner = inner[(inner > 0) & (inner < t.size)]
@@ -366,8 +354,8 @@ def check_clicks_batch(m: DetectorClicksBatch, link_id: str, end: str, n_setting
         if back.any():
             j = int(np.flatnonzero(back)[0]) + 1
             i = int(np.searchsorted(off, j, side="right")) - 1
-            return (f"time_tags_ps not sorted in window entry {i} at click {j} "
-                    f"({int(t[j - 1])} > {int(t[j])})")
+            where = f"in window entry {i} at click {j}" if batch else f"at index {j}"
+            return f"time_tags_ps not sorted {where} ({int(t[j - 1])} > {int(t[j])})"
         if int(s.max()) >= n_settings:
             return f"setting_index {int(s.max())} out of range for {n_settings} settings"
         if not (np.abs(o.astype(np.int16)) == 1).all():
