@@ -14,10 +14,9 @@ Subscribes
   link_emulator/windows_published (bellshadow_msgs/WindowTally: the windows each emulator
   published per topic; one it names and the recorder lacks is subscribed to at once)
 
-The bag is recorded as rosbag2's recorder does it: raw subscriptions (the CDR bytes, never
-deserialised) of a node of its own (``rerun_recorder_bag``), spun in a thread of its own, hand
-the bytes to the bag's writer thread, which logs each message at its header stamp. The Rerun
-side may lag behind; the bag keeps up, and each window an emulator published (its tally) is in
+The bag is recorded as rosbag2's recorder does it (:mod:`.common.bag_nodes`: raw
+subscriptions of a node and thread of their own, each message logged at its header stamp). The
+Rerun side may lag behind; the bag keeps up, and each window an emulator published (its tally) is in
 it or counted as dropped (/diagnostics, the run summary). On SIGINT/SIGTERM the bag is finished
 first (what its subscriptions hold, until every emulator's final tally is in and each window it
 counts heard, or idle, bounded; what is queued, the MCAP footer, metadata.yaml), within a few
@@ -38,19 +37,13 @@ Parameters: every key of the recorder and shadow sections, read-only.
 from __future__ import annotations
 
 import collections
-import re
-import threading
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as Clock_
 
 from bellshadow_msgs.msg import (
@@ -70,45 +63,29 @@ from bellshadow_msgs.msg import (
 from ..core.config import ConfigError, check_recording
 from ..core.earth.stations import station_from_dict
 from ..core.earth.time import utc_to_unix_ns
-from ..core.graph.plan import plan_links
+from ..core.graph.recording import (
+    BAG_CLOSE_S,
+    BAG_SUBSCRIBE_S,
+    PlanFollower,
+    RecorderStats,
+    bag_stop_line,
+    bag_values,
+)
 from ..core.graph.summary import RunSummary, summary_path
 from ..viz import SceneRecorder
 from ..viz.bag import BagLog
 from ..viz.bag import qos as bag_qos
 from ..viz.blueprint import default_blueprint
+from ..viz.camera import look_at_deg
 from ..viz.sinks import open_sinks
 from . import common
+from .common.bag_nodes import BagNodes
 from .common.convert import stations_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
 _BELL_TYPE = "bellshadow_msgs/msg/BellTest"
-#: At stop, the bag's subscriptions are still taken until every emulator's final tally is in
-#: and each window it counts heard, or none has had a message for BAG_IDLE_S (BAG_IDLE_FINAL_S
-#: once the final tallies are in: what is missing is then known to be on its way), at most
-#: BAG_DRAIN_S; then the writer has BAG_CLOSE_S to write what is queued (the rest is counted
-#: as dropped). While an emulator's tally was heard and its final one not yet, idleness does
-#: not end the drain: the emulators stop before the recorder, so a final tally still missing
-#: is in the tally thread's queue (on a loaded machine that thread is late), or its emulator
-#: was killed. Together within the launcher's RECORDER_FINISH_S.
-BAG_IDLE_S = 0.2
-BAG_IDLE_FINAL_S = 0.5
-BAG_DRAIN_S = 5.0
-BAG_CLOSE_S = 2.0
-BAG_TAKE_BURST = 64
-BAG_SUBSCRIBE_S = 0.2
-
-
-#: How the windows published are known, by :attr:`BagLog.tally_state`.
-_TALLY_NOTE = {"final": "every emulator's final tally",
-               "periodic": "an emulator's final tally missing: its last periodic one",
-               "none": "no emulator tally heard: by the sequence numbers heard"}
-
-
-def _type_name(msg_type) -> str:
-    """ROS type name of a message class, e.g. ``bellshadow_msgs/msg/Ephemeris``."""
-    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
 def _offered(qos):
@@ -121,7 +98,6 @@ def _offered(qos):
 
 #: Per-link topics found by the topic scan: (pattern suffix, type, type name). Every one goes to
 #: the bag; BellTest also to Rerun.
-_LINK_ID = re.compile(r"^[A-Za-z0-9_]{1,200}$")
 MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
 _PER_LINK = {"bell": (BellTest, _BELL_TYPE),
              "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
@@ -129,18 +105,6 @@ _PER_LINK = {"bell": (BellTest, _BELL_TYPE),
              "counts_batch": (CoincidenceCountsBatch,
                               "bellshadow_msgs/msg/CoincidenceCountsBatch"),
              "clicks_batch": (DetectorClicksBatch, "bellshadow_msgs/msg/DetectorClicksBatch")}
-
-
-def _look_at(stations) -> tuple:
-    """Latitude and longitude, degrees, the 3D camera starts over: the configured stations'
-    mean direction (None, None without stations)."""
-    if not stations:
-        return None, None
-    lat = np.radians([s["latitude_deg"] for s in stations])
-    lon = np.radians([s["longitude_deg"] for s in stations])
-    v = np.column_stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)])
-    x, y, z = v.mean(axis=0)
-    return float(np.degrees(np.arctan2(z, np.hypot(x, y)))), float(np.degrees(np.arctan2(y, x)))
 
 
 class RerunRecorderNode(Node):
@@ -154,7 +118,7 @@ class RerunRecorderNode(Node):
         mode = rc["mode"]
         check_recording(cfg)     # an existing bag: refused before any file is opened
 
-        look_at = _look_at(cfg["ground_stations"])
+        look_at = look_at_deg(cfg["ground_stations"])
         try:
             self.sinks = self._open_sinks(mode, look_at)
         except OSError as e:
@@ -163,12 +127,11 @@ class RerunRecorderNode(Node):
                                    track_step_s=rc["track_step_s"])
         self.scene.start(look_at if look_at[0] is not None else None)
         self.summary = RunSummary()        # written next to the recording when the node ends
-        self.counts = {"messages": 0, "errors": 0}
-        self.last_error = ""
+        self.stats = RecorderStats()       # messages, errors, lags, busy fraction
         # with a bag, the summary is fed by the bag's thread (everything recorded), else here
         self._summaries = {BellTest: self._summarise_test, BellTestArray: self._summarise_tests,
                            BellShadow: self._summarise_shadow}
-        self.bag = None
+        self.bag = self.bag_nodes = None
         self._start_ns = utc_to_unix_ns(cfg["time"]["start_utc"])
         bag_path = rc["bag_path"]
         if bag_path:
@@ -176,19 +139,15 @@ class RerunRecorderNode(Node):
                 self.bag = BagLog(bag_path, fallback_ns=self._start_ns)
             except (FileExistsError, FileNotFoundError) as e:
                 raise ConfigError(f"{cfg['_path']}: recorder.bag_path: {e}") from None
-            self._start_bag_node()
+            self.bag_nodes = BagNodes(self, self.bag, self.stats.error)
 
         self.newest_ns = 0
-        self._lags_s = []
-        self._busy_s = 0.0
-        self._busy_t0 = time.monotonic()
         self._link_topics: set[str] = set()
         self._pending_topics: dict[str, str] = {}    # per-link topics to subscribe to, kind
         # the links the emulators plan (the same rule, core.graph.plan): their window topics
-        self._plan_sats: list = []
+        self.plan = PlanFollower(cfg["link_emulator"])
         self._configured = {d["id"]: station_from_dict(d) for d in cfg["ground_stations"]}
         self._plan_stations = dict(self._configured)
-        self._plan_key = None
         self._tally_topics = collections.deque()     # topics a tally named, from its thread
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
@@ -211,7 +170,8 @@ class RerunRecorderNode(Node):
             self._record(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                          QoSProfile(depth=common.DIAGNOSTICS))
             self._record(WindowTally, common.TOPIC_WINDOW_TALLY, common.TALLY)
-            self._start_tally_node()
+            self.bag_nodes.tallies(WindowTally, self.resolve_topic_name(
+                common.TOPIC_WINDOW_TALLY), common.TALLY, self._on_tally)
         wall = Clock(clock_type=ClockType.STEADY_TIME)  # timers run without /clock too
         # per-link topics appear with their links: scanned often when a bag records them
         self.create_timer(0.25 if self.bag is not None else 2.0, self._scan_link_topics,
@@ -226,112 +186,13 @@ class RerunRecorderNode(Node):
                                + (f"; rosbag2 bag {self.bag.path}" if self.bag else ""))
         self._started = True
 
-    def _start_bag_node(self) -> None:
-        """The bag's node (no global arguments: the ``__node`` remapping is this node's) and its
-        executor, spun in a thread of its own until :meth:`_stop_bag_node`."""
-        self._bag_node = Node("rerun_recorder_bag", namespace=self.get_namespace(),
-                              use_global_arguments=False, start_parameter_services=False,
-                              enable_rosout=False)
-        self._bag_executor = EventsExecutor()     # no wait set rebuilt per message
-        self._bag_executor.add_node(self._bag_node)
-        self._bag_heard = time.monotonic()
-        self._bag_new = collections.deque()   # subscriptions for the bag's thread to make
-        self._bag_drain_by = None
-        self._bag_thread = threading.Thread(target=self._spin_bag, name="bag-subscriptions",
-                                            daemon=True)
-        self._bag_thread.start()
-
-    def _start_tally_node(self) -> None:
-        """The emulators' tallies on a node, executor and thread of their own: the bag's
-        thread may be many windows behind under load, and the final tallies must not wait
-        behind them (a deep queue: every shard's latched tally is taken)."""
-        self._tally_node = Node("rerun_recorder_tally", namespace=self.get_namespace(),
-                                use_global_arguments=False, start_parameter_services=False,
-                                enable_rosout=False)
-        self._tally_node.create_subscription(
-            WindowTally, self.resolve_topic_name(common.TOPIC_WINDOW_TALLY), self._on_tally,
-            QoSProfile(depth=100, reliability=common.TALLY.reliability,
-                       durability=common.TALLY.durability))
-        self._tally_executor = SingleThreadedExecutor()
-        self._tally_executor.add_node(self._tally_node)
-        self._tally_stop = threading.Event()
-        self._tally_thread = threading.Thread(target=self._spin_tally, name="bag-tallies",
-                                              daemon=True)
-        self._tally_thread.start()
-
-    def _spin_tally(self) -> None:
-        while not self._tally_stop.is_set():
-            try:
-                self._tally_executor.spin_once(timeout_sec=0.05)
-            except Exception as e:  # noqa: BLE001 - the context went away, or one bad message
-                self.counts["errors"] += 1
-                self.last_error = f"tallies: {type(e).__name__}: {e}"
-                if not rclpy.ok():
-                    return
-
-    def _stop_tally_node(self) -> None:
-        if getattr(self, "_tally_thread", None) is None:
-            return
-        self._tally_stop.set()
-        self._tally_thread.join(timeout=1.0)
-        if not self._tally_thread.is_alive():
-            self._end_side_node(self._tally_executor, self._tally_node, "tally")
-
-    def _spin_bag(self) -> None:
-        while True:
-            until = time.monotonic() + BAG_SUBSCRIBE_S
-            while self._bag_new and time.monotonic() < until:
-                try:
-                    self._bag_new.popleft()()
-                except Exception as e:  # noqa: BLE001 - reported; the others go on
-                    self.counts["errors"] += 1
-                    self.last_error = f"bag subscription: {type(e).__name__}: {e}"
-            if self._bag_drain_by is not None:
-                now = time.monotonic()
-                state = self.bag.tally_state
-                final = state == "final"
-                idle = now - self._bag_heard > (BAG_IDLE_FINAL_S if final else BAG_IDLE_S)
-                if now > self._bag_drain_by or (final and self.bag.all_heard()) \
-                        or (idle and state != "periodic"):
-                    return
-            try:
-                self._bag_executor.spin_once(timeout_sec=0.05)
-            except Exception as e:  # noqa: BLE001 - the context went away, or one bad callback
-                self.counts["errors"] += 1
-                self.last_error = f"bag subscriptions: {type(e).__name__}: {e}"
-                if self._bag_drain_by is not None:
-                    return
-
-    def _stop_bag_node(self) -> None:
-        """Take what the bag's subscriptions still hold (until they are idle, bounded) and
-        stop their thread (their node goes last, :meth:`_destroy_bag_node`: destroying
-        thousands of subscriptions takes seconds)."""
-        self._bag_drain_by = time.monotonic() + BAG_DRAIN_S
-        self._bag_thread.join(timeout=BAG_DRAIN_S + 1.0)
-
-    def _destroy_bag_node(self) -> None:
-        if getattr(self, "_bag_thread", None) is not None and not self._bag_thread.is_alive():
-            self._end_side_node(self._bag_executor, self._bag_node, "bag")
-
-    def _end_side_node(self, executor, node, what: str) -> None:
-        """Shut down one of the recorder's own side nodes (bag, tally) and its executor, once
-        its thread has ended; a failure is only logged (the bag is written already)."""
-        try:
-            executor.shutdown(timeout_sec=0.5)
-            node.destroy_node()
-        except Exception as e:  # noqa: BLE001 - the bag is written already
-            self.get_logger().warning(f"{what} node: {type(e).__name__}: {e}")
-
     def _open_sinks(self, mode, look_at):
+        rc = self.cfg["recorder"]
         return open_sinks(
-            mode, rrd_path=self.cfg["recorder"]["rrd_path"],
-            connect_url=self.cfg["recorder"]["connect_url"],
-            grpc_port=self.cfg["recorder"]["grpc_port"],
-            web_port=self.cfg["recorder"]["web_port"],
-            blueprint=default_blueprint(*look_at,
-                                        playback_speed=self.cfg["time"]["time_scale"]),
-            server_memory_limit=self.cfg["recorder"]["server_memory_limit"],
-            optimize=self.cfg["recorder"]["optimize_rrd"])
+            mode, rrd_path=rc["rrd_path"], connect_url=rc["connect_url"],
+            grpc_port=rc["grpc_port"], web_port=rc["web_port"],
+            blueprint=default_blueprint(*look_at, playback_speed=self.cfg["time"]["time_scale"]),
+            server_memory_limit=rc["server_memory_limit"], optimize=rc["optimize_rrd"])
 
     # ------------------------------------------------------------------ wiring
     def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
@@ -340,16 +201,13 @@ class RerunRecorderNode(Node):
             t0 = time.perf_counter()
             try:
                 handler(msg)
-                self.counts["messages"] += 1
                 # How far behind /clock the message's data was when handed to Rerun, sim s.
                 now_ns, ns = self.get_clock().now().nanoseconds, time_ns(msg.header.stamp)
-                if stream and now_ns and ns:
-                    self._lags_s.append(((now_ns - ns) / 1e9, topic))
-                self._busy_s += time.perf_counter() - t0
+                self.stats.handled(time.perf_counter() - t0, (now_ns - ns) / 1e9
+                                   if stream and now_ns and ns else None, topic)
             except Exception as e:  # a bad message is reported, never stops the recording
-                self.counts["errors"] += 1
-                self.last_error = f"{topic}: {type(e).__name__}: {e}"
-                self.get_logger().error(f"could not record a message: {self.last_error}")
+                self.stats.error(f"{topic}: {type(e).__name__}: {e}")
+                self.get_logger().error(f"could not record a message: {self.stats.last_error}")
         self._record(msg_type, topic, qos, summarise=self._summaries.get(msg_type))
         self.create_subscription(msg_type, topic, callback, qos)
 
@@ -359,35 +217,9 @@ class RerunRecorderNode(Node):
         writer as they came (no deserialising), logged at their header stamp (sim time).
         ``summarise``: the run summary's handler of the message (Bell tests and shadows are
         summarised from what the bag records, all of it, not from what Rerun got to)."""
-        if self.bag is None:
-            return
-        fq = self.resolve_topic_name(topic)
-        self.bag.add_topic(fq, _type_name(msg_type), _offered(offered or qos))
-
-        def write(data, fq=fq):
-            try:
-                if self.bag.offer(fq, data) and summarise is not None:
-                    summarise(deserialize_message(data, msg_type))
-            except Exception as e:  # noqa: BLE001 - reported, the recording goes on
-                self.counts["errors"] += 1
-                self.last_error = f"{fq}: bag: {type(e).__name__}: {e}"
-
-        subs = []
-
-        def woken(data, write=write):    # the executor's callback: this one, then a burst
-            self._bag_heard = time.monotonic()
-            write(data)
-            sub = subs[0] if subs else None
-            # what else waits on the topic, taken in one hold of the GIL
-            for _ in range(BAG_TAKE_BURST if sub is not None else 0):
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, True)
-                if got is None:
-                    break
-                write(got[0])
-        # made by the bag's thread (it is not the one that waits behind Rerun's backlog)
-        self._bag_new.append(lambda: subs.append(self._bag_node.create_subscription(
-            msg_type, fq, woken, qos, raw=True)))
+        if self.bag is not None:
+            self.bag_nodes.record(msg_type, self.resolve_topic_name(topic), qos,
+                                  _offered(offered or qos), summarise)
 
     def _on_tally(self, msg: WindowTally) -> None:
         """An emulator's window tally (the tallies' thread): kept by the bag; a window topic
@@ -396,8 +228,7 @@ class RerunRecorderNode(Node):
             self.bag.tally(msg.node, msg.started_unix_ns, msg.final, list(msg.topics),
                            list(msg.windows_published))
         except ValueError as e:
-            self.counts["errors"] += 1
-            self.last_error = f"{common.TOPIC_WINDOW_TALLY}: {e}"
+            self.stats.error(f"{common.TOPIC_WINDOW_TALLY}: {e}")
             return
         ns = self.get_namespace()
         self._tally_topics.extend(t for t in msg.topics if t not in self._link_topics
@@ -455,17 +286,11 @@ class RerunRecorderNode(Node):
         satellites the geometry names and the stations) and subscribe to each one's test and
         the window topics its mode uses, so that the bag has their windows and tests from the
         first (the topic scan and the emulators' tallies find the others)."""
-        self._plan_sats = sorted({lid.split("__")[0] for lid in link_ids if _LINK_ID.match(lid)})
-        key = (tuple(self._plan_sats), tuple(sorted(
-            (s.id, s.hardware_in_the_loop) for s in self._plan_stations.values())))
-        if key != self._plan_key:
-            self._plan_key = key
+        specs, error = self.plan.update(link_ids, self._plan_stations.values())
+        if error:
+            self.stats.last_error = error
+        if specs is not None:
             le = self.cfg["link_emulator"]
-            try:
-                specs = plan_links(le, self._plan_sats, list(self._plan_stations.values()))
-            except ValueError as e:      # the emulators refuse such a config at start-up
-                specs = []
-                self.last_error = f"link plan: {e}"
             ns = self.get_namespace()
             # the window topics first (the bag's), then the tests (Rerun's and the bag's)
             rels = [rel for spec in specs for rel in common.window_topics(
@@ -498,10 +323,14 @@ class RerunRecorderNode(Node):
                             [s.latitude_deg for s in st], [s.longitude_deg for s in st],
                             [s.height_m for s in st])
 
-    def _on_bell_test(self, t: BellTest, fallback_stamp=None) -> None:
+    @staticmethod
+    def _test_ns(t: BellTest, fallback_stamp=None) -> int:
+        """A test's stamp, ns (a BellTestArray's stamp, ``fallback_stamp``, for one of 0)."""
         ns = time_ns(t.header.stamp)
-        if ns == 0 and fallback_stamp is not None:
-            ns = time_ns(fallback_stamp)
+        return time_ns(fallback_stamp) if ns == 0 and fallback_stamp is not None else ns
+
+    def _on_bell_test(self, t: BellTest, fallback_stamp=None) -> None:
+        ns = self._test_ns(t, fallback_stamp)
         self.newest_ns = max(self.newest_ns, ns)
         self.scene.bell_test(ns, t.link_id, t.s_mean, t.s_sigma, t.n_sigma, t.passed, t.qber,
                              t.coincidence_rate_hz, t.n_undefined_runs)
@@ -509,11 +338,8 @@ class RerunRecorderNode(Node):
             self._summarise_test(t, fallback_stamp)
 
     def _summarise_test(self, t: BellTest, fallback_stamp=None) -> None:
-        ns = time_ns(t.header.stamp)
-        if ns == 0 and fallback_stamp is not None:
-            ns = time_ns(fallback_stamp)
-        self.summary.bell_test(t.link_id, ns, t.passed, t.s_mean, t.s_sigma, t.n_sigma, t.qber,
-                               t.n_undefined_runs)
+        self.summary.bell_test(t.link_id, self._test_ns(t, fallback_stamp), t.passed, t.s_mean,
+                               t.s_sigma, t.n_sigma, t.qber, t.n_undefined_runs)
 
     def _summarise_tests(self, msg: BellTestArray) -> None:
         for t in msg.tests:
@@ -552,34 +378,14 @@ class RerunRecorderNode(Node):
     def _publish_diagnostics(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
         lag_s = (now_ns - self.newest_ns) / 1e9 if self.newest_ns and now_ns else float("nan")
-        lags, self._lags_s = self._lags_s, []
-        t = time.monotonic()
-        busy = self._busy_s / max(t - self._busy_t0, 1e-9)
-        self._busy_s, self._busy_t0 = 0.0, t
-        values = dict(self.counts, **{f"logged_{k}": v for k, v in self.scene.counts.items()},
+        values = dict(self.stats.counts,
+                      **{f"logged_{k}": v for k, v in self.scene.counts.items()},
                       sinks=self.sinks.describe(), lag_behind_sim_s=f"{lag_s:.3f}",
-                      logged_lag_mean_s=f"{np.mean([x for x, _ in lags]):.3f}"
-                      if lags else "nan",
-                      logged_lag_max_s=f"{max(lags)[0]:.3f}" if lags else "nan",
-                      logged_lag_max_topic=max(lags)[1] if lags else "",
-                      busy_fraction=f"{busy:.3f}",
-                      last_error=self.last_error)
-        level, message = (WARN, "messages refused") if self.counts["errors"] else (OK, "ok")
+                      **self.stats.period_values(), last_error=self.stats.last_error)
+        level, message = ((WARN, "messages refused") if self.stats.counts["errors"]
+                          else (OK, "ok"))
         if self.bag is not None:
-            windows = self.bag.window_counts()
-            dropped = {t: w["dropped"] for t, w in windows.items() if w["dropped"]}
-            values.update(
-                bag_messages=self.bag.count, bag_queued=self.bag.queued,
-                bag_dropped_messages=self.bag.dropped_messages, bag_errors=self.bag.errors,
-                bag_last_error=self.bag.last_error,
-                bag_tally=self.bag.tally_state,
-                bag_windows_published=sum(w["published"] for w in windows.values()),
-                bag_windows_recorded=sum(w["recorded"] for w in windows.values()),
-                bag_windows_dropped=sum(dropped.values()),
-                bag_windows_unheard=sum(w["unheard"] for w in windows.values()),
-                bag_windows_overflow=sum(w["overflow"] for w in windows.values()))
-            # the links with dropped windows (at most 50 named; the summary names them all)
-            values.update({f"bag_dropped {t}": n for t, n in sorted(dropped.items())[:50]})
+            values.update(bag_values(self.bag))
             if self.bag.dropped_messages and not level:
                 level, message = WARN, "bag messages dropped (writer queue full)"
         publish_diagnostics(self, self.diag_pub, [
@@ -598,22 +404,16 @@ class RerunRecorderNode(Node):
         try:
             if getattr(self, "bag", None) is not None:
                 try:
-                    if getattr(self, "_bag_thread", None) is not None:
-                        self._stop_bag_node()
-                    self._stop_tally_node()
+                    if getattr(self, "bag_nodes", None) is not None:
+                        self.bag_nodes.stop()
                     self.bag.close(timeout_s=BAG_CLOSE_S)
                     windows = self.bag.window_counts()
                     tally = self.bag.tally_state
                     self.summary.bag(self.bag.path, self.bag.count, self.bag.dropped_messages,
                                      windows, tally=tally == "final",
                                      tally_heard=tally != "none")
-                    self.get_logger().info(
-                        f"bag {self.bag.path}: {self.bag.count} messages; of "
-                        f"{sum(w['published'] for w in windows.values())} windows published "
-                        f"({_TALLY_NOTE[tally]}), "
-                        f"{sum(w['recorded'] for w in windows.values())} recorded, "
-                        f"{sum(w['dropped'] for w in windows.values())} dropped; "
-                        f"finished {time.monotonic() - t0:.1f} s after the stop")
+                    self.get_logger().info(bag_stop_line(self.bag.path, self.bag.count, windows,
+                                                         tally, time.monotonic() - t0))
                 except Exception as e:  # noqa: BLE001 - report, then go on closing
                     problems.append(f"bag: {type(e).__name__}: {e}")
             if not getattr(self, "_started", False):   # refused at start-up, after the sinks
@@ -634,10 +434,11 @@ class RerunRecorderNode(Node):
                 self.get_logger().info(f"{path}: chunks compacted, {before / 1e6:.1f} MB -> "
                                        f"{after / 1e6:.1f} MB")
             self.get_logger().info(
-                f"recorder stopped: {self.counts['messages']} messages recorded, "
-                f"{self.counts['errors']} refused; {self.sinks.describe()}")
+                f"recorder stopped: {self.stats.counts['messages']} messages recorded, "
+                f"{self.stats.counts['errors']} refused; {self.sinks.describe()}")
         finally:
-            self._destroy_bag_node()
+            if getattr(self, "bag_nodes", None) is not None:
+                self.bag_nodes.destroy()
             super().destroy_node()
 
 
