@@ -38,25 +38,23 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-from bellshadow_msgs.msg import (
-    CoincidenceCounts,
-    DetectorClicks,
-    DetectorClicksBatch,
-    GroundStationArray,
-    LinkGeometryArray,
-    WindowTally,
-)
+from bellshadow_msgs.msg import GroundStationArray, LinkGeometryArray, WindowTally
 
 from ..core.config import ConfigError
 from ..core.config.crossref import waiting_stations
+from ..core.graph.emulation import (
+    READER_WAIT_S,
+    ClickBatches,
+    ReaderWait,
+    WindowLedger,
+    unusable_links,
+)
 from ..core.graph.inputs import future_problem
 from ..core.graph.link_state import GeometryHistory, SunBackgrounds, window_budget
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
@@ -64,33 +62,27 @@ from ..core.graph.window import PhysicsParams, click_window, count_windows
 from ..core.physics.channel import hardware_from_config
 from ..core.shard import is_shard_of
 from . import common
-from .common.convert import (
-    configured_inputs,
-    samples_from_columns,
-    stations_from_msg,
-    time_msg,
-)
+from .common.convert import configured_inputs, samples_from_columns, stations_from_msg
 from .common.diagnostics import (
     OK,
     WARN,
-    LogLimiter,
     Stats,
     diagnostic_status,
     publish_diagnostics,
     staleness,
 )
+from .common.emulated import CountsMessages, WindowPublishers, hardware_ends, planned_topics
 from .common.geometry_cdr import F64_FIELDS, GeometryDecoder
 from .common.held import consumer_reads
 from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import Sources
-from .common.windows import clicks_batch_msg, clicks_msg, counts_array, counts_msg
+from .common.windows import clicks_batch_msg, clicks_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
-READER_WAIT_S = 2.0  # wall time a newly planned link waits for its first reader
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
 TALLY_ACK_S = 8.0    # and then for the readers of the final tally (a loaded reader acks late;
                      # the launcher's stop gives the emulator EMULATOR_FINISH_S for both)
@@ -124,7 +116,7 @@ class LinkEmulatorNode(Node):
         self.batch_windows = le["click_batch_windows"]
         # windows emulated together: whole batches (CHUNK_WINDOWS for per-window messages)
         self.chunk_windows = -(-CHUNK_WINDOWS // self.batch_windows) * self.batch_windows
-        self._click_batches = {}     # (link id, end) -> windows waiting for their batch
+        self.batches = ClickBatches(self.batch_windows)   # (link id, end) -> held windows
 
         self.stats = Stats(self.get_logger())
         self.share = share_of(cfg, le["satellite_ids"] or None)   # with the config's shard
@@ -136,18 +128,15 @@ class LinkEmulatorNode(Node):
                                    "their links start when they register")
         self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
-        self.pubs = {}               # topic -> publisher
-        self._new_topics = {}        # topic -> wall time it was created, until it has a reader
-        # click links: the tables coincidence makes of them, until bell_test reads them
-        # (topic -> wall time first planned; None once waited for)
-        self._downstream = {}
+        self.readers = ReaderWait(READER_WAIT_S)   # new topics waiting for their consumer
         ns = self.get_namespace().rstrip("/")
         self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
-        self._unsent = LogLimiter()
-        self.seq = {}                # (link id, end or "counts") -> next sequence number
-        self.tally = {}              # window topic (fully qualified) -> windows published
+        self.ledger = WindowLedger()  # sequence numbers, windows published per topic
+        self.window_pubs = WindowPublishers(self, self.ledger, self.readers, self.stats)
+        self.pubs = self.window_pubs.pubs   # topic -> publisher
+        self._send = self.window_pubs.send
         self._started_unix_ns = time.time_ns()
-        self._counts_msgs = {}       # link id -> (spec, settings, its last CoincidenceCounts)
+        self._counts_msgs = CountsMessages(self.phys.coincidence_window_s)
         self.last_k = None           # last window index processed
         self.visible_links = 0
         self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
@@ -200,12 +189,8 @@ class LinkEmulatorNode(Node):
         if why:
             self.stats.refuse("geometry", why)
             return
-        v = cols.values[:, SAMPLE_COLUMNS]
-        eta = cols.column("eta_total")
-        unusable = ~(np.isfinite(v).all(axis=1) & (eta >= 0.0) & (eta <= 1.0))
-        bad = [lid for lid in (cols.link_ids[i] for i in np.flatnonzero(unusable))
-               if lid in samples] if unusable.any() else []
-        for lid in bad:
+        for lid in unusable_links(cols.values[:, SAMPLE_COLUMNS], cols.column("eta_total"),
+                                  cols.link_ids, samples):
             self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
             samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
         last = self.history.latest_ns
@@ -231,101 +216,40 @@ class LinkEmulatorNode(Node):
         new, refused = self.planner.update()
         for lid, why in refused:
             self.stats.refuse("link", f"{lid}: {why}")
-        for spec, _ in self.plan.values():
-            if spec.mode == MODE_COUNT:
-                self._publisher(CoincidenceCounts, common.topic_counts(spec.link_id))
-            else:
-                for end in spec.emulated_ends:
-                    self._publisher(*self._clicks_topic(spec.link_id, end))
-                for end in self._hardware_ends(spec):
-                    self._publisher(DetectorClicks,
-                                    common.topic_emulated_clicks(spec.link_id, end), wait=False)
-                # and the coincidence node's tables of the link, which bell_test reads
-                down = (common.topic_counts_batch(spec.link_id) if self.batch_windows > 1
-                        else common.topic_counts(spec.link_id))
-                self._downstream.setdefault(down, time.monotonic())
-        # links that went away (a station left) release their publishers and sequence numbers
-        wanted = {common.topic_counts(spec.link_id) if spec.mode == MODE_COUNT else
-                  self._clicks_topic(spec.link_id, end)[1]
-                  for spec, _ in self.plan.values()
-                  for end in (spec.emulated_ends if spec.mode != MODE_COUNT else ("",))}
-        wanted |= {common.topic_emulated_clicks(spec.link_id, end)
-                   for spec, _ in self.plan.values() for end in self._hardware_ends(spec)}
-        for topic in set(self.pubs) - wanted:
-            self.destroy_publisher(self.pubs.pop(topic))
-        for key in [key for key in self.seq if key[0] not in self.plan]:
-            del self.seq[key]
-        for lid in [lid for lid in self._counts_msgs if lid not in self.plan]:
-            del self._counts_msgs[lid]
+        wanted, downstream = planned_topics(self.plan, self.batch_windows > 1)
+        self.window_pubs.plan(wanted)      # a link that went away releases its publishers
+        for topic in downstream:     # coincidence's tables of a click link, bell_test reads
+            self.readers.add_downstream(topic)
+        self.ledger.forget_links(self.plan)   # and its sequence numbers
+        self._counts_msgs.forget_links(self.plan)
         if new:
             self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
 
-    def _clicks_topic(self, lid: str, end: str):
-        """``(message type, topic)`` of an emulated end's clicks: per window, or batches."""
-        if self.batch_windows > 1:
-            return DetectorClicksBatch, common.topic_clicks_batch(lid, end)
-        return DetectorClicks, common.topic_clicks(lid, end)
-
-    def _publisher(self, msg_type, topic, wait=True):
-        """The publisher of ``topic``; a new one's first windows wait for its consumer
-        (``wait``: :meth:`_waiting_for_readers`)."""
-        if topic not in self.pubs:
-            self.pubs[topic] = self.create_publisher(msg_type, topic, common.STREAM)
-            if wait:
-                self._new_topics[topic] = time.monotonic()
-        return self.pubs[topic]
-
-    @staticmethod
-    def _hardware_ends(spec) -> tuple:
-        """The ends of a click-mode link that a hardware-in-the-loop station publishes."""
-        if spec.mode == MODE_COUNT:
-            return ()
-        return tuple(e for e in ("a", "b") if e not in spec.emulated_ends)
-
     def _waiting_for_readers(self) -> bool:
         """True while a newly planned link's topic lacks its consumer (at most READER_WAIT_S
-        wall seconds): its first windows would go to nobody (the topics are volatile), so the
-        emulation waits and then catches up instead. The consumer is the node that makes the
-        link's tests: bell_test for counts, coincidence for clicks (:data:`CONSUMERS`, in this
-        node's namespace); another reader (a recorder, a user's tool) alone does not end the
-        wait. A click link also waits, once, for bell_test to read the tables coincidence
-        makes of it (their publisher does not wait: its first tables would be lost)."""
-        now = time.monotonic()
-        for topic, since in list(self._downstream.items()):
-            if since is None:
-                continue
+        wall seconds, :class:`core.graph.emulation.ReaderWait`): the node that makes the
+        link's tests, bell_test for counts, coincidence for clicks (:data:`CONSUMERS`, in this
+        node's namespace); another reader (a recorder, a user's tool) does not end the wait.
+        A click link also waits, once, for bell_test to read coincidence's tables of it."""
+        def downstream_reads(topic):
             infos = self.get_subscriptions_info_by_topic(topic)
             names = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
-            reads = any(is_shard_of(n, self._consumers["counts"]) for n in names)
-            if not reads and now - since <= READER_WAIT_S:
-                continue
-            if not reads:
-                self.get_logger().warning(
-                    f"{self.resolve_topic_name(topic)}: no {self._consumers['counts']} read it "
-                    f"after {READER_WAIT_S:g} s; the link's first tests may be lost")
-            self._downstream[topic] = None           # waited once: never again
-        if any(v is not None for v in self._downstream.values()):
-            return True
-        for topic, since in list(self._new_topics.items()):
-            pub = self.pubs.get(topic)
-            if pub is not None and now - since <= READER_WAIT_S \
-                    and not self._consumer_reads(topic, pub):
-                continue
-            if pub is not None and now - since > READER_WAIT_S:
-                self.get_logger().warning(
-                    f"{self.resolve_topic_name(topic)}: no {self._consumer_of(topic)} read it "
-                    f"after {READER_WAIT_S:g} s; its windows go to the readers there are")
-            del self._new_topics[topic]
-        return bool(self._new_topics)
+            return any(is_shard_of(n, self._consumers["counts"]) for n in names)
+
+        def warn(kind, topic):
+            who, then = ((self._consumers["counts"], "the link's first tests may be lost")
+                         if kind == "downstream" else
+                         (self._consumer_of(topic), "its windows go to the readers there are"))
+            self.get_logger().warning(f"{self.resolve_topic_name(topic)}: no {who} read it "
+                                      f"after {READER_WAIT_S:g} s; {then}")
+        return self.readers.waiting(
+            downstream_reads, lambda topic: topic in self.pubs,
+            lambda topic: consumer_reads(self, self.pubs[topic], self._consumer_of(topic)),
+            warn)
 
     def _consumer_of(self, topic: str) -> str:
         return self._consumers["counts" if topic.endswith("/counts") else "clicks"]
-
-    def _consumer_reads(self, topic: str, pub) -> bool:
-        """The consumer subscribes to ``topic`` and the publisher has matched every reader
-        the graph shows (discovery and matching are not one event)."""
-        return consumer_reads(self, pub, self._consumer_of(topic))
 
     # ------------------------------------------------------------------ windows
     def _sim_now_ns(self) -> int:
@@ -385,13 +309,13 @@ class LinkEmulatorNode(Node):
             self.visible_links = visible
             self.stats.add("windows_emulated")
             self.stats.add("link_windows_emulated", visible)
-        for key in list(self._click_batches):
-            self._send_click_batch(key)
+        for key, held in self.batches.drain():
+            self._send_click_batch(key, held)
         for lid, (kk, wls) in counts.items():
             spec, settings = self.plan[lid]
             for k, cw in zip(kk, count_windows(self.seed, lid, kk, wls, settings, self.phys)):
-                seq = self._next_seq(lid, "counts")
-                if self._send(common.topic_counts(lid), self._counts_msg(
+                seq = self.ledger.next_seq(lid, "counts")
+                if self._send(common.topic_counts(lid), self._counts_msgs.message(
                         spec, settings, self.schedule.start_ns(k), self.schedule.end_ns(k), k,
                         seq, cw)):
                     self.stats.add("counts_published")
@@ -402,7 +326,7 @@ class LinkEmulatorNode(Node):
         win = click_window(self.seed, lid, k, wl, settings, self.phys)
         ends = {"a": (win.a, settings.angles_a_deg, wl.light_time_a_s, wl.light_time_rate_a),
                 "b": (win.b, settings.angles_b_deg, wl.light_time_b_s, wl.light_time_rate_b)}
-        for end in self._hardware_ends(spec):
+        for end in hardware_ends(spec):
             # the clicks drawn for a station's end, for a stand-in telescope: only while read
             topic = common.topic_emulated_clicks(lid, end)
             pub = self.pubs.get(topic)
@@ -410,22 +334,17 @@ class LinkEmulatorNode(Node):
                 clicks, angles, lt, lr = ends[end]
                 self._send(topic, clicks_msg(
                     lid, end, spec.end_ids[0 if end == "a" else 1], t0, t1, k,
-                    self._next_seq(lid, "emulated_" + end), lt, lr, angles, clicks.times_ps,
+                    self.ledger.next_seq(lid, "emulated_" + end), lt, lr, angles, clicks.times_ps,
                     clicks.setting, clicks.outcome), windows=0)
         for end in spec.emulated_ends:
             clicks, angles, lt, lr = ends[end]
-            seq = self._next_seq(lid, end)
+            seq = self.ledger.next_seq(lid, end)
             frame = spec.end_ids[0 if end == "a" else 1]
             if self.batch_windows > 1:
-                key = (lid, end)
-                held = self._click_batches.get(key)
-                if held and held[-1][0] != k - 1:   # not consecutive: the held batch goes
-                    self._send_click_batch(key)
-                held = self._click_batches.setdefault(key, [])
-                held.append((k, t0, t1, seq, lt, lr, frame, angles,
-                             (clicks.times_ps, clicks.setting, clicks.outcome)))
-                if len(held) >= self.batch_windows:
-                    self._send_click_batch(key)
+                for held in self.batches.add((lid, end), (
+                        k, t0, t1, seq, lt, lr, frame, angles,
+                        (clicks.times_ps, clicks.setting, clicks.outcome))):
+                    self._send_click_batch((lid, end), held)
                 continue
             if self._send(common.topic_clicks(lid, end), clicks_msg(
                     lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
@@ -433,11 +352,9 @@ class LinkEmulatorNode(Node):
                 self.stats.add("clicks_messages_published")
                 self.stats.add("clicks_published", int(clicks.times_ps.size))
 
-    def _send_click_batch(self, key) -> None:
-        """Publish the windows held for ``key`` = (link id, end) as one DetectorClicksBatch."""
-        held = self._click_batches.pop(key, None)
-        if not held:
-            return
+    def _send_click_batch(self, key, held) -> None:
+        """Publish the windows ``held`` for ``key`` = (link id, end) as one
+        DetectorClicksBatch."""
         lid, end = key
         cols = list(zip(*held))
         msg = clicks_batch_msg(lid, end, held[0][6], cols[1], cols[2], cols[0], cols[3],
@@ -447,65 +364,14 @@ class LinkEmulatorNode(Node):
             self.stats.add("clicks_messages_published")
             self.stats.add("clicks_published", len(msg.time_tags_ps))
 
-    def _counts_msg(self, spec, settings, t0, t1, k, seq, cw):
-        """The CoincidenceCounts message of a count window: the link's last one with the
-        window's fields set (a publish copies it; building a new one field by field costs
-        about as much as publishing it)."""
-        lid = spec.link_id
-        last = self._counts_msgs.get(lid)
-        if last is None or last[0] is not spec or last[1] is not settings:
-            msg = counts_msg(lid, spec.scenario, "count", t0, t1, k, seq, settings, cw.table,
-                             cw.singles_a, cw.singles_b, cw.accidentals_expected,
-                             self.phys.coincidence_window_s)
-            self._counts_msgs[lid] = spec, settings, msg
-            return msg
-        msg = last[2]
-        msg.header.stamp = time_msg(t1)
-        msg.window_start_ns, msg.window_end_ns = int(t0), int(t1)
-        msg.window_index, msg.sequence = int(k), int(seq)
-        msg.counts = counts_array(cw.table)
-        msg.singles_a, msg.singles_b = int(cw.singles_a), int(cw.singles_b)
-        msg.accidentals_expected = float(cw.accidentals_expected)
-        return msg
-
-    def _send(self, topic: str, msg, first_k=None, windows: int = 1) -> bool:
-        """Publish one window (or a batch of ``windows`` windows from ``first_k`` on; counted
-        in the tally, :meth:`_publish_tally`; 0: not a window topic). A publish that fails
-        (a reader killed without leaving keeps a reliable keep-all history full until DDS
-        drops it) counts the window as unsent and the emulation goes on: its sequence numbers
-        are spent, so readers count the gap as lost."""
-        try:
-            self.pubs[topic].publish(msg)
-            if windows:
-                fq = self.resolve_topic_name(topic)
-                self.tally[fq] = self.tally.get(fq, 0) + windows
-            return True
-        except _rclpy.RCLError as e:
-            if not rclpy.ok():
-                raise
-            self.stats.add("windows_unsent")
-            what = (f"window {msg.window_index}" if first_k is None else
-                    f"batch of windows from {first_k}")
-            line = self._unsent((topic,), f"{self.resolve_topic_name(topic)}: {what} "
-                                          f"not sent ({e}); "
-                                          "counted as unsent, its reader sees a gap")
-            if line is not None:
-                self.get_logger().warning(line)
-            return False
-
-    def _next_seq(self, lid, end) -> int:
-        s = self.seq.get((lid, end), 0)
-        self.seq[(lid, end)] = s + 1
-        return s
-
     # ------------------------------------------------------------------ tally, stop
     def _publish_tally(self, final: bool = False) -> None:
         """The windows published so far per window topic, on ``link_emulator/windows_published``
         (a recorder counts from it the windows it never heard)."""
-        topics = sorted(self.tally)
+        topics, published = self.ledger.columns()
         msg = WindowTally(node=self.get_fully_qualified_name(),
                           started_unix_ns=self._started_unix_ns, final=final, topics=topics,
-                          windows_published=[self.tally[t] for t in topics])
+                          windows_published=published)
         msg.header.stamp = self.get_clock().now().to_msg()
         self.tally_pub.publish(msg)
 
@@ -522,12 +388,8 @@ class LinkEmulatorNode(Node):
                     unacked += 1
             self._publish_tally(final=True)
             acked = self.tally_pub.wait_for_all_acked(Duration(seconds=TALLY_ACK_S))
-            self.get_logger().info(
-                f"published {sum(self.tally.values())} windows on {len(self.tally)} topics"
-                + ("" if acked else f"; the final tally was not acknowledged by every reader "
-                                    f"within {TALLY_ACK_S:g} s")
-                + (f"; {unacked} window topics not acknowledged by every reader within "
-                   f"{WINDOWS_ACK_S:g} s" if unacked else ""))
+            self.get_logger().info(self.ledger.stop_line(acked, unacked, WINDOWS_ACK_S,
+                                                         TALLY_ACK_S))
         except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
             self.get_logger().warning(f"final window tally: {type(e).__name__}: {e}")
         super().destroy_node()
@@ -535,7 +397,7 @@ class LinkEmulatorNode(Node):
     # ------------------------------------------------------------------ diagnostics
     @shutdown_safe
     def _publish_diagnostics(self) -> None:
-        if self.tally:                # from the first window on (sim time runs then)
+        if self.ledger.tally:         # from the first window on (sim time runs then)
             self._publish_tally()
         now = self._sim_now_ns()
         lag = ((now - self.schedule.end_ns(self.last_k)) / 1e9 if self.last_k is not None
