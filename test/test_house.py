@@ -25,7 +25,6 @@ MAX_LINES = 450
 # Files over MAX_LINES today, each capped at its line count of the day it was listed: the list
 # only shrinks (a listed file may not grow; split it and take it off the list).
 LONG_FILES = {
-    "core/physics/coincidence.py": 549,
 }
 
 
