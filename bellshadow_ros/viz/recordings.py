@@ -42,7 +42,7 @@ def rrd_parts(path: str) -> list:
     found = []
     for p in glob.glob(glob.escape(stem) + ".part*" + ext):
         number = p[len(stem) + len(".part"):len(p) - len(ext)]
-        if number.isdigit() and part_path(path, int(number)) == p:
+        if number.isascii() and number.isdigit() and part_path(path, int(number)) == p:
             found.append((int(number), p))
     files = [path] + [p for _, p in sorted(found)]
     return [(f, i == len(files) - 1) for i, f in enumerate(files)]
