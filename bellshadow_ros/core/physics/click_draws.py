@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from itertools import accumulate
 
 import numpy as np
 
@@ -40,11 +41,22 @@ def arange1(m):
     return _ARANGE1[:m]
 
 
-def round_ps(x):
+def bounds(lengths):
+    """``[0, l0, l0 + l1, ...]``: where each of consecutive segments of ``lengths`` starts
+    (and, last, their total), Python ints."""
+    return [0, *accumulate(lengths)]
+
+
+def round_ps(x, lo=None, hi=None):
     """``x`` (float ps; overwritten) rounded to the nearest ps (ties to even, as ``np.rint``):
     int64, a view of ``x``'s buffer when ``|x| < 2**50`` (adding 1.5 * 2**52 rounds to an
-    integer whose bits are those of the constant plus the integer)."""
-    if not x.size or np.abs(x).max() < 2.0 ** 50:
+    integer whose bits are those of the constant plus the integer).  ``lo`` / ``hi``, when
+    given, bound ``x`` (e.g. its ends when it is sorted): then ``x`` is not searched."""
+    if lo is None:
+        small = not x.size or np.abs(x).max() < 2.0 ** 50
+    else:
+        small = hi < 2.0 ** 50 and lo > -2.0 ** 50
+    if small:
         x += _ROUND_MAGIC
         out = x.view(np.int64)
         out -= _ROUND_MAGIC_BITS
@@ -82,48 +94,61 @@ def bernoulli_successes(rngs, gap, len_g, n_trials, p):
 
     ``gap``: the windows' first ``len_g[k]`` uniforms (:func:`gap_count`; 0 where ``p`` is 0
     or 1), concatenated (overwritten); a window whose gaps end before its last trial draws
-    on from ``rngs[k]``, ``len_g[k]`` at a time.  Returns ``(window, index)`` of every
-    success, sorted by window then index (int64).
+    on from ``rngs[k]``, ``len_g[k]`` at a time (``len_g``, ``n_trials``, ``p``: Python
+    numbers, one per window).  Returns ``(window, index)`` of every success, sorted by window
+    then index (int64; ``window`` is None in a batch of one).
     """
     n_w = len(rngs)
-    end_g = np.cumsum(len_g)
-    start_g = end_g - len_g
     parts = []
     if gap.size:
-        gw = segment_ids(len_g)
-        inv_log_q = np.zeros(n_w)
-        for k in np.flatnonzero(len_g):
-            inv_log_q[k] = 1.0 / math.log1p(-p[k])
+        inv_log_q = [1.0 / math.log1p(-p[k]) if len_g[k] else 0.0 for k in range(n_w)]
         np.subtract(1.0, gap, out=gap)
         np.log(gap, out=gap)
-        gap *= inv_log_q[gw]
-        np.minimum(gap, n_trials[gw].astype(float), out=gap)
+        if n_w == 1:
+            gap *= inv_log_q[0]
+            np.minimum(gap, float(n_trials[0]), out=gap)
+        else:
+            lg, nt = np.asarray(len_g, dtype=np.int64), np.asarray(n_trials, dtype=np.int64)
+            gw = segment_ids(lg)
+            gap *= np.array(inv_log_q)[gw]
+            np.minimum(gap, nt[gw].astype(float), out=gap)
         gi = gap.astype(np.int64)
         gi.cumsum(out=gi)
-        before = np.concatenate(([0], gi[end_g[:-1] - 1]))
-        gi -= np.repeat(np.where(len_g > 0, before, 0), len_g)  # integer: exact per window
-        gi += np.arange(1, gi.size + 1) - np.repeat(start_g, len_g)
-        short = np.flatnonzero((len_g > 0) & (gi[np.maximum(end_g - 1, 0)] < n_trials))
-        keep = gi <= n_trials[gw]
-        if short.size:
-            keep[np.isin(gw, short)] = False
-        kept = np.flatnonzero(keep)
-        parts.append((gw[kept], gi[kept] - 1))
+        gg = bounds(len_g)
+        if n_w == 1:
+            gi += arange1(gi.size)
+            short = [0] if gi[-1] < n_trials[0] else []
+            if not short:
+                parts.append((None, gi[:gi.searchsorted(n_trials[0], side="right")] - 1))
+        else:
+            end_g = np.array(gg[1:])
+            start_g = end_g - lg
+            before = np.concatenate(([0], gi[end_g[:-1] - 1]))
+            gi -= np.repeat(np.where(lg > 0, before, 0), lg)  # integer: exact per window
+            gi += np.arange(1, gi.size + 1) - np.repeat(start_g, lg)
+            short = np.flatnonzero((lg > 0) & (gi[np.maximum(end_g - 1, 0)] < nt)).tolist()
+            keep = gi <= nt[gw]
+            if short:
+                keep[np.isin(gw, short)] = False
+            kept = np.flatnonzero(keep)
+            parts.append((gw[kept], gi[kept] - 1))
         for k in short:  # rare: draw on until past the last trial
-            pos = gi[start_g[k]:end_g[k]].copy()
+            pos = gi[gg[k]:gg[k + 1]].copy()
             n, m = int(n_trials[k]), int(len_g[k])
             while pos[-1] < n:
                 more = _gap_sums(rngs[k].random(m), n, inv_log_q[k], arange1(m))
                 more += pos[-1]
                 pos = np.concatenate((pos, more))
             pos = pos[:pos.searchsorted(n, side="right")] - 1
-            parts.append((np.full(pos.size, k), pos))
-    for k in np.flatnonzero((p >= 1.0) & (n_trials > 0)):
-        parts.append((np.full(n_trials[k], k), np.arange(n_trials[k])))
+            parts.append((np.full(pos.size, k) if n_w > 1 else None, pos))
+    for k in range(n_w):
+        if p[k] >= 1.0 and n_trials[k] > 0:
+            n = int(n_trials[k])
+            parts.append((np.full(n, k) if n_w > 1 else None, np.arange(n)))
     if len(parts) == 1:
         return parts[0]
     if not parts:
-        return np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        return (np.empty(0, dtype=np.int64) if n_w > 1 else None), np.empty(0, dtype=np.int64)
     bw = np.concatenate([b[0] for b in parts])
     bpos = np.concatenate([b[1] for b in parts])
     order = np.lexsort((bpos, bw))

@@ -72,11 +72,17 @@ def _cell_counts(code, n_cells):
     return out
 
 
-def _segment_counts(code, n_cells, starts, lengths):
-    """Counts of each code value ``< n_cells`` in each segment: int64 (segments, n_cells)."""
+def _segment_counts(code, n_cells, lengths):
+    """Counts of each code value ``< n_cells`` in each of consecutive segments of ``lengths``:
+    int64 (segments, n_cells)."""
+    if lengths.size == 1:
+        return _cell_counts(code, n_cells).reshape(1, n_cells)
     out = np.zeros((lengths.size, n_cells), dtype=np.int64)
-    for k in np.flatnonzero(lengths):
-        out[k] = _cell_counts(code[starts[k]:starts[k] + lengths[k]], n_cells)
+    i0 = 0
+    for k, n in enumerate(lengths.tolist()):
+        if n:
+            out[k] = _cell_counts(code[i0:i0 + n], n_cells)
+            i0 += n
     return out
 
 
@@ -86,9 +92,10 @@ def later_clicks(diff_ps, ends, tau_ps):
     if not diff_ps.size:
         return _NO_INDEX
     close = diff_ps <= tau_ps
-    bounds = ends[:-1]
-    bounds = bounds[(bounds > 0) & (bounds <= diff_ps.size)]
-    close[bounds - 1] = False   # a window's first click starts a cluster
+    if ends.size > 1:
+        bounds = ends[:-1]
+        bounds = bounds[(bounds > 0) & (bounds <= diff_ps.size)]
+        close[bounds - 1] = False   # a window's first click starts a cluster
     later = close.nonzero()[0]
     later += 1
     return later
@@ -110,13 +117,20 @@ def _window_of(ends, idx):
     return np.searchsorted(ends, idx, side="right")
 
 
+def _per_window(ends, idx, n_w):
+    """How many of the element indices ``idx`` fall in each window (``ends``: cumulative
+    lengths): int64 (n_w)."""
+    if n_w == 1:
+        return np.array([idx.size])
+    return np.bincount(_window_of(ends, idx), minlength=n_w)
+
+
 def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
     """The coincidences of each window ``k`` of ``a`` and ``b`` (``na`` / ``nb`` settings),
     drawing from ``rngs[k]``: a list of :class:`Coincidences`."""
     n_w = len(rngs)
     len_a, len_b = a.lengths, b.lengths
-    end_a, end_b = np.cumsum(len_a), np.cumsum(len_b)
-    start_a0 = end_a - len_a
+    end_a, end_b = (len_a, len_b) if n_w == 1 else (np.cumsum(len_a), np.cumsum(len_b))
     ta = a.times_ps
     # A (searched): multi-clicks merged in place (every click of a cluster carries the
     # cluster's time and cell; ``later_a`` the clicks that are not first in their cluster);
@@ -124,7 +138,7 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
     code_a = codes(a.setting, a.outcome, na)
     later_a = later_clicks(a.diff_ps, end_a, tau_ps)
     later_b = later_clicks(b.diff_ps, end_b, tau_ps)
-    n_cl_a = n_cl_b = np.zeros(n_w, dtype=np.int64)
+    n_cl_a = n_cl_b = [0] * n_w
     if later_a.size:  # later clicks of one cluster are consecutive
         new_run = np.empty(later_a.size, dtype=bool)
         new_run[0] = True
@@ -132,30 +146,30 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
         firsts = later_a[new_run] - 1                 # first click of each multi-click cluster
         cluster = np.cumsum(new_run) - 1
         first_a = firsts[cluster]
-        n_cl_a = np.bincount(_window_of(end_a, firsts), minlength=n_w)
+        n_cl_a = _per_window(end_a, firsts, n_w).tolist()
     if later_b.size:
         runs = np.concatenate(([True], later_b[1:] != later_b[:-1] + 1))
-        n_cl_b = np.bincount(_window_of(end_b, later_b[runs]), minlength=n_w)
+        n_cl_b = _per_window(end_b, later_b[runs], n_w).tolist()
     new_a, new_b = [], []
-    for k in np.flatnonzero(n_cl_a + n_cl_b):
-        if n_cl_a[k]:
-            new_a.append(random_outcomes(rngs[k], int(n_cl_a[k])))
-        if n_cl_b[k]:
-            new_b.append(random_outcomes(rngs[k], int(n_cl_b[k])))
+    for k, (ca, cb) in enumerate(zip(n_cl_a, n_cl_b)):
+        if ca:
+            new_a.append(random_outcomes(rngs[k], ca))
+        if cb:
+            new_b.append(random_outcomes(rngs[k], cb))
     if later_a.size:
         cf = code_a[firsts]
         cf &= ~1 if cf.dtype != np.uint8 else np.uint8(0xFE)
-        cf |= np.concatenate(new_a) < 0
+        cf |= (np.concatenate(new_a) if len(new_a) > 1 else new_a[0]) < 0
         code_a[firsts] = cf
         code_a[later_a] = cf[cluster]
     tb, sb, ob = b.times_ps, b.setting, b.outcome
     mlen_b = len_b
     if later_b.size:
         tb, sb, ob, cl = merged(tb, sb, ob, later_b)
-        ob[cl] = np.concatenate(new_b)
-        mlen_b = len_b - np.bincount(_window_of(end_b, later_b), minlength=n_w)
+        ob[cl] = np.concatenate(new_b) if len(new_b) > 1 else new_b[0]
+        mlen_b = len_b - _per_window(end_b, later_b, n_w)
     code_b = codes(sb, ob, nb)
-    wb = np.repeat(np.arange(n_w), mlen_b) if n_w > 1 else np.zeros(tb.size, dtype=np.intp)
+    wb = np.repeat(np.arange(n_w), mlen_b) if n_w > 1 else None
 
     # one-to-one pairing, each window's B clicks in its own A clicks
     ia = ib = hit = _NO_INDEX
@@ -169,16 +183,22 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
             else:
                 tf[:] = ta
             tf[later_a] = ta[first_a]
-        end_mb = np.cumsum(mlen_b)
-        has_a = len_a > 0
-        j = np.empty(tb.size, dtype=np.int64)
-        for k, b1 in enumerate(end_mb.tolist()):
-            if mlen_b[k] and has_a[k]:
-                b0 = b1 - int(mlen_b[k])
-                j[b0:b1] = tf[start_a0[k]:end_a[k]].searchsorted(tb[b0:b1])
-        q = np.flatnonzero(has_a[wb]) if mlen_b[~has_a].any() else None
-        tq, jq, wq = (tb, j, wb) if q is None else (tb[q], j[q], wb[q])
-        base, n_a = (0, int(len_a[0])) if n_w == 1 else (start_a0[wq], len_a[wq])
+        if n_w == 1:
+            j = tf.searchsorted(tb)
+            q, tq, jq, base, n_a = None, tb, j, 0, ta.size
+        else:
+            start_a0 = end_a - len_a
+            has_a = len_a > 0
+            j = np.empty(tb.size, dtype=np.int64)
+            b1 = 0
+            for k, (n_b, a0, a1) in enumerate(zip(mlen_b.tolist(), start_a0.tolist(),
+                                                  end_a.tolist())):
+                b0, b1 = b1, b1 + n_b
+                if n_b and a1 > a0:
+                    j[b0:b1] = tf[a0:a1].searchsorted(tb[b0:b1])
+            q = np.flatnonzero(has_a[wb]) if mlen_b[~has_a].any() else None
+            tq, jq, wq = (tb, j, wb) if q is None else (tb[q], j[q], wb[q])
+            base, n_a = start_a0[wq], len_a[wq]
         left = jq - 1
         np.maximum(left, 0, out=left)
         left += base
@@ -194,19 +214,22 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
         hit = np.where(closer_right[sel], right[sel], left[sel])
         ib = sel if q is None else q[sel]
         ia = hit - later_a.searchsorted(hit, side="right") if later_a.size else hit
-    w_hit = wb[ib]
     # table[i, j, oa, ob] from the cells 2 i + oa, 2 j + ob
     flat = np.multiply(code_a[hit], 2 * nb, dtype=np.int64)
     flat += code_b[ib]
     if n_w > 1:
+        w_hit = wb[ib]
         flat += w_hit * (na * nb * 4)
     tables = np.bincount(flat, minlength=n_w * na * nb * 4).reshape(n_w, na, 2, nb, 2)
     tables = np.ascontiguousarray(tables.transpose(0, 1, 3, 2, 4))
-    singles_a = _segment_counts(code_a, 2 * na, start_a0, len_a).reshape(-1)
-    wa_later = _window_of(end_a, later_a) if later_a.size else None
+    singles_a = _segment_counts(code_a, 2 * na, len_a).reshape(-1)
     if later_a.size:  # each cluster once
-        singles_a -= np.bincount(wa_later * (2 * na) + code_a[later_a], minlength=n_w * 2 * na)
-    singles_b = _segment_counts(code_b, 2 * nb, np.cumsum(mlen_b) - mlen_b, mlen_b)
+        later_cells = code_a[later_a]
+        if n_w > 1:
+            wa_later = _window_of(end_a, later_a)
+            later_cells = wa_later * (2 * na) + later_cells
+        singles_a -= np.bincount(later_cells, minlength=n_w * 2 * na)
+    singles_b = _segment_counts(code_b, 2 * nb, mlen_b)
     singles_a = singles_a.reshape(n_w, na, 2)
     singles_b = singles_b.reshape(n_w, nb, 2)
     if n_w == 1:

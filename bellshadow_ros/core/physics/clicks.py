@@ -41,6 +41,7 @@ from .click_draws import (
     SettingDraws,
     arange1,
     bernoulli_successes,
+    bounds,
     gap_count,
     p_same,
     round_ps,
@@ -172,129 +173,125 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         return []
 
     # --- end A: the number of clicks, their emission times (uniforms), the gaps ---
-    n_a = np.array([int(g.poisson(w.total_a_hz * w.t_acq_s)) for g, w in zip(rngs, laws)],
-                   dtype=np.int64)
-    t_acq_w = np.array([w.t_acq_s for w in laws])
-    p_both = np.array([w.p_both for w in laws])
-    live = n_a > 0
-    len_c = np.where(live, n_a + 1, 0)
-    end_c = np.cumsum(len_c)
-    start_c = end_c - len_c
-    len_g = np.zeros(n_w, dtype=np.int64)  # geometric gaps where 0 < p < 1
-    for k in np.flatnonzero(live & (p_both > 0.0) & (p_both < 1.0)):
-        len_g[k] = gap_count(int(n_a[k]), laws[k].p_both)
-    end_g = np.cumsum(len_g)
-    u = scratch(("batch", "u"), int(end_c[-1]), float)
-    u = np.empty(int(end_c[-1])) if u is None else u
-    gap = scratch(("batch", "gap"), int(end_g[-1]), float)
-    gap = np.empty(int(end_g[-1])) if gap is None else gap
+    n_a = [int(g.poisson(w.total_a_hz * w.t_acq_s)) for g, w in zip(rngs, laws)]
+    p_both = [w.p_both for w in laws]
+    len_c = [n + 1 if n else 0 for n in n_a]
+    len_g = [gap_count(n, q) if n and 0.0 < q < 1.0 else 0 for n, q in zip(n_a, p_both)]
+    cc, gg, aa = bounds(len_c), bounds(len_g), bounds(n_a)
+    u = scratch(("batch", "u"), cc[-1], float)
+    u = np.empty(cc[-1]) if u is None else u
+    gap = scratch(("batch", "gap"), gg[-1], float)
+    gap = np.empty(gg[-1]) if gap is None else gap
     for k, g in enumerate(rngs):
         if len_c[k]:
-            g.random(out=u[start_c[k]:end_c[k]])
+            g.random(out=u[cc[k]:cc[k + 1]])
             if len_g[k]:
-                g.random(out=gap[end_g[k] - len_g[k]:end_g[k]])
+                g.random(out=gap[gg[k]:gg[k + 1]])
     np.subtract(1.0, u, out=u)
     np.log(u, out=u)
     # per window: partial sums (sorted times), end A's detection times in float ps
-    end_a = np.cumsum(n_a)
-    start_a = end_a - n_a
-    x = np.empty(int(end_a[-1]))
-    c_last = np.zeros(n_w)
-    for k in np.flatnonzero(live):
-        seg = u[start_c[k]:end_c[k]]
-        seg.cumsum(out=seg)
-        c_last[k] = cl = seg[-1]
-        w = laws[k]
-        xs = x[start_a[k]:end_a[k]]
-        np.multiply(seg[:-1], (1.0 + w.link.light_time_rate_a) * PS_PER_S * w.t_acq_s / cl,
-                    out=xs)
-        if w.link.light_time_a_s:
-            xs += w.link.light_time_a_s * PS_PER_S
+    x = np.empty(aa[-1])
+    scale_p = [0.0] * n_w    # emission time (s) per partial sum
+    for k, w in enumerate(laws):
+        if n_a[k]:
+            seg = u[cc[k]:cc[k + 1]]
+            seg.cumsum(out=seg)
+            cl = seg[-1]
+            scale_p[k] = w.t_acq_s / cl
+            xs = x[aa[k]:aa[k + 1]]
+            np.multiply(seg[:-1], (1.0 + w.link.light_time_rate_a) * PS_PER_S * w.t_acq_s / cl,
+                        out=xs)
+            if w.link.light_time_a_s:
+                xs += w.link.light_time_a_s * PS_PER_S
     # the A clicks whose pair is also detected at B
     bw, bpos = bernoulli_successes(rngs, gap, len_g, n_a, p_both)
-    n_p = np.bincount(bw, minlength=n_w)
-    both = bpos + start_a[bw]      # into the windows' A clicks, concatenated
-    both_u = bpos + start_c[bw]    # into u
+    if bw is None:  # one window
+        n_p, both, both_u = [bpos.size], bpos, bpos
+    else:
+        n_p = np.bincount(bw, minlength=n_w).tolist()
+        both = bpos + np.array(aa[:-1])[bw]      # into the windows' A clicks, concatenated
+        both_u = bpos + np.array(cc[:-1])[bw]    # into u
 
     # --- per window: A's settings and jitter, the draws of end B ---
     draws_a, draws_b = SettingDraws(settings.probs_a), SettingDraws(settings.probs_b)
-    n_x = np.empty(n_w, dtype=np.int64)
+    n_x = [0] * n_w
     ux_parts, same_parts, jit_a, jit_b = [], [], [], []
     for k, (g, w) in enumerate(zip(rngs, laws)):
-        draws_a.draw(g, int(n_a[k]))
+        draws_a.draw(g, n_a[k])
         if ja and n_a[k]:
-            jit_a.append(g.standard_normal(int(n_a[k])))
+            jit_a.append(g.standard_normal(n_a[k]))
         n_x[k] = nx = int(g.poisson(w.extra_b_hz * w.t_acq_s))
         if nx:
             ux_parts.append(g.random(nx + 1))
-        draws_b.draw(g, int(n_p[k]) + nx)
+        draws_b.draw(g, n_p[k] + nx)
         if n_p[k]:
-            same_parts.append(g.random(int(n_p[k])))
+            same_parts.append(g.random(n_p[k]))
         if jb and n_p[k] + nx:
-            jit_b.append(g.standard_normal(int(n_p[k]) + nx))
+            jit_b.append(g.standard_normal(n_p[k] + nx))
     set_a, out_a = draws_a.made()
-    t0_ps = np.array([w.t0_ps for w in laws], dtype=np.int64)
-    times_a = _finish(x, jit_a, ja, start_a, n_a, t0_ps)
+    t0_ps = [w.t0_ps for w in laws]
+    times_a = _finish(x, jit_a, ja, aa, t0_ps)
 
     # --- the pairs' emission times (s) ---
     t_p = u[both_u]
-    with np.errstate(divide="ignore"):
-        t_p *= (t_acq_w / c_last)[bw]
+    t_p *= scale_p[0] if bw is None else np.array(scale_p)[bw]
 
     # --- end B: extra clicks merged with the partners, window by window ---
-    n_b = n_p + n_x
-    end_b = np.cumsum(n_b)
-    start_b = end_b - n_b
-    end_p = np.cumsum(n_p)
-    start_p = end_p - n_p
-    partner = np.ones(int(end_b[-1]), dtype=bool)
-    t_b = np.empty(partner.size)
+    n_b = [p + q for p, q in zip(n_p, n_x)]
+    bb, pp = bounds(n_b), bounds(n_p)
+    partner = np.ones(bb[-1], dtype=bool)
+    t_b = np.empty(bb[-1])
     if ux_parts:
-        ux = np.concatenate(ux_parts)
+        ux = np.concatenate(ux_parts) if len(ux_parts) > 1 else ux_parts[0]
         np.subtract(1.0, ux, out=ux)
         np.log(ux, out=ux)
         i0 = 0
-        x_idx = []
-        for k in np.flatnonzero(n_x):
-            nx = int(n_x[k])
+        x_pos, x_t = [], []
+        for k, nx in enumerate(n_x):
+            if not nx:
+                continue
             seg = ux[i0:i0 + nx + 1]
             seg.cumsum(out=seg)
             tx = seg[:-1]
             tx *= laws[k].t_acq_s / seg[-1]
-            pos_x = t_p[start_p[k]:end_p[k]].searchsorted(tx, side="left")
+            pos_x = t_p[pp[k]:pp[k + 1]].searchsorted(tx, side="left")
             pos_x += arange1(nx)
-            pos_x += start_b[k] - 1
-            x_idx.append((pos_x, tx))
+            pos_x += bb[k] - 1
+            x_pos.append(pos_x)
+            x_t.append(tx)
             i0 += nx + 1
-        px = np.concatenate([p for p, _ in x_idx])
+        px = np.concatenate(x_pos) if len(x_pos) > 1 else x_pos[0]
         partner[px] = False
-        t_b[px] = np.concatenate([t for _, t in x_idx])
+        t_b[px] = np.concatenate(x_t) if len(x_t) > 1 else x_t[0]
     t_b[partner] = t_p
     set_b, out_b = draws_b.made()
-    if bw.size:  # Born rule for the partners, conditioned on A's (uniform) outcome
+    if both.size:  # Born rule for the partners, conditioned on A's (uniform) outcome
         v0s = [w.link.visibility for w in laws]
         if all(v == v0s[0] for v in v0s):
             ps = p_same(settings, v0s[0], rot)[set_a[both], set_b[partner]]
         else:
             tabs = np.stack([p_same(settings, v, rot) for v in v0s])
             ps = tabs[bw, set_a[both], set_b[partner]]
-        same = np.concatenate(same_parts) < ps
+        same = (np.concatenate(same_parts) if len(same_parts) > 1 else same_parts[0]) < ps
         oa_p = out_a[both]
         out_b[partner] = np.where(same, oa_p, -oa_p)
-    wb = segment_ids(n_b)
-    fb = np.array([(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws])
-    xb = t_b * fb[wb]
-    light_b = np.array([w.link.light_time_b_s * PS_PER_S for w in laws])
-    if light_b.any():
-        xb += light_b[wb]
-    times_b = _finish(xb, jit_b, jb, start_b, n_b, t0_ps)
+    fb = [(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws]
+    light_b = [w.link.light_time_b_s * PS_PER_S for w in laws]
+    if n_w == 1:
+        xb = t_b * fb[0]
+        if light_b[0]:
+            xb += light_b[0]
+    else:
+        wb = segment_ids(np.asarray(n_b))
+        xb = t_b * np.array(fb)[wb]
+        if any(light_b):
+            xb += np.array(light_b)[wb]
+    times_b = _finish(xb, jit_b, jb, bb, t0_ps)
 
     out = []
     for k, w in enumerate(laws):
-        ea = (times_a[start_a[k]:end_a[k]], set_a[start_a[k]:end_a[k]],
-              out_a[start_a[k]:end_a[k]])
-        eb = (times_b[start_b[k]:end_b[k]], set_b[start_b[k]:end_b[k]],
-              out_b[start_b[k]:end_b[k]])
+        ea = times_a[aa[k]:aa[k + 1]], set_a[aa[k]:aa[k + 1]], out_a[aa[k]:aa[k + 1]]
+        eb = times_b[bb[k]:bb[k + 1]], set_b[bb[k]:bb[k + 1]], out_b[bb[k]:bb[k + 1]]
         ea = _sort_end(*ea) if ja else ea
         eb = _sort_end(*eb) if jb else eb
         out.append(Window(w.t_start_s, w.t_acq_s, sim_end(*ea, settings.n_a),
@@ -302,15 +299,25 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
     return out
 
 
-def _finish(x, jitter, jitter_s, starts, lengths, t0_ps):
+def _finish(x, jitter, jitter_s, starts, t0_ps):
     """Detection times (int64 ps) of the windows' clicks from ``x`` (float ps since each
-    window's start, light time included; overwritten): + jitter (the windows' normal draws
-    ``jitter`` times ``jitter_s``), rounded to the nearest ps, + each window's ``t0_ps``."""
+    window's start, light time included; overwritten; sorted and >= 0 in each window
+    without jitter): + jitter (the windows' normal draws ``jitter`` times ``jitter_s``),
+    rounded to the nearest ps, + each window's ``t0_ps`` (window ``k``: ``x[starts[k]:
+    starts[k + 1]]``)."""
     if jitter:
         z = np.concatenate(jitter) if len(jitter) > 1 else jitter[0]
         z *= jitter_s * PS_PER_S
         x += z
-    out = round_ps(x)
-    for k in np.flatnonzero(t0_ps):
-        out[starts[k]:starts[k] + lengths[k]] += t0_ps[k]
+        out = round_ps(x)
+    elif len(starts) == 2:
+        out = round_ps(x, x[0], x[-1]) if x.size else x.view(np.int64)
+    else:  # each window sorted: its ends bound it
+        ends = np.array(starts)
+        nz = ends[1:] > ends[:-1]
+        out = round_ps(x, x[ends[:-1][nz]].min(), x[ends[1:][nz] - 1].max()) if nz.any() \
+            else x.view(np.int64)
+    for k, t0 in enumerate(t0_ps):
+        if t0 and starts[k + 1] > starts[k]:
+            out[starts[k]:starts[k + 1]] += t0
     return out

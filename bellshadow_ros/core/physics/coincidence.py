@@ -13,6 +13,8 @@ exactly as :func:`window_coincidences` would (each window's own generator);
 
 from __future__ import annotations
 
+from itertools import accumulate
+
 import numpy as np
 
 from ..units import PS_PER_S
@@ -148,35 +150,53 @@ def _corrected_end(windows, end):
     :func:`light_time_offset_ps` gives it (a window the correction reorders re-sorted
     stably): an :class:`EndSegments`."""
     ends = [getattr(w, end) for w in windows]
-    sizes = np.array([e.times_ps.size for e in ends], dtype=np.int64)
-    times = np.concatenate([e.times_ps for e in ends],
-                           out=scratch(("batch", end), int(np.sum(sizes))))
-    setting = np.concatenate([e.setting for e in ends])
-    outcome = np.concatenate([e.outcome for e in ends])
+    sizes = [e.times_ps.size for e in ends]
     lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
     rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
-    flat = [int(round(x * PS_PER_S)) for x in lt]
-    stops = np.cumsum(sizes)
-    for k in range(len(windows)):
-        if flat[k] and sizes[k] and not rate[k]:
-            times[stops[k] - sizes[k]:stops[k]] -= flat[k]
-    if any(rate):
-        seg = np.repeat(np.arange(len(windows)), sizes)
-        moving = np.array([bool(r) for r in rate])
-        sel = np.flatnonzero(moving[seg])
-        ws = seg[sel]
-        t0_ps = np.array([start_ps(w.t_start_s) for w in windows], dtype=np.int64)
-        times[sel] -= offsets_ps(times[sel], t0_ps[ws], np.array([x * PS_PER_S for x in lt])[ws],
-                                 np.array(rate, dtype=float)[ws])
-        for k in np.flatnonzero(moving & (sizes > 1)):
-            t = times[stops[k] - sizes[k]:stops[k]]
-            if (t[1:] < t[:-1]).any():  # a moving light time may (rarely) reorder
-                order = np.argsort(t, kind="stable")
-                for x in (t, setting[stops[k] - sizes[k]:stops[k]],
-                          outcome[stops[k] - sizes[k]:stops[k]]):
-                    x[:] = x[order]
+    if len(windows) == 1:  # the window's own arrays: no copies but the corrected times
+        times, setting, outcome = ends[0]
+        if rate[0]:
+            times = np.subtract(times, offsets_ps(times, start_ps(windows[0].t_start_s),
+                                                  lt[0] * PS_PER_S, rate[0]),
+                                out=scratch(("batch", end), times.size))
+        elif lt[0]:
+            times = np.subtract(times, int(round(lt[0] * PS_PER_S)),
+                                out=scratch(("batch", end), times.size))
+    else:
+        times = np.concatenate([e.times_ps for e in ends],
+                               out=scratch(("batch", end), sum(sizes)))
+        setting = np.concatenate([e.setting for e in ends])
+        outcome = np.concatenate([e.outcome for e in ends])
+        bounds = [0, *accumulate(sizes)]
+        for k in range(len(windows)):
+            if lt[k] and sizes[k] and not rate[k]:
+                times[bounds[k]:bounds[k + 1]] -= int(round(lt[k] * PS_PER_S))
+        if any(rate):
+            seg = np.repeat(np.arange(len(windows)), sizes)
+            t0_ps = np.array([start_ps(w.t_start_s) for w in windows], dtype=np.int64)
+            lt_ps = np.array([x * PS_PER_S for x in lt])
+            rates = np.array(rate, dtype=float)
+            if all(rate):
+                times -= offsets_ps(times, t0_ps[seg], lt_ps[seg], rates[seg])
+            else:
+                sel = np.flatnonzero(rates[seg] != 0.0)
+                ws = seg[sel]
+                times[sel] -= offsets_ps(times[sel], t0_ps[ws], lt_ps[ws], rates[ws])
     diff = np.subtract(times[1:], times[:-1], out=scratch(("batch d", end), times.size - 1))
-    return EndSegments(times, setting, outcome, diff, sizes)
+    if any(rate) and diff.size and diff.min() < 0:  # a moving light time may (rarely) reorder
+        bounds = np.cumsum(sizes)
+        back = np.flatnonzero(diff < 0) + 1     # clicks earlier than the one before them
+        back = back[~np.isin(back, bounds)]     # a window's first click may be
+        if back.size:
+            if len(windows) == 1:  # the window's (read-only) arrays
+                setting, outcome = setting.copy(), outcome.copy()
+            for k in np.unique(np.searchsorted(bounds, back, side="right")).tolist():
+                lo, hi = int(bounds[k] - sizes[k]), int(bounds[k])
+                order = np.argsort(times[lo:hi], kind="stable")
+                for y in (times, setting, outcome):
+                    y[lo:hi] = y[lo:hi][order]
+            diff = np.subtract(times[1:], times[:-1], out=diff)
+    return EndSegments(times, setting, outcome, diff, np.array(sizes, dtype=np.int64))
 
 
 def windows_coincidences(rngs, windows, settings, coincidence_window_s=1e-9):
