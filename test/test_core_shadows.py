@@ -245,6 +245,20 @@ def test_qcs_secure_is_inside_precision_and_uplink_is_smaller(sat):
     assert frac(sat, "single_uplink") < frac(sat, "single_downlink")
 
 
+def test_the_qcs_secure_shadow_is_drawn_at_1_sigma_whatever_n_sigma(sat):
+    """The rule (physics.scenarios.verdict_n_sigma) is applied once, at the entry point
+    (ShadowParams.for_scenario): the shadow and its params say 1 sigma; other scenarios keep
+    n_sigma."""
+    p = ShadowParams(n_sigma=2.5)
+    assert p.for_scenario("qcs_secure").n_sigma == 1.0
+    assert p.for_scenario("single_downlink") is p
+    at_2 = shadow(sat, "qcs_secure", t_acq_s=1e-2, n_sigma=2.5)
+    at_1 = shadow(sat, "qcs_secure", t_acq_s=1e-2, n_sigma=1.0)
+    assert at_2.params.n_sigma == 1.0
+    np.testing.assert_array_equal(at_2.passed, at_1.passed)
+    assert shadow(sat, "single_uplink", n_sigma=2.5).params.n_sigma == 2.5
+
+
 # ------------------------------------------------------------------ constellation
 
 def test_constellation_connectivity_hand_checked():

@@ -156,3 +156,70 @@ def test_the_background_rate_has_one_home():
     explicit = scenarios.single_downlink(6e5, 0.3, Hardware(), STATION["background_rate_hz"],
                                          STATION["dark_count_rate_hz"])
     assert b.noise_b_hz == explicit.noise_b_hz
+
+
+def _config(tmp_path, text=""):
+    from bellshadow_ros.core.config import load_config
+    path = tmp_path / "c.yaml"
+    path.write_text("constellation: {synthetic: [{kind: polar_ring}]}\n" + text)
+    return load_config(str(path))
+
+
+@pytest.mark.parametrize("t_acq_s", [1.5e-3, 1.0000000004e-3, 0.012345678])
+def test_the_acquisition_time_has_one_home(tmp_path, t_acq_s):
+    """bell.t_acq_s in whole ns is the schedule's; a window's physics reads it there (no field
+    of its own) and a config's shadows take the same value."""
+    from bellshadow_ros.core.graph.schedule import schedule_from_config
+    from bellshadow_ros.core.graph.window import PhysicsParams
+    from bellshadow_ros.core.shadow.params import ShadowParams
+    cfg = _config(tmp_path, f"bell: {{t_acq_s: {t_acq_s!r}}}\n")
+    sched = schedule_from_config(cfg)
+    assert sched.t_acq_ns == round(t_acq_s * 1e9)
+    assert "t_acq_s" not in {f.name for f in dataclasses.fields(PhysicsParams)}
+    assert PhysicsParams.from_config(cfg).t_acq_s == sched.t_acq_s
+    assert ShadowParams.from_config(cfg).t_acq_s == sched.t_acq_s
+    if t_acq_s != 1.0000000004e-3:        # a value in whole ns is kept as written
+        assert sched.t_acq_s == t_acq_s
+
+
+def test_the_schedule_rule_is_the_same_at_load_and_in_the_schedule(tmp_path):
+    """One rule (config.crossref.period_windows): loading refuses what the schedule refuses,
+    with the same words."""
+    from bellshadow_ros.core.config import ConfigError
+    from bellshadow_ros.core.config.crossref import period_windows
+    from bellshadow_ros.core.graph.schedule import WindowSchedule
+    bell = "bell: {n_runs: 3, t_acq_s: 0.1}\n"
+    cfg = _config(tmp_path, bell + "link_emulator: {test_period_s: 0.3}\n")
+    assert WindowSchedule.from_config(cfg, 0).period_windows == period_windows(cfg) == 3
+    cfg["link_emulator"]["test_period_s"] = 0.2
+    with pytest.raises(ValueError) as in_schedule:
+        WindowSchedule.from_config(cfg, 0)
+    with pytest.raises(ConfigError) as at_load:
+        _config(tmp_path, bell + "link_emulator: {test_period_s: 0.2}\n")
+    assert str(at_load.value).endswith(": " + str(in_schedule.value))
+    assert "link_emulator.test_period_s: 0.2 s is shorter" in str(in_schedule.value)
+
+
+def test_the_shard_is_a_typed_value_parsed_at_load(tmp_path):
+    """The schema returns a Shard (not its text): from a file, the default and a parameter;
+    the JSON schema and the parameter file carry its text."""
+    from bellshadow_ros.core.config import check_value, json_schema
+    from bellshadow_ros.core.config.params import parameter_specs, with_parameters
+    from bellshadow_ros.core.shard import WHOLE, Shard
+    assert _config(tmp_path)["shard"] == WHOLE and DEFAULTS["shard"] == WHOLE
+    cfg = _config(tmp_path, "shard: ' 2 / 3 '\n")
+    assert cfg["shard"] == Shard(2, 3) and isinstance(cfg["shard"], Shard)
+    assert check_value("shard", "1/2") == Shard(1, 2)
+    assert with_parameters(cfg, {"shard": "3/3"})["shard"] == Shard(3, 3)
+    spec = next(s for s in parameter_specs(cfg, "link_emulator") if s.name == "shard")
+    assert (spec.kind, spec.value) == ("string", "2/3")
+    assert json_schema()["properties"]["shard"]["default"] == "1/1"
+
+
+def test_the_shadow_settings_default_to_the_schemas_key_settings():
+    """bell.key_settings (true): CHSH and key settings, ShadowParams' default too."""
+    from bellshadow_ros.core.physics.bell import Settings
+    from bellshadow_ros.core.shadow.params import ShadowParams
+    assert DEFAULTS["bell"]["key_settings"] is True
+    assert ShadowParams().bell_settings == Settings.qkd()
+    assert ShadowParams(key_settings=False).bell_settings == Settings.chsh()

@@ -41,6 +41,7 @@ def compute_shadows(rng, scenario, satellite_ids, sat_pos, sat_vel, unix_ns, gri
         raise ValueError(f"{len(rng)} generators for {len(satellite_ids)} satellites")
     if not satellite_ids:
         return []
+    params = params.for_scenario(scenario)      # the scenario's n_sigma, once
     if params.background_model == SUN_BACKGROUND and params.sun_direction_ecef is None:
         from dataclasses import replace
 

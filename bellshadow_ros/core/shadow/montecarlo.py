@@ -20,7 +20,6 @@ from ..physics.scenarios import (
     REFERENCED,
     SINGLE_UPLINK,
     is_qcs,
-    verdict_n_sigma,
 )
 from ..physics.tables import sample_swap_tables, sample_tables
 from .budget import (
@@ -46,7 +45,7 @@ def _test(rng, scenario, p: ShadowParams, budget):
     settings = settings_of(scenario, p)
     kw = dict(source_rate_hz=p.hardware.source_rate_hz, coincidence_window_s=p.coincidence_window_s,
               accidental_model=p.accidental_model, per_run=True)
-    n_sigma = verdict_n_sigma(scenario, p.n_sigma)
+    n_sigma = p.n_sigma          # the scenario's (ShadowParams.for_scenario)
     if isinstance(budget, SwapBudget):
         tab = sample_swap_tables(rng, budget, p.t_acq_s, n, settings, **kw)
         return bell_test(tab, settings, n_sigma, p.t_acq_s)
@@ -100,7 +99,7 @@ def tabulated_verdicts(rng, scenario, p: ShadowParams, b2, idx, out):
     verdict a Bernoulli draw of it (one uniform per cell, from ``rng``), and its expected
     coincidences per run; S, its sigma, the QBER and the undefined runs are not drawn (NaN,
     -1)."""
-    n_sigma = verdict_n_sigma(scenario, p.n_sigma)
+    n_sigma = p.n_sigma          # the scenario's (ShadowParams.for_scenario)
     chunk = 1 << 16
     for lo in range(0, idx.size, chunk):
         sel = idx[lo:lo + chunk]

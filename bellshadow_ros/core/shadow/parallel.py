@@ -14,7 +14,7 @@ from multiprocessing import get_context
 
 import numpy as np
 
-from ..physics.scenarios import CONSTELLATION, SWAP, verdict_n_sigma
+from ..physics.scenarios import CONSTELLATION, SWAP
 from ..procs import die_with_parent
 from .montecarlo import evaluate_pairs
 from .params import TABULATED
@@ -61,7 +61,7 @@ def evaluate_in_tasks(rng, scenario, p, sat_pos, sat_vel, cell_pos, cell_lat_deg
     n = sat_pos.shape[0]
     if p.engine == TABULATED and n:      # built once, here (not in every worker)
         (swap_table_for if scenario in (SWAP, CONSTELLATION) else table_for)(
-            int(p.n_runs), verdict_n_sigma(scenario, p.n_sigma))
+            int(p.n_runs), float(p.n_sigma))
     if groups is None:
         groups = [(rng, n)]
     if sum(size for _, size in groups) != n:

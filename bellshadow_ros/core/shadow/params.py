@@ -21,6 +21,7 @@ from ..physics.scenarios import (  # noqa: F401 - named here too, documented bel
     SUN_BACKGROUND,
     SWAP_TEST,
     TABULATED,
+    verdict_n_sigma,
 )
 from ..units import NS_PER_S
 from .terms import chsh_terms
@@ -245,6 +246,14 @@ class ShadowParams:
         if "dark_count_rate_hz" in checked:
             checked["sat_dark_count_rate_hz"] = checked["dark_count_rate_hz"]
         return self.with_(**checked)
+
+    def for_scenario(self, scenario: str) -> "ShadowParams":
+        """The parameters ``scenario``'s verdicts are drawn with: ``n_sigma`` by
+        :func:`..physics.scenarios.verdict_n_sigma` (the QCS secure shadow at 1 sigma), the
+        rest as they are. The entry points (:func:`.engine.compute_shadows`,
+        :func:`.series.pair_series`) apply it once; what they call reads ``n_sigma``."""
+        n_sigma = verdict_n_sigma(scenario, self.n_sigma)
+        return self if n_sigma == self.n_sigma else replace(self, n_sigma=n_sigma)
 
     def with_ground(self, end: GroundEnd) -> "ShadowParams":
         """A copy whose grid cells have the hardware and noise of ``end``."""

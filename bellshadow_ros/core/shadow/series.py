@@ -6,7 +6,7 @@ import numpy as np
 
 from ..earth.geometry import enu_basis, geodetic_to_ecef, up_vector
 from ..physics.noise import sun_background_hz, sun_direction_itrs
-from ..physics.scenarios import REFERENCED, verdict_n_sigma
+from ..physics.scenarios import REFERENCED
 from .budget import pair_geometry, resolve_reference
 from .montecarlo import evaluate_pairs
 from .params import SUN_BACKGROUND, GroundEnd, ShadowParams
@@ -29,6 +29,7 @@ def pair_series(rng, scenario, sat_pos, sat_vel, station_b,
     sat_pos = np.asarray(sat_pos, float).reshape(-1, 3)
     sat_vel = np.asarray(sat_vel, float).reshape(-1, 3)
     nt = sat_pos.shape[0]
+    params = params.for_scenario(scenario)      # the scenario's n_sigma, once
     b_end = GroundEnd.from_station(station_b)
     pb = params.with_ground(b_end)
     lat, lon = np.radians(station_b.latitude_deg), np.radians(station_b.longitude_deg)
@@ -66,8 +67,7 @@ def pair_series(rng, scenario, sat_pos, sat_vel, station_b,
         _, ael, _ = pair_geometry(sat_pos, sat_vel, np.broadcast_to(refs[0].position_m, (nt, 3)),
                               np.broadcast_to(refs[0].enu, (nt, 3, 3)), np.zeros(1))
         visible &= ael[:, 0] >= np.radians(aend.elevation_mask_deg)
-    n_sigma = verdict_n_sigma(scenario, params.n_sigma)
-    res["margin"] = res["s_mean"] - n_sigma * res["s_sigma"]
+    res["margin"] = res["s_mean"] - params.n_sigma * res["s_sigma"]
     res["visible"] = visible
     return res
 

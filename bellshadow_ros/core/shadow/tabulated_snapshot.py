@@ -27,7 +27,6 @@ from ..physics.scenarios import (
     SINGLE_DOWNLINK,
     SINGLE_UPLINK,
     SWAP,
-    verdict_n_sigma,
 )
 from .budget import (
     Ends,
@@ -93,7 +92,7 @@ def satellite_cells(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel, ref
             out[k] = np.full(n, np.nan)
     if not idx.size:
         return out
-    n_sigma = verdict_n_sigma(scenario, p.n_sigma)
+    n_sigma = p.n_sigma          # the scenario's (ShadowParams.for_scenario)
     if p.engine == ASYMPTOTIC:
         a = asymptotic_cells(scenario, p, _rows(b, idx), n_sigma)
         out["pass_probability"][idx] = a.pop("passed")
@@ -118,8 +117,7 @@ def tabulated_satellites(scenario, p: ShadowParams, grid: Grid, sat_pos, sat_vel
     n_sat = sat_pos.shape[0]
     refs = refs if refs is not None else [None] * n_sat
     if p.engine == TABULATED:             # built once, here (not in every worker)
-        (swap_table_for if scenario == SWAP else table_for)(int(p.n_runs),
-                                                            verdict_n_sigma(scenario, p.n_sigma))
+        (swap_table_for if scenario == SWAP else table_for)(int(p.n_runs), float(p.n_sigma))
     workers = min(int(p.workers), n_sat)
     if workers <= 1:
         return [satellite_cells(scenario, p, grid, sat_pos[k], sat_vel[k], refs[k])

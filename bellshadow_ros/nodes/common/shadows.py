@@ -9,7 +9,6 @@ import numpy as np
 
 from bellshadow_msgs.msg import BellShadow
 
-from ...core.physics.scenarios import verdict_n_sigma
 from ...core.shadow.result import Shadow
 from .convert import EARTH_FRAME, time_msg
 
@@ -50,7 +49,7 @@ def shadow_msg(s: Shadow) -> BellShadow:
     msg.s_sigma = _f64(s.s_sigma)
     msg.visible = [True] * s.cells.size
     msg.in_shadow = s.passed.astype(bool).tolist()
-    msg.n_sigma = verdict_n_sigma(s.scenario, p.n_sigma)
+    msg.n_sigma = float(p.n_sigma)      # the scenario's (ShadowParams.for_scenario)
     msg.n_runs = int(p.n_runs)
     msg.t_acq_s = float(p.t_acq_s)
     msg.visibility_area_m2 = s.visibility_area_m2
