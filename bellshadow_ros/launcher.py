@@ -7,7 +7,8 @@ forwarded line by line behind ``[name]``; the launcher's own lines start with ``
 (SIGINT) or SIGTERM stops them all, the producers first (:data:`PRODUCERS`: ephemeris,
 link_emulator, coincidence), then, once they have exited (bounded), the consumers, so that the
 recorder drains what they sent and has the emulators' final window tallies before it closes its
-bag.
+bag. At the run's end the producers first finish the windows due up to it and exit by
+themselves (:data:`PRODUCERS_FINISH_S` at most).
 
 When a node exits, its restart policy (``launch.restart``, ``launch.restart_overrides``,
 ``bellshadow launch --restart``) decides (:func:`decide`): ``on-failure`` (the default) restarts
@@ -43,6 +44,7 @@ from dataclasses import dataclass
 import yaml
 
 from .core.config import NODE_NAMES, load_config
+from .core.graph.finish import DRAIN_S, FINISH_S
 from .core.graph.supervision import (
     CLOCK_OWNER,
     EXIT_CONFIG_REFUSED,
@@ -73,6 +75,9 @@ RECORDER_FINISH_S = 30.0
 #: and then the final window tally (link_emulator_node.WINDOWS_ACK_S + TALLY_ACK_S, each
 #: returning as soon as every reader has them).
 EMULATOR_FINISH_S = 15.0
+#: Wall seconds the producers have at the run's end to finish its windows and exit; bell_test
+#: has after SIGINT to take what they sent (DRAIN_S) and have its tests acknowledged.
+PRODUCERS_FINISH_S, CONSUMER_FINISH_S = FINISH_S + EMULATOR_FINISH_S, DRAIN_S + 6.0
 #: What the clock owner logs right after its sim clock starts (ephemeris_node.py).
 SIM_START_MARK = "sim start "
 #: On a host without the clock owner, each node ends with the run (nodes/common/run.py
@@ -332,6 +337,8 @@ class _Supervisor:
                     rc = node.proc.poll()
                     if rc is not None:
                         code = self.on_exit(node, rc)
+                        if code == 0:                 # the run ended: its last windows
+                            self._await_producers(stop)
                         if code is not None:
                             return code
                 elif node.restart_at is not None and now >= node.restart_at:
@@ -341,6 +348,24 @@ class _Supervisor:
         self.say(f"interrupted: stopping the graph{sig}")
         return 0
 
+    def _await_producers(self, stop: threading.Event) -> None:
+        """Wait (PRODUCERS_FINISH_S, or until interrupted) for the producers to exit."""
+        left = {n.name: n for n in self.nodes.values()
+                if n.name in PRODUCERS and n.proc is not None and n.proc.poll() is None}
+        if left:
+            self.say(f"the run ended: {', '.join(left)} finish the windows due up to its end "
+                     f"(at most {PRODUCERS_FINISH_S:g} s)")
+        t0 = time.monotonic()
+        while left and not stop.is_set() and time.monotonic() - t0 < PRODUCERS_FINISH_S:
+            for name, node in list(left.items()):
+                rc = node.proc.poll()
+                if rc is not None:
+                    del left[name]
+                    self.say(f"{name} finished ({how_it_ended(rc)}), {time.monotonic() - t0:.1f} s")
+            stop.wait(0.1)
+        if left:
+            self.say(f"{', '.join(left)} still running: stopping them")
+
     def shutdown(self) -> None:
         live = {n.name: n.proc for n in self.nodes.values() if n.proc is not None}
         t0 = time.monotonic()
@@ -349,7 +374,7 @@ class _Supervisor:
         stop_processes({k: p for k, p in live.items() if k in PRODUCERS},
                        finish_s={"link_emulator": EMULATOR_FINISH_S})
         stop_processes({k: p for k, p in live.items() if k not in PRODUCERS},
-                       finish_s={RECORDER: RECORDER_FINISH_S})
+                       finish_s={RECORDER: RECORDER_FINISH_S, "bell_test": CONSUMER_FINISH_S})
         for node in self.nodes.values():
             if node.thread is not None:
                 node.thread.join(timeout=2.0)

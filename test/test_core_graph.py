@@ -175,7 +175,7 @@ def test_sim_clock_scales_wall_time_and_stays_continuous():
     assert clock.now_ns() == 20_000_000_000           # no jump at the change
     wall[0] += 1.0
     assert clock.now_ns() == 22_000_000_000
-    pubs = Publications(0, max_per_call=4)
+    pubs = Publications(0, max_per_call=4, skip=True)
     assert pubs.due(2_500_000_000, 1_000_000_000) == [0, 1_000_000_000, 2_000_000_000]
     assert pubs.due(9_000_000_000, 1_000_000_000) == [3e9, 4e9, 5e9, 6e9]
     assert pubs.skipped == 3 and pubs.next_ns == 10_000_000_000

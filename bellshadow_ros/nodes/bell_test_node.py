@@ -15,6 +15,9 @@ Subscribes
   links/<id>/counts_batch            bellshadow_msgs/CoincidenceCountsBatch instead, click-mode
                                       links when link_emulator.click_batch_windows > 1 (each
                                       window taken as a CoincidenceCounts would be)
+  link_emulator/windows_published,   the producers' window tallies: at its stop this node
+  coincidence/windows_published      takes every window they name before it exits (at most
+                                      core/graph/finish.py DRAIN_S), its tests acknowledged
 Publishes
   links/<id>/bell                    bellshadow_msgs/BellTest, per test
   bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
@@ -29,9 +32,12 @@ Parameters: every key of the bell and sources sections (``bell.n_runs``, ...), r
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from bellshadow_msgs.msg import (
@@ -58,6 +64,7 @@ from .common.diagnostics import (
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
+from .common.tallies import TallyReader
 from .common.windows import (
     bell_msg,
     check_counts,
@@ -66,6 +73,9 @@ from .common.windows import (
     counts_table,
     settings_of_counts,
 )
+
+#: Wall seconds the stop waits (at most) for the readers of the tests published.
+TESTS_ACK_S = 4.0
 
 
 class BellTestNode(Node):
@@ -85,6 +95,7 @@ class BellTestNode(Node):
         self.settings_seen = {}      # link id -> (settings fields, Settings) of its last window
         self.bell_pubs = {}
         self.last_end_ns = None
+        self.tallies = TallyReader(self)     # what the producers sent: taken at the stop
         self.array_pub = self.create_publisher(BellTestArray, common.TOPIC_BELL_TESTS,
                                                common.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
@@ -102,12 +113,14 @@ class BellTestNode(Node):
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
                                                     common.STREAM)
         if spec.mode != MODE_COUNT and self.batch_windows > 1:
+            self.tallies.read(common.topic_counts_batch(lid))
             self.planner.sources.subscribe(
                 CoincidenceCountsBatch, common.topic_counts_batch(lid), "coincidence",
                 lambda m, lid=lid: self._on_counts_batch(lid, m), common.STREAM,
                 self.stats.refuse, "counts")
             return
         topic = common.topic_counts(lid)
+        self.tallies.read(topic)
         source = "link_emulator" if spec.mode == MODE_COUNT else "coincidence"
         self.planner.sources.subscribe(CoincidenceCounts, topic, source,
                                        lambda m, lid=lid: self._on_counts(lid, m), common.STREAM,
@@ -123,6 +136,7 @@ class BellTestNode(Node):
 
     @shutdown_safe
     def _on_counts(self, lid, m):
+        self.tallies.received(common.topic_counts(lid))
         why = check_counts(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
                            self.max_entries)
         if not why:
@@ -142,6 +156,7 @@ class BellTestNode(Node):
     def _on_counts_batch(self, lid, m):
         """A CoincidenceCountsBatch: checked as a whole (every window's checks), then each
         window taken as a CoincidenceCounts would be."""
+        self.tallies.received(common.topic_counts_batch(lid), len(m.window_index))
         why = check_counts_batch(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
                                  self.max_entries, self.batch_windows)
         if not why:
@@ -217,6 +232,25 @@ class BellTestNode(Node):
         self.latest[lid] = msg
         self.stats.add("tests_published")
         self.stats.add("tests_passed", int(msg.passed))
+
+    def drained(self) -> bool:
+        """At the stop: every window the producers' tallies name has been taken (run.py)."""
+        return self.tallies.complete()
+
+    def drain_left(self) -> tuple:
+        return "windows", self.tallies.missing()
+
+    def destroy_node(self):
+        """At the stop: the tests published acknowledged by their readers (at most
+        TESTS_ACK_S)."""
+        try:
+            deadline = time.monotonic() + TESTS_ACK_S
+            for pub in list(self.bell_pubs.values()):
+                left = max(0.0, deadline - time.monotonic())
+                pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+        except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
+            self.get_logger().warning(f"tests' acknowledgements: {type(e).__name__}: {e}")
+        super().destroy_node()
 
     @shutdown_safe
     def _publish_array(self):

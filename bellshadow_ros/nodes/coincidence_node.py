@@ -16,9 +16,14 @@ Subscribes
                                       (a hardware station's end: from its source_node only)
   links/<id>/clicks_batch/a, .../b   bellshadow_msgs/DetectorClicksBatch (N > 1), the link
                                       emulator's ends; hardware ends stay per window
+  link_emulator/windows_published    the emulators' window tallies: at the run's end
+                                      (run_end) every window they sent is paired before this
+                                      node exits (core/graph/finish.py)
 Publishes
   links/<id>/counts                  bellshadow_msgs/CoincidenceCounts, one per paired window
   links/<id>/counts_batch            bellshadow_msgs/CoincidenceCountsBatch instead (N > 1)
+  coincidence/windows_published      bellshadow_msgs/WindowTally, the tables published per
+                                      topic, once a wall second and, final, at the stop
   /diagnostics                        once a wall second: rates, refused inputs, lost and
                                       unpaired windows, lag behind sim time
 
@@ -29,8 +34,11 @@ Parameters: every key of the bell and sources sections and ``seed``, read-only.
 
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from bellshadow_msgs.msg import (
@@ -57,6 +65,7 @@ from .common.held import HeldPublisher
 from .common.params import load_link_config
 from .common.planner import PlanFollower
 from .common.run import run, shutdown_safe
+from .common.tallies import TallyReader, TallyWriter
 from .common.windows import (
     check_clicks,
     check_clicks_batch,
@@ -67,7 +76,10 @@ from .common.windows import (
 )
 
 MAX_PENDING = 2048   # windows waiting for their other end, per link
-READER_WAIT_S = 2.0  # wall seconds a new link's tables wait for bell_test to read them
+READER_WAIT_S = 2.0  # wall seconds a new link's tables wait for bell_test to read them, at
+                     # least (time.start_wait_s, the start gate's limit, if longer)
+TABLES_ACK_S = 4.0   # wall seconds the stop waits for the tables' and then for the final
+TALLY_ACK_S = 4.0    # tally's acknowledgements
 
 
 def _angles_problem(settings, end: str, angles_deg) -> str | None:
@@ -91,7 +103,12 @@ class CoincidenceNode(Node):
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> (LinkSpec, Settings, ClickPairing)
         self.pubs = {}               # link id -> HeldPublisher of its tables
-        self._bell_test = f"{self.get_namespace().rstrip('/')}/bell_test"
+        ns = self.get_namespace().rstrip('/')
+        self._bell_test, self._emulator = f"{ns}/bell_test", f"{ns}/link_emulator"
+        self.reader_wait_s = max(READER_WAIT_S, cfg["time"]["start_wait_s"])
+        self.tallies = TallyReader(self)       # the emulators' windows, for the run's end
+        self.tally_out = TallyWriter(self, time.time_ns())
+        self.end_ns, self.done = None, False
         self.last_end_ns = None
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
@@ -112,15 +129,17 @@ class CoincidenceNode(Node):
                                      common.STREAM) if batched else
                self.create_publisher(CoincidenceCounts, common.topic_counts(lid), common.STREAM))
         # its first tables wait (at most READER_WAIT_S) until bell_test reads them
-        self.pubs[lid] = HeldPublisher(self, pub, self._bell_test, READER_WAIT_S)
+        self.pubs[lid] = HeldPublisher(self, pub, self._bell_test, self.reader_wait_s)
         for i, end in enumerate(("a", "b")):
             if batched and end not in spec.hardware_ends:
+                self.tallies.read(common.topic_clicks_batch(lid, end))
                 self.planner.sources.subscribe(
                     DetectorClicksBatch, common.topic_clicks_batch(lid, end), "link_emulator",
                     lambda m, lid=lid, end=end: self._on_clicks_batch(lid, end, m),
                     common.STREAM, self.stats.refuse, "clicks")
                 continue
             topic = common.topic_clicks(lid, end)
+            self.tallies.read(topic)
             source = "link_emulator"
             if end in spec.hardware_ends:
                 sid = spec.end_ids[i]
@@ -146,6 +165,7 @@ class CoincidenceNode(Node):
 
     @shutdown_safe
     def _on_clicks(self, lid, end, m):
+        self.tallies.received(common.topic_clicks(lid, end))
         spec, settings, pairing = self.links[lid]
         n_set = settings.n_a if end == "a" else settings.n_b
         why = check_clicks(m, lid, end, n_set, self.schedule.t_acq_ns, self.schedule.epoch_ns,
@@ -165,6 +185,7 @@ class CoincidenceNode(Node):
     def _on_clicks_batch(self, lid, end, m):
         """A DetectorClicksBatch: checked as a whole (every window's checks), then each window
         delivered as a DetectorClicks would be."""
+        self.tallies.received(common.topic_clicks_batch(lid, end), len(m.window_index))
         spec, settings, pairing = self.links[lid]
         n_set = settings.n_a if end == "a" else settings.n_b
         why = check_clicks_batch(m, lid, end, n_set, self.schedule.t_acq_ns,
@@ -226,6 +247,7 @@ class CoincidenceNode(Node):
             self.pubs[lid].publish(counts_msg(
                 lid, spec.scenario, "click", ma.window_start_ns, ma.window_end_ns, k,
                 ma.sequence, settings, c.table, n_a, n_b, acc, self.coincidence_window_s))
+            self.tally_out.published(common.topic_counts(lid))
         self.stats.add("windows_paired")
         self.last_end_ns = ma.window_end_ns
 
@@ -243,6 +265,7 @@ class CoincidenceNode(Node):
                 continue
             self.pubs[lid].publish(counts_batch_msg(lid, spec.scenario, "click", settings, run,
                                                     self.coincidence_window_s))
+            self.tally_out.published(common.topic_counts_batch(lid), len(run))
             self.stats.add("counts_batches_published")
             run = [r]
 
@@ -252,8 +275,35 @@ class CoincidenceNode(Node):
         for held in self.pubs.values():
             if held.holding:
                 held.poll()
+        if self.end_ns is not None and not any(h.holding and h.held for h in self.pubs.values()):
+            # the run ended: done once every window the emulators sent is paired
+            self.done = self.tallies.complete([self._emulator] if self.links else ())
+
+    def finish_run(self, end_ns: int) -> None:
+        """The run ended at sim ``end_ns``: pair every click window the link emulators sent
+        (their final tallies say how many) before this node exits (nodes/common/run.py)."""
+        self.end_ns = int(end_ns)
+
+    def finish_left(self) -> tuple:
+        return "click windows", self.tallies.missing()
+
+    def destroy_node(self):
+        """At the stop: wait (at most TABLES_ACK_S) until bell_test has the tables sent, then
+        publish the final tally and wait (at most TALLY_ACK_S) until its readers have it."""
+        try:
+            deadline = time.monotonic() + TABLES_ACK_S
+            for held in self.pubs.values():
+                left = max(0.0, deadline - time.monotonic())
+                held.pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+            if not self.tally_out.final(TALLY_ACK_S):
+                self.get_logger().warning(f"final tally: not acknowledged by every reader "
+                                          f"within {TALLY_ACK_S:g} s")
+        except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
+            self.get_logger().warning(f"final tally: {type(e).__name__}: {e}")
+        super().destroy_node()
 
     def _publish_diagnostics(self):
+        self.tally_out.publish()
         now = self.get_clock().now().nanoseconds
         lag = (now - self.last_end_ns) / 1e9 if self.last_end_ns is not None else float("nan")
         values = dict(self.stats.values(), links=len(self.links),

@@ -55,11 +55,15 @@ from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
 #: A late tick (a busy machine) publishes the samples of this much wall time it missed, and
-#: at least MIN_CATCH_UP of them; samples further behind are skipped (and counted).
+#: at least MIN_CATCH_UP of them; sim time is held back at the last of them (it runs slower
+#: than time_scale), or with ephemeris.skip_when_behind the samples further behind are
+#: skipped (and counted).
 CATCH_UP_WALL_S = 0.25
 MIN_CATCH_UP = 4
-#: Wall seconds the end of the run may wait for its readers' acknowledgements.
+#: Wall seconds the end of the run may wait for its readers' acknowledgements (the state
+#: and geometry published, then run_end).
 RUN_END_ACK_S = 2.0
+STATE_ACK_S = 10.0
 
 
 class EphemerisNode(Node):
@@ -81,7 +85,9 @@ class EphemerisNode(Node):
         self.gate = StartGate(expected, cfg["time"]["start_wait_s"])
         if cfg["time"]["start_wait_s"] <= 0:
             self.clock = SimClock(self.model.start_unix_ns, cfg["time"]["time_scale"])
-        self.publications = Publications(self.model.start_unix_ns)
+        self.publications = Publications(self.model.start_unix_ns,
+                                         skip=cfg["ephemeris"]["skip_when_behind"])
+        self._clock_ns = self.model.start_unix_ns      # the last /clock published
         self.counts = {"ephemerides": 0, "registrations_accepted": 0,
                        "registrations_refused": 0, "skipped_publications": 0}
         self.last_refusal = ""
@@ -183,15 +189,23 @@ class EphemerisNode(Node):
         if not self._open_gate():       # sim time held at start_utc: /clock says so
             self.clock_pub.publish(Clock(clock=time_msg(self.sim_now_ns())))
             return
+        duration_s = self.params.cfg["time"]["duration_s"]
+        end_ns = self.model.start_unix_ns + round(duration_s * 1e9) if duration_s > 0 else None
         now_ns = self.sim_now_ns()
-        self.clock_pub.publish(Clock(clock=time_msg(now_ns)))
+        if end_ns is not None:           # the run ends at start + duration exactly
+            now_ns = min(now_ns, end_ns)
         rate_hz = self.cfg["ephemeris"]["rate_hz"]
         step_ns = int(1e9 / rate_hz)
         catch_up = max(MIN_CATCH_UP, int(CATCH_UP_WALL_S * self.clock.time_scale * rate_hz))
-        for stamp_ns in self.publications.due(now_ns, step_ns, catch_up):
+        due = self.publications.due(now_ns, step_ns, catch_up)
+        if self.publications.behind and not self.publications.skip:
+            # cannot keep up: sim time waits at the last sample published (never goes back)
+            now_ns = self.clock.hold(max(due[-1], self._clock_ns))
+        self._clock_ns = now_ns
+        self.clock_pub.publish(Clock(clock=time_msg(now_ns)))   # never before a stamp sent
+        for stamp_ns in due:
             self._publish_state(stamp_ns)
         self.counts["skipped_publications"] = self.publications.skipped
-        duration_s = self.params.cfg["time"]["duration_s"]
         elapsed_s = (now_ns - self.model.start_unix_ns) / 1e9
         progress_step_s = duration_s / 10 if duration_s > 0 else 60.0
         if elapsed_s >= self._next_progress_s:
@@ -199,14 +213,23 @@ class EphemerisNode(Node):
             self.get_logger().info(f"sim time +{elapsed_s:.0f} s{total}, "
                                    f"{self.counts['ephemerides']} ephemerides published")
             self._next_progress_s += progress_step_s
-        if duration_s > 0 and elapsed_s >= duration_s:
+        if end_ns is not None and now_ns >= end_ns:
             self.get_logger().info(f"sim duration {duration_s:g} s reached; stopping")
             self._announce_end(now_ns)
             self.done = True
 
     def _announce_end(self, now_ns: int) -> None:
-        """The end of the run on ``run_end`` (for the nodes of hosts without this one), held
-        until every reader has it (at most RUN_END_ACK_S: this process exits next)."""
+        """The end of the run on ``run_end``, once the state and geometry published have been
+        acknowledged (at most STATE_ACK_S: the link nodes finish their windows up to the end
+        with them), held until every reader has it (at most RUN_END_ACK_S: this process exits
+        next)."""
+        deadline = time.monotonic() + STATE_ACK_S
+        pubs = [self.ephemeris_pub] + [pub for pub, *_ in self.geometry_pubs.values()]
+        unacked = [pub.topic_name for pub in pubs if not pub.wait_for_all_acked(
+            Duration(nanoseconds=max(0, int((deadline - time.monotonic()) * 1e9))))]
+        if unacked:
+            self.get_logger().warning(f"{', '.join(unacked)}: not every reader acknowledged "
+                                      f"the last samples within {STATE_ACK_S:g} s")
         self.run_end_pub.publish(Clock(clock=time_msg(now_ns)))
         if not self.run_end_pub.wait_for_all_acked(Duration(seconds=RUN_END_ACK_S)):
             self.get_logger().warning(f"run_end: not every reader acknowledged the end of the "
@@ -290,8 +313,13 @@ class EphemerisNode(Node):
                       sim_time_started=self.clock is not None,
                       last_refusal=self.last_refusal)
         values["satellites_not_propagated"] = len(self.not_propagated)
-        level = WARN if self.counts["skipped_publications"] else OK
-        message = ("falling behind: publications skipped" if level else "ok")
+        held_s = self.clock.held_back_ns / 1e9 if self.clock is not None else 0.0
+        values.update(skip_when_behind=self.publications.skip,
+                      sim_time_held_back_s=f"{held_s:.3f}")
+        level = WARN if self.counts["skipped_publications"] or self.publications.behind else OK
+        message = ("falling behind: publications skipped" if self.counts["skipped_publications"]
+                   else f"falling behind: sim time runs slower than time_scale ({held_s:.1f} s "
+                        "held back so far)" if self.publications.behind else "ok")
         if self.clock is None:
             message = (f"sim time held at start for {self.gate.waited_s():.1f} s: waiting for "
                        "the nodes and the readers of the link geometry")

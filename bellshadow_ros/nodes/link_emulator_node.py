@@ -24,15 +24,13 @@ Publishes
   link_emulator/windows_published  bellshadow_msgs/WindowTally, transient local: the windows
                                published per window topic so far, once a wall second and,
                                final, at the stop (held until its readers have it, at most
-                               TALLY_ACK_S); the stop also logs "published N windows on M
-                               topics"
+                               TALLY_ACK_S), which logs "published N windows on M topics"
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
 Parameters: every key of the link_emulator, bell, hardware, ephemeris and sources sections
 and ``seed`` (``link_emulator.satellite_ids``: this emulator's share), read-only.
 """
-
 
 from __future__ import annotations
 
@@ -53,7 +51,9 @@ from ..core.graph.emulation import (
     ClickBatches,
     ReaderWait,
     WindowLedger,
+    finish_until,
     unusable_links,
+    windows_left,
 )
 from ..core.graph.inputs import future_problem
 from ..core.graph.link_state import GeometryHistory, SunBackgrounds, window_budget
@@ -128,7 +128,10 @@ class LinkEmulatorNode(Node):
                                    "their links start when they register")
         self.step_ns = int(1e9 / cfg["ephemeris"]["rate_hz"])   # as the ephemeris node steps
         self.history = GeometryHistory(HISTORY, max_span_ns=self.step_ns)
-        self.readers = ReaderWait(READER_WAIT_S)   # new topics waiting for their consumer
+        # new topics wait for their consumer, as long as sim time waits for the nodes at start
+        self.reader_wait_s = max(READER_WAIT_S, cfg["time"]["start_wait_s"])
+        self.readers = ReaderWait(self.reader_wait_s)
+        self.end_ns, self.done = None, False   # the run's end, once announced (finish_run)
         ns = self.get_namespace().rstrip("/")
         self._consumers = {k: f"{ns}/{v}" for k, v in CONSUMERS.items()}
         self.ledger = WindowLedger()  # sequence numbers, windows published per topic
@@ -227,8 +230,9 @@ class LinkEmulatorNode(Node):
                                    + (" ..." if len(new) > 20 else ""))
 
     def _waiting_for_readers(self) -> bool:
-        """True while a newly planned link's topic lacks its consumer (at most READER_WAIT_S
-        wall seconds, :class:`core.graph.emulation.ReaderWait`): the node that makes the
+        """True while a newly planned link's topic lacks its consumer (at most
+        ``time.start_wait_s`` wall seconds, the start gate's limit, and at least
+        READER_WAIT_S: :class:`core.graph.emulation.ReaderWait`): the node that makes the
         link's tests, bell_test for counts, coincidence for clicks (:data:`CONSUMERS`, in this
         node's namespace); another reader (a recorder, a user's tool) does not end the wait.
         A click link also waits, once, for bell_test to read coincidence's tables of it."""
@@ -242,7 +246,7 @@ class LinkEmulatorNode(Node):
                          if kind == "downstream" else
                          (self._consumer_of(topic), "its windows go to the readers there are"))
             self.get_logger().warning(f"{self.resolve_topic_name(topic)}: no {who} read it "
-                                      f"after {READER_WAIT_S:g} s; {then}")
+                                      f"after {self.reader_wait_s:g} s; {then}")
         return self.readers.waiting(
             downstream_reads, lambda topic: topic in self.pubs,
             lambda topic: consumer_reads(self, self.pubs[topic], self._consumer_of(topic)),
@@ -255,13 +259,25 @@ class LinkEmulatorNode(Node):
     def _sim_now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
+    def finish_run(self, end_ns: int) -> None:
+        """The run ends at sim ``end_ns``: emulate every window due up to it, then be done."""
+        self.end_ns = int(end_ns)
+
+    def finish_left(self) -> tuple:
+        return "windows", windows_left(self.schedule, self.last_k, self.history.latest_ns,
+                                       self.end_ns, self.step_ns)
+
     @shutdown_safe
     def _step(self) -> None:
-        if self.last_k is None or self.history.latest_ns is None or not self.plan:
+        until = finish_until(self.history.latest_ns, self.end_ns, self.step_ns,
+                             self._sim_now_ns())
+        if self.end_ns is not None and until is not None and (self.last_k is None or not (
+                self.plan and self.schedule.due(self.last_k, until, 1))):
+            self.done = True        # every window due up to the end emulated
+        if until is None or self.last_k is None or not self.plan or self.done:
             return
         if self._waiting_for_readers():
             return
-        until = min(self._sim_now_ns(), self.history.latest_ns)
         due = self.schedule.due(self.last_k, until, self.max_windows)
         deadline = time.monotonic() + STEP_BUDGET_S
         for i in range(0, len(due), self.chunk_windows):

@@ -251,6 +251,12 @@ class Ephemeris(Section):
     """The ephemeris node."""
 
     rate_hz: Number(1e-3, 100.0) = Key(1.0, "publications per sim second [Hz]")
+    skip_when_behind: Flag = Key(False, "for benchmarks only: when the node cannot keep up, "
+                                        "skip geometry samples (counted, skipped_publications; "
+                                        "the link nodes do not emulate the windows in the "
+                                        "gaps) and keep sim time at time_scale; false: every "
+                                        "sample is published, in order, and sim time runs "
+                                        "slower than time_scale instead")
 
 
 class Launch(Section):

@@ -20,9 +20,21 @@ class SimClock:
         self._wall0 = wall()
         self._sim0_ns = int(start_ns)
         self.time_scale = float(time_scale)
+        self.held_back_ns = 0        # sim time lost to :meth:`hold` (behind time_scale)
 
     def now_ns(self) -> int:
         return self._sim0_ns + int((self._wall() - self._wall0) * self.time_scale * NS_PER_S)
+
+    def hold(self, at_ns: int) -> int:
+        """Sim time goes on from ``at_ns`` (if earlier than now: the clock owner cannot keep
+        up, so sim time runs slower than ``time_scale``; the difference is added to
+        :attr:`held_back_ns`); returns sim time now."""
+        now = self.now_ns()
+        if at_ns < now:
+            self.held_back_ns += now - int(at_ns)
+            self._wall0, self._sim0_ns = self._wall(), int(at_ns)
+            return int(at_ns)
+        return now
 
     def set_time_scale(self, time_scale: float) -> None:
         """Change the scale from now on; sim time stays continuous."""
@@ -32,13 +44,17 @@ class SimClock:
 
 class Publications:
     """Stamps of a publication every ``step_ns`` from ``first_ns``: :meth:`due` gives those that
-    sim time has reached, at most ``max_per_call`` (or the call's ``max_count``), and skips the
-    rest when it cannot keep up (counted in ``skipped``)."""
+    sim time has reached, at most ``max_per_call`` (or the call's ``max_count``). The rest wait
+    for the next call (``skip`` False: every stamp is published, in order; :attr:`behind`
+    says the caller is late, and the clock owner then holds sim time back,
+    :meth:`SimClock.hold`), or with ``skip`` True are skipped (counted in ``skipped``)."""
 
-    def __init__(self, first_ns: int, max_per_call: int = 4):
+    def __init__(self, first_ns: int, max_per_call: int = 4, skip: bool = False):
         self.next_ns = int(first_ns)
         self.max_per_call = int(max_per_call)
+        self.skip = bool(skip)
         self.skipped = 0
+        self.behind = False
 
     def due(self, now_ns: int, step_ns: int, max_count: int | None = None) -> list:
         limit = self.max_per_call if max_count is None else int(max_count)
@@ -46,7 +62,8 @@ class Publications:
         while self.next_ns <= now_ns and len(out) < limit:
             out.append(self.next_ns)
             self.next_ns += step_ns
-        if self.next_ns <= now_ns:                 # cannot keep up: skip ahead, and say so
+        self.behind = self.next_ns <= now_ns
+        if self.behind and self.skip:              # cannot keep up: skip ahead, and say so
             behind = (now_ns - self.next_ns) // step_ns + 1
             self.skipped += int(behind)
             self.next_ns += behind * step_ns

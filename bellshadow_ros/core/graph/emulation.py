@@ -1,7 +1,8 @@
 """What the link emulator keeps without ROS: the wait of newly planned links for their first
 reader (:class:`ReaderWait`), the sequence numbers and the window tally (:class:`WindowLedger`)
-the click windows held for their batch (:class:`ClickBatches`) and the geometry rows a
-window cannot use (:func:`unusable_links`).
+the click windows held for their batch (:class:`ClickBatches`), the geometry rows a
+window cannot use (:func:`unusable_links`) and the windows due at the run's end
+(:func:`finish_until`, :func:`windows_left`).
 """
 
 from __future__ import annotations
@@ -133,3 +134,23 @@ def unusable_links(values: np.ndarray, eta_total: np.ndarray, link_ids, samples)
     if not unusable.any():
         return []
     return [lid for lid in (link_ids[i] for i in np.flatnonzero(unusable)) if lid in samples]
+
+
+def finish_until(latest_ns, end_ns, step_ns: int, now_ns: int) -> int | None:
+    """Sim ns up to which windows are due: sim time ``now_ns`` and the ``latest_ns`` geometry
+    sample while the run goes on; once it ended at ``end_ns`` (announced after its geometry
+    was acknowledged: the last sample is less than ``step_ns`` before the end), the end and
+    the last sample, or None while that sample is still on its way (or none has come)."""
+    if latest_ns is None:
+        return None
+    if end_ns is None:
+        return min(now_ns, latest_ns)
+    return min(end_ns, latest_ns) if latest_ns > end_ns - step_ns else None
+
+
+def windows_left(schedule, last_k, latest_ns, end_ns: int, step_ns: int) -> int:
+    """Active windows due up to the run's end ``end_ns`` not emulated after ``last_k``."""
+    until = finish_until(latest_ns, end_ns, step_ns, end_ns) or end_ns
+    if last_k is None:
+        return len(schedule.due(-1, until))
+    return len(schedule.due(last_k, until))

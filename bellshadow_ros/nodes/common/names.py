@@ -14,8 +14,8 @@ from ...core.shard import Shard
 
 __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
-           "TOPIC_LINK_GEOMETRY", "TOPIC_WINDOW_TALLY", "geometry_shard", "namespace_args",
-           "per_link_bell_id",
+           "TOPIC_LINK_GEOMETRY", "TOPIC_TABLES_TALLY", "TOPIC_WINDOW_TALLY", "geometry_shard",
+           "namespace_args", "per_link_bell_id",
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
            "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
            "topic_shadow", "window_topics"]
@@ -37,6 +37,8 @@ RUN_END_MARK = "the run ended"
 #: published per window topic, about once a wall second and once more at its stop (every shard
 #: on this one topic, each message naming its node).
 TOPIC_WINDOW_TALLY = "link_emulator/windows_published"
+#: The same of coincidence (its tables per counts topic), read by bell_test at its stop.
+TOPIC_TABLES_TALLY = "coincidence/windows_published"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
 _GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
 _PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts_batch|counts|clicks_batch|clicks)"

@@ -24,6 +24,7 @@ from ...core.config import ConfigError
 from ...core.earth.orbits import OrbitError
 from ...core.earth.stations import StationError
 from ...core.earth.time import TimeError
+from ...core.graph.finish import DRAIN_S, RunFinish
 from ...core.procs import STOP_SIGNALS
 from .diagnostics import ERROR, OK, LogLimiter
 from .names import RUN_END_MARK, TOPIC_RUN_END
@@ -151,7 +152,8 @@ class RunEnd:
     on a host without the ephemeris sets ``clock_silence_s``): the clock owner's announcement
     on ``run_end`` (transient local: a node started after it still hears it while the clock
     owner lives), or its /clock silent ``silence_s`` wall seconds after sim time had advanced
-    (the clock owner was stopped or lost). :meth:`poll` gives why the run ended, or None."""
+    (the clock owner was stopped or lost; ``silence_s`` 0: never). :meth:`poll` gives why
+    the run ended, or None; :attr:`end_ns` the sim time announced (None before)."""
 
     def __init__(self, node, silence_s: float, clock=time.monotonic):
         self.node, self.silence_s, self._wall = node, float(silence_s), clock
@@ -165,6 +167,10 @@ class RunEnd:
     def _on_end(self, msg) -> None:
         if self._announced is None:
             self._announced = (self._wall(), msg.clock.sec * 10**9 + msg.clock.nanosec)
+
+    @property
+    def end_ns(self) -> int | None:
+        return None if self._announced is None else self._announced[1]
 
     def poll(self) -> str | None:
         now = self._wall()
@@ -180,7 +186,7 @@ class RunEnd:
                 self._first_ns = sim_ns
             elif sim_ns != self._first_ns:
                 self._advanced = True       # held at start_utc by the start gate: not yet
-        elif self._advanced and now - self._changed_at >= self.silence_s:
+        elif self._advanced and self.silence_s > 0 and now - self._changed_at >= self.silence_s:
             return (f"after sim {_utc(sim_ns)}: /clock silent for {self.silence_s:g} s (the "
                     "clock owner stopped or is unreachable)")
         return None
@@ -194,7 +200,8 @@ def _utc(unix_ns: int) -> str:
 
 def run_end_of(node) -> RunEnd | None:
     """The :class:`RunEnd` of a node with sim time whose ``clock_silence_s`` parameter is
-    above 0 (declared here, default 0: the node runs until stopped), else None."""
+    above 0 (declared here, default 0: the node runs until stopped), or of a producer (a node
+    with ``finish_run``: it finishes its windows at the announced end), else None."""
     if not node.get_parameter("use_sim_time").value:
         return None
     silence_s = node.declare_parameter(
@@ -203,7 +210,40 @@ def run_end_of(node) -> RunEnd | None:
             description="the clock owner runs elsewhere: end when it announces the end of the "
                         "run, or when /clock has been silent this long after it had run "
                         "[wall s]; 0: run until stopped")).value
-    return RunEnd(node, silence_s) if silence_s > 0 else None
+    return RunEnd(node, silence_s) if silence_s > 0 or hasattr(node, "finish_run") else None
+
+
+def _finish(node, run_end: RunEnd, finish: RunFinish | None):
+    """A producer's finish at the run's end: ``(finish, why the node stops or None)``. The
+    node is told the end once (``node.finish_run(end_ns)``) and sets ``done`` when every
+    window due up to it is out; the bound cut logs how many were left
+    (``node.finish_left()``: ``(what, how many)``)."""
+    if finish is None:
+        finish = RunFinish(run_end.end_ns)
+        node.get_logger().info(f"the run ends at sim {_utc(finish.end_ns)}: finishing the "
+                               "windows due up to it")
+        node.finish_run(finish.end_ns)
+    why = f"at sim {_utc(finish.end_ns)} (the clock owner announced its end)"
+    if getattr(node, "done", False):
+        return finish, why
+    if finish.over():
+        node.get_logger().warning(finish.left_line(*node.finish_left()))
+        return finish, why
+    return finish, None
+
+
+def _drain(node, spinner) -> None:
+    """A consumer at its stop spins on until ``node.drained()`` (what its producers' final
+    tallies name has been taken), at most DRAIN_S wall seconds; a warning names what was
+    left (``node.drain_left()``: ``(what, how many)``)."""
+    t0 = time.monotonic()
+    while rclpy.ok() and not node.drained():
+        if time.monotonic() - t0 >= DRAIN_S:
+            what, left = node.drain_left()
+            node.get_logger().warning(f"stopping with {left} {what} its producers sent not "
+                                      f"taken within {DRAIN_S:g} s")
+            return
+        spinner.spin_once(timeout_sec=0.05)
 
 
 class _StopSignal:
@@ -259,10 +299,16 @@ def run(node_class, args=None, executor: str = "single") -> int:
             spinner = SingleThreadedExecutor()
         spinner.add_node(node)
         guard = node.callback_guard = CallbackGuard(node.get_logger())
-        run_end, why, bug = run_end_of(node), None, False
+        run_end, why, bug, finish = run_end_of(node), None, False, None
+        finisher = hasattr(node, "finish_run")
         stop.spinning = True
-        while rclpy.ok() and not stop.requested and not getattr(node, "done", False):
-            why = run_end.poll() if run_end is not None else None
+        while rclpy.ok() and not stop.requested:
+            if finisher and (finish is not None or run_end.end_ns is not None):
+                finish, why = _finish(node, run_end, finish)
+            elif getattr(node, "done", False):
+                break
+            else:
+                why = run_end.poll() if run_end is not None else None
             if why is not None:
                 node.get_logger().info(f"{RUN_END_MARK} {why}: stopping")
                 break
@@ -276,6 +322,8 @@ def run(node_class, args=None, executor: str = "single") -> int:
                     break
         code = BUG_EXIT_CODE if bug else 0 if stop.requested or why is not None \
             else getattr(node, "exit_code", 0)
+        if not bug and hasattr(node, "drained"):
+            _drain(node, spinner)
     except ConfigError as e:
         print(f"[{node_class.__name__}] configuration refused: {e}", file=sys.stderr, flush=True)
         code = 2
