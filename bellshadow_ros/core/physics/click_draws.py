@@ -47,11 +47,12 @@ def bounds(lengths):
     return [0, *accumulate(lengths)]
 
 
-def round_ps(x, lo=None, hi=None):
-    """``x`` (float ps; overwritten) rounded to the nearest ps (ties to even, as ``np.rint``):
-    int64, a view of ``x``'s buffer when ``|x| < 2**50`` (adding 1.5 * 2**52 rounds to an
-    integer whose bits are those of the constant plus the integer).  ``lo`` / ``hi``, when
-    given, bound ``x`` (e.g. its ends when it is sorted): then ``x`` is not searched."""
+def round_ps(x, lo=None, hi=None, add_ps=0):
+    """``x`` (float ps; overwritten) rounded to the nearest ps (ties to even, as ``np.rint``),
+    plus the integer ``add_ps``: int64, a view of ``x``'s buffer when ``|x| < 2**50`` (adding
+    1.5 * 2**52 rounds to an integer whose bits are those of the constant plus the integer).
+    ``lo`` / ``hi``, when given, bound ``x`` (e.g. its ends when it is sorted): then ``x`` is
+    not searched."""
     if lo is None:
         small = not x.size or np.abs(x).max() < 2.0 ** 50
     else:
@@ -59,10 +60,17 @@ def round_ps(x, lo=None, hi=None):
     if small:
         x += _ROUND_MAGIC
         out = x.view(np.int64)
-        out -= _ROUND_MAGIC_BITS
+        if -2 ** 63 <= _ROUND_MAGIC_BITS - add_ps < 2 ** 63:
+            out -= _ROUND_MAGIC_BITS - add_ps
+        else:
+            out -= _ROUND_MAGIC_BITS
+            out += add_ps
         return out
     np.rint(x, out=x)
-    return x.astype(np.int64)
+    out = x.astype(np.int64)
+    if add_ps:
+        out += add_ps
+    return out
 
 
 def gap_count(n, p):

@@ -75,8 +75,6 @@ def _cell_counts(code, n_cells):
 def _segment_counts(code, n_cells, lengths):
     """Counts of each code value ``< n_cells`` in each of consecutive segments of ``lengths``:
     int64 (segments, n_cells)."""
-    if lengths.size == 1:
-        return _cell_counts(code, n_cells).reshape(1, n_cells)
     out = np.zeros((lengths.size, n_cells), dtype=np.int64)
     i0 = 0
     for k, n in enumerate(lengths.tolist()):
@@ -119,10 +117,10 @@ def _window_of(ends, idx):
 
 def _per_window(ends, idx, n_w):
     """How many of the element indices ``idx`` fall in each window (``ends``: cumulative
-    lengths): int64 (n_w)."""
+    lengths): a list of ``n_w`` ints."""
     if n_w == 1:
-        return np.array([idx.size])
-    return np.bincount(_window_of(ends, idx), minlength=n_w)
+        return [idx.size]
+    return np.bincount(_window_of(ends, idx), minlength=n_w).tolist()
 
 
 def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
@@ -146,10 +144,10 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
         firsts = later_a[new_run] - 1                 # first click of each multi-click cluster
         cluster = np.cumsum(new_run) - 1
         first_a = firsts[cluster]
-        n_cl_a = _per_window(end_a, firsts, n_w).tolist()
+        n_cl_a = _per_window(end_a, firsts, n_w)
     if later_b.size:
         runs = np.concatenate(([True], later_b[1:] != later_b[:-1] + 1))
-        n_cl_b = _per_window(end_b, later_b[runs], n_w).tolist()
+        n_cl_b = _per_window(end_b, later_b[runs], n_w)
     new_a, new_b = [], []
     for k, (ca, cb) in enumerate(zip(n_cl_a, n_cl_b)):
         if ca:
@@ -167,7 +165,7 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
     if later_b.size:
         tb, sb, ob, cl = merged(tb, sb, ob, later_b)
         ob[cl] = np.concatenate(new_b) if len(new_b) > 1 else new_b[0]
-        mlen_b = len_b - _per_window(end_b, later_b, n_w)
+        mlen_b = len_b - np.array(_per_window(end_b, later_b, n_w))
     code_b = codes(sb, ob, nb)
     wb = np.repeat(np.arange(n_w), mlen_b) if n_w > 1 else None
 
@@ -185,7 +183,7 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
             tf[later_a] = ta[first_a]
         if n_w == 1:
             j = tf.searchsorted(tb)
-            q, tq, jq, base, n_a = None, tb, j, 0, ta.size
+            q, tq, jq, n_a = None, tb, j, ta.size
         else:
             start_a0 = end_a - len_a
             has_a = len_a > 0
@@ -201,9 +199,10 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
             base, n_a = start_a0[wq], len_a[wq]
         left = jq - 1
         np.maximum(left, 0, out=left)
-        left += base
         right = np.minimum(jq, n_a - 1)
-        right += base
+        if n_w > 1:
+            left += base
+            right += base
         # distances >= 0 to the neighbours inside the window; a clipped one is "negative",
         # i.e. beyond 2**63 as uint64 (differences wrap), and never the nearer
         dl = np.subtract(tq, tf[left]).view(np.uint64)
@@ -220,20 +219,22 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
     if n_w > 1:
         w_hit = wb[ib]
         flat += w_hit * (na * nb * 4)
-    tables = np.bincount(flat, minlength=n_w * na * nb * 4).reshape(n_w, na, 2, nb, 2)
-    tables = np.ascontiguousarray(tables.transpose(0, 1, 3, 2, 4))
-    singles_a = _segment_counts(code_a, 2 * na, len_a).reshape(-1)
+    tables = np.bincount(flat, minlength=n_w * na * nb * 4).reshape(
+        (na, 2, nb, 2) if n_w == 1 else (n_w, na, 2, nb, 2))
+    tables = np.ascontiguousarray(tables.swapaxes(-3, -2))
+    singles_a = (_cell_counts(code_a, 2 * na) if n_w == 1
+                 else _segment_counts(code_a, 2 * na, len_a).reshape(-1))
     if later_a.size:  # each cluster once
         later_cells = code_a[later_a]
         if n_w > 1:
             wa_later = _window_of(end_a, later_a)
             later_cells = wa_later * (2 * na) + later_cells
         singles_a -= np.bincount(later_cells, minlength=n_w * 2 * na)
-    singles_b = _segment_counts(code_b, 2 * nb, mlen_b)
-    singles_a = singles_a.reshape(n_w, na, 2)
-    singles_b = singles_b.reshape(n_w, nb, 2)
     if n_w == 1:
-        return [Coincidences(tables[0], singles_a[0], singles_b[0], ia, ib)]
+        return [Coincidences(tables, singles_a.reshape(na, 2),
+                             _cell_counts(code_b, 2 * nb).reshape(nb, 2), ia, ib)]
+    singles_a = singles_a.reshape(n_w, na, 2)
+    singles_b = _segment_counts(code_b, 2 * nb, mlen_b).reshape(n_w, nb, 2)
     # indices into each window's merged clicks
     merged_len_a = len_a - (np.bincount(wa_later, minlength=n_w) if later_a.size else 0)
     start_a = np.cumsum(merged_len_a) - merged_len_a

@@ -93,23 +93,39 @@ def _finite(name, x):
     return v
 
 
+_LAW_SCALARS = (("eta_a", 1.0), ("eta_b", 1.0), ("t_acq_s", None), ("source_rate_hz", None),
+                ("noise_a_hz", None), ("noise_b_hz", None), ("light_time_a_s", None),
+                ("light_time_b_s", None), ("visibility", 1.0))
+
+
+def _law_error(raw):
+    """Raise the ValueError naming the first number of ``raw`` (:func:`_window_law`'s order)
+    that is out of range."""
+    for (name, hi), x in zip(_LAW_SCALARS, raw):
+        _check_scalar(name, x, hi)
+    for name, x in zip(("light_time_rate_a", "light_time_rate_b", "t_start_s"), raw[9:]):
+        _finite(name, x)
+    raise ValueError("light_time_rate_a/b must be in (-1, 1)")
+
+
 def _window_law(st, t_start_s, t_acq_s, source_rate_hz, noise_a_hz, noise_b_hz, visibility):
     """The :class:`WindowLaw` of link state ``st`` (its None fields from the defaults given);
     ValueError naming the number that is out of range."""
-    ea = _check_scalar("eta_a", st.eta_a, 1.0)
-    eb = _check_scalar("eta_b", st.eta_b, 1.0)
-    t_acq = _check_scalar("t_acq_s", t_acq_s)
-    r = _check_scalar("source_rate_hz", source_rate_hz)
-    na = _check_scalar("noise_a_hz", noise_a_hz if st.noise_a_hz is None else st.noise_a_hz)
-    nb = _check_scalar("noise_b_hz", noise_b_hz if st.noise_b_hz is None else st.noise_b_hz)
-    lta = _check_scalar("light_time_a_s", st.light_time_a_s)
-    ltb = _check_scalar("light_time_b_s", st.light_time_b_s)
-    v0 = _check_scalar("visibility", visibility if st.visibility is None else st.visibility, 1.0)
-    ra = _finite("light_time_rate_a", st.light_time_rate_a)
-    rb = _finite("light_time_rate_b", st.light_time_rate_b)
-    t_start = _finite("t_start_s", t_start_s)
-    if abs(ra) >= 1 or abs(rb) >= 1:
-        raise ValueError("light_time_rate_a/b must be in (-1, 1)")
+    raw = (st.eta_a, st.eta_b, t_acq_s, source_rate_hz,
+           noise_a_hz if st.noise_a_hz is None else st.noise_a_hz,
+           noise_b_hz if st.noise_b_hz is None else st.noise_b_hz,
+           st.light_time_a_s, st.light_time_b_s,
+           visibility if st.visibility is None else st.visibility,
+           st.light_time_rate_a, st.light_time_rate_b, t_start_s)
+    try:
+        ea, eb, t_acq, r, na, nb, lta, ltb, v0, ra, rb, t_start = map(float, raw)
+        ok = (0.0 <= ea <= 1.0 and 0.0 <= eb <= 1.0 and t_acq >= 0.0 and r >= 0.0
+              and na >= 0.0 and nb >= 0.0 and lta >= 0.0 and ltb >= 0.0 and 0.0 <= v0 <= 1.0
+              and -1.0 < ra < 1.0 and -1.0 < rb < 1.0 and math.isfinite(t_start))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        _law_error(raw)
     # noise rate in the emission frame is n (1 + rate) so that it is n in detection time
     rate_both = r * ea * eb
     total_a = rate_both + r * ea * (1.0 - eb) + na * (1.0 + ra)
@@ -173,10 +189,13 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         return []
 
     # --- end A: the number of clicks, their emission times (uniforms), the gaps ---
-    n_a = [int(g.poisson(w.total_a_hz * w.t_acq_s)) for g, w in zip(rngs, laws)]
-    p_both = [w.p_both for w in laws]
-    len_c = [n + 1 if n else 0 for n in n_a]
-    len_g = [gap_count(n, q) if n and 0.0 < q < 1.0 else 0 for n, q in zip(n_a, p_both)]
+    n_a, p_both, len_c, len_g = [], [], [], []
+    for g, w in zip(rngs, laws):
+        n, q = int(g.poisson(w.total_a_hz * w.t_acq_s)), w.p_both
+        n_a.append(n)
+        p_both.append(q)
+        len_c.append(n + 1 if n else 0)
+        len_g.append(gap_count(n, q) if n and 0.0 < q < 1.0 else 0)
     cc, gg, aa = bounds(len_c), bounds(len_g), bounds(n_a)
     u = scratch(("batch", "u"), cc[-1], float)
     u = np.empty(cc[-1]) if u is None else u
@@ -239,7 +258,8 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
     # --- end B: extra clicks merged with the partners, window by window ---
     n_b = [p + q for p, q in zip(n_p, n_x)]
     bb, pp = bounds(n_b), bounds(n_p)
-    partner = np.ones(bb[-1], dtype=bool)
+    partner = np.empty(bb[-1], dtype=bool)
+    partner.fill(True)
     t_b = np.empty(bb[-1])
     if ux_parts:
         ux = np.concatenate(ux_parts) if len(ux_parts) > 1 else ux_parts[0]
@@ -275,23 +295,26 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         same = (np.concatenate(same_parts) if len(same_parts) > 1 else same_parts[0]) < ps
         oa_p = out_a[both]
         out_b[partner] = np.where(same, oa_p, -oa_p)
-    fb = [(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws]
-    light_b = [w.link.light_time_b_s * PS_PER_S for w in laws]
     if n_w == 1:
-        xb = t_b * fb[0]
-        if light_b[0]:
-            xb += light_b[0]
+        lk = laws[0].link
+        xb = t_b * ((1.0 + lk.light_time_rate_b) * PS_PER_S)
+        if lk.light_time_b_s:
+            xb += lk.light_time_b_s * PS_PER_S
     else:
         wb = segment_ids(np.asarray(n_b))
-        xb = t_b * np.array(fb)[wb]
+        xb = t_b * np.array([(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws])[wb]
+        light_b = [w.link.light_time_b_s * PS_PER_S for w in laws]
         if any(light_b):
             xb += np.array(light_b)[wb]
     times_b = _finish(xb, jit_b, jb, bb, t0_ps)
 
     out = []
     for k, w in enumerate(laws):
-        ea = times_a[aa[k]:aa[k + 1]], set_a[aa[k]:aa[k + 1]], out_a[aa[k]:aa[k + 1]]
-        eb = times_b[bb[k]:bb[k + 1]], set_b[bb[k]:bb[k + 1]], out_b[bb[k]:bb[k + 1]]
+        if n_w == 1:
+            ea, eb = (times_a, set_a, out_a), (times_b, set_b, out_b)
+        else:
+            ea = times_a[aa[k]:aa[k + 1]], set_a[aa[k]:aa[k + 1]], out_a[aa[k]:aa[k + 1]]
+            eb = times_b[bb[k]:bb[k + 1]], set_b[bb[k]:bb[k + 1]], out_b[bb[k]:bb[k + 1]]
         ea = _sort_end(*ea) if ja else ea
         eb = _sort_end(*eb) if jb else eb
         out.append(Window(w.t_start_s, w.t_acq_s, sim_end(*ea, settings.n_a),
@@ -310,8 +333,8 @@ def _finish(x, jitter, jitter_s, starts, t0_ps):
         z *= jitter_s * PS_PER_S
         x += z
         out = round_ps(x)
-    elif len(starts) == 2:
-        out = round_ps(x, x[0], x[-1]) if x.size else x.view(np.int64)
+    elif len(starts) == 2:  # one window
+        return round_ps(x, x[0], x[-1], t0_ps[0]) if x.size else x.view(np.int64)
     else:  # each window sorted: its ends bound it
         ends = np.array(starts)
         nz = ends[1:] > ends[:-1]

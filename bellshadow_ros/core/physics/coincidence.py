@@ -149,20 +149,24 @@ def _corrected_end(windows, end):
     """End ``end`` ("a" or "b") of all windows, concatenated, light time removed as
     :func:`light_time_offset_ps` gives it (a window the correction reorders re-sorted
     stably): an :class:`EndSegments`."""
-    ends = [getattr(w, end) for w in windows]
-    sizes = [e.times_ps.size for e in ends]
-    lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
-    rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
     if len(windows) == 1:  # the window's own arrays: no copies but the corrected times
-        times, setting, outcome = ends[0]
+        w = windows[0]
+        times, setting, outcome = getattr(w, end)
+        sizes = [times.size]
+        lt = getattr(w.link, f"light_time_{end}_s")
+        rate = [getattr(w.link, f"light_time_rate_{end}")]
         if rate[0]:
-            times = np.subtract(times, offsets_ps(times, start_ps(windows[0].t_start_s),
-                                                  lt[0] * PS_PER_S, rate[0]),
+            times = np.subtract(times, offsets_ps(times, start_ps(w.t_start_s), lt * PS_PER_S,
+                                                  rate[0]),
                                 out=scratch(("batch", end), times.size))
-        elif lt[0]:
-            times = np.subtract(times, int(round(lt[0] * PS_PER_S)),
+        elif lt:
+            times = np.subtract(times, int(round(lt * PS_PER_S)),
                                 out=scratch(("batch", end), times.size))
     else:
+        ends = [getattr(w, end) for w in windows]
+        sizes = [e.times_ps.size for e in ends]
+        lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
+        rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
         times = np.concatenate([e.times_ps for e in ends],
                                out=scratch(("batch", end), sum(sizes)))
         setting = np.concatenate([e.setting for e in ends])
