@@ -238,7 +238,7 @@ def test_bad_clicks_are_refused_and_other_links_unaffected(graph):
     pa = g.pub(DetectorClicks, topic_clicks(BOS, "a"))
     pb = g.pub(DetectorClicks, topic_clicks(BOS, "b"))
     refs = []
-    for i, k in enumerate((20, 21, 22)):
+    for i, k in enumerate((1000, 1001, 1002)):   # a test on the grid (a period's first 3)
         ends, ref = g.clicks(BOS, k, i)
         pa.publish(ends["a"])
         pb.publish(ends["b"])
@@ -274,9 +274,10 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
     g.expect_refusal("bell_test", bad(counts=array.array("I", bytes(4 * 2_000_000))),
                      "2000000 counts")
 
-    # three good consecutive windows give a test equal to the library's
+    # three good consecutive windows give a test equal to the library's (tests lie on the
+    # schedule's grid: a 1 s test period of 1 ms windows, a test its first n_runs 3 windows)
     tables = []
-    for i, k in enumerate((40, 41, 42)):
+    for i, k in enumerate((1000, 1001, 1002)):
         m, table, settings = g.counts_window(k, i, rng)     # the stream's first windows
         pub.publish(m)
         tables.append(table)
@@ -284,15 +285,15 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
     t = g.tests[DC][-1]
     ref = bell_test(np.stack(tables), settings, 1.0, 1e-3)
     np.testing.assert_allclose(t.s_per_run, ref.s)
-    assert t.passed == bool(ref.passed) and t.first_window_index == 40
+    assert t.passed == bool(ref.passed) and t.first_window_index == 1000
 
     # a window from the past (at or before one already seen) is refused
-    m, _, _ = g.counts_window(41, 3, rng)
+    m, _, _ = g.counts_window(1001, 3, rng)
     g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
-    m, _, _ = g.counts_window(42, 2, rng)
+    m, _, _ = g.counts_window(1002, 2, rng)
     g.expect_refusal("bell_test", lambda: pub.publish(m), "window from the past")
     # a gap in sequence numbers is reported as lost windows, never merged
-    m, _, _ = g.counts_window(50, 10, rng)
+    m, _, _ = g.counts_window(4001, 10, rng)    # 7 active windows after 1002
     pub.publish(m)
     assert g.procs["bell_test"].wait_for_output("7 window(s) lost", 20.0)
     assert spin_until(g.node, lambda: int(g.diags.get("bell_test: bell_test", {}).get(
