@@ -28,6 +28,8 @@ class TallyReader:
             node.create_subscription(WindowTally, topic, self._on_tally, TALLY)
 
     def _on_tally(self, msg) -> None:
+        if msg.node == self.node.get_fully_qualified_name():
+            return                           # its own (coincidence hears what it publishes)
         self.inputs.tally(msg.node, msg.final, list(msg.topics), list(msg.windows_published))
 
     def read(self, topic: str) -> None:
