@@ -199,14 +199,15 @@ def _cmd_reproduce(args) -> int:
         return 0
     if not args.figure:
         raise ValueError("reproduce: name a figure (or all); --list gives the names")
+    if args.jobs < 1:
+        raise ValueError(f"reproduce: --jobs {args.jobs}: need at least 1")
     names = list(repro.FIGURES) if args.figure == "all" else args.figure.split(",")
     for n in names:
         repro.figure_module(n)   # unknown names fail before any work
     ctx = repro.Context(out_dir=args.out, quick=args.quick, seed=args.seed,
                         progress=not args.no_progress, workers=args.workers)
     failed = 0
-    for n in names:
-        fig = repro.run(n, ctx)
+    for n, fig in zip(names, repro.run_many(names, ctx, args.jobs)):
         st = fig.statements
         bad = sum(s.agrees is False for s in st)
         print(f"\n{n}{' (quick)' if args.quick else ''}: {fig.title}, "
@@ -283,6 +284,8 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=20260621, help="root seed (default: 20260621)")
     p.add_argument("--workers", type=int, default=1,
                    help="worker processes for the shadows (default: 1)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="figures made at once, each in a worker process (default: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_reproduce)
     p = sub.add_parser("bench", help="run a benchmark script from bench/")

@@ -68,13 +68,14 @@ def launched():
 
 @pytest.fixture(scope="session")
 def quick_reproduction(tmp_path_factory):
-    """``bellshadow reproduce all --quick`` run once, as a user runs it: the directory of its
-    files (every figure's PNG, JSON and, where it has one, .rrd)."""
+    """``bellshadow reproduce all --quick --jobs 2`` run once, as a user runs it (two figures at
+    once, the files the same as one at a time): the directory of its files (every figure's
+    PNG, JSON and, where it has one, .rrd)."""
     import subprocess
     import sys
     out = tmp_path_factory.mktemp("reproduce_quick")
     r = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", "reproduce", "all",
-                        "--quick", "--out", str(out), "--no-progress"],
+                        "--quick", "--jobs", "2", "--out", str(out), "--no-progress"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
     (out / "stdout.txt").write_text(r.stdout)

@@ -228,6 +228,8 @@ def test_reproduce_lists_every_figure(scratch):
     assert [line.split()[0] for line in out.splitlines()] == list(FIGURES)
     code, out, err = bellshadow(["reproduce", "nope"], scratch)
     assert code == 2 and "unknown figure 'nope'" in err
+    code, out, err = bellshadow(["reproduce", "3x3", "--jobs", "0"], scratch)
+    assert code == 2 and "--jobs 0" in err, (code, err)
 
 
 def test_the_other_shipped_configs_run_as_the_readme_shows(sim_paced_runs):
@@ -246,10 +248,11 @@ def test_the_other_shipped_configs_run_as_the_readme_shows(sim_paced_runs):
             out[:3000]
 
 
-def test_reproduce_all_quick_writes_every_figure(quick_reproduction):
-    """`bellshadow reproduce all --quick` (run once for the session, conftest): every figure's
-    PNG and JSON, an .rrd where a map is the view, its paper-vs-ours lines printed, and the
-    report written from them names every figure."""
+def test_reproduce_all_quick_writes_every_figure(quick_reproduction, tmp_path):
+    """`bellshadow reproduce all --quick --jobs 2` (run once for the session, conftest): every
+    figure's PNG and JSON, an .rrd where a map is the view, its paper-vs-ours lines printed,
+    the report written from them names every figure, and figures made one at a time write the
+    same numbers as those made two at a time."""
     from bellshadow_ros.repro import FIGURES
     out = (quick_reproduction / "stdout.txt").read_text()
     for name in FIGURES:
@@ -267,6 +270,15 @@ def test_reproduce_all_quick_writes_every_figure(quick_reproduction):
     assert "These are the `--quick` variants" in report
     for name in FIGURES:
         assert f"({name}.png)" in report or f"/{name}.png)" in report, name
+    one_at_a_time = ["CHSHstds", "CHSHvEbit"]
+    code, text, err = bellshadow(["reproduce", ",".join(one_at_a_time), "--quick", "--jobs", "1",
+                                  "--out", str(tmp_path), "--no-progress"], tmp_path)
+    assert code == 0, err
+    for name in one_at_a_time:
+        a, b = (json.loads((d / f"{name}.json").read_text())
+                for d in (tmp_path, quick_reproduction))
+        a["params"].pop("wall_s"), b["params"].pop("wall_s")
+        assert a == b, name
 
 
 def test_reproduce_one_figure_and_the_report_as_written(scratch):

@@ -29,7 +29,8 @@ FIGURES = {
     "sun_background": "sun_background",
 }
 
-__all__ = ["Context", "FIGURES", "Figure", "Statement", "figure_module", "load_figure", "run"]
+__all__ = ["Context", "FIGURES", "Figure", "Statement", "figure_module", "load_figure", "run",
+           "run_many"]
 
 
 def figure_module(name: str):
@@ -51,6 +52,21 @@ def run(name: str, ctx: Context) -> Figure:
     else:
         ctx.write_json(fig)
     return fig
+
+
+def run_many(names, ctx: Context, jobs: int = 1):
+    """Make the figures ``names`` (as :func:`run`), ``jobs`` at a time in worker processes;
+    yields each :class:`Figure` in the order of ``names``. Every figure draws from its own
+    seeded generators (:meth:`Context.rng`), so the files do not depend on ``jobs``."""
+    if jobs <= 1 or len(names) <= 1:
+        for name in names:
+            yield run(name, ctx)
+        return
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(max_workers=min(jobs, len(names))) as pool:
+        futures = [pool.submit(run, name, ctx) for name in names]
+        for fut in futures:
+            yield fut.result()
 
 
 def load_figure(out_dir: str, name: str) -> Figure:
