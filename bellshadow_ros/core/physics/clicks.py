@@ -177,7 +177,7 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         t_starts_s = [k * float(t_acq_s) for k in range(n_w)]
     if len(rngs) != n_w or len(t_starts_s) != n_w:
         raise ValueError("rngs, links and t_starts_s must have one entry per window")
-    if any(not isinstance(g, np.random.Generator) for g in rngs):
+    if not all([isinstance(g, np.random.Generator) for g in rngs]):
         raise ValueError("rng must be a numpy.random.Generator")
     laws = [_window_law(st if isinstance(st, LinkState) else LinkState(*st), t0, t_acq_s,
                         source_rate_hz, noise_a_hz, noise_b_hz, visibility)
@@ -197,7 +197,8 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         len_c.append(n + 1 if n else 0)
         len_g.append(gap_count(n, q) if n and 0.0 < q < 1.0 else 0)
     cc, gg, aa = bounds(len_c), bounds(len_g), bounds(n_a)
-    u = scratch(("batch", "u"), cc[-1], float)
+    # one window's A times are made in place in its (fresh) uniforms; a batch's in their own array
+    u = scratch(("batch", "u"), cc[-1], float) if n_w > 1 else None
     u = np.empty(cc[-1]) if u is None else u
     gap = scratch(("batch", "gap"), gg[-1], float)
     gap = np.empty(gg[-1]) if gap is None else gap
@@ -206,23 +207,17 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
             g.random(out=u[cc[k]:cc[k + 1]])
             if len_g[k]:
                 g.random(out=gap[gg[k]:gg[k + 1]])
-    np.subtract(1.0, u, out=u)
-    np.log(u, out=u)
-    # per window: partial sums (sorted times), end A's detection times in float ps
-    x = np.empty(aa[-1])
+    if u.size:
+        np.subtract(1.0, u, out=u)
+        np.log(u, out=u)
+    # per window: partial sums (sorted times)
     scale_p = [0.0] * n_w    # emission time (s) per partial sum
     for k, w in enumerate(laws):
         if n_a[k]:
             seg = u[cc[k]:cc[k + 1]]
             seg.cumsum(out=seg)
-            cl = seg[-1]
-            scale_p[k] = w.t_acq_s / cl
-            xs = x[aa[k]:aa[k + 1]]
-            np.multiply(seg[:-1], (1.0 + w.link.light_time_rate_a) * PS_PER_S * w.t_acq_s / cl,
-                        out=xs)
-            if w.link.light_time_a_s:
-                xs += w.link.light_time_a_s * PS_PER_S
-    # the A clicks whose pair is also detected at B
+            scale_p[k] = w.t_acq_s / seg[-1]
+    # the A clicks whose pair is also detected at B, and the pairs' emission times (s)
     bw, bpos = bernoulli_successes(rngs, gap, len_g, n_a, p_both)
     if bw is None:  # one window
         n_p, both, both_u = [bpos.size], bpos, bpos
@@ -230,6 +225,18 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         n_p = np.bincount(bw, minlength=n_w).tolist()
         both = bpos + np.array(aa[:-1])[bw]      # into the windows' A clicks, concatenated
         both_u = bpos + np.array(cc[:-1])[bw]    # into u
+    t_p = u[both_u]
+    t_p *= scale_p[0] if bw is None else np.array(scale_p)[bw]
+    # end A's detection times in float ps
+    x = u[:aa[-1]] if n_w == 1 else np.empty(aa[-1])
+    for k, w in enumerate(laws):
+        if n_a[k]:
+            seg = u[cc[k]:cc[k + 1]]
+            xs = x[aa[k]:aa[k + 1]]
+            np.multiply(seg[:-1], (1.0 + w.link.light_time_rate_a) * PS_PER_S * w.t_acq_s
+                        / seg[-1], out=xs)
+            if w.link.light_time_a_s:
+                xs += w.link.light_time_a_s * PS_PER_S
 
     # --- per window: A's settings and jitter, the draws of end B ---
     draws_a, draws_b = SettingDraws(settings.probs_a), SettingDraws(settings.probs_b)
@@ -250,10 +257,6 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
     set_a, out_a = draws_a.made()
     t0_ps = [w.t0_ps for w in laws]
     times_a = _finish(x, jit_a, ja, aa, t0_ps)
-
-    # --- the pairs' emission times (s) ---
-    t_p = u[both_u]
-    t_p *= scale_p[0] if bw is None else np.array(scale_p)[bw]
 
     # --- end B: extra clicks merged with the partners, window by window ---
     n_b = [p + q for p, q in zip(n_p, n_x)]
@@ -297,16 +300,16 @@ def simulate_windows(rngs, links, t_acq_s, settings=None, source_rate_hz=1e7, no
         out_b[partner] = np.where(same, oa_p, -oa_p)
     if n_w == 1:
         lk = laws[0].link
-        xb = t_b * ((1.0 + lk.light_time_rate_b) * PS_PER_S)
+        t_b *= (1.0 + lk.light_time_rate_b) * PS_PER_S
         if lk.light_time_b_s:
-            xb += lk.light_time_b_s * PS_PER_S
+            t_b += lk.light_time_b_s * PS_PER_S
     else:
         wb = segment_ids(np.asarray(n_b))
-        xb = t_b * np.array([(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws])[wb]
+        t_b *= np.array([(1.0 + w.link.light_time_rate_b) * PS_PER_S for w in laws])[wb]
         light_b = [w.link.light_time_b_s * PS_PER_S for w in laws]
         if any(light_b):
-            xb += np.array(light_b)[wb]
-    times_b = _finish(xb, jit_b, jb, bb, t0_ps)
+            t_b += np.array(light_b)[wb]
+    times_b = _finish(t_b, jit_b, jb, bb, t0_ps)
 
     out = []
     for k, w in enumerate(laws):
