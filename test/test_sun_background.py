@@ -25,7 +25,7 @@ EQUINOX_SUNRISE_NS = utc_to_unix_ns("2026-03-20T06:00:00Z")
 
 
 def sun_params(**kw):
-    return ShadowParams(accidental_model="paper", background_model="sun",
+    return ShadowParams(key_settings=False, accidental_model="paper", background_model="sun",
                         day_background_rate_hz=1e5, **kw).with_(background_rate_hz=1e3)
 
 
@@ -75,7 +75,8 @@ def test_a_double_downlink_day_under_the_sun():
     dc = GroundStation("dc", 38.9072, -77.0369, background_rate_hz=1e3)
     res = {}
     for model in ("constant", "sun"):
-        p = ShadowParams(t_acq_s=1e-2, accidental_model="paper", background_model=model,
+        p = ShadowParams(key_settings=False, t_acq_s=1e-2, accidental_model="paper",
+                         background_model=model,
                          day_background_rate_hz=1e5)
         res[model] = pair_series(np.random.default_rng(1), "double_downlink",
                                  st.position_ecef_m[0], st.velocity_ecef_mps[0], dc, p,

@@ -60,7 +60,7 @@ CONFIGS = [
 
 
 def _snapshots(sat, scenario, kw, ref, engine, seed0):
-    p = ShadowParams().with_(engine=engine, **kw)
+    p = ShadowParams(key_settings=False).with_(engine=engine, **kw)   # the CHSH settings
     return [compute_shadow(np.random.default_rng(seed0 + k), scenario, "sat", sat[0], sat[1], 0,
                            GRID, p, ref) for k in range(SEEDS)]
 
