@@ -37,7 +37,7 @@ PASS_END_S = 760.0   # sim seconds after start: the satellite has set at NYC
 
 
 def run_pass(probe, path, nodes, end_s=470.0, during=None):
-    """Start ``nodes`` (then ephemeris), listen until sim time ``end_s``; return the inboxes.
+    """Start ``nodes`` and the ephemeris, listen until sim time ``end_s``; return the inboxes.
 
     The default 470 s covers the rise (horizon) and the zenith (about 420 s after start).
     The config's ``launch.nodes`` names the graph, as a user's would: the ephemeris holds sim
@@ -55,16 +55,21 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
     cfg.setdefault("launch", {})["nodes"] = ["ephemeris", *nodes]
     with open(path, "w", encoding="utf-8") as f:
         yaml.safe_dump(cfg, f)
-    procs = {n: NodeProcess(n, path) for n in nodes}
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
+    # All at once: the ephemeris holds sim time at its start until the config's launch.nodes
+    # read its state (its start gate), so the nodes start up while it does.
+    procs = {n: NodeProcess(n, path) for n in nodes}
+    procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
+    ready = {n: {"rerun_recorder": "recording to Rerun", "ephemeris": "sim start"}.get(n, "t_acq")
+             for n in procs}
     try:
+        # the probe spins meanwhile: it hears every window from the first
+        spin_until(probe, lambda: all(ready[n] in p.output() or not p.alive()
+                                      for n, p in procs.items()), 40.0)
         for n, p in procs.items():
-            ready = "recording to Rerun" if n == "rerun_recorder" else "t_acq"
-            assert p.wait_for_output(ready, 30.0), p.output()
-        spin_until(probe, lambda: False, 2.0)      # let the nodes come up before sim time starts
-        procs["ephemeris"] = eph = NodeProcess("ephemeris", path)
+            assert ready[n] in p.output(), p.output()
         lib = Library(path)
         end_ns = lib.model.start_unix_ns + int(end_s * 1e9)
         if during:
@@ -72,7 +77,10 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
         ok = spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
                         60.0)
         assert ok, eph.output()[-3000:]
-        spin_until(probe, lambda: False, 1.0)
+        # the consumers may lag the clock (a loaded machine): wait, bounded, for the test of
+        # the windows 10 to 20 sim s before the end (one test every 10 s while visible)
+        spin_until(probe, lambda: tests.msgs and tests.msgs[-1].window_start_ns
+                   >= end_ns - int(20e9), 60.0)
         for n, p in procs.items():
             assert p.alive(), f"{n} died:\n{p.output()[-3000:]}"
         return counts, tests, lib, procs
