@@ -2,8 +2,8 @@
 is the single-process output (``shard: k/N``, ``bellshadow launch --shard k/N``).
 
 The library part checks the partition and the draws; the graph part runs one graph whole and
-one as two shard launches (two namespaces, one domain) and compares every test, window by
-window, of every link."""
+one as two and as three shard launches (three namespaces, one domain, side by side) and
+compares every test, window by window, of every link."""
 
 from __future__ import annotations
 
@@ -145,33 +145,53 @@ def _by_key(inbox, key):
     return {key(m): m for m in inbox.msgs}
 
 
-@pytest.mark.parametrize("n", [2, 3])
-def test_n_shards_on_one_domain_give_the_single_process_run(tmp_path, probe, n):
+SHARD_COUNTS = (2, 3)
+
+
+@pytest.fixture(scope="module")
+def shard_runs(ros, tmp_path_factory):
+    """The single-process run (namespace ``single``) and, for each N of :data:`SHARD_COUNTS`,
+    the graph as N shard launches (namespace ``sharded<N>``), all started side by side on the
+    session's domain: each namespace waits on its own sim clock, not on the others, so the
+    runs take the wall time of one. ``{"single": (launch, inboxes), N: (shard 1's launch,
+    shards 2..N's launches, inboxes)}``, once every run with a clock owner has ended."""
+    probe = ros
+    path = write_graph_config(tmp_path_factory.mktemp("shards"), config())
+    inboxes = {ns: _collect(probe, ns) for ns in ["single"] + [f"sharded{n}" for n in SHARD_COUNTS]}
+    # shards 2..N first: their nodes wait for the sim clock that comes with shard 1's ephemeris
+    others = {n: [LaunchRun(path, "--namespace", f"sharded{n}", "--nodes",
+                            "link_emulator,bell_test", "--shard", f"{k}/{n}")
+                  for k in range(2, n + 1)] for n in SHARD_COUNTS}
+    owners = {"single": LaunchRun(path, "--namespace", "single")}
+    owners |= {n: LaunchRun(path, "--namespace", f"sharded{n}", "--shard", f"1/{n}")
+               for n in SHARD_COUNTS}
+    try:
+        assert spin_until(probe, lambda: all(r.proc.poll() is not None
+                                             for r in owners.values()), 300), \
+            [r.text()[-3000:] for r in owners.values()]
+    finally:
+        for rs in others.values():      # no clock owner there: they run until stopped
+            for r in rs:
+                r.proc.send_signal(signal.SIGINT)
+        for r in [*owners.values(), *(r for rs in others.values() for r in rs)]:
+            r.finish()
+    yield {"single": (owners["single"], inboxes["single"]),
+           **{n: (owners[n], others[n], inboxes[f"sharded{n}"]) for n in SHARD_COUNTS}}
+
+
+@pytest.mark.parametrize("n", SHARD_COUNTS)
+def test_n_shards_on_one_domain_give_the_single_process_run(shard_runs, n):
     """N = 2: one satellite each; N = 3: the third shard owns nothing (and says so)."""
     cmd = node_command("link_emulator", "g.yaml", shard=Shard(2, n))
     assert f"__node:=link_emulator_shard2of{n}" in cmd and f"shard:=2/{n}" in cmd
     assert "__node:=ephemeris" in node_command("ephemeris", "g.yaml", shard=Shard(2, n))
 
-    single = _collect(probe, "single")
-    sharded = _collect(probe, "sharded")
-    path = write_graph_config(tmp_path, config())
-    # shards 2..N first: their nodes wait for the sim clock that comes with shard 1's ephemeris
-    others = [LaunchRun(path, "--namespace", "sharded", "--nodes", "link_emulator,bell_test",
-                        "--shard", f"{k}/{n}") for k in range(2, n + 1)]
-    runs = [LaunchRun(path, "--namespace", "single"),
-            LaunchRun(path, "--namespace", "sharded", "--shard", f"1/{n}")] + others
-    try:
-        i, _ = runs[1].wait_line(rf"^\[launch\] shard 1/{n}: link_emulator_shard1of{n}, "
-                                 rf"bell_test_shard1of{n} own satellites 1, {1 + n}, \.\.\.", 30)
-        assert i is not None, runs[1].text()
-        assert spin_until(probe, lambda: runs[0].proc.poll() is not None
-                          and runs[1].proc.poll() is not None, 150), \
-            [r.text()[-3000:] for r in runs]
-    finally:
-        for r in others:      # no clock owner there: they run until stopped
-            r.proc.send_signal(signal.SIGINT)
-        for r in runs:
-            r.finish()
+    single_run, single = shard_runs["single"]
+    owner, others, sharded = shard_runs[n]
+    runs = [single_run, owner, *others]
+    assert owner.wait_line(rf"^\[launch\] shard 1/{n}: link_emulator_shard1of{n}, "
+                           rf"bell_test_shard1of{n} own satellites 1, {1 + n}, \.\.\.", 1)[0] \
+        is not None, owner.text()
     assert runs[0].proc.returncode == 0 and runs[1].proc.returncode == 0, \
         [r.text()[-3000:] for r in runs]
     for k, r in enumerate(others, start=2):
