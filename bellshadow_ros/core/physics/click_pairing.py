@@ -149,11 +149,11 @@ def pair_windows(rngs, a: EndSegments, b: EndSegments, tau_ps, na, nb):
         runs = np.concatenate(([True], later_b[1:] != later_b[:-1] + 1))
         n_cl_b = _per_window(end_b, later_b[runs], n_w)
     new_a, new_b = [], []
-    for k, (ca, cb) in enumerate(zip(n_cl_a, n_cl_b)):
-        if ca:
-            new_a.append(random_outcomes(rngs[k], ca))
-        if cb:
-            new_b.append(random_outcomes(rngs[k], cb))
+    for k in range(n_w) if n_w > 1 or n_cl_a[0] or n_cl_b[0] else ():
+        if n_cl_a[k]:
+            new_a.append(random_outcomes(rngs[k], n_cl_a[k]))
+        if n_cl_b[k]:
+            new_b.append(random_outcomes(rngs[k], n_cl_b[k]))
     if later_a.size:
         cf = code_a[firsts]
         cf &= ~1 if cf.dtype != np.uint8 else np.uint8(0xFE)

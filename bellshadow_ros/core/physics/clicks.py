@@ -147,9 +147,8 @@ def simulate_window(rng, eta_a, eta_b, t_acq_s, settings=None, source_rate_hz=1e
     """
     link = LinkState(eta_a, eta_b, light_time_a_s, light_time_b_s, light_time_rate_a,
                      light_time_rate_b, noise_a_hz, noise_b_hz, visibility)
-    return simulate_windows([rng], [link], t_acq_s, settings, source_rate_hz,
-                            t_starts_s=[t_start_s], jitter_a_s=jitter_a_s,
-                            jitter_b_s=jitter_b_s, rotation_rad=rotation_rad)[0]
+    return simulate_windows([rng], [link], t_acq_s, settings, source_rate_hz, 0.0, 0.0,
+                            [t_start_s], jitter_a_s, jitter_b_s, 1.0, rotation_rad)[0]
 
 
 def _sort_end(times, setting, outcome):

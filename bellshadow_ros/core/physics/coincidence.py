@@ -145,16 +145,21 @@ def _trusted(windows, settings):
     return True
 
 
+_LIGHT_TIME = {"a": ("light_time_a_s", "light_time_rate_a"),
+               "b": ("light_time_b_s", "light_time_rate_b")}
+
+
 def _corrected_end(windows, end):
     """End ``end`` ("a" or "b") of all windows, concatenated, light time removed as
     :func:`light_time_offset_ps` gives it (a window the correction reorders re-sorted
     stably): an :class:`EndSegments`."""
+    lt_name, rate_name = _LIGHT_TIME[end]
     if len(windows) == 1:  # the window's own arrays: no copies but the corrected times
         w = windows[0]
-        times, setting, outcome = getattr(w, end)
+        times, setting, outcome = w.a if end == "a" else w.b
         sizes = [times.size]
-        lt = getattr(w.link, f"light_time_{end}_s")
-        rate = [getattr(w.link, f"light_time_rate_{end}")]
+        lt = getattr(w.link, lt_name)
+        rate = [getattr(w.link, rate_name)]
         if rate[0]:
             times = np.subtract(times, offsets_ps(times, start_ps(w.t_start_s), lt * PS_PER_S,
                                                   rate[0]),
@@ -165,8 +170,8 @@ def _corrected_end(windows, end):
     else:
         ends = [getattr(w, end) for w in windows]
         sizes = [e.times_ps.size for e in ends]
-        lt = [getattr(w.link, f"light_time_{end}_s") for w in windows]
-        rate = [getattr(w.link, f"light_time_rate_{end}") for w in windows]
+        lt = [getattr(w.link, lt_name) for w in windows]
+        rate = [getattr(w.link, rate_name) for w in windows]
         times = np.concatenate([e.times_ps for e in ends],
                                out=scratch(("batch", end), sum(sizes)))
         setting = np.concatenate([e.setting for e in ends])
