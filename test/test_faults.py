@@ -388,12 +388,12 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     assert any(t > after for t in sim_times(store, "/plots/s/ring_00__nyc/mean")), text
 
 
-def test_sigterm_stops_every_node_without_a_traceback(tmp_path, launched):
+def _sigterm_case(tmp_path, launched):
     # Click-level, continuous emulation during the pass: link_emulator is nearly always inside
     # its _step timer when the signal comes (where a KeyboardInterrupt used to land).
     cfg = graph_config(tmp_path, time={"start_utc": "2026-06-21T00:07:00Z"},
                        link_emulator={"click_links": ["ring_00__nyc"], "test_period_s": 0.0})
-    run = launched(tmp_path, cfg)
+    run = launched(tmp_path, cfg, "--namespace", "sigterm")
     for name in GRAPH:
         assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)[0] is not None, run.text()
     assert run.wait_line(r"^\[link_emulator\] .*links planned", 30)[0] is not None, run.text()
@@ -468,8 +468,7 @@ def test_the_report_says_which_bag_was_not_finalised(tmp_path):
     assert not finished and f"  {cut}: NOT FINALISED (unreadable: ReaderError" in text, text
 
 
-def test_a_recorder_killed_mid_run_leaves_a_bag_the_launcher_reports_unfinished(tmp_path,
-                                                                                 launched):
+def _killed_recorder_case(tmp_path, launched):
     # A SIGKILL leaves the recorder no moment to close its bag: the launcher restarts it (a new
     # bag, bag.1, closed at the end) and says the first one was not finalised, with code 1.
     bag = tmp_path / "out" / "bag"
@@ -477,7 +476,7 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_the_launcher_reports_unfinished(
                        recorder={"bag_path": str(bag)},
                        launch={"nodes": ["ephemeris", "link_emulator", "bell_test",
                                          "rerun_recorder"]})
-    run = launched(tmp_path, cfg)
+    run = launched(tmp_path, cfg, "--namespace", "killed_recorder")
     for name in cfg["launch"]["nodes"]:
         assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)[0] is not None, run.text()
     assert run.wait_line(r"^\[ephemeris\] .*sim time \+60 s", 60)[0] is not None, run.text()
@@ -497,3 +496,48 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_the_launcher_reports_unfinished(
     assert "2 file(s) of this run's recording were not finalised (above): the launcher exits " \
            "with code 1." in text, text
     assert bag_problem(str(bag)) and bag_problem(f"{bag}.1") is None
+
+
+@pytest.fixture(scope="module")
+def side_by_side(tmp_path_factory):
+    """The SIGTERM run and the killed-recorder run, started together, each in a namespace of
+    its own (one domain, no crosstalk) and driven by a thread of its own: both wait on their
+    sim clocks, so together they take the wall time of the longer. Each case's outcome: None,
+    or what it raised (its failed assertion)."""
+    from rosproc import LaunchRun
+    cases = {"sigterm": _sigterm_case, "killed_recorder": _killed_recorder_case}
+    made, outcome = [], {}
+
+    def launched(tmp_path, cfg, *args):
+        made.append(LaunchRun(write_graph_config(tmp_path, cfg), *args))
+        return made[-1]
+
+    def drive(key):
+        try:
+            cases[key](tmp_path_factory.mktemp(key), launched)
+            outcome[key] = None
+        except BaseException as e:      # re-raised by the case's test
+            outcome[key] = e
+    threads = [threading.Thread(target=drive, args=(key,), daemon=True) for key in cases]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=400)
+    finally:
+        for run in made:
+            if run.proc.poll() is None:
+                run.proc.send_signal(signal.SIGINT)
+                run.finish()
+    yield {key: outcome.get(key, TimeoutError(f"the {key} case did not end in 400 s"))
+           for key in cases}
+
+
+def test_sigterm_stops_every_node_without_a_traceback(side_by_side):
+    if side_by_side["sigterm"] is not None:
+        raise side_by_side["sigterm"]
+
+
+def test_a_recorder_killed_mid_run_leaves_a_bag_the_launcher_reports_unfinished(side_by_side):
+    if side_by_side["killed_recorder"] is not None:
+        raise side_by_side["killed_recorder"]
