@@ -11,6 +11,7 @@ import copy
 import math
 import re
 import signal
+import threading
 
 import numpy as np
 import pytest
@@ -226,7 +227,7 @@ def test_n_shards_on_one_domain_give_the_single_process_run(shard_runs, n):
     assert compared_windows >= 600, compared_windows
 
 
-def test_a_shard_host_without_the_clock_owner_ends_with_the_clock_owners_run(tmp_path):
+def _ends_with_the_run_case(tmp_path):
     """``--shard 2/2 --nodes link_emulator,bell_test`` has no clock: its nodes end when the
     clock owner (the ``--shard 1/2`` launch, on the same domain and namespace) announces the
     end of its run, and that launcher with code 0."""
@@ -261,7 +262,7 @@ def test_a_shard_host_without_the_clock_owner_ends_with_the_clock_owners_run(tmp
     assert "bell_test_shard2of2" in text and "refused" not in text, text[-3000:]
 
 
-def test_a_shard_host_without_the_clock_owner_ends_when_the_clock_falls_silent(tmp_path):
+def _clock_falls_silent_case(tmp_path):
     """The clock owner's launcher is killed (SIGKILL) mid-run: its ephemeris is stopped by the
     kernel's parent-death signal and announces no end; the host without it ends once its
     /clock has been silent launcher.CLOCK_SILENCE_S (20 s) after it had run."""
@@ -291,3 +292,37 @@ def test_a_shard_host_without_the_clock_owner_ends_when_the_clock_falls_silent(t
                      r"after sim 2026-06-21T[\d:.]+Z: /clock silent for 20 s \(the clock owner "
                      r"stopped or is unreachable\)\): stopping the graph", text, re.M), text
     assert "Traceback" not in text and "[FATAL]" not in text, text[-3000:]
+
+
+@pytest.fixture(scope="module")
+def shard_hosts(tmp_path_factory):
+    """The two shard-host cases below, started together in their own namespaces (``runend``,
+    ``silent``) and threads: each waits on its own clock owner, so together they take the wall
+    time of the longer. Each case's outcome: None, or what it raised (its failed assertion)."""
+    cases = {"ends_with_the_run": _ends_with_the_run_case,
+             "clock_falls_silent": _clock_falls_silent_case}
+    outcome = {}
+
+    def drive(key):
+        try:
+            cases[key](tmp_path_factory.mktemp(key))
+            outcome[key] = None
+        except BaseException as e:      # re-raised by the case's test
+            outcome[key] = e
+    threads = [threading.Thread(target=drive, args=(key,), daemon=True) for key in cases]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=400)     # each case stops its launches in its finally
+    yield {key: outcome.get(key, TimeoutError(f"the {key} case did not end in 400 s"))
+           for key in cases}
+
+
+def test_a_shard_host_without_the_clock_owner_ends_with_the_clock_owners_run(shard_hosts):
+    if shard_hosts["ends_with_the_run"] is not None:
+        raise shard_hosts["ends_with_the_run"]
+
+
+def test_a_shard_host_without_the_clock_owner_ends_when_the_clock_falls_silent(shard_hosts):
+    if shard_hosts["clock_falls_silent"] is not None:
+        raise shard_hosts["clock_falls_silent"]
