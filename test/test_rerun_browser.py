@@ -28,7 +28,7 @@ from rerunscene import (
     publish_everything,
     short_default_run_config,
 )
-from rosproc import LaunchRun, NodeProcess, free_port
+from rosproc import NodeProcess, free_port
 
 from bellshadow_ros.viz import style
 from bellshadow_ros.viz.blueprint import TIMELINE
@@ -146,6 +146,50 @@ class Chromium:
         os.close(self._r)
 
 
+class FirstLookRun:
+    """The default run shortened to 120 sim s in the pass (`bellshadow launch`, saving its
+    .rrd), started in a network namespace of its own, so that a recorder on the session's
+    domain beside it (the web-viewer test's) hears none of it: it waits on sim time, not on
+    the CPU, and runs while the web-viewer test does. :meth:`result` waits for it."""
+
+    def __init__(self, tmp):
+        import sys
+
+        from netns import LoopbackHost, NetnsError
+        self.rrd = str(tmp / "bellshadow.rrd")
+        try:
+            self.host = LoopbackHost("look")
+        except NetnsError as e:
+            pytest.fail(f"cannot make a network namespace for the first-look run: {e}")
+        self.proc, self.log = self.host.popen(
+            [sys.executable, "-m", "bellshadow_ros.cli", "launch",
+             short_default_run_config(tmp, REPO)], tmp, tmp / "run.log")
+
+    def result(self, timeout_s=300.0):
+        """``(return code, output)`` once the run has ended (a bounded wait)."""
+        self.proc.wait(timeout=timeout_s)
+        self.log.seek(0)
+        return self.proc.returncode, self.log.read()
+
+    def close(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, 2)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, 9)
+                self.proc.wait(timeout=10)
+        self.log.close()
+        self.host.delete()
+
+
+@pytest.fixture(scope="module")
+def first_look_run(tmp_path_factory):
+    run = FirstLookRun(tmp_path_factory.mktemp("first_look_run"))
+    yield run
+    run.close()
+
+
 def grpc_clients(pid, port):
     """Established TCP connections to ``port`` held by process ``pid`` (the gRPC server)."""
     try:
@@ -155,7 +199,8 @@ def grpc_clients(pid, port):
     return [c for c in conns if c.status == psutil.CONN_ESTABLISHED and c.laddr.port == port]
 
 
-def test_web_viewer_loads_connects_and_renders(chromium, ros, tmp_path):
+def test_web_viewer_loads_connects_and_renders(first_look_run, chromium, ros, tmp_path):
+    """(``first_look_run``: the next test's graph run starts now, beside this one.)"""
     from PIL import Image
 
     grpc_port, web_port = free_port(), free_port()
@@ -244,22 +289,17 @@ def first_look(img):
     return out
 
 
-def test_default_run_first_look(chromium, tmp_path):
+def test_default_run_first_look(first_look_run, chromium, tmp_path):
     """The default run (shortened to 120 sim s in the pass), recorded by `bellshadow launch`
-    and served by `rerun --serve-web`: its blueprint (read back from the .rrd) opens the time
-    panel on sim_time, and headless Chromium shows the shadow on the map, the satellite and
-    its links on the globe, and the map over the stations."""
+    (started with the module, :class:`FirstLookRun`) and served by `rerun --serve-web`: its
+    blueprint (read back from the .rrd) opens the time panel on sim_time, and headless
+    Chromium shows the shadow on the map, the satellite and its links on the globe, and the
+    map over the stations."""
     from PIL import Image
 
-    run = LaunchRun(short_default_run_config(tmp_path, REPO))
-    try:
-        code = run.proc.wait(timeout=150)
-    finally:
-        if run.proc.poll() is None:
-            run.proc.send_signal(2)
-            run.proc.wait(timeout=30)
-    assert code == 0, "\n".join(run.lines[-30:])
-    rrd = str(tmp_path / "bellshadow.rrd")
+    code, out = first_look_run.result()
+    assert code == 0, out[-4000:]
+    rrd = first_look_run.rrd
     panel = blueprint_rows(rrd, "/time_panel")
     assert panel.get("timeline") == TIMELINE, panel
     import rerun.blueprint.components as rbc
