@@ -32,7 +32,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import erf
 
 from .bell import correlation
 from .checks import check_nonneg, check_probability
@@ -72,6 +71,9 @@ def window_efficiency(coincidence_window_s, jitter_a_s=0.0, jitter_b_s=0.0):
     the time difference is Gaussian with ``sigma = hypot(ja, jb)``; the
     result is ``erf(tau_c / (2 sqrt 2 sigma))`` (1 without jitter).
     """
+    # imported here: scipy.special costs every node's start-up, and one node uses it
+    from scipy.special import erf
+
     tau = check_nonneg("coincidence_window_s", coincidence_window_s)
     sig = np.hypot(check_nonneg("jitter_a_s", jitter_a_s), check_nonneg("jitter_b_s", jitter_b_s))
     with np.errstate(divide="ignore", invalid="ignore"):
