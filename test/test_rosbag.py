@@ -17,14 +17,17 @@ from bellshadow_ros.core.earth.time import utc_to_unix_ns
 from bellshadow_ros.replay import replayed_topics
 
 START = "2026-06-21T00:06:00Z"
-DURATION_S = 300.0
+#: Both links are up the whole span (NYC overhead 88 s in, Boston 113 s in): about 120 Bell
+#: tests a link, two shadows.
+DURATION_S = 120.0
 STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006},
             {"id": "boston", "latitude_deg": 42.3601, "longitude_deg": -71.0589}]
 LINKS = ("ring_00__nyc", "ring_00__boston")
 
 
 def config(tmp_path, bag: str, nodes) -> dict:
-    """One satellite passing over NYC and Boston (overhead about 120 sim s after START)."""
+    """One satellite passing over NYC and Boston (overhead about 90 and 115 sim s after
+    START)."""
     return {"time": {"start_utc": START, "time_scale": 10.0, "duration_s": DURATION_S},
             "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1,
                                              "raan_deg": 197.0, "phase_deg": 12.2,
@@ -145,6 +148,7 @@ def test_a_recorded_bag_reads_back_and_replays_to_the_same_verdicts(tmp_path):
     first = {lid: min(t.window_index for t in by_topic[f"/links/{lid}/counts"]) for lid in LINKS}
     whole = {k: v for k, v in recorded.items() if k[1] >= first[k[0]]}
     assert len(whole) >= 0.8 * len(recorded), (len(whole), len(recorded))
+    print(f"recorded {len(recorded)} tests, {len(whole)} with every window in the bag")
     missing = sorted(set(whole) - set(replayed))
     assert not missing, (missing[:5], out.stdout[-3000:])
     def same(a, b):      # exactly equal; an undefined run's S is NaN in both
