@@ -32,6 +32,7 @@ from .client import (
     TOPIC_BELL_TESTS,
     TOPIC_EPHEMERIS,
     TOPIC_LINK_GEOMETRY,
+    VERDICTS,
     Station,
     StationInfo,
     WindowSchedule,
@@ -44,6 +45,7 @@ from .client import (
 )
 
 __all__ = ["LATCHED", "RELIABLE", "SERVICE_REGISTER", "SIM_TIME", "STREAM", "TOPIC_BELL_TESTS",
-           "TOPIC_EPHEMERIS", "TOPIC_LINK_GEOMETRY", "Station", "StationInfo", "WindowSchedule",
+           "TOPIC_EPHEMERIS", "TOPIC_LINK_GEOMETRY", "VERDICTS", "Station", "StationInfo",
+           "WindowSchedule",
            "link_id", "namespace_args", "topic_bell", "topic_clicks", "topic_emulated_clicks",
            "utc_to_unix_ns"]

@@ -50,6 +50,10 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: Clicks and Bell tests: reliable and keep-all (a slow reader slows the writer, no loss).
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
+#: A link's Bell tests: reliable, the last 1000 held for a reader that joins late.
+VERDICTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: The parameter override that puts a node on the graph's sim clock (``/clock``).
 SIM_TIME = Parameter("use_sim_time", value=True)
 
@@ -294,7 +298,7 @@ class Station:
     def watch_verdicts(self, link: str, callback):
         """Call ``callback(BellTest)`` for every verdict of ``link``. Subscribe before
         :meth:`join`: the verdict topic is volatile."""
-        sub = self.node.create_subscription(BellTest, topic_bell(link), callback, STREAM)
+        sub = self.node.create_subscription(BellTest, topic_bell(link), callback, VERDICTS)
         self._subs.append(sub)
         return sub
 

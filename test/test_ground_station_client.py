@@ -75,8 +75,8 @@ def test_kit_names_qos_and_schedule_are_the_graph():
     assert kit.topic_emulated_clicks(LINK) == common.topic_emulated_clicks(LINK, "b")
     for ns in ("/", "bs1", "/a/b/"):
         assert kit.namespace_args(ns) == common.namespace_args(ns)
-    assert (kit.STREAM, kit.RELIABLE, kit.LATCHED) == (common.STREAM, common.RELIABLE,
-                                                        common.LATCHED)
+    assert (kit.STREAM, kit.RELIABLE, kit.LATCHED, kit.VERDICTS) == (
+        common.STREAM, common.RELIABLE, common.LATCHED, common.VERDICTS)
     for name in ("link_graph.yaml", "default.yaml"):
         cfg = load_config(os.path.join(REPO, "config", name))
         want = schedule_from_config(cfg)

@@ -10,10 +10,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 
 import numpy as np
 import yaml
-from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
 
 from bellshadow_msgs.msg import BellTest
@@ -21,7 +21,6 @@ from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.core.graph.plan import plan_links
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_ns
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NODES = "ephemeris,link_emulator,coincidence,bell_test"
@@ -57,31 +56,33 @@ def hogs() -> list:
 
 def run_graph(probe, path, links, namespace) -> dict:
     """``bellshadow launch`` to its end; every link's BellTests as the probe heard them."""
+    # transient local (the verdicts' own profile): a test published before the probe and
+    # the bell publisher discovered each other on a loaded machine still reaches the probe
     tests = {lid: Inbox(probe, BellTest, f"/{namespace}/{common.topic_bell(lid)}",
-                        common.STREAM) for lid in links}
-    clock = Inbox(probe, Clock, f"/{namespace}/clock", common.CLOCK)
-    matched_at = {}           # link -> sim time (ns) when the probe heard its bell publisher
+                        common.VERDICTS) for lid in links}
     run = LaunchRun(path, "--namespace", namespace, "--nodes", NODES)
-
-    def ended():
-        for lid, inbox in tests.items():
-            if lid not in matched_at and inbox.sub.get_publisher_count() > 0:
-                matched_at[lid] = time_ns(clock.msgs[-1].clock) if clock.msgs else 0
-        return run.proc.poll() is not None
-
     try:
-        assert spin_until(probe, ended, 120.0), "the launch did not end in 120 s"
-        spin_until(probe, lambda: False, 0.5)      # the last tests on their way
+        assert spin_until(probe, lambda: run.proc.poll() is not None, 120.0), \
+            "the launch did not end in 120 s"
+        # bell_test had its tests acknowledged by the probe before it exited: they are in the
+        # probe's reader; take them until none has come for 1 s (bounded)
+        held = [-1]
+
+        def idle():
+            n = sum(len(inbox.msgs) for inbox in tests.values())
+            if n == held[0]:
+                return True
+            held[0] = n
+            return False
+        deadline = time.monotonic() + 20.0
+        while not spin_until(probe, lambda: False, 1.0) and not idle() \
+                and time.monotonic() < deadline:
+            pass
     finally:
         rc = run.finish()
-        for inbox in (*tests.values(), clock):
+        for inbox in tests.values():
             probe.destroy_subscription(inbox.sub)
     assert rc == 0, run.text()[-3000:]
-    for lid, inbox in tests.items():
-        # the probe heard each publisher before its first test: no test went by unheard
-        first = min((time_ns(t.header.stamp) for t in inbox.msgs), default=None)
-        assert lid in matched_at and (first is None or matched_at[lid] < first), \
-            (lid, matched_at.get(lid), first, run.text()[-2000:])
     warnings = [x for x in run.lines if "WARN" in x or "ERROR" in x]
     return {lid: inbox.msgs for lid, inbox in tests.items()}, warnings
 

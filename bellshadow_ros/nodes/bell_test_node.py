@@ -111,7 +111,7 @@ class BellTestNode(Node):
         lid = spec.link_id
         self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
-                                                    common.STREAM)
+                                                    common.VERDICTS)
         if spec.mode != MODE_COUNT and self.batch_windows > 1:
             self.tallies.read(common.topic_counts_batch(lid))
             self.planner.sources.subscribe(
