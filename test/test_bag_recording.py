@@ -175,7 +175,7 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
     try:
         run = LaunchRun(write_graph_config(tmp_path, load_config(tmp_path, bag, 50.0)),
                         "--summary-json", str(summary_json))
-        # under way: the bag's MCAP has grown past 16 MB (windows of many links; bounded wait)
+        # under way: the bag's MCAP has grown past 48 MB (windows of many links; bounded wait)
         deadline = time.monotonic() + 300.0
         grown = False
         while time.monotonic() < deadline and run.proc.poll() is None and not grown:
@@ -274,9 +274,10 @@ SMALL_STATIONS = [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.00
 
 
 def small_config(tmp_path, bag: str) -> dict:
-    """One satellite passing over NYC and Boston (as test_rosbag), a shorter stretch."""
+    """One satellite passing over NYC and Boston (as test_rosbag), 60 sim s with both links
+    up (about 120 Bell tests)."""
     return {"time": {"start_utc": "2026-06-21T00:07:00Z", "time_scale": 10.0,
-                     "duration_s": 120.0},
+                     "duration_s": 60.0},
             "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 1,
                                              "raan_deg": 197.0, "phase_deg": 12.2,
                                              "epoch_utc": "2026-06-21T00:00:00Z"}]},
