@@ -56,7 +56,7 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
     with open(path, "w", encoding="utf-8") as f:
         yaml.safe_dump(cfg, f)
     counts = Inbox(probe, CoincidenceCounts, topic_counts(LINK), STREAM)
-    tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
+    tests = Inbox(probe, BellTest, topic_bell(LINK), common.VERDICTS)   # late match: kept
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     # All at once: the ephemeris holds sim time at its start until the config's launch.nodes
     # read its state (its start gate), so the nodes start up while it does.

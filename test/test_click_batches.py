@@ -223,7 +223,8 @@ def test_batched_click_graph_gives_the_per_window_graph_results(probe, tmp_path)
         counts, tests, _, _ = run_pass(probe, path, ["link_emulator", "coincidence",
                                                      "bell_test"]
                                        + (["rerun_recorder"] if n > 1 else []))
-        probe.destroy_subscription(batches.sub)
+        for inbox in (batches, counts, tests):    # the next run's messages are not this run's
+            probe.destroy_subscription(inbox.sub)
         if n == 1:
             assert not batches.msgs
             windows = [(m.window_index, m.sequence, m.window_start_ns, m.window_end_ns,
@@ -239,10 +240,16 @@ def test_batched_click_graph_gives_the_per_window_graph_results(probe, tmp_path)
                        for m in batches.msgs for w, t in counts_batch_windows(m)]
         runs[n] = windows, tests.msgs
     (w1, t1), (w20, t20) = runs[1], runs[20]
-    # each run stops at a sim time the probe sees: one may have got a few windows further
-    n, n_tests = min(len(w1), len(w20)), min(len(t1), len(t20))
-    w1, w20, t1, t20 = w1[:n], w20[:n], t1[:n_tests], t20[:n_tests]
-    assert n > 500 and n_tests > 20
+    # the probe hears each run from when discovery matched it to the publishers (a loaded
+    # machine may match it a few windows later in one run than in the other): compare the
+    # windows and tests both runs' probes heard, keyed by window index, never by arrival
+    common = sorted({w[0] for w in w1} & {w[0] for w in w20})
+    keep = set(common)
+    w1, w20 = ([w for w in ws if w[0] in keep] for ws in (w1, w20))
+    firsts = {t.first_window_index for t in t1} & {t.first_window_index for t in t20}
+    t1, t20 = ([t for t in ts if t.first_window_index in firsts] for ts in (t1, t20))
+    n, n_tests = len(common), len(firsts)
+    assert n > 500 and n_tests > 20, (len(runs[1][0]), len(runs[20][0]), n, n_tests)
     assert [w[:4] for w in w1] == [w[:4] for w in w20]          # windows and sequences
     seqs = [w[1] for w in w1]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))     # nothing lost
