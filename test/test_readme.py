@@ -240,10 +240,15 @@ def test_the_other_shipped_configs_run_as_the_readme_shows(sim_paced_runs):
     for key in ("walker", "link_graph"):
         code, out, d = sim_paced_runs.result(key)
         assert code == 0, (key, out[-4000:])
-        assert "Run summary (" in out and "Recording: " in out, (key, out[-3000:])
-        rrd = re.search(r"Recording: (\S+\.rrd) \(([\d.]+) MB\)", out)
-        assert rrd and os.path.exists(rrd.group(1)), (key, out[-2000:])
-        assert rrd.group(1).startswith(str(d)), rrd.group(1)
+        # one file, or (a run that outlasts recorder.rrd_part_s of wall time: a loaded
+        # machine's walker run finishes its windows after the clock's end) its parts, each named
+        assert "Run summary (" in out, (key, out[-3000:])
+        one = re.findall(r"^Recording: (\S+\.rrd) \([\d.]+ MB\)$", out, re.M)
+        parts = re.findall(r"^  (\S+\.rrd) \([\d.]+ MB\): complete$", out, re.M) \
+            if "Recording of this run, in parts (recorder.rrd_part_s):" in out else []
+        assert len(one) == 1 or len(parts) > 1, (key, out[-3000:])
+        for path in one or parts:
+            assert os.path.exists(path) and path.startswith(str(d)), (key, path)
         assert "[bootstrap] installing" not in out and "[bootstrap] building" not in out, \
             out[:3000]
 
