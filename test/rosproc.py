@@ -97,6 +97,28 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def run_side_by_side(cases: dict, timeout_s: float = 400.0) -> dict:
+    """Run each of ``cases`` (name -> a callable taking no argument) in a thread of its own, all
+    at once (each in its own namespace: one domain, no crosstalk), and wait for them, bounded;
+    each name's outcome: None, or what it raised (for its test to re-raise)."""
+    import threading
+    outcome = {}
+
+    def drive(key):
+        try:
+            cases[key]()
+            outcome[key] = None
+        except BaseException as e:      # re-raised by the case's test
+            outcome[key] = e
+    threads = [threading.Thread(target=drive, args=(key,), daemon=True) for key in cases]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=timeout_s)
+    return {key: outcome.get(key, TimeoutError(f"the {key} case did not end in "
+                                               f"{timeout_s:g} s")) for key in cases}
+
+
 def spin_until(node, predicate, timeout_s: float) -> bool:
     """Spin an rclpy node until ``predicate()`` is true or ``timeout_s`` has passed."""
     import rclpy

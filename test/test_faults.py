@@ -504,33 +504,23 @@ def side_by_side(tmp_path_factory):
     its own (one domain, no crosstalk) and driven by a thread of its own: both wait on their
     sim clocks, so together they take the wall time of the longer. Each case's outcome: None,
     or what it raised (its failed assertion)."""
-    from rosproc import LaunchRun
+    from rosproc import LaunchRun, run_side_by_side
     cases = {"sigterm": _sigterm_case, "killed_recorder": _killed_recorder_case}
-    made, outcome = [], {}
+    made = []
 
     def launched(tmp_path, cfg, *args):
         made.append(LaunchRun(write_graph_config(tmp_path, cfg), *args))
         return made[-1]
-
-    def drive(key):
-        try:
-            cases[key](tmp_path_factory.mktemp(key), launched)
-            outcome[key] = None
-        except BaseException as e:      # re-raised by the case's test
-            outcome[key] = e
-    threads = [threading.Thread(target=drive, args=(key,), daemon=True) for key in cases]
     try:
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(timeout=400)
+        outcomes = run_side_by_side({key: lambda key=key: case(tmp_path_factory.mktemp(key),
+                                                               launched)
+                                     for key, case in cases.items()})
     finally:
         for run in made:
             if run.proc.poll() is None:
                 run.proc.send_signal(signal.SIGINT)
                 run.finish()
-    yield {key: outcome.get(key, TimeoutError(f"the {key} case did not end in 400 s"))
-           for key in cases}
+    yield outcomes
 
 
 def test_sigterm_stops_every_node_without_a_traceback(side_by_side):

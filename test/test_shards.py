@@ -11,7 +11,6 @@ import copy
 import math
 import re
 import signal
-import threading
 
 import numpy as np
 import pytest
@@ -301,21 +300,10 @@ def shard_hosts(tmp_path_factory):
     time of the longer. Each case's outcome: None, or what it raised (its failed assertion)."""
     cases = {"ends_with_the_run": _ends_with_the_run_case,
              "clock_falls_silent": _clock_falls_silent_case}
-    outcome = {}
-
-    def drive(key):
-        try:
-            cases[key](tmp_path_factory.mktemp(key))
-            outcome[key] = None
-        except BaseException as e:      # re-raised by the case's test
-            outcome[key] = e
-    threads = [threading.Thread(target=drive, args=(key,), daemon=True) for key in cases]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=400)     # each case stops its launches in its finally
-    yield {key: outcome.get(key, TimeoutError(f"the {key} case did not end in 400 s"))
-           for key in cases}
+    from rosproc import run_side_by_side
+    # each case stops its launches in its finally
+    yield run_side_by_side({key: lambda key=key: case(tmp_path_factory.mktemp(key))
+                            for key, case in cases.items()})
 
 
 def test_a_shard_host_without_the_clock_owner_ends_with_the_clock_owners_run(shard_hosts):
