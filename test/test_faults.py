@@ -512,8 +512,8 @@ def side_by_side(tmp_path_factory):
         made.append(LaunchRun(write_graph_config(tmp_path, cfg), *args))
         return made[-1]
     try:
-        outcomes = run_side_by_side({key: lambda key=key: case(tmp_path_factory.mktemp(key),
-                                                               launched)
+        outcomes = run_side_by_side({key: lambda key=key, case=case: case(
+                                        tmp_path_factory.mktemp(key), launched)
                                      for key, case in cases.items()})
     finally:
         for run in made:

@@ -302,7 +302,7 @@ def shard_hosts(tmp_path_factory):
              "clock_falls_silent": _clock_falls_silent_case}
     from rosproc import run_side_by_side
     # each case stops its launches in its finally
-    yield run_side_by_side({key: lambda key=key: case(tmp_path_factory.mktemp(key))
+    yield run_side_by_side({key: lambda key=key, case=case: case(tmp_path_factory.mktemp(key))
                             for key, case in cases.items()})
 
 
