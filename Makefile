@@ -4,6 +4,8 @@
 .PHONY: run test bootstrap bench colcon clean
 CONFIG ?= config/default.yaml
 PYTEST_ARGS ?=
+# two workers (pytest-xdist), each in a network namespace of its own: test/workers.py
+PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder
 
 bootstrap:
 	@bash tools/bootstrap.sh
@@ -12,7 +14,7 @@ run: bootstrap
 	.venv/bin/python -m bellshadow_ros.cli launch $(CONFIG)
 
 test: bootstrap
-	.venv/bin/python -m pytest test $(PYTEST_ARGS)
+	.venv/bin/python -m pytest test $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
 bench: bootstrap
 	@for b in bench/bench_*.py; do echo "== $$b"; .venv/bin/python $$b || exit 1; done

@@ -22,6 +22,28 @@ os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def pytest_configure(config):
+    """`make test`'s workers, each in a network namespace of its own (``workers.py``)."""
+    from workers import isolate_workers
+    isolate_workers(config)
+
+
+def pytest_unconfigure(config):
+    from workers import release_workers
+    release_workers(config)
+
+
+def pytest_itemcollected(item):
+    from workers import mark_group
+    mark_group(item)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    from workers import order_groups
+    order_groups(items)
+
+
 @pytest.fixture
 def repo():
     return REPO

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import yaml
 from conftest import REPO
@@ -216,7 +217,7 @@ def test_pipes_and_directories_are_not_read(tmp_path):
 @pytest.mark.parametrize("data, expected", [
     ("seed: 1\n".encode("utf-16"), "not UTF-8 text (byte 0xff at offset 0)"),
     (b"seed: 1\n\xff\x00\x01", "not UTF-8 text (byte 0xff at offset 8)"),
-    (os.urandom(64) + b"\xff", "not UTF-8 text (byte 0x"),
+    (np.random.default_rng(219).bytes(64) + b"\xff", "not UTF-8 text (byte 0x"),  # seeded
     (b"seed: '\xed\xa0\x80'\n", "not UTF-8 text (byte 0xed at offset 7)"),   # a surrogate
 ])
 def test_files_that_are_not_utf8_name_the_file_and_the_byte(tmp_path, data, expected):

@@ -176,5 +176,6 @@ def test_refusals_are_counted_in_diagnostics_and_verdicts_go_on(graph):
         return 0
     g["diags"].msgs.clear()
     assert spin_until(g["node"], lambda: refused("coincidence", "clicks") >= len(CLICK_CASES) + 1
-                      and refused("bell_test", "counts") >= 2, 10.0)
+                      and refused("bell_test", "counts") >= 2, 60.0), \
+        (refused("coincidence", "clicks"), refused("bell_test", "counts"))
     assert not [t for t in g["tests"].msgs if t.first_sequence >= 10**6]   # none forged

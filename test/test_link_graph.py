@@ -31,28 +31,21 @@ def check_verdicts(tests, lib, need_low=True):
         assert 0.0 <= t.qber < 0.11 and t.n_key > 0
 
 
-def check_tests_equal_library(tests, counts, lib, missing_ok=1, missed_between=None):
-    """Every test whose windows this probe holds equals the library's; at most ``missing_ok``
-    tests lack a window here, or, with ``missed_between=(lo, hi)`` (window indices), any number
-    whose missing windows all lie strictly between lo and hi (where the probe lost them)."""
+def check_tests_equal_library(tests, counts, lib, table_of):
+    """Every test equals the library's Bell test of its windows: the tables this probe heard,
+    and ``table_of(link, k)`` (the library's window) for any it did not (a probe matched late
+    on a loaded machine, or rediscovering a restarted node), so which tests are checked never
+    depends on the probe's timing."""
     by_index = {m.window_index: counts_table(m) for m in counts.msgs}
     _, settings = lib.spec(LINK)
-    checked = 0
+    assert tests.msgs
     for t in tests.msgs:
-        idx = range(t.first_window_index, t.last_window_index + 1)
-        missing = [k for k in idx if k not in by_index]
-        if missing:
-            if missed_between is not None:
-                lo, hi = missed_between
-                assert all(lo < k < hi for k in missing), (missing, missed_between)
-            continue
-        res = bell_test(np.stack([by_index[k] for k in idx]), settings, 1.0, 1e-3)
-        np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s)
+        tables = [by_index[k] if k in by_index else table_of(LINK, k).table
+                  for k in range(t.first_window_index, t.last_window_index + 1)]
+        res = bell_test(np.stack(tables), settings, 1.0, 1e-3)
+        np.testing.assert_array_equal(np.asarray(t.s_per_run), res.s,
+                                      err_msg=f"test of windows {t.first_window_index}..")
         assert t.passed == bool(res.passed)
-        checked += 1
-    if missed_between is None:
-        assert checked >= len(tests.msgs) - missing_ok
-    assert checked > 0
 
 
 def test_count_mode_pass_matches_library(probe, tmp_path):
@@ -69,7 +62,7 @@ def test_count_mode_pass_matches_library(probe, tmp_path):
                                       err_msg=f"window {m.window_index}")
         assert (m.singles_a, m.singles_b) == (ref.singles_a, ref.singles_b)
         assert m.source == "count" and m.scenario == "single_downlink"
-    check_tests_equal_library(tests, counts, lib)
+    check_tests_equal_library(tests, counts, lib, lib.count_table)
     check_verdicts(tests, lib)
 
 
@@ -86,7 +79,7 @@ def test_click_mode_pass_matches_library(probe, tmp_path):
                                       err_msg=f"window {m.window_index}")
         assert (m.singles_a, m.singles_b) == (int(ref.singles_a.sum()), int(ref.singles_b.sum()))
         assert m.source == "click"
-    check_tests_equal_library(tests, counts, lib)
+    check_tests_equal_library(tests, counts, lib, lib.click_table)
     check_verdicts(tests, lib)
 
 
@@ -126,11 +119,9 @@ def test_coincidence_killed_and_restarted_reports_the_gap(probe, tmp_path):
     later = [m for m in counts.msgs if m.sequence >= gaps[0][1]]
     for m in later[:: max(1, len(later) // 60)]:
         np.testing.assert_array_equal(counts_table(m), lib.click_table(LINK, m.window_index).table)
-    # tests around the gap may hold windows this probe missed while rediscovering the node
-    # (how many depends on how fast each rediscovers it): only those may go unchecked
-    at = {m.sequence: m.window_index for m in counts.msgs}
-    check_tests_equal_library(tests, counts, lib,
-                              missed_between=(at[gaps[0][0]], at[gaps[0][1]]))
+    # tests around the gap may hold windows this probe missed while rediscovering the node:
+    # those windows are the library's
+    check_tests_equal_library(tests, counts, lib, lib.click_table)
     check_verdicts(after, lib, need_low=False)
 
 

@@ -304,11 +304,13 @@ def test_bad_counts_are_refused_and_other_links_unaffected(graph):
 def test_every_link_node_reports_rates_refusals_gaps_and_lag(graph):
     g = graph
     names = ("link_emulator", "coincidence", "bell_test")
-    assert spin_until(g.node, lambda: all(f"{n}: {n}" in g.diags for n in names), 10.0), g.diags
+    # a node reports its rates once it has links (later on a loaded machine): wait, bounded
+    assert spin_until(g.node, lambda: all(
+        any(k.endswith("_per_s") for k in g.diags.get(f"{n}: {n}", {})) for n in names),
+        60.0), g.diags
     for n in names:
         d = g.diags[f"{n}: {n}"]
         assert "lag_behind_sim_time_s" in d and "refused_total" in d and "last_refusal" in d, d
-        assert any(k.endswith("_per_s") for k in d), d
     assert "windows_lost_total" in g.diags["bell_test: bell_test"]
     assert "pending_windows" in g.diags["coincidence: coincidence"]
 

@@ -1,0 +1,107 @@
+"""The suite on two pytest-xdist workers (`make test`), each in a network namespace of its own.
+
+Every worker runs on the session's one domain (the controller's ``ROS_DOMAIN_ID``, which the
+workers inherit) inside a network namespace with only its loopback up, so the graphs, probes
+and /diagnostics of one worker never meet the other's. DDS goes over UDP there: Fast DDS's
+shared-memory transport would cross namespaces. Tests are handed out by group: a module's
+tests stay together (its module fixtures run once), the modules sharing a session fixture
+share a group, and the groups go out longest first, so the two workers end together.
+"""
+
+import os
+import secrets
+import subprocess
+import sys
+
+# Modules that share a session fixture (sim_paced_runs, quick_reproduction) run on one worker.
+SHARED_GROUPS = {m: "reproduction" for m in (
+    "test_default_run", "test_readme", "test_repro_networks", "test_repro_series",
+    "test_repro_shadows", "test_sun_background")}
+
+# Wall seconds per group on a quiet 2-core machine, one at a time (pytest --durations): only
+# the order the groups are handed out in; a group not listed goes last.
+MEASURED_S = {
+    "reproduction": 330, "test_faults": 200, "test_rerun_browser": 180, "test_shards": 180,
+    "test_link_graph": 160, "test_colcon_workspace": 110, "test_rosbag": 95,
+    "test_bag_recording": 95, "test_ground_station_client": 65, "test_multi_host": 65,
+    "test_launcher": 60, "test_passlaw": 58, "test_link_inputs": 54, "test_namespaces": 52,
+    "test_load_independence": 45, "test_config_fuzz": 41, "test_parameters": 39,
+    "test_click_batches": 39, "test_markers": 36, "test_shadow_node": 31,
+    "test_rerun_recorder": 27, "test_config_refusals": 25, "test_ephemeris_node": 15,
+    "test_hostile_inputs": 15, "test_hostile_batches": 15, "test_tabulated_engine": 30,
+    "test_tabulated": 20,
+}
+
+_NAMESPACES_KEY = "bellshadow_worker_namespaces"
+
+
+def group_of(module_name: str) -> str:
+    return SHARED_GROUPS.get(module_name, module_name)
+
+
+def _ip(*args) -> None:
+    r = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=20)
+    if r.returncode != 0:
+        raise RuntimeError(f"`ip {' '.join(args)}` failed: {r.stderr.strip()}")
+
+
+def isolate_workers(config) -> None:
+    """On the controller of an xdist run: one loopback-only network namespace per ``popen``
+    worker, the worker started in it. A run with no workers, or with workers of another
+    kind, is left as it is."""
+    import pytest
+    if hasattr(config, "workerinput"):
+        return
+    specs = config.getoption("tx", None) or []
+    if not specs or any(s != "popen" for s in specs):
+        return
+    tag = secrets.token_hex(3)
+    made = []
+    setattr(config, _NAMESPACES_KEY, made)
+    try:
+        for i in range(len(specs)):
+            name = f"bsxw_{tag}_{i}"
+            _ip("netns", "add", name)
+            made.append(name)
+            _ip("-n", name, "link", "set", "lo", "up")
+    except (OSError, RuntimeError, subprocess.SubprocessError) as e:
+        release_workers(config)
+        raise pytest.UsageError(
+            f"make test runs its {len(specs)} workers each in a network namespace of its own "
+            f"(one domain, no crosstalk), and one could not be made (needs root and ip netns): "
+            f"{e}. Run the suite on one worker instead: make test PYTEST_ARGS=-n0") from None
+    config.option.tx = [f"popen//python=ip netns exec {name} {sys.executable}"
+                        f"//env:FASTDDS_BUILTIN_TRANSPORTS=UDPv4" for name in made]
+    _install_chromium_while_online()
+
+
+def _install_chromium_while_online() -> None:
+    """The browser tests' chromium, installed here if missing: the workers' namespaces have no
+    route to the Debian mirror (the tests' own fixture installs it on a one-process run)."""
+    if os.path.exists("/usr/bin/chromium"):
+        return
+    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                          "tools", "install_chromium.sh")
+    print("installing chromium for the browser tests (tools/install_chromium.sh)", flush=True)
+    subprocess.run(["bash", script], timeout=1500)
+
+
+def release_workers(config) -> None:
+    for name in getattr(config, _NAMESPACES_KEY, []):
+        subprocess.run(["ip", "netns", "del", name], capture_output=True, timeout=20)
+
+
+def mark_group(item) -> None:
+    """``item`` in its module's group (``xdist_group``): marked as it is collected, before
+    xdist names each test after its group."""
+    import pytest
+    item.add_marker(pytest.mark.xdist_group(group_of(item.module.__name__)))
+
+
+def order_groups(items) -> None:
+    """The groups longest first, each in its collection order."""
+    rank = {}
+    for item in items:
+        rank.setdefault(group_of(item.module.__name__), len(rank))
+    items.sort(key=lambda it: (-MEASURED_S.get(group_of(it.module.__name__), 0),
+                               rank[group_of(it.module.__name__)]))
