@@ -5,7 +5,9 @@
 CONFIG ?= config/default.yaml
 PYTEST_ARGS ?=
 # two workers (pytest-xdist), each in a network namespace of its own: test/workers.py
-PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder
+# (pytest-rerunfailures, which colcon-core installs, is off: the suite reruns nothing, and its
+# socket to the workers would not cross their namespaces)
+PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
 
 bootstrap:
 	@bash tools/bootstrap.sh

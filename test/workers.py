@@ -95,7 +95,8 @@ def mark_group(item) -> None:
     """``item`` in its module's group (``xdist_group``): marked as it is collected, before
     xdist names each test after its group."""
     import pytest
-    item.add_marker(pytest.mark.xdist_group(group_of(item.module.__name__)))
+    if item.config.pluginmanager.hasplugin("xdist"):     # a workspace may not have it
+        item.add_marker(pytest.mark.xdist_group(group_of(item.module.__name__)))
 
 
 def order_groups(items) -> None:
