@@ -4,10 +4,11 @@
 .PHONY: run test bootstrap bench colcon clean
 CONFIG ?= config/default.yaml
 PYTEST_ARGS ?=
-# two workers (pytest-xdist), each in a network namespace of its own: test/workers.py
+# three workers (pytest-xdist), each in a network namespace of its own: test/workers.py;
+# most tests wait on sim clocks, so three keep two cores busy
 # (pytest-rerunfailures, which colcon-core installs, is off: the suite reruns nothing, and its
 # socket to the workers would not cross their namespaces)
-PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
+PYTEST_WORKERS ?= -n 3 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
 
 bootstrap:
 	@bash tools/bootstrap.sh

@@ -240,7 +240,13 @@ def _ends_with_the_run_case(tmp_path):
                                30)[0] is not None, other.text()
         owner = LaunchRun(path, "--namespace", "runend", "--shard", "1/2")
         assert owner.finish(timeout_s=150) == 0, owner.text()[-3000:]
-        assert "[launch] ephemeris finished its sim duration" in owner.text()
+        # the clock owner's graph ends with its run: by its ephemeris's exit, or by one of its
+        # own nodes ending with the run the ephemeris announced (whichever exit the launcher
+        # handles first: that order is the machine's load)
+        assert re.search(r"^\[launch\] (ephemeris finished its sim duration|(link_emulator|"
+                         r"bell_test) ended with the run \(the run ended at sim "
+                         r"2026-06-21T00:07:00\.\d{3}Z \(the clock owner announced its end\)\))",
+                         owner.text(), re.M), owner.text()[-3000:]
         # within 30 s of the clock owner's end (a bound on the wait, not a measurement)
         code = other.finish(timeout_s=30)
     finally:
