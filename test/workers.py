@@ -5,7 +5,7 @@ workers inherit) inside a network namespace with only its loopback up, so the gr
 and /diagnostics of one worker never meet the other's. DDS goes over UDP there: Fast DDS's
 shared-memory transport would cross namespaces. Tests are handed out by group: a module's
 tests stay together (its module fixtures run once), the modules sharing a session fixture
-share a group, and the groups go out longest first, so the two workers end together.
+share a group, and the groups go out longest first, so the workers end together.
 """
 
 import os
