@@ -285,3 +285,12 @@ def test_a_plan_the_emulators_would_refuse_is_empty_with_its_reason():
     specs, error = pf.update(["s1__a"], [GroundStation("a", 40.0, -74.0)])
     assert specs == [] and error == ("link plan: link_emulator.double_downlink_pairs[0]: 'a:a' "
                                      "must be two different station ids 'a:b'"), error
+
+
+def test_the_clock_owners_start_is_when_it_logged_it_not_when_the_launcher_read_it():
+    from bellshadow_ros.core.graph.supervision import logged_at
+    line = "[INFO] [1798084221.500000000] [ephemeris]: 1 satellites, sim start 2026-06-21T00:05:00Z"
+    # read 2.5 s late (a loaded machine): the start is 2.5 s before now
+    assert logged_at(line, 100.0, 1798084224.0) == 100.0 - 2.5
+    assert logged_at("sim start, no stamp", 100.0, 1798084224.0) == 100.0
+    assert logged_at(line, 100.0, 1798084200.0) == 100.0       # a stamp ahead of now: now

@@ -127,6 +127,18 @@ def resume_config(cfg: dict, offset_s: int) -> dict:
     return out
 
 
+def logged_at(line: str, now_mono: float, now_wall: float) -> float:
+    """The monotonic time (s) at which a node logged ``line``: from the wall stamp of its ROS
+    log line (``[INFO] [1798084221.721561644] [name]: ...``), so the delay of the pipe and of
+    the launcher's reader thread (seconds on a loaded machine) is not counted; ``now_mono``
+    when the line has no stamp, or one in the future."""
+    import re
+    m = re.search(r"\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[(\d+\.\d+)\]", line)
+    if m is None:
+        return now_mono
+    return now_mono - max(now_wall - float(m.group(1)), 0.0)
+
+
 @dataclass
 class NodeRun:
     """One process of one node: ``attempt`` 1 is the first start. ``returncode`` is None while
