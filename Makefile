@@ -4,11 +4,11 @@
 .PHONY: run test bootstrap bench colcon clean
 CONFIG ?= config/default.yaml
 PYTEST_ARGS ?=
-# three workers (pytest-xdist), each in a network namespace of its own: test/workers.py;
-# most tests wait on sim clocks, so three keep two cores busy
+# two workers (pytest-xdist), each in a network namespace of its own: test/workers.py
+# (three were faster, 11 min 50 s, but a quiet fresh clone then failed three load races)
 # (pytest-rerunfailures, which colcon-core installs, is off: the suite reruns nothing, and its
 # socket to the workers would not cross their namespaces)
-PYTEST_WORKERS ?= -n 3 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
+PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
 
 bootstrap:
 	@bash tools/bootstrap.sh
