@@ -1,15 +1,15 @@
-"""The suite on pytest-xdist workers (`make test`: three), each in a network namespace of its own.
+"""The suite on pytest-xdist workers (`make test`: two), each in a network namespace of its own.
 
 Every worker runs on the session's one domain (the controller's ``ROS_DOMAIN_ID``, which the
 workers inherit) inside a network namespace with only its loopback up, so the graphs, probes
 and /diagnostics of one worker never meet the other's. DDS goes over UDP there: Fast DDS's
-shared-memory transport would cross namespaces. Tests are handed out by group: a module's
+shared-memory transport would cross namespaces (each namespace is a :class:`netns.LoopbackHost`,
+as the sim-paced README runs use). Tests are handed out by group: a module's
 tests stay together (its module fixtures run once), the modules sharing a session fixture
 share a group, and the groups go out longest first, so the workers end together.
 """
 
 import os
-import secrets
 import subprocess
 import sys
 
@@ -39,12 +39,6 @@ def group_of(module_name: str) -> str:
     return SHARED_GROUPS.get(module_name, module_name)
 
 
-def _ip(*args) -> None:
-    r = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=20)
-    if r.returncode != 0:
-        raise RuntimeError(f"`ip {' '.join(args)}` failed: {r.stderr.strip()}")
-
-
 def isolate_workers(config) -> None:
     """On the controller of an xdist run: one loopback-only network namespace per ``popen``
     worker, the worker started in it. A run with no workers, or with workers of another
@@ -55,23 +49,20 @@ def isolate_workers(config) -> None:
     specs = config.getoption("tx", None) or []
     if not specs or any(s != "popen" for s in specs):
         return
-    tag = secrets.token_hex(3)
+    from netns import LoopbackHost, NetnsError
     made = []
     setattr(config, _NAMESPACES_KEY, made)
     try:
         for i in range(len(specs)):
-            name = f"bsxw_{tag}_{i}"
-            _ip("netns", "add", name)
-            made.append(name)
-            _ip("-n", name, "link", "set", "lo", "up")
-    except (OSError, RuntimeError, subprocess.SubprocessError) as e:
+            made.append(LoopbackHost(f"xw{i}"))
+    except NetnsError as e:
         release_workers(config)
         raise pytest.UsageError(
             f"make test runs its {len(specs)} workers each in a network namespace of its own "
-            f"(one domain, no crosstalk), and one could not be made (needs root and ip netns): "
-            f"{e}. Run the suite on one worker instead: make test PYTEST_ARGS=-n0") from None
-    config.option.tx = [f"popen//python=ip netns exec {name} {sys.executable}"
-                        f"//env:FASTDDS_BUILTIN_TRANSPORTS=UDPv4" for name in made]
+            f"(one domain, no crosstalk), and one could not be made: {e}. Run the suite on one "
+            f"worker instead: make test PYTEST_ARGS=-n0") from None
+    config.option.tx = [f"popen//python=ip netns exec {host.name} {sys.executable}"
+                        f"//env:FASTDDS_BUILTIN_TRANSPORTS=UDPv4" for host in made]
     _install_chromium_while_online()
 
 
@@ -87,8 +78,8 @@ def _install_chromium_while_online() -> None:
 
 
 def release_workers(config) -> None:
-    for name in getattr(config, _NAMESPACES_KEY, []):
-        subprocess.run(["ip", "netns", "del", name], capture_output=True, timeout=20)
+    for host in getattr(config, _NAMESPACES_KEY, []):
+        host.delete()
 
 
 def mark_group(item) -> None:
