@@ -52,7 +52,7 @@ from .core.graph.supervision import (
     NodeRun,
     decide,
     how_it_ended,
-    logged_at,
+    clock_started_at,
     recording_path,
     restart_policies,
     resume_config,
@@ -201,7 +201,7 @@ class _Supervisor:
                     ": stopping")
             if run.name == CLOCK_OWNER and run.clock_started_at is None \
                     and SIM_START_MARK in line:
-                run.clock_started_at = logged_at(line, time.monotonic(), time.time())
+                run.clock_started_at = clock_started_at(line, time.monotonic(), time.time())
             self.out.write(f"[{run.name}] {line}" if line.endswith("\n")
                            else f"[{run.name}] {line}\n")
             self.out.flush()
@@ -210,13 +210,13 @@ class _Supervisor:
 
     def _resume_offset(self, node: _Node, run: NodeRun, ended: float) -> int:
         """Whole sim seconds after start_utc at which a restarted clock owner begins: the next
-        second after the sim time the dead one had reached: the wall time from the stamp of its
-        "sim start" log line to its death, times the time scale, plus 0.1 s (the line comes 3-80
-        ms after its clock starts): sim time jumps forward by up to about 1 s + 0.1 s x time
-        scale (a geometry gap the link nodes log once) rather than back."""
+        second after the sim time the dead one could have reached: the wall time from the start of
+        its clock (the Unix time its "sim start" line gives) to its death, times the time scale:
+        sim time jumps forward (a geometry gap the link nodes log once, longer when the dead one
+        had held sim time back) rather than back."""
         if run.clock_started_at is None:     # died before its clock started: same start again
             return node.offset_s
-        reached = node.offset_s + (ended - run.clock_started_at + 0.1) * self.time_scale
+        reached = node.offset_s + (ended - run.clock_started_at) * self.time_scale
         return int(math.floor(reached)) + 1
 
     def start(self, node: _Node) -> None:

@@ -294,3 +294,17 @@ def test_the_clock_owners_start_is_when_it_logged_it_not_when_the_launcher_read_
     assert logged_at(line, 100.0, 1798084224.0) == 100.0 - 2.5
     assert logged_at("sim start, no stamp", 100.0, 1798084224.0) == 100.0
     assert logged_at(line, 100.0, 1798084200.0) == 100.0       # a stamp ahead of now: now
+
+
+def test_the_clock_owners_start_is_the_unix_time_its_start_line_gives():
+    from bellshadow_ros.core.graph.clock import CLOCK_STARTED_MARK, SimClock
+    from bellshadow_ros.core.graph.supervision import clock_started_at
+    clock = SimClock(0, 10.0, wall=lambda: 5.0, unix=lambda: 1798084220.25)
+    # logged 1.25 s after the clock started (its timers and services made in between), read
+    # 2.5 s after that: the start is 3.75 s before now
+    line = ("[INFO] [1798084221.500000000] [ephemeris]: 1 satellites, sim start "
+            f"2026-06-21T00:05:00Z, time scale 10 (at once), {CLOCK_STARTED_MARK}"
+            f"{clock.started_unix_s:.6f} s")
+    assert clock_started_at(line, 100.0, 1798084224.0) == pytest.approx(100.0 - 3.75)
+    # an older node's line without it: the log stamp
+    assert clock_started_at(line.split(", sim clock")[0], 100.0, 1798084224.0) == 100.0 - 2.5

@@ -199,7 +199,7 @@ def test_a_killed_clock_owner_resumes_after_the_sim_time_it_had_reached(tmp_path
     node.run.clock_started_at = now - 12.34      # 123.4 sim s at time scale 10
     node.run.output_closed_at = now
     assert sup.on_exit(node, -9) is None
-    assert node.offset_s == 125                  # floor(123.4 + 1.0 margin) + 1
+    assert node.offset_s == 124                  # floor(123.4) + 1
 
 
 def test_the_resumed_config_keeps_the_orbits_and_the_rest_of_the_duration(tmp_path):
@@ -293,8 +293,12 @@ OUTAGE_SEEN = {
     "link_emulator": r"^\[bell_test\] .*ring_00__nyc: (sequence restarted|\d+ window\(s\) lost)",
     "bell_test": r"^\[bell_test\] .*ring_00__nyc: \d+ window\(s\) were published before the "
                  r"first this node heard"}
-#: The recorder first (its first recording is cut short early), the clock owner last.
-KILL_ORDER = ["rerun_recorder", "link_emulator", "bell_test", "shadow", "ephemeris"]
+#: The link emulator first (bell_test, which counts its outage, must still be the first
+#: bell_test then), the clock owner last. Only the link emulator's outage is waited for before
+#: the next kill: the rest follow as soon as the launcher has restarted the node before, so the
+#: kills take a few wall seconds however slow the machine is, and whatever the restarted
+#: nodes take to start is checked after them, in a run that goes on from the resumed sim time.
+KILL_ORDER = ["link_emulator", "bell_test", "rerun_recorder", "shadow", "ephemeris"]
 
 
 def rrd_store(path):
@@ -310,8 +314,6 @@ def sim_times(store, entity):
 
 
 def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path, launched):
-    # Time scale 5 (90 s wall for the run): five kills, restarts and start-ups fit in the
-    # pass on a loaded machine too (at 10 the run ended before the last kill, twice).
     run = launched(tmp_path, graph_config(tmp_path, time={"start_utc": START,
                                                           "time_scale": 5.0,
                                                           "duration_s": 450.0}))
@@ -320,8 +322,10 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
         assert i is not None, run.text()
     assert "[launch] ROS discovery range LOCALHOST (ROS_AUTOMATIC_DISCOVERY_RANGE is set)" \
         in run.text()
-    # Some 90 sim s into the pass: the recorder has written data (not only the blueprint).
-    assert run.wait_line(r"^\[ephemeris\] .*sim time \+90 s", 60)[0] is not None, run.text()
+    # Some 45 sim s into the pass (in view from before the start to after the end): the
+    # recorder has written satellites.
+    assert run.wait_line(r"^\[ephemeris\] .*sim time \+45 s", 60)[0] is not None, run.text()
+    restarted = {}
     for name in KILL_ORDER:
         before = run.pids()
         assert set(before) == set(GRAPH) and alive(before[name]), run.text()
@@ -331,16 +335,23 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
                              after=mark)
         assert m, run.text()
         assert int(m.group(1)) != before[name]
-        j, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)
-        assert j is not None, run.text()
-        if name in OUTAGE_SEEN:      # the outage is counted downstream: windows lost
-            k, _ = run.wait_line(OUTAGE_SEEN[name], 60, after=i)
-            assert k is not None, (name, run.text())
+        restarted[name] = i
+        if name == "link_emulator":     # the first bell_test counts its outage: windows lost
+            j, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)
+            assert j is not None, run.text()
+            assert run.wait_line(OUTAGE_SEEN[name], 60, after=i)[0] is not None, run.text()
         now = run.pids()
         for other in GRAPH:
             if other != name:
                 assert now[other] == before[other] and alive(now[other]), (other, run.text())
         assert alive(now[name]), run.text()
+    for name in KILL_ORDER:              # every restarted node came up ...
+        i = restarted[name]
+        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)[0] is not None, \
+            (name, run.text())
+    # ... and the restarted bell_test heard windows and counted those it had missed
+    assert run.wait_line(OUTAGE_SEEN["bell_test"], 60, after=restarted["bell_test"])[0] \
+        is not None, run.text()
     resumed = re.search(r"restarted ephemeris .* sim time resumes at \+(\d+) s", run.text())
     assert resumed, run.text()
     new_file = str(tmp_path / "out" / "graph.1.rrd")

@@ -35,7 +35,7 @@ from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 from bellshadow_msgs.srv import RegisterGroundStation
 
 from ..core.earth.stations import StationError
-from ..core.graph.clock import Publications, SimClock, StartGate
+from ..core.graph.clock import CLOCK_STARTED_MARK, Publications, SimClock, StartGate
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import MAX_STATIONS
 from ..core.graph.plan import owned_satellites
@@ -120,7 +120,8 @@ class EphemerisNode(Node):
     def _log_start(self, how: str) -> None:
         self.get_logger().info(
             f"{len(self.model.constellation)} satellites, {len(self.model.registry)} stations, "
-            f"sim start {self.model.start_utc}, time scale {self.clock.time_scale:g} ({how})")
+            f"sim start {self.model.start_utc}, time scale {self.clock.time_scale:g} ({how}), "
+            f"{CLOCK_STARTED_MARK}{self.clock.started_unix_s:.6f} s")
 
     def _open_gate(self) -> bool:
         """Start sim time once the start gate opens (:class:`StartGate`); True when running."""

@@ -10,14 +10,20 @@ import time
 from ..shard import base_node_name
 from ..units import NS_PER_S
 
+#: How the clock owner's start line gives :attr:`SimClock.started_unix_s` (read by the launcher).
+CLOCK_STARTED_MARK = "sim clock started at Unix "
+
 
 class SimClock:
     """Integer ns since the Unix epoch, starting at ``start_ns`` and running ``time_scale`` sim
-    seconds per wall second (``wall``: a monotonic clock in seconds)."""
+    seconds per wall second (``wall``: a monotonic clock in seconds). ``started_unix_s``: the
+    Unix time (s, ``unix``) at which it read ``start_ns``, which the clock owner logs so that a
+    supervisor can tell how far sim time could have gone."""
 
-    def __init__(self, start_ns: int, time_scale: float, wall=time.monotonic):
+    def __init__(self, start_ns: int, time_scale: float, wall=time.monotonic, unix=time.time):
         self._wall = wall
         self._wall0 = wall()
+        self.started_unix_s = float(unix())
         self._sim0_ns = int(start_ns)
         self.time_scale = float(time_scale)
         self.held_back_ns = 0        # sim time lost to :meth:`hold` (behind time_scale)

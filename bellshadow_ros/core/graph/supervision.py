@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 from ..earth.time import utc_to_unix_ns
 from ..shard import Shard
+from .clock import CLOCK_STARTED_MARK
 
 #: The node that owns sim time: its exit with 0 (its sim duration reached) ends the graph.
 CLOCK_OWNER = "ephemeris"
@@ -136,6 +137,18 @@ def logged_at(line: str, now_mono: float, now_wall: float) -> float:
     m = re.search(r"\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[(\d+\.\d+)\]", line)
     if m is None:
         return now_mono
+    return now_mono - max(now_wall - float(m.group(1)), 0.0)
+
+
+def clock_started_at(line: str, now_mono: float, now_wall: float) -> float:
+    """The monotonic time (s) at which the clock owner's sim clock started, from the Unix time
+    its start line gives (``CLOCK_STARTED_MARK``); from the line's log stamp (:func:`logged_at`)
+    when it gives none. Creating its timers and services between the two can take a loaded
+    process longer than a geometry step."""
+    import re
+    m = re.search(re.escape(CLOCK_STARTED_MARK) + r"(\d+(?:\.\d+)?) s", line)
+    if m is None:
+        return logged_at(line, now_mono, now_wall)
     return now_mono - max(now_wall - float(m.group(1)), 0.0)
 
 
