@@ -202,7 +202,7 @@ class Time(Section):
     time_scale: Number(1e-3, 1e5) = Key(1.0, "sim seconds per wall second")
     duration_s: Number(0.0, 1e9) = Key(0.0, "sim seconds to run; 0: unbounded [s]")
     clock_rate_hz: Number(1.0, 1000.0) = Key(50.0, "/clock publications per wall second [Hz]")
-    start_wait_s: Number(0.0, 600.0) = Key(10.0, "wall seconds sim time may wait at start for "
+    start_wait_s: Number(0.0, 600.0) = Key(60.0, "wall seconds sim time may wait at start for "
                                                  "the other nodes of launch.nodes and the "
                                                  "readers of the link geometry (2 s at most "
                                                  "when launch.nodes names no other); 0: starts "
