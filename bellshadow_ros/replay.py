@@ -291,7 +291,8 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
 
 class _Verdicts:
     """The replayed Bell tests (per-link topics ``topics``), taken by a node and executor of
-    their own in a thread, so a busy publishing loop never holds bell_test back."""
+    their own in a thread, so a busy publishing loop never holds bell_test back; read with
+    bell_test's history (``VERDICTS``), so a test published before the match is not missed."""
 
     def __init__(self, topics, common):
         import threading
@@ -303,7 +304,7 @@ class _Verdicts:
         self.tests: dict[tuple, tuple] = {}
         self._node = Node(f"{REPLAY_NAME}_verdicts")
         for t in topics:
-            self._node.create_subscription(BellTest, t, self._on_test, common.STREAM)
+            self._node.create_subscription(BellTest, t, self._on_test, common.VERDICTS)
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self._node)
         self._stopping = False

@@ -147,7 +147,8 @@ def publish_everything(node, proc):
     sent["shadow"] = sh
     # A per-link topic, found by the recorder's topic scan (every 2 s), for a link that is not
     # in the geometry (so the verdict colours above stay as they are).
-    per_link = node.create_publisher(BellTest, f"/links/{PER_LINK}/bell", common.RELIABLE)
+    # with bell_test's own QoS (its history: transient local), which the recorder asks for
+    per_link = node.create_publisher(BellTest, f"/links/{PER_LINK}/bell", common.VERDICTS)
     assert spin_until(node, lambda: per_link.get_subscription_count() >= readers, 30.0), \
         proc.output()
     bt = BellTest(link_id=PER_LINK, scenario="single_downlink", n_runs=30, s_mean=2.61,

@@ -253,8 +253,8 @@ class RerunRecorderNode(Node):
 
     def _link_topic(self, name: str, kind: str) -> None:
         self._link_topics.add(name)
-        if kind == "bell":
-            self._subscribe(BellTest, name, common.STREAM, self._on_bell_test)
+        if kind == "bell":     # bell_test's history: the tests before the topic was found too
+            self._subscribe(BellTest, name, common.VERDICTS, self._on_bell_test)
         else:
             self._record(_PER_LINK[kind][0], name, common.STREAM)
 
