@@ -4,11 +4,12 @@
 .PHONY: run test bootstrap bench colcon clean
 CONFIG ?= config/default.yaml
 PYTEST_ARGS ?=
-# two workers (pytest-xdist), each in a network namespace of its own: test/workers.py
-# (three were faster, 11 min 50 s, but a quiet fresh clone then failed three load races)
+# three workers (pytest-xdist) on two cores, each in a network namespace of its own:
+# test/workers.py (two took 17 min on a quiet fresh clone: much of a test's time is waiting
+# on the sim-paced graph, not computing)
 # (pytest-rerunfailures, which colcon-core installs, is off: the suite reruns nothing, and its
 # socket to the workers would not cross their namespaces)
-PYTEST_WORKERS ?= -n 2 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
+PYTEST_WORKERS ?= -n 3 --dist loadgroup --no-loadscope-reorder -p no:rerunfailures
 
 bootstrap:
 	@bash tools/bootstrap.sh

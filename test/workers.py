@@ -1,4 +1,4 @@
-"""The suite on pytest-xdist workers (`make test`: two), each in a network namespace of its own.
+"""The suite on pytest-xdist workers (`make test`: three), each in a network namespace of its own.
 
 Every worker runs on the session's one domain (the controller's ``ROS_DOMAIN_ID``, which the
 workers inherit) inside a network namespace with only its loopback up, so the graphs, probes
