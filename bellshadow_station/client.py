@@ -296,8 +296,8 @@ class Station:
 
     # --------------------------------------------------------------- inputs
     def watch_verdicts(self, link: str, callback):
-        """Call ``callback(BellTest)`` for every verdict of ``link``. Subscribe before
-        :meth:`join`: the verdict topic is volatile."""
+        """Call ``callback(BellTest)`` for every verdict of ``link``, the last 1000 before
+        the call included (:data:`VERDICTS`: bell_test holds them for a late reader)."""
         sub = self.node.create_subscription(BellTest, topic_bell(link), callback, VERDICTS)
         self._subs.append(sub)
         return sub
