@@ -1,6 +1,6 @@
 """The workspace steps of docs/workspace.md, as written, on an unmodified copy of the repository
 and a station team's own package (``test/data/station_demo``: ament_python, ``<depend>
-bellshadow_msgs</depend>``) beside it.
+bellshadow_msgs</depend>``; not C++: ``rclcpp`` is not among the PyPI wheels) beside it.
 
 - rosdep (from PyPI) resolves the page's ``rosdep install`` line against a snapshot of the
   rosdistro keys and the Kilted packages the package.xml files name (``test/data/rosdep``),
