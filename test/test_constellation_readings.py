@@ -129,8 +129,8 @@ def test_without_space_links_only_the_reference_satellite_connects(reading):
 
 
 def test_a_bad_reading_is_refused_naming_the_field_and_values():
-    with pytest.raises(ValueError, match=r"constellation_reading must be one of "
-                                         r"connectivity, swap_test, got 'swap'"):
+    with pytest.raises(ValueError, match=r"^constellation_reading: 'swap' is not one of "
+                                         r"connectivity, swap_test$"):
         ShadowParams(constellation_reading="swap")
     with pytest.raises(ValueError, match="space_links"):
         ShadowParams(space_links="yes")

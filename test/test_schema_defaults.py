@@ -223,3 +223,39 @@ def test_the_shadow_settings_default_to_the_schemas_key_settings():
     assert DEFAULTS["bell"]["key_settings"] is True
     assert ShadowParams().bell_settings == Settings.qkd()
     assert ShadowParams(key_settings=False).bell_settings == Settings.chsh()
+
+
+CHECKED = ("bellshadow_ros.core.physics.channel:Hardware",
+           "bellshadow_ros.core.shadow.params:GroundEnd",
+           "bellshadow_ros.core.shadow.params:ShadowParams")
+
+
+def _range_cases():
+    """(object, field, key, lo, hi, choices) of every listed field of the checked objects."""
+    from bellshadow_ros.core.config.load import _adapter
+    from bellshadow_ros.core.fields import choices_of, value_range
+    for name in CHECKED:
+        for field, key in ALL_KEYS[name].items():
+            _, tp = _adapter(key)
+            yield pytest.param(name, field, *value_range(tp), choices_of(tp),
+                               id=f"{name.split(':')[1]}.{field}")
+
+
+@pytest.mark.parametrize("name, field, lo, hi, choices", list(_range_cases()))
+def test_every_range_of_a_parameter_object_is_the_schemas(name, field, lo, hi, choices):
+    """The ranges and choices too have one home: a parameter object takes the schema's bounds
+    and refuses a value just outside them (ValueError naming the field), as a config file's
+    loading does; it restates none of its own."""
+    cls = OBJECTS[name]
+    bad = []
+    if choices:
+        bad.append("no_such_choice")
+    for bound, step in ((lo, -1), (hi, +1)):
+        if bound is None:
+            continue
+        cls(**{field: bound})          # the bound itself is taken
+        bad.append(bound + step * max(abs(bound) * 1e-6, 1e-300)
+                   if isinstance(bound, float) else bound + step)
+    for value in bad:
+        with pytest.raises(ValueError, match=f"^{field}: "):
+            cls(**{field: value})

@@ -167,7 +167,7 @@ def test_the_shipped_table_is_the_default_tests(tmp_path, monkeypatch):
 
 
 def test_the_engine_is_a_declared_choice():
-    with pytest.raises(ValueError, match="engine must be one of monte_carlo, tabulated"):
+    with pytest.raises(ValueError, match="^engine: 'exact' is not one of monte_carlo, tabulated"):
         ShadowParams(engine="exact")
     from bellshadow_ros.core.physics.bell import Settings
     with pytest.raises(ValueError, match="four alike CHSH terms"):

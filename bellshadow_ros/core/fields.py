@@ -18,6 +18,7 @@ Values echoed in messages go through :func:`echo`: a repr of at most :data:`MAX_
 characters, so no input makes a long message.
 """
 
+import functools
 import math
 import os
 import re
@@ -31,6 +32,8 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    TypeAdapter,
+    ValidationError,
     ValidationInfo,
     model_validator,
 )
@@ -244,3 +247,63 @@ def item_model(tp) -> type[BaseModel] | None:
     if get_origin(tp) is list:
         tp, _ = unwrap(get_args(tp)[0])
     return tp if isinstance(tp, type) and issubclass(tp, BaseModel) else None
+
+
+# --- wording a refusal, and checking one value as a schema field.
+
+def _known_keys(tp, loc) -> list[str]:
+    """The keys of the section at ``loc`` (a path into the type ``tp``), sorted."""
+    model = item_model(tp)
+    for part in loc:
+        if model is None:
+            return []
+        if isinstance(part, str):
+            field = model.model_fields.get(part)
+            model = item_model(field.annotation) if field is not None else None
+    return sorted(model.model_fields) if model is not None else []
+
+
+def reason(err: dict, tp) -> str:
+    """One pydantic error (``ValidationError.errors()`` item) in the project's words."""
+    kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
+    if kind == "extra_forbidden":
+        return f"unknown key (known: {clip(', '.join(_known_keys(tp, err['loc'][:-1])), 200)})"
+    if kind == "missing":
+        return "required key is missing"
+    if kind in ("greater_than_equal", "greater_than"):
+        return f"{echo(value)} is below the minimum {_g(ctx.get('ge', ctx.get('gt')))}"
+    if kind in ("less_than_equal", "less_than"):
+        return f"{echo(value)} is above the maximum {_g(ctx.get('le', ctx.get('lt')))}"
+    if kind == "literal_error":
+        return f"{echo(value)} is not one of {ctx.get('expected')}"
+    if kind in ("list_type", "tuple_type"):
+        return f"expected a list, got {type(value).__name__}"
+    if kind in ("model_type", "dict_type", "model_attributes_type"):
+        return f"expected a mapping, got {type(value).__name__}"
+    if kind in ("bool_type", "bool_parsing"):
+        return f"expected true or false, got {echo(value)}"
+    if kind.startswith(("int_", "float_")):
+        return f"expected a number, got {echo(value)}"
+    if kind.startswith("string_"):
+        return f"expected a non-empty string, got {echo(value)}"
+    return clip(err["msg"], 200)  # the schema's own checks (fields.py) are already worded
+
+
+@functools.lru_cache(maxsize=None)
+def _field_adapter(model: type[BaseModel], name: str):
+    f = model.model_fields[name]
+    tp = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation
+    return TypeAdapter(tp), tp
+
+
+def check_field(model: type[BaseModel], name: str, value, label: str | None = None):
+    """``value`` checked as ``model``'s field ``name`` is in a file (its type, range and
+    choices: the schema's own) and returned as the schema reads it; ValueError worded like a
+    file's error, naming ``label`` (default ``name``): ``wavelength_m: 0.0 is below the minimum
+    1e-07``."""
+    adapter, tp = _field_adapter(model, name)
+    try:
+        return adapter.validate_python(value)
+    except ValidationError as e:
+        raise ValueError(f"{label or name}: {reason(e.errors(include_url=False)[0], tp)}") \
+            from None

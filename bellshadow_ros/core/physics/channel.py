@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..earth.stations import Station
-from ..fields import Choice, Key, Number, Section
+from ..fields import Choice, Key, Number, Section, check_field
 from ..units import SPEED_OF_LIGHT_M_S
 from .checks import check_nonneg, check_probability
 
@@ -51,6 +51,10 @@ class HardwareKeys(Section):
     air_mass: Choice(AIR_MASS_MODELS) = Key("secz", "air-mass model of the atmosphere")
 
 
+#: The fields of :class:`Hardware` that are a station's (their defaults and ranges too).
+_STATION_FIELDS = ("telescope_radius_m", "detector_efficiency")
+
+
 def _key(name: str):
     return HardwareKeys.model_fields[name].default
 
@@ -61,7 +65,8 @@ def _station(name: str):
 
 @dataclass(frozen=True)
 class Hardware:
-    """Link hardware; every default is the schema's (paper Table I): the ``hardware`` section
+    """Link hardware; every default and range is the schema's (paper Table I; a value outside
+    its range: ValueError naming it): the ``hardware`` section
     (:class:`HardwareKeys`) and, for the ground end's ``telescope_radius_m`` and
     ``detector_efficiency``, a station's (:class:`..earth.stations.Station`).
 
@@ -83,21 +88,10 @@ class Hardware:
     air_mass: str = _key("air_mass")
 
     def __post_init__(self):
-        for name in ("wavelength_m", "sat_telescope_radius_m", "telescope_radius_m",
-                     "source_rate_hz"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("sat_detector_efficiency", "detector_efficiency", "eta_zenith"):
-            v = getattr(self, name)
-            if not (0.0 <= v <= 1.0):
-                raise ValueError(f"{name} must be in [0, 1], got {v!r}")
-        v = self.sat_dark_count_rate_hz
-        if not np.isfinite(v) or v < 0:
-            raise ValueError(f"sat_dark_count_rate_hz must be a finite number >= 0, got {v!r}")
-        if self.air_mass not in AIR_MASS_MODELS:
-            raise ValueError(
-                f"air_mass must be one of {AIR_MASS_MODELS}, got {self.air_mass!r}")
+        # every value as the schema takes it: its ranges and choices are the only ones
+        for name in self.__dataclass_fields__:
+            check_field(Station if name in _STATION_FIELDS else HardwareKeys, name,
+                        getattr(self, name))
 
 
 def hardware_from_config(cfg: dict) -> Hardware:

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from ..config.crossref import acquisition_ns
+from ..config.load import check_value
 from ..config.schema import Config
 from ..physics import channel
 from ..physics.bell import Settings
@@ -70,14 +69,18 @@ def _ground(name: str):
 
 @dataclass(frozen=True)
 class GroundEnd:
-    """Receiving hardware and noise of a ground end (a grid cell or a station); defaults: the
-    schema's ``station_defaults``."""
+    """Receiving hardware and noise of a ground end (a grid cell or a station); defaults and
+    ranges: the schema's ``station_defaults`` (a value outside them: ValueError naming it)."""
 
     telescope_radius_m: float = _ground("telescope_radius_m")
     detector_efficiency: float = _ground("detector_efficiency")
     background_rate_hz: float = _ground("background_rate_hz")
     dark_count_rate_hz: float = _ground("dark_count_rate_hz")
     elevation_mask_deg: float = _ground("elevation_mask_deg")
+
+    def __post_init__(self):
+        for name in self.__dataclass_fields__:   # as the schema's station_defaults take it
+            check_value(f"station_defaults.{name}", getattr(self, name), name)
 
     @classmethod
     def from_station(cls, st) -> "GroundEnd":
@@ -115,8 +118,9 @@ OVERRIDABLE = {
 
 @dataclass(frozen=True)
 class ShadowParams:
-    """Everything a shadow depends on besides geometry; SI units. Each default is the
-    schema's (:data:`CONFIG_KEYS`); ``hardware``: the schema's ``hardware`` section with the
+    """Everything a shadow depends on besides geometry; SI units. Each default and range is
+    the schema's (:data:`CONFIG_KEYS`; a value outside: ValueError naming it);
+    ``hardware``: the schema's ``hardware`` section with the
     ``station_defaults`` telescope and detectors, as :meth:`from_config` makes it.
 
     ``hardware``: satellite side and source (its ground ``telescope_radius_m`` and
@@ -175,44 +179,15 @@ class ShadowParams:
     sun_direction_ecef: tuple | None = None
 
     def __post_init__(self):
-        for name in ("t_acq_s", "coincidence_window_s", "qcs_target_s"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        for name in ("sat_background_rate_hz", "sat_dark_count_rate_hz", "n_sigma", "qcs_n_min"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        if not (0.0 <= self.swap_probability <= 1.0):
-            raise ValueError(f"swap_probability must be in [0, 1], got {self.swap_probability!r}")
-        if int(self.n_runs) != self.n_runs or self.n_runs < 2:
-            raise ValueError(f"n_runs must be a whole number >= 2, got {self.n_runs!r}")
-        if self.max_elements < 1:
-            raise ValueError("max_elements must be >= 1")
-        if self.engine not in ENGINES:
-            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+        # every value with a config key as the schema takes it: its ranges are the only ones
+        for name, key in CONFIG_KEYS.items():
+            check_value(key, getattr(self, name), name)
         if self.engine in (TABULATED, ASYMPTOTIC):
             try:
                 chsh_terms(self.bell_settings)
             except ValueError as e:
                 raise ValueError(f"engine {self.engine}: {e}; use the {MONTE_CARLO} engine") \
                     from None
-        if self.background_model not in BACKGROUND_MODELS:
-            raise ValueError(f"background_model must be one of {', '.join(BACKGROUND_MODELS)}, "
-                             f"got {self.background_model!r}")
-        if not (np.isfinite(self.day_background_rate_hz) and self.day_background_rate_hz >= 0):
-            raise ValueError("day_background_rate_hz must be a finite number >= 0, got "
-                             f"{self.day_background_rate_hz!r}")
-        if self.constellation_reading not in CONSTELLATION_READINGS:
-            raise ValueError(f"constellation_reading must be one of "
-                             f"{', '.join(CONSTELLATION_READINGS)}, "
-                             f"got {self.constellation_reading!r}")
-        if not isinstance(self.space_links, (bool, np.bool_)):
-            raise ValueError(f"space_links must be true or false, got {self.space_links!r}")
-        for name in ("pairs_per_task", "workers"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or v < 1:
-                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
 
     @property
     def bell_settings(self) -> Settings:
@@ -236,7 +211,6 @@ class ShadowParams:
         """A copy with quantities of :data:`OVERRIDABLE` replaced, each checked against its
         config key's type and range first (ValueError naming the quantity).  A dark-count rate
         applies to the grid's detectors and the satellite's alike."""
-        from ..config import check_value
         checked = {}
         for name, value in values.items():
             if name not in OVERRIDABLE:
