@@ -32,6 +32,9 @@ PASS_CONFIG = {
     "ephemeris": {"rate_hz": 1.0},
     "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
     "link_emulator": {"test_period_s": 10.0},
+    # the graph these tests start (run_pass names its own): the ephemeris's start gate holds
+    # sim time until they listen, and waits for no other (time.start_wait_s)
+    "launch": {"nodes": ["ephemeris", "link_emulator", "coincidence", "bell_test"]},
 }
 PASS_END_S = 760.0   # sim seconds after start: the satellite has set at NYC
 

@@ -238,6 +238,14 @@ def test_the_start_gate_waits_for_the_nodes_and_matched_readers_then_its_limit()
     # expecting nobody: 2 s at most
     alone = StartGate(set(), limit_s=10.0, wall=lambda: t[0])
     assert alone.limit_s == 2.0
+    assert not alone.ready(set(), 0, 0)[0]             # a geometry reader is waited for
+    # a graph whose nodes read no geometry (ephemeris and shadow) starts once they are there
+    shadow_only = StartGate({"/shadow"}, limit_s=60.0, wall=lambda: t[0])
+    assert not shadow_only.ready(set(), 0, 0)[0]
+    t[0] += 0.2
+    assert not shadow_only.ready({"/shadow"}, 0, 0)[0]       # not stable yet
+    t[0] += 0.5
+    assert shadow_only.ready({"/shadow"}, 0, 0)[0]
 
 
 @pytest.mark.parametrize("model", ["physical", "paper"])

@@ -21,6 +21,7 @@ CONFIG = {
     "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 2}]},
     "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
     "ephemeris": {"rate_hz": 1.0},
+    "launch": {"nodes": ["ephemeris"]},       # the graph is the ephemeris and the probes
 }
 
 

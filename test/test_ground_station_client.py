@@ -185,7 +185,7 @@ def test_the_quick_start_runs_as_written(tmp_path):
     assert textwrap.indent(block, "    ") in kit.__doc__
     script = tmp_path / "quick_start.py"
     script.write_text(block + "print('quick start:', schedule.t_acq_s, station.registered)\n")
-    path = write_config(tmp_path)
+    path = write_config(tmp_path, launch={"nodes": ["ephemeris", "link_emulator"]})
     procs = {n: NodeProcess(n, path) for n in ("link_emulator", "ephemeris")}
     try:
         assert procs["link_emulator"].wait_for_output("t_acq", 30.0), \

@@ -135,8 +135,10 @@ def test_a_bad_parameter_stops_the_start_with_its_name(cfg_path):
         assert "Traceback" not in node.output()
 
 
-def test_live_parameters_are_validated_then_applied(cfg_path, probe):
-    node = NodeProcess("ephemeris", cfg_path)
+def test_live_parameters_are_validated_then_applied(tmp_path, probe):
+    # the graph is the ephemeris alone (its start gate waits for no other node)
+    node = NodeProcess("ephemeris", write_graph_config(tmp_path, dict(
+        CONFIG, launch={"nodes": ["ephemeris"]})))
     clock = Inbox(probe, Clock, common.TOPIC_CLOCK, common.CLOCK)
     try:
         assert node.wait_for_output("sim start", 30), node.output()

@@ -149,7 +149,8 @@ def test_with_the_ephemeris_node_in_another_process(tmp_path):
     """ephemeris (sim time 20x) and shadow in their own processes: shadows every 10 sim s,
     each centred within one grid step of that instant's sub-satellite point."""
     cfg = dict(CONFIG, time={"start_utc": START, "time_scale": 20.0},
-               shadow=dict(CONFIG["shadow"], period_s=10.0, scenarios=["single_downlink"]))
+               shadow=dict(CONFIG["shadow"], period_s=10.0, scenarios=["single_downlink"]),
+               launch={"nodes": ["ephemeris", "shadow"]})
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(cfg))
     node = start_probe("shadow_probe2")

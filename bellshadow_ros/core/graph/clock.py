@@ -80,8 +80,8 @@ class StartGate:
     """When the clock owner may start sim time: once every node it expects (``expected``:
     fully qualified names, the config's ``launch.nodes`` but itself) is present (the clock
     owner passes the nodes subscribed to the state it publishes) and the
-    readers of its link geometry have been matched and unchanged for ``stable_s`` wall
-    seconds (discovery of the others is not instant: sim time that runs before they listen is
+    readers of its link geometry (at least one when it expects nobody) have been matched and
+    unchanged for ``stable_s`` wall seconds (discovery of the others is not instant: sim time that runs before they listen is
     lost to them), or after ``limit_s`` (``short_limit_s`` when it expects nobody).
     :meth:`ready` is asked with what the graph shows now."""
 
@@ -111,7 +111,9 @@ class StartGate:
             what = (f"nodes {', '.join(missing)} not seen" if missing else
                     f"{readers} reader(s), {matched} matched")
             return True, f"started after {self.limit_s:g} s without them ({what})"
-        ok = not missing and readers >= 1 and matched >= readers \
+        # every reader of the geometry matched; at least one when nobody else is expected (a
+        # graph of nodes that read no geometry, ephemeris and shadow, starts with them)
+        ok = not missing and matched >= readers and (readers >= 1 or self.expected) \
             and now - self._since >= self.stable_s
         return ok, (f"after {now - self.t0:.1f} s: {readers} reader(s) of the link geometry"
                     + (f", nodes {', '.join(sorted(self.expected))}" if self.expected else ""))
