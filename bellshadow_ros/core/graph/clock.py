@@ -81,8 +81,9 @@ class StartGate:
     fully qualified names, the config's ``launch.nodes`` but itself) is present (the clock
     owner passes the nodes subscribed to the state it publishes) and the
     readers of its link geometry (at least one when it expects nobody) have been matched and
-    unchanged for ``stable_s`` wall seconds (discovery of the others is not instant: sim time that runs before they listen is
-    lost to them), or after ``limit_s`` (``short_limit_s`` when it expects nobody).
+    unchanged for ``stable_s`` wall seconds (discovery of the others is not instant: sim time
+    that runs before they listen is lost to them), or after ``limit_s`` (``short_limit_s``
+    when it expects nobody).
     :meth:`ready` is asked with what the graph shows now."""
 
     def __init__(self, expected, limit_s: float, short_limit_s: float = 2.0,
