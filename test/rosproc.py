@@ -7,6 +7,7 @@ lazily and tests that need no ROS never load it.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -141,6 +142,19 @@ def write_graph_config(tmp_path, cfg) -> str:
     path = tmp_path / "graph.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return str(path)
+
+
+#: The launcher's line for a graph that ended with its run: the ephemeris's exit at the end of
+#: its sim duration, or a node's exit 0 after the ephemeris announced the end (whichever exit
+#: the launcher handles first: that order is the machine's load, not the run's).
+RUN_ENDED = re.compile(r"^\[launch\] (ephemeris finished its sim duration|\w+ ended with the "
+                       r"run \(the run ended at sim \S+ \(the clock owner announced its end\)\))"
+                       r": stopping the graph", re.M)
+
+
+def ended_with_the_run(text: str) -> bool:
+    """True when the launcher's output ``text`` says the graph ended with its run."""
+    return RUN_ENDED.search(text) is not None
 
 
 class LaunchRun:

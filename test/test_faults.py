@@ -15,7 +15,7 @@ import numpy as np
 import psutil
 import pytest
 import yaml
-from rosproc import write_graph_config
+from rosproc import ended_with_the_run, write_graph_config
 
 from bellshadow_ros import launcher
 from bellshadow_ros.core.config import load_config
@@ -361,7 +361,7 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
     # the killed recorder's .rrd was not finalised: said, and the exit code is 1
     assert run.finish(timeout_s=120) == 1, run.text()
     text = run.text()
-    assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
+    assert ended_with_the_run(text), text
     assert "1 file(s) of this run's recording were not finalised (above): the launcher exits " \
            "with code 1." in text, text
     assert len(re.findall(r"^\[launch\] restarted ", text, re.M)) == len(GRAPH), text
@@ -498,7 +498,7 @@ def _killed_recorder_case(tmp_path, launched):
     assert i is not None, run.text()
     assert run.finish(timeout_s=120) == 1, run.text()
     text = run.text()
-    assert "[launch] ephemeris finished its sim duration: stopping the graph" in text
+    assert ended_with_the_run(text), text
     assert f"  {bag}: NOT FINALISED (no metadata.yaml: the bag was never closed; recorder " \
            "attempt 1: signal 9)" in text, text
     assert f"  {bag}.1: complete" in text, text

@@ -6,6 +6,7 @@ import signal
 
 import psutil
 import pytest
+from rosproc import ended_with_the_run
 
 CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 10.0},
@@ -44,7 +45,7 @@ def test_sim_duration_ends_the_graph_with_code_zero(tmp_path, launched):
     config = dict(CONFIG, time=dict(CONFIG["time"], time_scale=100.0, duration_s=60.0))
     launcher = launched(tmp_path, config)
     assert launcher.finish(timeout_s=60) == 0, launcher.lines
-    assert any("ephemeris finished its sim duration" in line for line in launcher.lines)
+    assert ended_with_the_run("\n".join(launcher.lines)), launcher.lines
     assert any("sim duration 60 s reached" in line for line in launcher.lines)
 
 

@@ -10,7 +10,7 @@ import sys
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
-from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
+from rosproc import Inbox, LaunchRun, ended_with_the_run, spin_until, write_graph_config
 
 from bellshadow_msgs.msg import BellTestArray
 from bellshadow_ros.launcher import check_namespace, node_command
@@ -88,7 +88,7 @@ def test_two_graphs_in_two_namespaces_share_a_domain_without_crosstalk(tmp_path,
                 run.finish()
     for ns, run in runs.items():
         text = run.text()
-        assert "[launch] ephemeris finished its sim duration" in text, text
+        assert ended_with_the_run(text), text
         assert "also publish" not in text and "refused" not in text, text
         assert "Traceback" not in text, text
         # the nodes and their names are in the namespace

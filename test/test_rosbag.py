@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from rosproc import LaunchRun, write_graph_config
+from rosproc import LaunchRun, ended_with_the_run, write_graph_config
 
 from bellshadow_ros.core.earth.time import utc_to_unix_ns
 from bellshadow_ros.replay import replayed_topics
@@ -111,7 +111,7 @@ def test_a_recorded_bag_reads_back_and_replays_to_the_same_verdicts(tmp_path):
         rec_dir, bag, ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"])),
         "--summary-json", str(summary_json))
     assert run.finish(timeout_s=150) == 0, run.text()
-    assert "[launch] ephemeris finished its sim duration" in run.text(), run.text()
+    assert ended_with_the_run(run.text()), run.text()
 
     by_topic, times = read_bag(bag)
     check_summary(json.loads(summary_json.read_text()), by_topic, run.text(), bag)
