@@ -92,6 +92,8 @@ def ring_config(time_scale):
 def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
     """Run the graph for ``wall_s`` after a warm-up; print and return the real-time factor."""
     t_acq = cfg["bell"]["t_acq_s"]
+    # the graph is these nodes and the ephemeris: its start gate waits for them, no other
+    cfg = dict(cfg, launch={"nodes": ["ephemeris", *nodes]})
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "bench.yaml")
         with open(path, "w") as f:
