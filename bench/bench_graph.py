@@ -89,6 +89,17 @@ def ring_config(time_scale):
     }
 
 
+def topic_endpoints(node) -> tuple[int, int, int, int]:
+    """``(topics, publishers, subscriptions, per-link topics)`` the graph shows now, the probe's
+    own subscription left out: the DDS endpoints topics cost (issue 23 wants them
+    O(nodes + shards + stations), not O(links))."""
+    topics = [t for t, _ in node.get_topic_names_and_types()]
+    pubs = sum(node.count_publishers(t) for t in topics)
+    subs = sum(node.count_subscribers(t) for t in topics) - 1      # the probe's /diagnostics
+    per_link = sum(1 for t in topics if t.startswith("/links/") and t.count("/") >= 3)
+    return len(topics), pubs, subs, per_link
+
+
 def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
     """Run the graph for ``wall_s`` after a warm-up; print and return the real-time factor."""
     t_acq = cfg["bell"]["t_acq_s"]
@@ -116,6 +127,7 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
             spin_until(node, lambda: False, warmup_s)
             n0 = len(diags["bell_test"])
             spin_until(node, lambda: False, wall_s)
+            endpoints = topic_endpoints(node)
         finally:
             node.destroy_node()
             for p in procs.values():
@@ -134,13 +146,20 @@ def measure(name, cfg, nodes, wall_s, warmup_s=6.0):
     continuous = cfg["link_emulator"]["test_period_s"] == 0
     # continuous acquisition: every window of sim time is a run, so windows * t_acq is sim time
     rtf = windows * t_acq / dt if continuous else progress
-    print(f"{name}: real-time factor {rtf:.1f}x  [{windows} link-windows in {dt:.1f} wall s = "
-          f"{windows / dt:.0f}/s; bell_test lag {float(v0['lag_behind_sim_time_s']):.1f} -> "
+    lost = int(float(v1.get("windows_lost_total") or 0))
+    # a real-time factor counts only when every window of the sim time was emulated
+    counts = "" if not (skipped or lost) else \
+        f" (does not count: {skipped + lost} windows not emulated or lost)"
+    print(f"{name}: real-time factor {rtf:.1f}x{counts}  [{windows} link-windows in {dt:.1f} "
+          f"wall s = {windows / dt:.0f}/s; bell_test lag "
+          f"{float(v0['lag_behind_sim_time_s']):.1f} -> "
           f"{float(v1['lag_behind_sim_time_s']):.1f} sim s; "
           f"windows lost {v1.get('windows_lost_total')}, not emulated for lack of geometry "
           f"{skipped} (geometry gaps {emu.get('geometry_gaps', 0)}, ephemeris skipped "
           f"{eph.get('skipped_publications', '?')} publications); the ephemeris runs at "
-          f"{cfg['time']['time_scale']:g}x: a lag that shrinks adds to the figure]", flush=True)
+          f"{cfg['time']['time_scale']:g}x: a lag that shrinks adds to the figure; "
+          f"{endpoints[0]} topics ({endpoints[3]} per link), {endpoints[1]} publishers and "
+          f"{endpoints[2]} subscriptions]", flush=True)
     return rtf
 
 
