@@ -290,7 +290,8 @@ def reason(err: dict, tp) -> str:
 
 
 @functools.lru_cache(maxsize=None)
-def _field_adapter(model: type[BaseModel], name: str):
+def field_adapter(model: type[BaseModel], name: str) -> tuple[TypeAdapter, Any]:
+    """``(TypeAdapter, type)`` of ``model``'s field ``name``, its constraints included."""
     f = model.model_fields[name]
     tp = Annotated[(f.annotation, *f.metadata)] if f.metadata else f.annotation
     return TypeAdapter(tp), tp
@@ -301,7 +302,7 @@ def check_field(model: type[BaseModel], name: str, value, label: str | None = No
     choices: the schema's own) and returned as the schema reads it; ValueError worded like a
     file's error, naming ``label`` (default ``name``): ``wavelength_m: 0.0 is below the minimum
     1e-07``."""
-    adapter, tp = _field_adapter(model, name)
+    adapter, tp = field_adapter(model, name)
     try:
         return adapter.validate_python(value)
     except ValidationError as e:

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import functools
 import os
-from typing import Annotated, Any
+from typing import Any
 
 from pydantic import TypeAdapter, ValidationError
 
 from ..earth.orbits import read_text_file
 from ..earth.stations import StationError, station_from_dict
-from ..fields import clip, item_model, unwrap
+from ..fields import clip, field_adapter, item_model, unwrap
 from .crossref import check_references
 from .errors import ConfigError, first_error, shown_path
 from .limits import MAX_CONFIG_BYTES
@@ -109,7 +109,7 @@ def load_config(path: str) -> dict:
 
 @functools.lru_cache(maxsize=None)
 def _adapter(dotted_key: str) -> tuple[TypeAdapter, Any]:
-    tp, field = Config, None
+    tp = Config
     for part in dotted_key.split("."):
         model = item_model(tp)
         field = model.model_fields.get(part) if model is not None else None
@@ -117,8 +117,7 @@ def _adapter(dotted_key: str) -> tuple[TypeAdapter, Any]:
             known = ", ".join(sorted(model.model_fields)) if model is not None else "none"
             raise KeyError(f"{dotted_key}: no such configuration key (known at {part!r}: {known})")
         tp = field.annotation
-    annotated = Annotated[(field.annotation, *field.metadata)] if field.metadata else tp
-    return TypeAdapter(annotated), annotated
+    return field_adapter(model, part)
 
 
 def check_value(dotted_key: str, value, name: str | None = None):
