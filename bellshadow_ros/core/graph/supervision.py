@@ -7,6 +7,7 @@ record of one process (:class:`NodeRun`), which the recordings report reads.
 from __future__ import annotations
 
 import os
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -128,16 +129,22 @@ def resume_config(cfg: dict, offset_s: int) -> dict:
     return out
 
 
+_LOG_STAMP = re.compile(r"\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[(\d+\.\d+)\]")
+_CLOCK_STARTED = re.compile(re.escape(CLOCK_STARTED_MARK) + r"(\d+(?:\.\d+)?) s")
+
+
+def _mono_of(unix_s: float, now_mono: float, now_wall: float) -> float:
+    """The monotonic time of Unix time ``unix_s`` (at most ``now_mono``)."""
+    return now_mono - max(now_wall - unix_s, 0.0)
+
+
 def logged_at(line: str, now_mono: float, now_wall: float) -> float:
     """The monotonic time (s) at which a node logged ``line``: from the wall stamp of its ROS
     log line (``[INFO] [1798084221.721561644] [name]: ...``), so the delay of the pipe and of
     the launcher's reader thread (seconds on a loaded machine) is not counted; ``now_mono``
     when the line has no stamp, or one in the future."""
-    import re
-    m = re.search(r"\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[(\d+\.\d+)\]", line)
-    if m is None:
-        return now_mono
-    return now_mono - max(now_wall - float(m.group(1)), 0.0)
+    m = _LOG_STAMP.search(line)
+    return now_mono if m is None else _mono_of(float(m.group(1)), now_mono, now_wall)
 
 
 def clock_started_at(line: str, now_mono: float, now_wall: float) -> float:
@@ -145,11 +152,10 @@ def clock_started_at(line: str, now_mono: float, now_wall: float) -> float:
     its start line gives (``CLOCK_STARTED_MARK``); from the line's log stamp (:func:`logged_at`)
     when it gives none. Creating its timers and services between the two can take a loaded
     process longer than a geometry step."""
-    import re
-    m = re.search(re.escape(CLOCK_STARTED_MARK) + r"(\d+(?:\.\d+)?) s", line)
+    m = _CLOCK_STARTED.search(line)
     if m is None:
         return logged_at(line, now_mono, now_wall)
-    return now_mono - max(now_wall - float(m.group(1)), 0.0)
+    return _mono_of(float(m.group(1)), now_mono, now_wall)
 
 
 @dataclass
