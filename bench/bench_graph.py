@@ -90,12 +90,14 @@ def ring_config(time_scale):
 
 
 def topic_endpoints(node) -> tuple[int, int, int, int]:
-    """``(topics, publishers, subscriptions, per-link topics)`` the graph shows now, the probe's
-    own subscription left out: the DDS endpoints topics cost (issue 23 wants them
+    """``(topics, publishers, subscriptions, per-link topics)`` of the graph's nodes, the
+    probe's own endpoints left out: the DDS endpoints topics cost (issue 23 wants them
     O(nodes + shards + stations), not O(links))."""
+    def others(infos):
+        return sum(1 for i in infos if i.node_name != node.get_name())
     topics = [t for t, _ in node.get_topic_names_and_types()]
-    pubs = sum(node.count_publishers(t) for t in topics)
-    subs = sum(node.count_subscribers(t) for t in topics) - 1      # the probe's /diagnostics
+    pubs = sum(others(node.get_publishers_info_by_topic(t)) for t in topics)
+    subs = sum(others(node.get_subscriptions_info_by_topic(t)) for t in topics)
     per_link = sum(1 for t in topics if t.startswith("/links/") and t.count("/") >= 3)
     return len(topics), pubs, subs, per_link
 

@@ -231,7 +231,7 @@ CHECKED = ("bellshadow_ros.core.physics.channel:Hardware",
 
 
 def _range_cases():
-    """(object, field, key, lo, hi, choices) of every listed field of the checked objects."""
+    """(object, field, lo, hi, choices) of every listed field of the checked objects."""
     from bellshadow_ros.core.config.load import _adapter
     from bellshadow_ros.core.fields import choices_of, value_range
     for name in CHECKED:
