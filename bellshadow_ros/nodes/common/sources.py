@@ -16,6 +16,11 @@ cheap per message: the topic's publishers are asked of the ROS graph only when t
 subscription's matched-publisher count changes (a new writer is matched before its first sample
 arrives), or every :data:`RECHECK_S` while the stream is refused.
 
+A latched stream (transient local: /ground_stations) is published only when it changes, so a
+refused message would never come again: once such a stream's refusal clears (its source alone
+publishes there, say when a killed participant's lease has run out), the subscription is made
+anew, and DDS delivers the source's latched message(s) to it.
+
 Why the whole topic and not only the intruder's messages: rclpy's EventsExecutor (which the
 link nodes spin for speed) fails on callbacks that take a MessageInfo, so the publisher of a
 single message (``publisher_gid``) is not known here. This is no authentication: without DDS
@@ -28,6 +33,7 @@ import collections
 import time
 
 from rclpy.clock import Clock, ClockType
+from rclpy.qos import DurabilityPolicy
 
 from ...core.shard import is_shard_of
 from .diagnostics import clip
@@ -49,11 +55,14 @@ def qualified(namespace: str, name: str) -> str:
 
 class _Stream:
     __slots__ = ("topic", "source", "sub", "matched", "want", "problem", "checked_s", "unknown",
-                 "held", "held_since_s", "deliver", "refuse")
+                 "held", "held_since_s", "deliver", "refuse", "make", "latched", "resend")
 
-    def __init__(self, topic, source, deliver, refuse):
+    def __init__(self, topic, source, deliver, refuse, latched):
         self.topic, self.source = topic, source
         self.deliver, self.refuse = deliver, refuse
+        self.make = None           # () -> a new subscription of the stream
+        self.latched = latched     # transient local: refused messages are not sent again
+        self.resend = False        # a latched message was refused: subscribe anew once clear
         self.unknown = False       # the problem is a publisher not yet known (hold, not refuse)
         self.held = collections.deque()
         self.held_since_s = 0.0
@@ -83,8 +92,12 @@ class Sources:
         function returning one at message time); the rest go to ``refuse(what, reason)``
         (:meth:`.diagnostics.Stats.refuse`).  With ``raw``, ``msg`` is the serialised bytes."""
         fq = self._node.resolve_topic_name(topic)
-        st = _Stream(topic, source, shutdown_safe(callback),
-                     lambda why: refuse(what, f"{fq}: {why}"))
+
+        def refused(why):
+            st.resend = st.latched
+            refuse(what, f"{fq}: {why}")
+        st = _Stream(topic, source, shutdown_safe(callback), refused,
+                     qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
         self.streams[topic] = st
 
         def take(msg):
@@ -96,7 +109,8 @@ class Sources:
                 st.refuse(why)
                 return
             st.deliver(msg)
-        st.sub = self._node.create_subscription(msg_type, topic, take, qos, raw=raw)
+        st.make = lambda: self._node.create_subscription(msg_type, topic, take, qos, raw=raw)
+        st.sub = st.make()
         return st.sub
 
     def unsubscribe(self, topic: str) -> None:
@@ -131,6 +145,17 @@ class Sources:
         for st in list(self.streams.values()):    # a delivery may subscribe to more
             if st.held:
                 self._flush(st)
+            if st.resend and not st.held and not self.problem(st):
+                self._resubscribe(st)
+
+    def _resubscribe(self, st: _Stream) -> None:
+        """Subscribe to latched ``st`` anew: DDS sends the new reader the source's latched
+        message(s), which the old one refused."""
+        self._node.destroy_subscription(st.sub)
+        st.sub, st.matched, st.resend = st.make(), -1, False
+        self._node.get_logger().info(
+            f"{self._node.resolve_topic_name(st.topic)}: only its source publishes there now; "
+            "subscribed anew to take the latched message(s) refused before")
 
     def problem(self, st: _Stream) -> str:
         """Why ``st``'s messages are refused now ("" when they are not)."""
