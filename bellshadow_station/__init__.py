@@ -12,9 +12,9 @@ Quick start (register, read the verdicts, publish your end's clicks, leave)::
     station = Station(node, StationInfo("philly", 39.9526, -75.1652, 0.0, 0.6, 0.5, 1e4, 100.0,
                                         0.0, (0.0, 45.0, -22.5, 22.5)))
     schedule = station.fetch_schedule()    # window k: [epoch + k t_acq, epoch + (k+1) t_acq)
-    for link in station.link_ids(station.satellites()):
-        station.watch_verdicts(link, lambda m: print(m.link_id, m.s_mean, m.passed))
-    station.join()  # then per recorded window k: station.publish_clicks(link, k, ...) and spin
+    links = station.link_ids(station.satellites())   # <sat>__philly, one per satellite
+    station.watch_station_verdicts(lambda m: print(m.link_id, m.s_mean, m.passed))
+    station.join()  # then per recorded window k of a link: station.publish_clicks(link, k, ...)
     station.leave()
 
 :class:`StationInfo`'s fields, in order: id, latitude_deg, longitude_deg, height_m,
@@ -41,6 +41,8 @@ from .client import (
     topic_bell,
     topic_clicks,
     topic_emulated_clicks,
+    topic_station_bell,
+    topic_station_clicks,
     utc_to_unix_ns,
 )
 
@@ -48,4 +50,4 @@ __all__ = ["LATCHED", "RELIABLE", "SERVICE_REGISTER", "SIM_TIME", "STREAM", "TOP
            "TOPIC_EPHEMERIS", "TOPIC_LINK_GEOMETRY", "VERDICTS", "Station", "StationInfo",
            "WindowSchedule",
            "link_id", "namespace_args", "topic_bell", "topic_clicks", "topic_emulated_clicks",
-           "utc_to_unix_ns"]
+           "topic_station_bell", "topic_station_clicks", "utc_to_unix_ns"]

@@ -73,6 +73,18 @@ def topic_bell(link: str) -> str:
     return f"links/{link}/bell"
 
 
+def topic_station_bell(station: str) -> str:
+    """BellTest verdicts of every link of a station (whatever satellite), one per test, each
+    naming its link."""
+    return f"stations/{station}/bell"
+
+
+def topic_station_clicks(station: str) -> str:
+    """DetectorClicks a hardware station publishes for all its links, one per window, each
+    naming its link and end."""
+    return f"stations/{station}/clicks"
+
+
 def topic_emulated_clicks(link: str, end: str = "b") -> str:
     """DetectorClicks the graph's emulator draws for a hardware station's end (while read):
     entangled with the satellite end's clicks, unused by the graph; a stand-in telescope."""
@@ -189,10 +201,13 @@ class Station:
     ``node`` until their answer (each with a bound, ``timeout_s`` wall seconds). Spin the node
     with :meth:`spin_once` (one executor for the node's life: ``rclpy.spin_once(node)`` adds
     and removes the node each call, too slow for a window every millisecond of sim time).
+    With ``per_link_topics`` the clicks go on each link's ``links/<link>/clicks/b`` instead of
+    ``stations/<id>/clicks`` (the older contract, which the graph still takes).
     """
 
-    def __init__(self, node, info: StationInfo, executor=None):
+    def __init__(self, node, info: StationInfo, executor=None, per_link_topics: bool = False):
         self.node, self.info = node, info
+        self.per_link_topics = per_link_topics
         self.executor = executor or rclpy.executors.SingleThreadedExecutor()
         self.executor.add_node(node)
         self.token = ""                      # the JOIN's; the LEAVE must carry it
@@ -201,7 +216,7 @@ class Station:
         self._register = node.create_client(RegisterGroundStation, SERVICE_REGISTER)
         self._summary = node.create_subscription(BellTestArray, TOPIC_BELL_TESTS,
                                                  lambda m: None, RELIABLE)
-        self._pubs, self._seq, self._subs = {}, {}, []
+        self._pubs, self._seq, self._subs = {}, {}, []   # topic -> clicks publisher
 
     # --------------------------------------------------------------- waiting
     def spin_once(self, timeout_s: float = 0.1) -> None:
@@ -302,6 +317,15 @@ class Station:
         self._subs.append(sub)
         return sub
 
+    def watch_station_verdicts(self, callback):
+        """Call ``callback(BellTest)`` for every verdict of this station's links, whatever
+        satellite passes (``stations/<id>/bell``: one subscription, the last 1000 verdicts
+        before the call included; ``m.link_id`` names the link)."""
+        sub = self.node.create_subscription(BellTest, topic_station_bell(self.info.id),
+                                            callback, VERDICTS)
+        self._subs.append(sub)
+        return sub
+
     def watch_geometry(self, callback):
         """Call ``callback(stamp_ns, {link id: LinkGeometry})`` with this station's links of
         every ``links/geometry`` sample (range_m, elevation_rad, visible, light_time_s, ...)."""
@@ -329,7 +353,9 @@ class Station:
     # --------------------------------------------------------------- output
     def publish_clicks(self, link: str, k: int, times_ps, setting, outcome,
                        light_time_s: float, light_time_rate: float) -> DetectorClicks:
-        """Publish this station's clicks of window ``k`` of ``link`` (on its ``clicks/b``).
+        """Publish this station's clicks of window ``k`` of ``link`` (on
+        ``stations/<id>/clicks``, the message naming ``link`` and end ``b``; on the link's
+        ``clicks/b`` with ``per_link_topics``).
 
         ``times_ps``: int64 detection times, ps since the window's start, sorted; ``setting``:
         index into the station's ``setting_angles_deg`` per click; ``outcome``: +1/-1 per click;
@@ -338,10 +364,9 @@ class Station:
         """
         if self.schedule is None:
             raise RuntimeError("no window schedule: call fetch_schedule() first")
-        pub = self._pubs.get(link)
-        if pub is None:
-            pub = self._pubs[link] = self.node.create_publisher(DetectorClicks,
-                                                                topic_clicks(link), STREAM)
+        topic = topic_clicks(link) if self.per_link_topics else topic_station_clicks(self.info.id)
+        if topic not in self._pubs:
+            self._pubs[topic] = self.node.create_publisher(DetectorClicks, topic, STREAM)
         seq = self._seq.get(link, 0)
         self._seq[link] = seq + 1
         t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
@@ -356,5 +381,5 @@ class Station:
         m.time_tags_ps = array.array("q", np.ascontiguousarray(times_ps, np.int64).tobytes())
         m.setting_index = array.array("B", np.ascontiguousarray(setting, np.uint8).tobytes())
         m.outcome = array.array("b", np.ascontiguousarray(outcome, np.int8).tobytes())
-        pub.publish(m)
+        self._pubs[topic].publish(m)
         return m

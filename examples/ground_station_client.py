@@ -11,10 +11,11 @@ order a real station would:
 
 1. learns the graph: its window schedule (the nodes' parameters), its satellites (one
    ``constellation/ephemeris`` message), so its links ``<sat>__<id>``;
-2. subscribes to its links' verdicts (``links/<link>/bell``), then registers with
-   ``/ground_stations/register`` (JOIN) as ``hardware_in_the_loop`` with its own node name as
-   ``source_node``: the graph stops emulating its end and takes that end's clicks
-   (``links/<link>/clicks/b``) from this node only; it keeps the token the JOIN returns;
+2. subscribes to its verdicts (``stations/<id>/bell``: every link's, whatever satellite),
+   then registers with ``/ground_stations/register`` (JOIN) as ``hardware_in_the_loop`` with
+   its own node name as ``source_node``: the graph stops emulating its end and takes that
+   end's clicks (``stations/<id>/clicks``, each window naming its link) from this node only;
+   it keeps the token the JOIN returns;
 3. prints when each link is up (``links/geometry``: visible, elevation) and every verdict;
 4. publishes a ``DetectorClicks`` for its end of every window its telescope recorded;
 5. on exit (after ``--tests`` verdicts, ``--duration-s`` sim seconds, or Ctrl-C) leaves the
@@ -45,6 +46,8 @@ from bellshadow_station import (
     namespace_args,
     topic_bell,
     topic_clicks,
+    topic_station_bell,
+    topic_station_clicks,
 )
 
 
@@ -131,6 +134,9 @@ def parse_args(argv=None):
                    help="the graph's namespace (bellshadow launch --namespace; default: /)")
     p.add_argument("--duration-s", type=float, default=0.0,
                    help="stop at this sim time after the schedule's epoch (0: never)")
+    p.add_argument("--per-link-topics", action="store_true",
+                   help="publish on links/<link>/clicks/b and read links/<link>/bell, the "
+                        "older per-link contract (default: stations/<id>/clicks and .../bell)")
     return p.parse_args(argv)
 
 
@@ -147,7 +153,8 @@ def main(argv=None) -> int:
     station = Station(node, StationInfo(
         args.id, args.latitude_deg, args.longitude_deg, args.height_m, args.telescope_radius_m,
         args.detector_efficiency, args.background_rate_hz, args.dark_count_rate_hz,
-        args.elevation_mask_deg, tuple(args.setting_angles_deg)))
+        args.elevation_mask_deg, tuple(args.setting_angles_deg)),
+        per_link_topics=args.per_link_topics)
     verdicts = []
     done = [False]
 
@@ -165,16 +172,24 @@ def main(argv=None) -> int:
         schedule = station.fetch_schedule()
         links = station.link_ids(station.satellites())
         telescope = StandInTelescope(station, log)
-        for lid in links:      # before the JOIN: verdict topics are volatile
-            station.watch_verdicts(lid, on_bell)
+        if not args.per_link_topics:
+            station.watch_station_verdicts(on_bell)
+        for lid in links:
+            if args.per_link_topics:
+                station.watch_verdicts(lid, on_bell)
             station.watch_emulated_clicks(lid, lambda m, lid=lid: telescope.on_window(lid, m))
         station.watch_geometry(Passes(schedule.epoch_ns, log).on_geometry)
         station.join()
         log(f"registered {args.id} at {args.latitude_deg:.4f}, {args.longitude_deg:.4f} "
             f"(hardware in the loop), windows of {schedule.t_acq_s:g} s")
-        for lid in links:
-            log(f"link {lid}: publishing {node.resolve_topic_name(topic_clicks(lid))}, "
-                f"verdicts from {node.resolve_topic_name(topic_bell(lid))}")
+        if args.per_link_topics:
+            for lid in links:
+                log(f"link {lid}: publishing {node.resolve_topic_name(topic_clicks(lid))}, "
+                    f"verdicts from {node.resolve_topic_name(topic_bell(lid))}")
+        else:
+            log(f"links {', '.join(links)}: clicks published on "
+                f"{node.resolve_topic_name(topic_station_clicks(args.id))}, verdicts from "
+                f"{node.resolve_topic_name(topic_station_bell(args.id))}")
         end_ns = schedule.epoch_ns + int(args.duration_s * 1e9)
         while rclpy.ok() and not done[0]:
             station.spin_once(0.1)

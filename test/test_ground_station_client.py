@@ -72,6 +72,8 @@ def test_kit_names_qos_and_schedule_are_the_graph():
                                       common.TOPIC_BELL_TESTS, common.SERVICE_REGISTER)
     assert kit.topic_clicks(LINK) == common.topic_clicks(LINK, "b")
     assert kit.topic_bell(LINK) == common.topic_bell(LINK)
+    assert kit.topic_station_bell("philly") == common.topic_station_bell("philly")
+    assert kit.topic_station_clicks("philly") == common.topic_station_clicks("philly")
     assert kit.topic_emulated_clicks(LINK) == common.topic_emulated_clicks(LINK, "b")
     for ns in ("/", "bs1", "/a/b/"):
         assert kit.namespace_args(ns) == common.namespace_args(ns)
@@ -90,6 +92,8 @@ def test_kit_names_qos_and_schedule_are_the_graph():
 
 
 def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
+    """The per-link contract (--per-link-topics): clicks on links/<link>/clicks/b, verdicts from
+    links/<link>/bell (a station on the station topics: the test after this one)."""
     # a third of the pass tests' pace: on a loaded machine the graph keeps up (no geometry gaps)
     path = write_config(tmp_path, time={"start_utc": "2026-06-21T00:01:00Z", "time_scale": 20.0})
     procs = {n: NodeProcess(n, path) for n in ("link_emulator", "coincidence", "bell_test")}
@@ -109,7 +113,8 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
              "--id", STATION["id"],
              "--latitude-deg", str(STATION["latitude_deg"]),
              "--longitude-deg", str(STATION["longitude_deg"]),
-             "--background-rate-hz", "1e4", "--duration-s", str(PASS_END_S)],
+             "--background-rate-hz", "1e4", "--duration-s", str(PASS_END_S),
+             "--per-link-topics"],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         lib = Library(path)
         end_ns = lib.model.start_unix_ns + int(PASS_END_S * 1e9)
@@ -135,7 +140,8 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
         for p in procs.values():
             p.stop()
 
-    # the client printed the graph's verdicts for its link
+    # the client printed the graph's verdicts for its link (the per-link topics it used)
+    assert f"link {LINK}: publishing /links/{LINK}/clicks/b" in out, out
     verdict_lines = [x for x in out.splitlines() if x.startswith(f"verdict {LINK}")]
     heard = {(t.first_window_index, t.last_window_index): t.passed for t in tests.msgs}
     printed = {}
@@ -200,3 +206,74 @@ def test_the_quick_start_runs_as_written(tmp_path):
     finally:
         for p in procs.values():
             p.stop()
+
+
+def test_a_station_gets_every_satellites_verdicts_on_its_own_topics(tmp_path):
+    """Several satellites pass over a hardware station one after another (a ring of 12, one
+    every 8 minutes): the example client publishes its clicks of every link on
+    ``stations/philly/clicks`` and reads ``stations/philly/bell``; each verdict there is the
+    one bell_test published on the link's own topic, for the links of at least two
+    satellites, and the graph's tables of those links are made of the station's clicks."""
+    ring = {"kind": "polar_ring", "n_satellites": 12, "altitude_m": 500e3, "raan_deg": 197.0,
+            "phase_deg": 12.2, "epoch_utc": "2026-06-21T00:00:00Z"}
+    end_s = 1500.0
+    path = write_config(tmp_path, time={"start_utc": "2026-06-21T00:01:00Z", "time_scale": 20.0},
+                        constellation={"synthetic": [ring]})
+    sats = [f"ring_{i:02d}" for i in range(12)]
+    links = [kit.link_id(s, STATION["id"]) for s in sats]
+    procs = {n: NodeProcess(n, path) for n in ("link_emulator", "coincidence", "bell_test")}
+    probe = start_probe("station_probe")
+    mine = Inbox(probe, BellTest, kit.topic_station_bell(STATION["id"]), common.VERDICTS)
+    per_link = {lid: Inbox(probe, BellTest, topic_bell(lid), common.VERDICTS) for lid in links}
+    counts = {lid: Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM) for lid in links}
+    clock = Inbox(probe, Clock, "/clock", common.CLOCK)
+    log = open(tmp_path / "client.log", "w+")
+    client = None
+    try:
+        for n, p in procs.items():
+            assert p.wait_for_output("t_acq", 30.0), p.output()
+        procs["ephemeris"] = NodeProcess("ephemeris", path)
+        client = subprocess.Popen(
+            [sys.executable, "-c", BLOCKED, os.path.join(REPO, "examples",
+                                                         "ground_station_client.py"),
+             "--id", STATION["id"],
+             "--latitude-deg", str(STATION["latitude_deg"]),
+             "--longitude-deg", str(STATION["longitude_deg"]),
+             "--background-rate-hz", "1e4", "--duration-s", str(end_s)],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        end_ns = Library(path).model.start_unix_ns + int(end_s * 1e9)
+        assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
+                          240.0)
+        client.wait(timeout=30)
+        log.seek(0)
+        out = log.read()
+        assert client.returncode == 0, out
+        # both topics get each test from the same publish call: wait (bounded) for both
+        spin_until(probe, lambda: len(mine.msgs) == sum(len(i.msgs) for i in per_link.values()),
+                   10.0)
+        for n, p in procs.items():
+            assert p.alive(), p.output()[-2000:]
+    finally:
+        if client is not None and client.poll() is None:
+            client.kill()
+            client.wait(timeout=5)
+        log.close()
+        stop_probe(probe)
+        for p in procs.values():
+            p.stop()
+
+    def key(t):
+        return (t.link_id, t.first_window_index, t.last_window_index,
+                np.asarray(t.s_per_run, np.float64).tobytes(),
+                t.passed)
+    assert "stations/philly/clicks" in out and "stations/philly/bell" in out, out
+    got = sorted(key(t) for t in mine.msgs)
+    want = sorted(key(t) for i in per_link.values() for t in i.msgs)
+    assert got == want, (len(got), len(want))
+    passed = {t.link_id for t in mine.msgs if t.passed}
+    assert len(passed) >= 2, sorted({t.link_id for t in mine.msgs})
+    # the tables of those links are the station's clicks paired with the emulated satellite's
+    for lid in passed:
+        assert counts[lid].msgs and all(m.source == "click" for m in counts[lid].msgs)
+    printed = {x.split()[1] for x in out.splitlines() if x.startswith("verdict ")}
+    assert passed <= printed, (sorted(passed), sorted(printed))

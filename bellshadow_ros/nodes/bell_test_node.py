@@ -20,6 +20,8 @@ Subscribes
                                       core/graph/finish.py DRAIN_S), its tests acknowledged
 Publishes
   links/<id>/bell                    bellshadow_msgs/BellTest, per test
+  stations/<id>/bell                 bellshadow_msgs/BellTest, every test of the station's
+                                      links (whatever satellite), each naming its link
   bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
                                       wall second
   /diagnostics                        once a wall second
@@ -94,6 +96,8 @@ class BellTestNode(Node):
         self.latest = {}             # link id -> its latest BellTest message
         self.settings_seen = {}      # link id -> (settings fields, Settings) of its last window
         self.bell_pubs = {}
+        self.station_pubs = {}       # station id -> (publisher, its link ids)
+        self.link_stations = {}      # link id -> its station ids
         self.last_end_ns = None
         self.tallies = TallyReader(self)     # what the producers sent: taken at the stop
         self.array_pub = self.create_publisher(BellTestArray, common.TOPIC_BELL_TESTS,
@@ -112,6 +116,12 @@ class BellTestNode(Node):
         self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
         self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
                                                     common.VERDICTS)
+        self.link_stations[lid] = spec.stations
+        for sid in spec.stations:
+            if sid not in self.station_pubs:
+                self.station_pubs[sid] = (self.create_publisher(
+                    BellTest, common.topic_station_bell(sid), common.VERDICTS), set())
+            self.station_pubs[sid][1].add(lid)
         if spec.mode != MODE_COUNT and self.batch_windows > 1:
             self.tallies.read(common.topic_counts_batch(lid))
             self.planner.sources.subscribe(
@@ -130,6 +140,11 @@ class BellTestNode(Node):
         self.planner.sources.unsubscribe(common.topic_counts(lid))
         self.planner.sources.unsubscribe(common.topic_counts_batch(lid))
         self.destroy_publisher(self.bell_pubs.pop(lid))
+        for sid in self.link_stations.pop(lid, ()):
+            pub, links = self.station_pubs[sid]
+            links.discard(lid)
+            if not links:
+                self.destroy_publisher(self.station_pubs.pop(sid)[0])
         self.links.pop(lid, None)
         self.latest.pop(lid, None)
         self.settings_seen.pop(lid, None)
@@ -229,6 +244,8 @@ class BellTestNode(Node):
         msg = bell_msg(lid, last.scenario, last.source, res, first, last,
                        self.links[lid].windows_lost, self.schedule.t_acq_s)
         self.bell_pubs[lid].publish(msg)
+        for sid in self.link_stations[lid]:
+            self.station_pubs[sid][0].publish(msg)
         self.latest[lid] = msg
         self.stats.add("tests_published")
         self.stats.add("tests_passed", int(msg.passed))
@@ -245,7 +262,8 @@ class BellTestNode(Node):
         TESTS_ACK_S)."""
         try:
             deadline = time.monotonic() + TESTS_ACK_S
-            for pub in list(self.bell_pubs.values()):
+            pubs = [*self.bell_pubs.values(), *(p for p, _ in self.station_pubs.values())]
+            for pub in pubs:
                 left = max(0.0, deadline - time.monotonic())
                 pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on

@@ -16,6 +16,10 @@ Subscribes
                                       (a hardware station's end: from its source_node only)
   links/<id>/clicks_batch/a, .../b   bellshadow_msgs/DetectorClicksBatch (N > 1), the link
                                       emulator's ends; hardware ends stay per window
+  stations/<id>/clicks               bellshadow_msgs/DetectorClicks of a hardware station's
+                                      ends of all its links (each naming its link and end),
+                                      from its source_node only; taken as on the link's
+                                      clicks/<end>
   link_emulator/windows_published    the emulators' window tallies: at the run's end
                                       (run_end) every window they sent is paired before this
                                       node exits (core/graph/finish.py)
@@ -57,6 +61,7 @@ from .common.diagnostics import (
     OK,
     WARN,
     Stats,
+    clip,
     diagnostic_status,
     publish_diagnostics,
     staleness,
@@ -103,6 +108,7 @@ class CoincidenceNode(Node):
         self.stats = Stats(self.get_logger())
         self.links = {}              # link id -> (LinkSpec, Settings, ClickPairing)
         self.pubs = {}               # link id -> HeldPublisher of its tables
+        self.station_links = {}      # hardware station id -> its click links' ids
         ns = self.get_namespace().rstrip('/')
         self._bell_test, self._emulator = f"{ns}/bell_test", f"{ns}/link_emulator"
         self.reader_wait_s = max(READER_WAIT_S, cfg["time"]["start_wait_s"])
@@ -144,14 +150,44 @@ class CoincidenceNode(Node):
             if end in spec.hardware_ends:
                 sid = spec.end_ids[i]
                 source = lambda sid=sid: self._source_node(sid)  # noqa: E731
+                self._watch_station(sid, lid, source)
             self.planner.sources.subscribe(
                 DetectorClicks, topic, source,
                 lambda m, lid=lid, end=end: self._on_clicks(lid, end, m), common.STREAM,
                 self.stats.refuse, "clicks")
 
+    def _watch_station(self, sid, lid, source):
+        """Take hardware station ``sid``'s clicks of ``lid`` on stations/<sid>/clicks too."""
+        if sid not in self.station_links:
+            self.station_links[sid] = set()
+            self.planner.sources.subscribe(
+                DetectorClicks, common.topic_station_clicks(sid), source,
+                lambda m, sid=sid: self._on_station_clicks(sid, m), common.STREAM,
+                self.stats.refuse, "clicks")
+        self.station_links[sid].add(lid)
+
+    @shutdown_safe
+    def _on_station_clicks(self, sid, m):
+        """Clicks on stations/<sid>/clicks: those of a hardware end of ``sid``'s click links,
+        taken as on the link's clicks/<end>; the rest refused."""
+        link = self.links.get(m.link_id) if m.link_id in self.station_links.get(sid, ()) else None
+        spec = link[0] if link is not None else None
+        if spec is None or m.end not in spec.hardware_ends or \
+                spec.end_ids["ab".index(m.end)] != sid:
+            self.stats.refuse("clicks", f"station {sid}: link {clip(m.link_id, 64)!r} end "
+                                        f"{clip(m.end, 8)!r} is not a hardware end of the "
+                                        "station's click links")
+            return
+        self._on_clicks(m.link_id, m.end, m)
+
     def _drop_link(self, lid):
         if self.links.pop(lid, None) is None:
             return                              # a count-mode link: nothing held here
+        for sid in [s for s, links in self.station_links.items() if lid in links]:
+            self.station_links[sid].discard(lid)
+            if not self.station_links[sid]:
+                del self.station_links[sid]
+                self.planner.sources.unsubscribe(common.topic_station_clicks(sid))
         for end in ("a", "b"):
             self.planner.sources.unsubscribe(common.topic_clicks(lid, end))
             self.planner.sources.unsubscribe(common.topic_clicks_batch(lid, end))

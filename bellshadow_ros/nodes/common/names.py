@@ -18,7 +18,7 @@ __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLO
            "namespace_args", "per_link_bell_id",
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
            "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
-           "topic_shadow", "window_topics"]
+           "topic_shadow", "topic_station_bell", "topic_station_clicks", "window_topics"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -110,6 +110,18 @@ def topic_counts_batch(link_id: str) -> str:
 def topic_bell(link_id: str) -> str:
     """BellTest of a link, one per test."""
     return f"links/{link_id}/bell"
+
+
+def topic_station_bell(station_id: str) -> str:
+    """BellTest of every link of a ground station, one per test, whatever satellite: what a
+    station team reads (each names its link)."""
+    return f"stations/{station_id}/bell"
+
+
+def topic_station_clicks(station_id: str) -> str:
+    """DetectorClicks a hardware-in-the-loop station publishes for all of its links, one per
+    window, each naming its link and end (``link_id``, ``end``)."""
+    return f"stations/{station_id}/clicks"
 
 
 def topic_shadow(scenario: str) -> str:
