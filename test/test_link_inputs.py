@@ -34,7 +34,13 @@ from bellshadow_ros.core.earth.stations import GroundStation as Station
 from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.core.physics.rates import LinkBudget
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_clicks, topic_counts
+from bellshadow_ros.nodes.common import (
+    STREAM,
+    topic_bell,
+    topic_clicks,
+    topic_counts,
+    topic_station_clicks,
+)
 from bellshadow_ros.nodes.common.convert import time_msg
 from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg, counts_table
 
@@ -107,7 +113,11 @@ class Graph:
         msg = GroundStationArray(stations=[GroundStation(
             id=s.id, latitude_deg=s.latitude_deg, longitude_deg=s.longitude_deg,
             telescope_radius_m=0.6, detector_efficiency=0.5, background_rate_hz=1e3,
-            dark_count_rate_hz=100.0, setting_angles_deg=ANGLES) for s in self.stations.values()])
+            dark_count_rate_hz=100.0, setting_angles_deg=ANGLES,
+            # boston's telescope is this process's "link_emulator" node (its end b's source)
+            hardware_in_the_loop=s.id == "boston",
+            source_node="/link_emulator" if s.id == "boston" else "")
+            for s in self.stations.values()])
         self.stations_pub.publish(msg)
         planned = lambda: all("ring_00__dc" in self.procs[n].output()
                               for n in ("coincidence", "bell_test", "link_emulator"))
@@ -323,3 +333,27 @@ def test_bad_geometry_is_refused_by_the_emulator(graph):
         stamp_ns=g.schedule.epoch_ns), "is not after the last")
     assert spin_until(g.node, lambda: g.refused("link_emulator") >= 2, 10.0), g.diags
     assert all(p.alive() for p in g.procs.values())
+
+
+def test_a_hardware_stations_clicks_on_its_station_topic_are_paired_and_others_refused(graph):
+    """stations/boston/clicks (boston is a hardware station here): a window of its link's end b
+    pairs with end a as on links/<link>/clicks/b; one naming another station's link, or the
+    satellite's end, is refused, and the coincidence node stays up."""
+    g = graph
+    station = g.pub(DetectorClicks, topic_station_clicks("boston"))
+    assert spin_until(g.node, lambda: station.get_subscription_count() >= 1, 20.0)
+    pa = g.pub(DetectorClicks, topic_clicks(BOS, "a"))
+    nyc, _ = g.clicks(NYC, 2000, 900)
+    g.expect_refusal("coincidence", lambda: station.publish(nyc["b"]),
+                     "station boston: link 'ring_00__nyc' end 'b' is not a hardware end")
+    ends, ref = g.clicks(BOS, 2000, 3)
+    g.expect_refusal("coincidence", lambda: station.publish(ends["a"]),
+                     "station boston: link 'ring_00__boston' end 'a' is not a hardware end")
+    n_before = len(g.counts[BOS])
+    pa.publish(ends["a"])
+    station.publish(ends["b"])
+    assert spin_until(g.node, lambda: len(g.counts[BOS]) > n_before, 20.0), \
+        g.procs["coincidence"].output()[-2000:]
+    assert g.counts[BOS][-1].window_index == 2000
+    np.testing.assert_array_equal(counts_table(g.counts[BOS][-1]), ref.table)
+    assert g.procs["coincidence"].alive()
