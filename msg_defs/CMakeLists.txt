@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CoincidenceCounts.msg"
   "msg/DetectorClicksBatch.msg"
   "msg/CoincidenceCountsBatch.msg"
+  "msg/LinkCountsBatch.msg"
   "msg/BellTest.msg"
   "msg/BellTestArray.msg"
   "msg/BellShadow.msg"

@@ -15,11 +15,19 @@ Subscribes
   links/<id>/counts_batch            bellshadow_msgs/CoincidenceCountsBatch instead, click-mode
                                       links when link_emulator.click_batch_windows > 1 (each
                                       window taken as a CoincidenceCounts would be)
+  batches/counts                     bellshadow_msgs/LinkCountsBatch instead, every count-mode
+                                      link (link_emulator.data_plane batched; shard k/N:
+                                      batches/shard<k>of<N>/counts): each link's batch taken
+                                      as on its counts_batch; a link not planned yet is held
+                                      (at most UNPLANNED_HOLD_S) until it is
   link_emulator/windows_published,   the producers' window tallies: at its stop this node
   coincidence/windows_published      takes every window they name before it exits (at most
                                       core/graph/finish.py DRAIN_S), its tests acknowledged
 Publishes
   links/<id>/bell                    bellshadow_msgs/BellTest, per test
+  batches/bell                       bellshadow_msgs/BellTestArray instead, for the count-mode
+                                      links (batched; shard k/N: batches/shard<k>of<N>/bell):
+                                      the tests made of one LinkCountsBatch
   stations/<id>/bell                 bellshadow_msgs/BellTest, every test of the station's
                                       links (whatever satellite), each naming its link
   bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
@@ -47,12 +55,14 @@ from bellshadow_msgs.msg import (
     BellTestArray,
     CoincidenceCounts,
     CoincidenceCountsBatch,
+    LinkCountsBatch,
 )
 
 from ..core.graph.assembly import LinkTestAssembly
 from ..core.graph.inputs import future_problem
 from ..core.graph.plan import MODE_COUNT
 from ..core.physics.bell import bell_test
+from ..core.physics.scenarios import BATCHED
 from . import common
 from .common.convert import time_msg, time_ns
 from .common.diagnostics import (
@@ -78,6 +88,11 @@ from .common.windows import (
 
 #: Wall seconds the stop waits (at most) for the readers of the tests published.
 TESTS_ACK_S = 4.0
+#: Batched: wall seconds a link's windows wait for the link to be planned here, and how many
+#: windows may wait in all (the emulator plans from the geometry, this node from the
+#: ephemerides: either may be first).
+UNPLANNED_HOLD_S = 10.0
+UNPLANNED_MAX_WINDOWS = 100_000
 
 
 class BellTestNode(Node):
@@ -104,7 +119,21 @@ class BellTestNode(Node):
                                                common.RELIABLE)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
+        self.batched = cfg["link_emulator"]["data_plane"] == BATCHED
+        self.max_batch_windows = cfg["link_emulator"]["max_windows_per_tick"]
+        self.unplanned = {}          # link id -> [(wall s, CoincidenceCountsBatch)] (batched)
+        self.unplanned_windows = 0   # the windows held there
+        self.tests_made = None       # batched: the tests of the LinkCountsBatch being taken
         self.planner = PlanFollower(self, cfg, self.stats, self._add_link, self._drop_link)
+        if self.batched:
+            topic = common.topic_batches("counts", cfg["shard"])
+            self.batches_pub = self.create_publisher(
+                BellTestArray, common.topic_batches("bell", cfg["shard"]), common.VERDICTS)
+            self.tallies.read(topic)
+            self.planner.sources.subscribe(
+                LinkCountsBatch, topic, "link_emulator",
+                lambda m, topic=topic: self._on_link_batches(topic, m), common.STREAM,
+                self.stats.refuse, "counts")
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_array, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
@@ -114,14 +143,21 @@ class BellTestNode(Node):
     def _add_link(self, spec, settings):
         lid = spec.link_id
         self.links[lid] = LinkTestAssembly(self.n_runs, self.stride, self.schedule)
-        self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
-                                                    common.VERDICTS)
         self.link_stations[lid] = spec.stations
         for sid in spec.stations:
             if sid not in self.station_pubs:
                 self.station_pubs[sid] = (self.create_publisher(
                     BellTest, common.topic_station_bell(sid), common.VERDICTS), set())
             self.station_pubs[sid][1].add(lid)
+        if spec.mode == MODE_COUNT and self.batched:
+            self.tests_made = []
+            for _, sub in self.unplanned.pop(lid, []):
+                self.unplanned_windows -= len(sub.window_index)
+                self._take_batch(lid, sub)      # its windows that came before its plan
+            self._flush_tests()
+            return
+        self.bell_pubs[lid] = self.create_publisher(BellTest, common.topic_bell(lid),
+                                                    common.VERDICTS)
         if spec.mode != MODE_COUNT and self.batch_windows > 1:
             self.tallies.read(common.topic_counts_batch(lid))
             self.planner.sources.subscribe(
@@ -139,7 +175,8 @@ class BellTestNode(Node):
     def _drop_link(self, lid):
         self.planner.sources.unsubscribe(common.topic_counts(lid))
         self.planner.sources.unsubscribe(common.topic_counts_batch(lid))
-        self.destroy_publisher(self.bell_pubs.pop(lid))
+        if lid in self.bell_pubs:
+            self.destroy_publisher(self.bell_pubs.pop(lid))
         for sid in self.link_stations.pop(lid, ()):
             pub, links = self.station_pubs[sid]
             links.discard(lid)
@@ -169,11 +206,56 @@ class BellTestNode(Node):
 
     @shutdown_safe
     def _on_counts_batch(self, lid, m):
+        self.tallies.received(common.topic_counts_batch(lid), len(m.window_index))
+        self._take_batch(lid, m, self.batch_windows)
+
+    @shutdown_safe
+    def _on_link_batches(self, topic, m):
+        """A LinkCountsBatch (batched): each link's batch taken as on its counts_batch (held
+        while its link is not planned here); its tests go out as one BellTestArray."""
+        self.tallies.received(topic, sum(len(b.window_index) for b in m.batches))
+        self.tests_made = []
+        now = time.monotonic()
+        for sub in m.batches:
+            spec = self.planner.plan.get(sub.link_id, (None,))[0]
+            if spec is None:
+                self._hold_unplanned(sub, now)
+            elif spec.mode != MODE_COUNT:
+                self.stats.refuse("counts", f"{sub.link_id}: a click-mode link's windows "
+                                            "in a count batch")
+            else:
+                self._take_batch(sub.link_id, sub)
+        self._flush_tests()
+
+    def _hold_unplanned(self, sub, now) -> None:
+        if self.unplanned_windows + len(sub.window_index) > UNPLANNED_MAX_WINDOWS:
+            self.stats.refuse("counts", f"{sub.link_id[:64]}: not a planned link, and "
+                                        f"{self.unplanned_windows} windows already wait for "
+                                        "their links")
+            return
+        self.unplanned.setdefault(sub.link_id, []).append((now, sub))
+        self.unplanned_windows += len(sub.window_index)
+
+    def _expire_unplanned(self) -> None:
+        now = time.monotonic()
+        for lid in [lid for lid, v in self.unplanned.items() if now - v[0][0] > UNPLANNED_HOLD_S]:
+            n = sum(len(b.window_index) for _, b in self.unplanned.pop(lid))
+            self.unplanned_windows -= n
+            self.stats.refuse("counts", f"{lid[:64]}: {n} window(s) of a link not planned "
+                                        f"here after {UNPLANNED_HOLD_S:g} s")
+
+    def _flush_tests(self) -> None:
+        if self.tests_made:
+            msg = BellTestArray(tests=self.tests_made)
+            msg.header.stamp = self.tests_made[-1].header.stamp
+            self.batches_pub.publish(msg)
+        self.tests_made = None
+
+    def _take_batch(self, lid, m, max_windows=None):
         """A CoincidenceCountsBatch: checked as a whole (every window's checks), then each
         window taken as a CoincidenceCounts would be."""
-        self.tallies.received(common.topic_counts_batch(lid), len(m.window_index))
         why = check_counts_batch(m, lid, self.schedule.t_acq_ns, self.schedule.epoch_ns,
-                                 self.max_entries, self.batch_windows)
+                                 self.max_entries, max_windows or self.max_batch_windows)
         if not why:
             why = future_problem(int(m.window_end_ns[-1]), self.get_clock().now().nanoseconds,
                                  "window_end_ns")
@@ -243,7 +325,10 @@ class BellTestNode(Node):
         first, last = runs[0][0], runs[-1][0]
         msg = bell_msg(lid, last.scenario, last.source, res, first, last,
                        self.links[lid].windows_lost, self.schedule.t_acq_s)
-        self.bell_pubs[lid].publish(msg)
+        if lid in self.bell_pubs:
+            self.bell_pubs[lid].publish(msg)
+        elif self.tests_made is not None:
+            self.tests_made.append(msg)
         for sid in self.link_stations[lid]:
             self.station_pubs[sid][0].publish(msg)
         self.latest[lid] = msg
@@ -262,7 +347,8 @@ class BellTestNode(Node):
         TESTS_ACK_S)."""
         try:
             deadline = time.monotonic() + TESTS_ACK_S
-            pubs = [*self.bell_pubs.values(), *(p for p, _ in self.station_pubs.values())]
+            pubs = [*self.bell_pubs.values(), *(p for p, _ in self.station_pubs.values()),
+                    *([self.batches_pub] if self.batched else [])]
             for pub in pubs:
                 left = max(0.0, deadline - time.monotonic())
                 pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
@@ -272,6 +358,7 @@ class BellTestNode(Node):
 
     @shutdown_safe
     def _publish_array(self):
+        self._expire_unplanned()
         tests = list(self.latest.values())
         if not tests:
             return

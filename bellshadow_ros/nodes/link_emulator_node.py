@@ -12,6 +12,9 @@ Subscribes
   ground_stations             bellshadow_msgs/GroundStationArray (transient local)
 Publishes
   links/<id>/counts           bellshadow_msgs/CoincidenceCounts, count-mode links, per window
+  batches/counts              bellshadow_msgs/LinkCountsBatch instead (link_emulator.data_plane
+                               batched; shard k/N: batches/shard<k>of<N>/counts): every count
+                               link's windows of a processing step in one message
   links/<id>/clicks/<a|b>     bellshadow_msgs/DetectorClicks, click-mode links, per window and
                                emulated end (ends at hardware-in-the-loop stations are not)
   links/<id>/clicks_batch/<a|b>  bellshadow_msgs/DetectorClicksBatch instead, when
@@ -60,6 +63,7 @@ from ..core.graph.link_state import GeometryHistory, SunBackgrounds, window_budg
 from ..core.graph.plan import MODE_CLICK, MODE_COUNT, LinkPlanner, parse_pairs, share_of
 from ..core.graph.window import PhysicsParams, click_window, count_windows
 from ..core.physics.channel import hardware_from_config
+from ..core.physics.scenarios import BATCHED
 from ..core.shard import is_shard_of
 from . import common
 from .common.convert import configured_inputs, samples_from_columns, stations_from_msg
@@ -71,14 +75,21 @@ from .common.diagnostics import (
     publish_diagnostics,
     staleness,
 )
-from .common.emulated import CountsMessages, WindowPublishers, hardware_ends, planned_topics
+from .common.emulated import (
+    CountsOut,
+    WindowPublishers,
+    hardware_ends,
+    planned_topics,
+    send_click_batch,
+    tally_msg,
+)
 from .common.geometry_cdr import F64_FIELDS, GeometryDecoder
 from .common.held import consumer_reads
 from .common.names import topic_link_geometry
 from .common.params import load_link_config
 from .common.run import run, shutdown_safe
 from .common.sources import Sources
-from .common.windows import clicks_batch_msg, clicks_msg
+from .common.windows import clicks_msg
 
 HISTORY = 600  # geometry samples kept (the emulator may lag this many samples behind)
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
@@ -139,7 +150,11 @@ class LinkEmulatorNode(Node):
         self.pubs = self.window_pubs.pubs   # topic -> publisher
         self._send = self.window_pubs.send
         self._started_unix_ns = time.time_ns()
-        self._counts_msgs = CountsMessages(self.phys.coincidence_window_s)
+        # batched data plane: every count link's windows of a step in one message
+        self.counts_batches = (common.topic_batches("counts", cfg["shard"])
+                               if le["data_plane"] == BATCHED else None)
+        self._counts_out = CountsOut(self.phys.coincidence_window_s, self.schedule,
+                                     self.ledger, self._send, self.stats, self.counts_batches)
         self.last_k = None           # last window index processed
         self.visible_links = 0
         self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
@@ -219,12 +234,13 @@ class LinkEmulatorNode(Node):
         new, refused = self.planner.update()
         for lid, why in refused:
             self.stats.refuse("link", f"{lid}: {why}")
-        wanted, downstream = planned_topics(self.plan, self.batch_windows > 1)
+        wanted, downstream = planned_topics(self.plan, self.batch_windows > 1,
+                                            self.counts_batches)
         self.window_pubs.plan(wanted)      # a link that went away releases its publishers
         for topic in downstream:     # coincidence's tables of a click link, bell_test reads
             self.readers.add_downstream(topic)
         self.ledger.forget_links(self.plan)   # and its sequence numbers
-        self._counts_msgs.forget_links(self.plan)
+        self._counts_out.forget_links(self.plan)
         if new:
             self.get_logger().info(f"{len(self.plan)} links planned, new: {', '.join(new[:20])}"
                                    + (" ..." if len(new) > 20 else ""))
@@ -326,15 +342,12 @@ class LinkEmulatorNode(Node):
             self.stats.add("windows_emulated")
             self.stats.add("link_windows_emulated", visible)
         for key, held in self.batches.drain():
-            self._send_click_batch(key, held)
+            send_click_batch(self._send, self.stats, key, held)
         for lid, (kk, wls) in counts.items():
             spec, settings = self.plan[lid]
-            for k, cw in zip(kk, count_windows(self.seed, lid, kk, wls, settings, self.phys)):
-                seq = self.ledger.next_seq(lid, "counts")
-                if self._send(common.topic_counts(lid), self._counts_msgs.message(
-                        spec, settings, self.schedule.start_ns(k), self.schedule.end_ns(k), k,
-                        seq, cw)):
-                    self.stats.add("counts_published")
+            self._counts_out.add(spec, settings, zip(
+                kk, count_windows(self.seed, lid, kk, wls, settings, self.phys)))
+        self._counts_out.flush()
 
     def _emulate_clicks(self, k: int, spec, settings, wl) -> None:
         lid = spec.link_id
@@ -360,7 +373,7 @@ class LinkEmulatorNode(Node):
                 for held in self.batches.add((lid, end), (
                         k, t0, t1, seq, lt, lr, frame, angles,
                         (clicks.times_ps, clicks.setting, clicks.outcome))):
-                    self._send_click_batch((lid, end), held)
+                    send_click_batch(self._send, self.stats, (lid, end), held)
                 continue
             if self._send(common.topic_clicks(lid, end), clicks_msg(
                     lid, end, frame, t0, t1, k, seq, lt, lr, angles, clicks.times_ps,
@@ -368,28 +381,11 @@ class LinkEmulatorNode(Node):
                 self.stats.add("clicks_messages_published")
                 self.stats.add("clicks_published", int(clicks.times_ps.size))
 
-    def _send_click_batch(self, key, held) -> None:
-        """Publish the windows ``held`` for ``key`` = (link id, end) as one
-        DetectorClicksBatch."""
-        lid, end = key
-        cols = list(zip(*held))
-        msg = clicks_batch_msg(lid, end, held[0][6], cols[1], cols[2], cols[0], cols[3],
-                               cols[4], cols[5], held[0][7], cols[8])
-        if self._send(common.topic_clicks_batch(lid, end), msg, first_k=held[0][0],
-                      windows=len(held)):
-            self.stats.add("clicks_messages_published")
-            self.stats.add("clicks_published", len(msg.time_tags_ps))
-
     # ------------------------------------------------------------------ tally, stop
     def _publish_tally(self, final: bool = False) -> None:
         """The windows published so far per window topic, on ``link_emulator/windows_published``
         (a recorder counts from it the windows it never heard)."""
-        topics, published = self.ledger.columns()
-        msg = WindowTally(node=self.get_fully_qualified_name(),
-                          started_unix_ns=self._started_unix_ns, final=final, topics=topics,
-                          windows_published=published)
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.tally_pub.publish(msg)
+        self.tally_pub.publish(tally_msg(self, self.ledger, self._started_unix_ns, final))
 
     def destroy_node(self):
         """At the stop: wait (at most WINDOWS_ACK_S) until the readers have every window sent,

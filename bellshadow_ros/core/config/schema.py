@@ -31,9 +31,11 @@ from ..physics.scenarios import (
     BACKGROUND_MODELS,
     CONSTANT_BACKGROUND,
     CONSTELLATION_READINGS,
+    DATA_PLANES,
     ENGINES,
     LINK_SCENARIOS,
     MONTE_CARLO,
+    PER_LINK,
     SHADOW_SCENARIOS,
     SINGLE_DOWNLINK,
     SUBSATELLITE,
@@ -343,6 +345,11 @@ class LinkEmulator(Section):
                                                     "tables in one DetectorClicksBatch / "
                                                     "CoincidenceCountsBatch; 1: one message a "
                                                     "window")
+    data_plane: Choice(DATA_PLANES) = Key(PER_LINK, "count-mode windows and verdicts: "
+                                                    "per_link, topics of each link "
+                                                    "(links/<id>/counts, .../bell); batched, "
+                                                    "one topic per shard (batches/counts, "
+                                                    "batches/bell), many links a message")
 
 
 class Shadow(Section):

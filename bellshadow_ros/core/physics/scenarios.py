@@ -52,6 +52,10 @@ CONSTANT_BACKGROUND, SUN_BACKGROUND = "constant", "sun"
 BACKGROUND_MODELS = (CONSTANT_BACKGROUND, SUN_BACKGROUND)
 CONNECTIVITY, SWAP_TEST = "connectivity", "swap_test"
 CONSTELLATION_READINGS = (CONNECTIVITY, SWAP_TEST)
+#: How the live graph's count-mode windows and verdicts travel (``link_emulator.data_plane``):
+#: a topic per link, or one per shard with many links a message.
+PER_LINK, BATCHED = "per_link", "batched"
+DATA_PLANES = (PER_LINK, BATCHED)
 
 
 def verdict_n_sigma(scenario: str, n_sigma: float) -> float:

@@ -1,6 +1,7 @@
 """The link emulator's topics and messages: the publishers a link plan needs
 (:func:`planned_topics`), made, released and published to (:class:`WindowPublishers`), and
-the CoincidenceCounts of a count window, re-used (:class:`CountsMessages`).
+the count windows of a step published (:class:`CountsOut`: a CoincidenceCounts per window,
+re-used, or one LinkCountsBatch of every link's).
 """
 
 from __future__ import annotations
@@ -8,7 +9,13 @@ from __future__ import annotations
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-from bellshadow_msgs.msg import CoincidenceCounts, DetectorClicks, DetectorClicksBatch
+from bellshadow_msgs.msg import (
+    CoincidenceCounts,
+    DetectorClicks,
+    DetectorClicksBatch,
+    LinkCountsBatch,
+    WindowTally,
+)
 
 from ...core.graph.plan import MODE_COUNT
 from .convert import time_msg
@@ -21,7 +28,7 @@ from .names import (
     topic_emulated_clicks,
 )
 from .qos import STREAM
-from .windows import counts_array, counts_msg
+from .windows import clicks_batch_msg, counts_array, counts_batch_msg, counts_msg
 
 
 def hardware_ends(spec) -> tuple:
@@ -38,15 +45,19 @@ def clicks_topic(link_id: str, end: str, batch: bool):
     return DetectorClicks, topic_clicks(link_id, end)
 
 
-def planned_topics(plan: dict, batch: bool) -> tuple:
+def planned_topics(plan: dict, batch: bool, counts_batches: str | None = None) -> tuple:
     """``(publishers, downstream)`` of a link plan (link id -> (LinkSpec, settings)):
     ``{topic: (message type, wait)}`` (``wait``: its first windows wait for its consumer; a
     hardware end's emulated clicks do not) and the topics of the tables the coincidence node
-    makes of the click links, which bell_test reads."""
+    makes of the click links, which bell_test reads. With ``counts_batches`` (the shard's
+    batched counts topic) every count link's windows go there."""
     pubs, downstream = {}, []
     for spec, _ in plan.values():
         if spec.mode == MODE_COUNT:
-            pubs[topic_counts(spec.link_id)] = (CoincidenceCounts, True)
+            if counts_batches:
+                pubs[counts_batches] = (LinkCountsBatch, True)
+            else:
+                pubs[topic_counts(spec.link_id)] = (CoincidenceCounts, True)
             continue
         for end in spec.emulated_ends:
             msg_type, topic = clicks_topic(spec.link_id, end, batch)
@@ -58,14 +69,54 @@ def planned_topics(plan: dict, batch: bool) -> tuple:
     return pubs, downstream
 
 
-class CountsMessages:
-    """The CoincidenceCounts message of a count window: the link's last one with the
-    window's fields set (a publish copies it; building a new one field by field costs about
-    as much as publishing it)."""
+class CountsOut:
+    """Publishes the count windows of a processing step through ``send``
+    (:meth:`WindowPublishers.send`), each with the link's next sequence number from
+    ``ledger``: a CoincidenceCounts per window on links/<id>/counts, or, with
+    ``batches_topic``, every link's windows of the step in one LinkCountsBatch there
+    (:meth:`flush`, each link's consecutive windows one CoincidenceCountsBatch)."""
 
-    def __init__(self, coincidence_window_s: float):
+    def __init__(self, coincidence_window_s: float, schedule, ledger, send, stats,
+                 batches_topic: str | None = None):
         self.coincidence_window_s = coincidence_window_s
+        self.schedule, self.ledger, self.send, self.stats = schedule, ledger, send, stats
+        self.batches_topic = batches_topic
+        self._rows = {}          # link id -> (spec, settings, rows of the step)
         self._last = {}          # link id -> (spec, settings, its last CoincidenceCounts)
+
+    def add(self, spec, settings, windows) -> None:
+        """The count windows ``windows`` ((k, CountWindow) in order) of link ``spec``."""
+        lid = spec.link_id
+        for k, cw in windows:
+            seq = self.ledger.next_seq(lid, "counts")
+            t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
+            if self.batches_topic:
+                self._rows.setdefault(lid, (spec, settings, []))[2].append(
+                    (t0, t1, k, seq, cw.table, cw.singles_a, cw.singles_b,
+                     cw.accidentals_expected))
+            elif self.send(topic_counts(lid), self.message(spec, settings, t0, t1, k, seq, cw)):
+                self.stats.add("counts_published")
+
+    def flush(self) -> None:
+        """Publish the step's LinkCountsBatch (batched; nothing when no window was added)."""
+        if not self._rows:
+            return
+        m, n, end_ns = LinkCountsBatch(), 0, 0
+        for lid, (spec, settings, rows) in self._rows.items():
+            start = 0
+            for i in range(1, len(rows) + 1):
+                if i == len(rows) or rows[i][2] != rows[i - 1][2] + 1:
+                    m.batches.append(counts_batch_msg(lid, spec.scenario, "count", settings,
+                                                      rows[start:i], self.coincidence_window_s))
+                    start = i
+            n += len(rows)
+            end_ns = max(end_ns, rows[-1][1])
+        first_k = min(rows[0][2] for _, _, rows in self._rows.values())
+        self._rows = {}
+        m.header.stamp = time_msg(end_ns)
+        if self.send(self.batches_topic, m, first_k=first_k, windows=n):
+            self.stats.add("counts_published", n)
+            self.stats.add("counts_batches_published")
 
     def message(self, spec, settings, t0, t1, k, seq, cw) -> CoincidenceCounts:
         lid = spec.link_id
@@ -137,3 +188,24 @@ class WindowPublishers:
             if line is not None:
                 node.get_logger().warning(line)
             return False
+
+
+def tally_msg(node, ledger, started_unix_ns: int, final: bool) -> WindowTally:
+    """``node``'s WindowTally: the windows published so far per window topic (``ledger``)."""
+    topics, published = ledger.columns()
+    msg = WindowTally(node=node.get_fully_qualified_name(), started_unix_ns=started_unix_ns,
+                      final=final, topics=topics, windows_published=published)
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+def send_click_batch(send, stats, key, held) -> None:
+    """Publish the windows ``held`` for ``key`` = (link id, end) as one DetectorClicksBatch
+    through ``send`` (:meth:`WindowPublishers.send`)."""
+    lid, end = key
+    cols = list(zip(*held))
+    msg = clicks_batch_msg(lid, end, held[0][6], cols[1], cols[2], cols[0], cols[3], cols[4],
+                           cols[5], held[0][7], cols[8])
+    if send(topic_clicks_batch(lid, end), msg, first_k=held[0][0], windows=len(held)):
+        stats.add("clicks_messages_published")
+        stats.add("clicks_published", len(msg.time_tags_ps))

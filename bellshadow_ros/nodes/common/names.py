@@ -18,7 +18,8 @@ __all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLO
            "namespace_args", "per_link_bell_id",
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
            "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
-           "topic_shadow", "topic_station_bell", "topic_station_clicks", "window_topics"]
+           "topic_batches", "topic_shadow", "topic_station_bell", "topic_station_clicks",
+           "window_topics"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -65,6 +66,16 @@ def topic_link_geometry(shard: Shard) -> str:
     if shard.whole:
         return TOPIC_LINK_GEOMETRY
     return f"{TOPIC_LINK_GEOMETRY}/shard{shard.index}of{shard.count}"
+
+
+def topic_batches(kind: str, shard: Shard) -> str:
+    """The batched data plane's topic of ``kind`` (``counts``: LinkCountsBatch of the count
+    links' windows; ``bell``: BellTestArray of their tests) for the whole graph
+    (``batches/<kind>``) or shard ``k/N`` (``batches/shard<k>of<N>/<kind>``): one topic per
+    shard, however many links (``link_emulator.data_plane: batched``)."""
+    if shard.whole:
+        return f"batches/{kind}"
+    return f"batches/shard{shard.index}of{shard.count}/{kind}"
 
 
 def geometry_shard(topic: str, namespace: str) -> Shard | None:
