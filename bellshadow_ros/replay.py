@@ -21,7 +21,6 @@ overwrites the recording or its run summary.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import signal
@@ -33,18 +32,25 @@ import time
 from .core.config import load_config
 from .core.procs import stop_processes
 from .launcher import node_command, node_env
+from .nodes.common.bag_read import (
+    BagContents,
+    compare,
+    get_message,
+    is_batch,
+    is_bell,
+    is_counts,
+    one_line,
+    verdict_of,
+)
 
 #: Nodes a replay runs by default; the replay node's name (their streams' source).
 REPLAY_NODES = ("bell_test", "shadow", "rerun_recorder")
 REPLAY_NAME = "replay"
 #: Topics fed back (relative to the namespace; per-link counts by pattern), and what is not.
 INPUTS = ("/clock", "constellation/ephemeris", "links/geometry", "ground_stations")
-_COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts(_batch)?$")
+_COUNTS = re.compile(r"^(links/[A-Za-z0-9_]+/counts(_batch)?|batches/(shard\d+of\d+/)?counts)$")
 
 
-def _is_counts(topic: str) -> bool:
-    """A link's counts windows: one a message, or a batch of them (click batches)."""
-    return topic.endswith("/counts") or topic.endswith("/counts_batch")
 #: Wall seconds a topic's first message waits for a reader (its node must have planned it:
 #: bell_test holds the replay's first messages until it can name their publisher, up to 5 s).
 READER_WAIT_S = 15.0
@@ -101,104 +107,7 @@ def _recorder_rrd(cfg) -> str | None:
     return f"{stem}.replay{k if k > 1 else ''}.rrd"
 
 
-def _one_line(e: BaseException) -> str:
-    """An exception as one line: its type and message."""
-    return " ".join(f"{type(e).__name__}: {e}".split())
 
-
-def _is_bell(topic: str) -> bool:
-    return topic.startswith("/") and topic.rsplit("/", 1)[-1] == "bell" and "/links/" in topic
-
-
-def _verdict(t) -> tuple:
-    """What a replay must reproduce of a BellTest: S mean and sigma, passed, runs, undefined
-    runs, S per run."""
-    return (float(t.s_mean), float(t.s_sigma), bool(t.passed), int(t.n_runs),
-            int(t.n_undefined_runs), tuple(float(x) for x in t.s_per_run))
-
-
-def _same(a: tuple, b: tuple) -> bool:
-    """Equal verdicts (an undefined run's S is NaN in both)."""
-    def eq(x, y):
-        return x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
-    return a[2:5] == b[2:5] and eq(a[0], b[0]) and eq(a[1], b[1]) and len(a[5]) == len(b[5]) \
-        and all(eq(x, y) for x, y in zip(a[5], b[5]))
-
-
-class BagContents:
-    """What a replay needs of a bag, read through once (so a damaged one is refused before a
-    node starts): its connections, per link the windows it holds, and the recorded Bell tests
-    by (link, first window, last window)."""
-
-    def __init__(self, bag_path: str):
-        from rclpy.serialization import deserialize_message
-        from rosbags.rosbag2 import Reader
-        self.path = bag_path
-        if not os.path.isdir(bag_path):
-            raise ValueError(f"{bag_path}: no such bag (not a directory)")
-        if not os.path.isfile(os.path.join(bag_path, "metadata.yaml")):
-            raise ValueError(f"{bag_path}: not a rosbag2 bag (no metadata.yaml)")
-        self.windows: dict[str, set] = {}      # link id -> window indices in the bag
-        self.tests: dict[tuple, tuple] = {}    # (link, first, last) -> _verdict
-        self.n_messages = 0
-        try:
-            reader = Reader(bag_path)
-            reader.open()
-        except Exception as e:  # noqa: BLE001 - rosbags raises many kinds for a damaged bag
-            raise ValueError(f"{bag_path}: damaged bag, cannot be opened: {_one_line(e)}") \
-                from None
-        try:
-            self.topics = [c.topic for c in reader.connections]
-            types = {}
-            for c in reader.connections:
-                if _is_counts(c.topic) or _is_bell(c.topic):
-                    types[c.id] = get_message(c.msgtype)
-            for conn, _, raw in reader.messages():
-                self.n_messages += 1
-                cls = types.get(conn.id)
-                if cls is None:
-                    continue
-                msg = deserialize_message(bytes(raw), cls)
-                if _is_bell(conn.topic):
-                    self.tests.setdefault((msg.link_id, int(msg.first_window_index),
-                                           int(msg.last_window_index)), _verdict(msg))
-                else:
-                    idx = msg.window_index
-                    self.windows.setdefault(msg.link_id, set()).update(
-                        [int(idx)] if isinstance(idx, int) else (int(i) for i in idx))
-        except Exception as e:  # noqa: BLE001 - a truncated or corrupted MCAP, bad CDR
-            raise ValueError(f"{bag_path}: damaged bag, unreadable after {self.n_messages} "
-                             f"messages: {_one_line(e)}") from None
-        finally:
-            try:
-                reader.close()
-            except Exception:  # noqa: BLE001 - it was refused already
-                pass
-
-    def replayable(self) -> dict:
-        """The recorded tests whose windows all are in the bag (the others began before it)."""
-        return {k: v for k, v in self.tests.items()
-                if all(i in self.windows.get(k[0], ()) for i in range(k[1], k[2] + 1))}
-
-
-def compare(recorded: dict, replayed: dict) -> tuple[int, list[str]]:
-    """``(exit code, lines)``: ``replayed N tests, M equal to the recorded`` and a line per
-    difference (a test that differs, a recorded test not replayed); 1 when any."""
-    both = sorted(set(recorded) & set(replayed))
-    differ = [k for k in both if not _same(recorded[k], replayed[k])]
-    missing = sorted(set(recorded) - set(replayed))
-    lines = [f"replayed {len(both)} tests, {len(both) - len(differ)} equal to the recorded"]
-    for lid, a, b in differ[:20]:
-        r, p = recorded[(lid, a, b)], replayed[(lid, a, b)]
-        lines.append(f"  {lid} windows {a}-{b}: recorded S {r[0]:.6f} +- {r[1]:.6f} "
-                     f"passed {r[2]}, replayed S {p[0]:.6f} +- {p[1]:.6f} passed {p[2]}")
-    if len(differ) > 20:
-        lines.append(f"  ... and {len(differ) - 20} more that differ")
-    if missing:
-        lines.append(f"  {len(missing)} recorded tests (their windows all in the bag) were not "
-                     "replayed: " + ", ".join(f"{lid} {a}-{b}" for lid, a, b in missing[:10])
-                     + (" ..." if len(missing) > 10 else ""))
-    return (1 if differ or missing else 0), lines
 
 
 def _pump(name, stream, out):
@@ -223,11 +132,11 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
     try:
         reader.open()
     except Exception as e:  # noqa: BLE001 - it changed since it was read
-        raise ValueError(f"{bag_path}: damaged bag: {_one_line(e)}") from None
+        raise ValueError(f"{bag_path}: damaged bag: {one_line(e)}") from None
     try:
         conns = [c for c in reader.connections if c.topic in set(replayed_topics(
             [c.topic for c in reader.connections]))]
-        if not any(_is_counts(c.topic) for c in conns):
+        if not any(is_counts(c.topic) for c in conns):
             raise ValueError(f"{bag_path}: no links/<id>/counts windows to replay")
         extra = {f"sources.{role}": REPLAY_NAME
                  for role in ("ephemeris", "link_emulator", "coincidence")}
@@ -259,7 +168,7 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
                for s in (signal.SIGINT, signal.SIGTERM)}
         rclpy.init()
         node = Node(REPLAY_NAME)
-        verdicts = _Verdicts([t for t in contents.topics if _is_bell(t)], common)
+        verdicts = _Verdicts([t for t in contents.topics if is_bell(t)], common)
         expected = contents.replayable() if "bell_test" in procs else {}
         try:
             code = _publish(node, reader, conns, scale, common, out, stopped,
@@ -290,9 +199,10 @@ def replay(bag_path: str, config_path: str, nodes=REPLAY_NODES, time_scale: floa
 
 
 class _Verdicts:
-    """The replayed Bell tests (per-link topics ``topics``), taken by a node and executor of
-    their own in a thread, so a busy publishing loop never holds bell_test back; read with
-    bell_test's history (``VERDICTS``), so a test published before the match is not missed."""
+    """The replayed Bell tests (per-link topics ``topics``, and the batched data plane's
+    BellTestArray topics), taken by a node and executor of their own in a thread, so a busy
+    publishing loop never holds bell_test back; read with bell_test's history
+    (``VERDICTS``), so a test published before the match is not missed."""
 
     def __init__(self, topics, common):
         import threading
@@ -300,11 +210,16 @@ class _Verdicts:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
-        from bellshadow_msgs.msg import BellTest
+        from bellshadow_msgs.msg import BellTest, BellTestArray
         self.tests: dict[tuple, tuple] = {}
         self._node = Node(f"{REPLAY_NAME}_verdicts")
         for t in topics:
-            self._node.create_subscription(BellTest, t, self._on_test, common.VERDICTS)
+            if is_batch(t):
+                self._node.create_subscription(
+                    BellTestArray, t, lambda m: [self._on_test(x) for x in m.tests],
+                    common.VERDICTS)
+            else:
+                self._node.create_subscription(BellTest, t, self._on_test, common.VERDICTS)
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self._node)
         self._stopping = False
@@ -313,7 +228,7 @@ class _Verdicts:
 
     def _on_test(self, t) -> None:
         self.tests.setdefault((t.link_id, int(t.first_window_index), int(t.last_window_index)),
-                              _verdict(t))
+                              verdict_of(t))
 
     def _spin(self) -> None:
         while not self._stopping:
@@ -336,22 +251,15 @@ def _consumer_reads(node, topic: str) -> bool:
     """Whether the node that uses ``topic`` (bell_test for counts windows; any reader for the
     rest) subscribes to it: a recorder alone must not start a link's windows."""
     infos = node.get_subscriptions_info_by_topic(topic)
-    if not _is_counts(topic):
+    if not is_counts(topic):
         return bool(infos)
     # a reader whose node the graph cannot name yet may be bell_test
     from .nodes.common.sources import UNKNOWN
     return any(i.node_name in ("bell_test", UNKNOWN) for i in infos)
 
 
-def get_message(type_name: str):
-    """The message class of a ROS type name (``bellshadow_msgs/msg/Ephemeris``)."""
-    import importlib
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
-
-
 def _qos_of(topic: str, common):
-    if _is_counts(topic):
+    if is_counts(topic):
         return common.STREAM
     if topic == "/clock":
         return common.CLOCK
@@ -365,7 +273,7 @@ def _state_readers_ready(node, pubs, started) -> bool:
     matched every reader the graph shows (:data:`STATE_READERS`)."""
     ns = node.get_namespace()
     for topic, pub in pubs.items():
-        if topic == "/clock" or _is_counts(topic):
+        if topic == "/clock" or is_counts(topic):
             continue
         rel = _relative(topic, ns)
         want = set(STATE_READERS.get(rel, ())) & set(started)

@@ -69,6 +69,52 @@ def test_window_sequences_are_read_from_the_cdr_bytes():
         window_sequences(b"\x00\x01\x00\x00" + b"\x00" * 10, 3, False)
 
 
+def link_batch(per_link: dict, stamp_ns: int = T0_NS):
+    """A LinkCountsBatch of ``{link id: [sequence numbers]}`` (consecutive windows each)."""
+    from bellshadow_msgs.msg import CoincidenceCountsBatch, LinkCountsBatch
+    m = LinkCountsBatch()
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    for lid, seqs in per_link.items():
+        n = len(seqs)
+        m.batches.append(CoincidenceCountsBatch(
+            link_id=lid, scenario="single_downlink", source="count",
+            window_start_ns=list(range(n)), window_end_ns=list(range(1, n + 1)),
+            window_index=list(range(100, 100 + n)), sequence=list(seqs), n_settings_a=2,
+            n_settings_b=2, setting_angles_a_deg=[0.0, 45.0], setting_angles_b_deg=[22.5, 67.5],
+            chsh_a=[0, 1], chsh_b=[0, 1], key_a=[], key_b=[0, 1], counts=list(range(16 * n)),
+            singles_a=[1] * n, singles_b=[2] * n, accidentals_expected=[0.5] * n,
+            coincidence_window_s=1e-9))
+    return m
+
+
+def test_link_batch_sequences_are_read_from_the_cdr_bytes():
+    """Each link's sequence numbers of a LinkCountsBatch (the batched data plane), read from
+    its serialised bytes without deserialising, equal its fields; bytes cut short are
+    refused."""
+    from bellshadow_ros.viz.bag import link_batch_sequences
+    want = {"ring_00__nyc": [4, 5, 6], "ring_01__boston_x": [0], "r__dc": list(range(30))}
+    cdr = _bytes(link_batch(want))
+    assert [(lid, list(seqs)) for lid, seqs in link_batch_sequences(cdr)] == list(want.items())
+    assert link_batch_sequences(_bytes(link_batch({}))) == []
+    with pytest.raises(ValueError, match="not a LinkCountsBatch|a sequence of"):
+        link_batch_sequences(cdr[: len(cdr) // 2])
+
+
+def test_a_bag_log_counts_each_links_windows_of_a_batched_topic(tmp_path):
+    """A batched topic's windows are counted per link (each link's own sequence numbers):
+    a gap in one link's is that many windows missed; published = recorded + dropped."""
+    from bellshadow_ros.viz.bag import LINK_BATCH_TYPE, BagLog, qos
+    bag = BagLog(str(tmp_path / "bag"), fallback_ns=T0_NS)
+    topic = "/batches/counts"
+    bag.add_topic(topic, LINK_BATCH_TYPE, qos(True, False, True, 0))
+    bag.offer(topic, _bytes(link_batch({"a__x": [0, 1, 2], "b__x": [0]})))
+    bag.offer(topic, _bytes(link_batch({"a__x": [5, 6], "b__x": [1, 2]})))   # a: 3, 4 lost
+    bag.close()
+    w = bag.window_counts()[topic]
+    assert (w["published"], w["recorded"], w["missed"]) == (10, 8, 2)
+    assert w["recorded"] + w["dropped"] == w["published"]
+
+
 def test_a_bag_log_counts_every_window_recorded_or_dropped(tmp_path):
     """Windows with gaps in their sequence numbers, through a writer queue too small for all of
     them: the bag holds ``recorded`` windows, each logged at its header stamp; published =

@@ -158,3 +158,58 @@ def test_a_recorded_bag_reads_back_and_replays_to_the_same_verdicts(tmp_path):
     differ = [k for k in whole if not same(replayed[k], whole[k])]
     assert not differ, (differ[:5], [(whole[k][:3], replayed[k][:3]) for k in differ[:5]])
     assert os.path.isfile(os.path.join(bag2, "metadata.yaml"))
+
+
+def test_a_batched_graph_records_every_window_and_test_of_its_batch_topics(tmp_path):
+    """link_emulator.data_plane batched: the bag holds batches/counts (LinkCountsBatch) and
+    batches/bell (BellTestArray) instead of per-link topics; every window the emulator
+    published is recorded (its tally against each link's sequence numbers in the batches),
+    each logged at its header stamp, and the summary counts the tests of the batches."""
+    bag = str(tmp_path / "graph_bag")
+    summary_json = tmp_path / "summary.json"
+    cfg = config(tmp_path, bag, ["ephemeris", "link_emulator", "bell_test", "rerun_recorder"])
+    cfg["link_emulator"] = {"data_plane": "batched"}
+    cfg["shadow"]["scenarios"] = []
+    run = LaunchRun(write_graph_config(tmp_path, cfg), "--summary-json", str(summary_json))
+    assert run.finish(timeout_s=150) == 0, run.text()
+    by_topic, times = read_bag(bag)
+    assert not [t for t in by_topic if t.startswith("/links/") and t != "/links/geometry"], \
+        sorted(by_topic)
+    batches, arrays = by_topic["/batches/counts"], by_topic["/batches/bell"]
+    for m, log_ns in zip(batches, times["/batches/counts"]):
+        assert log_ns == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+    seqs = {}
+    for m in batches:
+        for b in m.batches:
+            seqs.setdefault(b.link_id, []).extend(int(s) for s in b.sequence)
+    assert set(seqs) == set(LINKS)
+    for lid, got in seqs.items():
+        assert got == list(range(len(got))), lid        # every window, in order
+    line = [x for x in run.text().splitlines() if "windows published" in x and " bag " in x]
+    total = sum(len(v) for v in seqs.values())
+    assert line and f"of {total} windows published" in line[-1] and " 0 dropped" in line[-1], \
+        (line, total)
+    tests = [t for a in arrays for t in a.tests]
+    assert {t.link_id for t in tests} == set(LINKS) and len(tests) >= 4
+    summary = json.loads(summary_json.read_text())
+    for lid in LINKS:
+        assert summary["links"][lid]["tests"] == len({
+            t.header.stamp.sec * 10**9 + t.header.stamp.nanosec
+            for t in tests + [t for a in by_topic["/bell_tests"] for t in a.tests]
+            if t.link_id == lid})
+
+    # the replay feeds batches/counts back through bell_test and compares its tests
+    assert "/batches/counts" in replayed_topics(by_topic)
+    rep_dir = tmp_path / "replay"
+    rep_dir.mkdir()
+    cfg2 = config(rep_dir, str(tmp_path / "replay_bag"), ["bell_test"])
+    cfg2["link_emulator"] = {"data_plane": "batched"}
+    cfg2["shadow"]["scenarios"] = []
+    out = subprocess.run([sys.executable, "-m", "bellshadow_ros.cli", "replay", bag,
+                          write_graph_config(rep_dir, cfg2), "--nodes", "bell_test"],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout[-5000:] + out.stderr[-3000:]
+    line = [x for x in out.stdout.splitlines() if "[replay] replayed " in x]
+    n = len({(t.link_id, t.first_window_index) for t in tests})
+    assert line and f"replayed {n} tests, {n} equal to the recorded" in line[0], \
+        (n, out.stdout[-3000:])

@@ -22,7 +22,7 @@ SHARED_GROUPS = {m: "reproduction" for m in (
 # the order the groups are handed out in; a group not listed goes last.
 MEASURED_S = {
     "reproduction": 330, "test_faults": 200, "test_rerun_browser": 180, "test_shards": 180,
-    "test_link_graph": 160, "test_colcon_workspace": 110, "test_rosbag": 95,
+    "test_link_graph": 160, "test_colcon_workspace": 110, "test_rosbag": 180,
     "test_bag_recording": 95, "test_ground_station_client": 140, "test_multi_host": 65,
     "test_launcher": 60, "test_passlaw": 58, "test_link_inputs": 54, "test_namespaces": 52,
     "test_load_independence": 45, "test_config_fuzz": 41, "test_parameters": 39,

@@ -78,6 +78,10 @@ class Shard:
         """True for ``1/1``: the node owns everything."""
         return self.count == 1
 
+    def siblings(self) -> list:
+        """Every shard of the split this one is of, ``1/N`` to ``N/N`` (``[1/1]`` whole)."""
+        return [Shard(k, self.count) for k in range(1, self.count + 1)]
+
     def satellites(self, constellation_ids) -> list:
         """The ids of ``constellation_ids`` (the configured order) this shard owns."""
         return [s for i, s in enumerate(constellation_ids)

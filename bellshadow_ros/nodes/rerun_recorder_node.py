@@ -7,6 +7,9 @@ Subscribes
   bell_tests                bellshadow_msgs/BellTestArray
   links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
   shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
+  batches/bell              bellshadow_msgs/BellTestArray (link_emulator.data_plane batched:
+                            each shard's, batches/shard<k>of<N>/bell), and for the bag its
+                            batches/counts (bellshadow_msgs/LinkCountsBatch)
   with recorder.bag_path, for the bag only: /clock, /diagnostics, the window topics of each
   link as the emulators plan it (core.graph.plan: a count-mode link's links/<id>/counts; a
   click-mode link's links/<id>/clicks/<a|b> and links/<id>/counts, or their batch topics),
@@ -50,12 +53,9 @@ from bellshadow_msgs.msg import (
     BellShadow,
     BellTest,
     BellTestArray,
-    CoincidenceCounts,
-    CoincidenceCountsBatch,
-    DetectorClicks,
-    DetectorClicksBatch,
     Ephemeris,
     GroundStationArray,
+    LinkCountsBatch,
     LinkGeometryArray,
     WindowTally,
 )
@@ -63,6 +63,7 @@ from bellshadow_msgs.msg import (
 from ..core.config import ConfigError, check_recording
 from ..core.earth.stations import station_from_dict
 from ..core.earth.time import utc_to_unix_ns
+from ..core.graph.plan import MODE_COUNT
 from ..core.graph.recording import (
     BAG_CLOSE_S,
     BAG_SUBSCRIBE_S,
@@ -72,6 +73,7 @@ from ..core.graph.recording import (
     bag_values,
 )
 from ..core.graph.summary import RunSummary, summary_path
+from ..core.physics.scenarios import BATCHED
 from ..viz import SceneRecorder
 from ..viz.bag import BagLog
 from ..viz.bag import qos as bag_qos
@@ -79,32 +81,21 @@ from ..viz.blueprint import default_blueprint
 from ..viz.camera import look_at_deg
 from ..viz.sinks import open_sinks
 from . import common
-from .common.bag_nodes import BagNodes
+from .common.bag_nodes import PER_LINK_TYPES, BagNodes
 from .common.convert import stations_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
 
-_BELL_TYPE = "bellshadow_msgs/msg/BellTest"
+MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
 
 
-def _offered(qos):
+def offered_qos(qos):
     """The offered QoS of the graph's publisher of a topic read with ``qos`` (the same
     profile), as the bag stores it."""
     return bag_qos(reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
                    transient_local=qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
                    keep_all=qos.history == HistoryPolicy.KEEP_ALL, depth=qos.depth)
-
-
-#: Per-link topics found by the topic scan: (pattern suffix, type, type name). Every one goes to
-#: the bag; BellTest also to Rerun.
-MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
-_PER_LINK = {"bell": (BellTest, _BELL_TYPE),
-             "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
-             "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks"),
-             "counts_batch": (CoincidenceCountsBatch,
-                              "bellshadow_msgs/msg/CoincidenceCountsBatch"),
-             "clicks_batch": (DetectorClicksBatch, "bellshadow_msgs/msg/DetectorClicksBatch")}
 
 
 class RerunRecorderNode(Node):
@@ -160,6 +151,12 @@ class RerunRecorderNode(Node):
         for scenario in self.scenarios:
             self._subscribe(BellShadow, common.topic_shadow(scenario), common.RELIABLE,
                             self._on_shadow)
+        # the batched data plane: every shard's count windows (the bag's) and tests
+        self.batched = cfg["link_emulator"]["data_plane"] == BATCHED
+        for shard in (cfg["shard"].siblings() if self.batched else ()):
+            self._subscribe(BellTestArray, common.topic_batches("bell", shard), common.VERDICTS,
+                            self._on_bell_tests)
+            self._record(LinkCountsBatch, common.topic_batches("counts", shard), common.STREAM)
         self.diag_pub = self.create_publisher(DiagnosticArray, common.TOPIC_DIAGNOSTICS,
                                               common.DIAGNOSTICS)
         if self.bag is not None:      # the bag only: the clock and every node's diagnostics
@@ -219,7 +216,7 @@ class RerunRecorderNode(Node):
         summarised from what the bag records, all of it, not from what Rerun got to)."""
         if self.bag is not None:
             self.bag_nodes.record(msg_type, self.resolve_topic_name(topic), qos,
-                                  _offered(offered or qos), summarise)
+                                  offered_qos(offered or qos), summarise)
 
     def _on_tally(self, msg: WindowTally) -> None:
         """An emulator's window tally (the tallies' thread): kept by the bag; a window topic
@@ -244,7 +241,7 @@ class RerunRecorderNode(Node):
             if name in self._link_topics:
                 continue
             kind = common.per_link_kind(name, self.get_namespace())
-            if kind is None or _PER_LINK[kind][1] not in types:
+            if kind is None or PER_LINK_TYPES[kind][1] not in types:
                 continue
             if kind != "bell" and self.bag is None:
                 continue
@@ -256,7 +253,7 @@ class RerunRecorderNode(Node):
         if kind == "bell":     # bell_test's history: the tests before the topic was found too
             self._subscribe(BellTest, name, common.VERDICTS, self._on_bell_test)
         else:
-            self._record(_PER_LINK[kind][0], name, common.STREAM)
+            self._record(PER_LINK_TYPES[kind][0], name, common.STREAM)
 
     def _seen(self, stamp) -> int:
         """Note a message's sim time (the newest one seen)."""
@@ -293,6 +290,8 @@ class RerunRecorderNode(Node):
             le = self.cfg["link_emulator"]
             ns = self.get_namespace()
             # the window topics first (the bag's), then the tests (Rerun's and the bag's)
+            # (batched: a count link's windows and tests are on the shards' batch topics)
+            specs = [s for s in specs if not (self.batched and s.mode == MODE_COUNT)]
             rels = [rel for spec in specs for rel in common.window_topics(
                 spec.mode, spec.link_id, le["click_batch_windows"] > 1)]
             rels += [common.topic_bell(spec.link_id) for spec in specs]

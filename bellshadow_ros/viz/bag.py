@@ -37,8 +37,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-__all__ = ["BagLog", "WINDOW_LAYOUTS", "bag_typestore", "leading_stamp_ns", "qos",
-           "window_sequences"]
+__all__ = ["BagLog", "LINK_BATCH_TYPE", "WINDOW_LAYOUTS", "bag_typestore",
+           "leading_stamp_ns", "link_batch_sequences", "qos", "window_sequences"]
 
 #: The interface package of this project, whose .msg files the typestore learns.
 MSGS_PACKAGE = "bellshadow_msgs"
@@ -130,6 +130,75 @@ def window_sequences(cdr: bytes, n_strings: int, batch: bool) -> tuple:
         raise ValueError(f"not a window message ({e})") from None
 
 
+#: The batched data plane's window message: many links' windows, sequence numbers per link.
+LINK_BATCH_TYPE = "bellshadow_msgs/msg/LinkCountsBatch"
+
+
+class _Cdr:
+    """CDR bytes (XCDR1, as ROS 2 serialises them) read field by field, or skipped."""
+
+    def __init__(self, cdr: bytes):
+        self.b, self.order, self.off = cdr, "<" if cdr[1] & 1 else ">", 4
+
+    def _align(self, n: int) -> None:        # to the payload after the 4-byte encapsulation
+        self.off += (-(self.off - 4)) % n
+
+    def skip(self, size: int, n: int = 1) -> None:
+        self._align(size)
+        self.off += size * n
+
+    def count(self, size: int) -> int:
+        """A sequence's length (checked against the bytes left, elements of ``size``)."""
+        self._align(4)
+        n = struct.unpack_from(self.order + "I", self.b, self.off)[0]
+        self.off += 4
+        if n * size > len(self.b) - self.off:
+            raise ValueError(f"a sequence of {n} in {len(self.b)} bytes")
+        return n
+
+    def string(self) -> str:
+        n = self.count(1)
+        self.off += n
+        return bytes(self.b[self.off - n:self.off - 1]).decode("utf-8", "replace")
+
+    def array(self, size: int, fmt: str = "") -> tuple:
+        """A sequence of ``size``-byte elements: skipped, or read as struct ``fmt``."""
+        n = self.count(size)
+        if n:
+            self._align(size)
+        values = struct.unpack_from(f"{self.order}{n}{fmt}", self.b, self.off) if fmt else ()
+        self.off += size * n
+        return values
+
+
+def link_batch_sequences(cdr: bytes) -> list:
+    """``[(link id, sequence numbers)]`` of a LinkCountsBatch's CDR bytes (each of its
+    CoincidenceCountsBatch), read without deserialising it. ValueError when the bytes do not
+    hold them."""
+    try:
+        r = _Cdr(cdr)
+        r.skip(4, 2)
+        r.string()                           # header: stamp, frame_id
+        out = []
+        for _ in range(r.count(1)):
+            r.skip(4, 2)
+            r.string()                       # the link's batch: header, link, scenario, source
+            lid = r.string()
+            r.string()
+            r.string()
+            for _ in range(3):               # window start, end, index
+                r.array(8)
+            seqs = r.array(8, "Q")
+            r.skip(1, 2)                     # n_settings_a, n_settings_b
+            for size in (8, 8, 1, 1, 1, 1, 4, 8, 8, 8):   # angles, CHSH, key, counts, ...
+                r.array(size)
+            r.skip(8)                        # coincidence_window_s
+            out.append((lid, seqs))
+        return out
+    except (struct.error, IndexError) as e:
+        raise ValueError(f"not a LinkCountsBatch ({e})") from None
+
+
 class _Windows:
     """One window topic's tally: windows ``published`` (up to the last one heard, by their
     sequence numbers), ``recorded`` (written to the bag) and dropped: ``missed`` (a gap in the
@@ -143,12 +212,31 @@ class _Windows:
         self.next_seq = 0
 
     def heard(self, seqs) -> None:
+        self.next_seq = self._heard(seqs, self.next_seq)
+
+    def _heard(self, seqs, next_seq: int) -> int:
         for s in seqs:
-            if s < self.next_seq:      # a restarted publisher begins again at 0
-                self.next_seq = 0
-            self.missed += s - self.next_seq
-            self.published += s - self.next_seq + 1
-            self.next_seq = s + 1
+            if s < next_seq:           # a restarted publisher begins again at 0
+                next_seq = 0
+            self.missed += s - next_seq
+            self.published += s - next_seq + 1
+            next_seq = s + 1
+        return next_seq
+
+
+class _LinkWindows(_Windows):
+    """A batched window topic's tally (LinkCountsBatch): as :class:`_Windows`, each link's
+    sequence numbers on their own."""
+
+    __slots__ = ("next_by_link",)
+
+    def __init__(self):
+        super().__init__()
+        self.next_by_link = {}
+
+    def heard(self, pairs) -> None:
+        for lid, seqs in pairs:
+            self.next_by_link[lid] = self._heard(seqs, self.next_by_link.get(lid, 0))
 
 
 class BagLog:
@@ -204,6 +292,9 @@ class BagLog:
         if type_name in WINDOW_LAYOUTS:
             self._layouts[topic] = WINDOW_LAYOUTS[type_name]
             self.windows[topic] = _Windows()
+        elif type_name == LINK_BATCH_TYPE:
+            self._layouts[topic] = LINK_BATCH_TYPE
+            self.windows[topic] = _LinkWindows()
 
     def _connection(self, topic: str):
         """The bag's connection of a declared topic, added at its first message (writer
@@ -228,12 +319,17 @@ class BagLog:
         stamp = leading_stamp_ns(cdr)
         if stamp:
             self.last_stamp_ns = stamp
-        seqs = ()
+        n = 0                          # the message's windows
         layout = self._layouts.get(topic)
         if layout is not None:
             try:
-                seqs = window_sequences(cdr, *layout)
-                self.windows[topic].heard(seqs)
+                if layout == LINK_BATCH_TYPE:
+                    pairs = link_batch_sequences(cdr)
+                    n = sum(len(seqs) for _, seqs in pairs)
+                else:
+                    pairs = window_sequences(cdr, *layout)
+                    n = len(pairs)
+                self.windows[topic].heard(pairs)
             except ValueError as e:
                 self.errors += 1
                 self.last_error = f"{topic}: {e}"
@@ -241,10 +337,10 @@ class BagLog:
             if self._stop_by is not None or \
                     self._queued_bytes + len(cdr) > self.max_queued_bytes:
                 self.dropped_messages += 1
-                if seqs:
-                    self.windows[topic].overflow += len(seqs)
+                if n:
+                    self.windows[topic].overflow += n
                 return False
-            self._queue.append((topic, cdr, stamp or self.last_stamp_ns, len(seqs)))
+            self._queue.append((topic, cdr, stamp or self.last_stamp_ns, n))
             self._queued_bytes += len(cdr)
             self._wake.notify()
         return True

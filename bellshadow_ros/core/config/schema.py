@@ -345,11 +345,10 @@ class LinkEmulator(Section):
                                                     "tables in one DetectorClicksBatch / "
                                                     "CoincidenceCountsBatch; 1: one message a "
                                                     "window")
-    data_plane: Choice(DATA_PLANES) = Key(PER_LINK, "count-mode windows and verdicts: "
-                                                    "per_link, topics of each link "
-                                                    "(links/<id>/counts, .../bell); batched, "
-                                                    "one topic per shard (batches/counts, "
-                                                    "batches/bell), many links a message")
+    data_plane: Choice(DATA_PLANES) = Key(PER_LINK, "count-mode windows and tests: per_link "
+                                                    "(links/<id>/counts, .../bell) or batched "
+                                                    "(one topic per shard: batches/counts, "
+                                                    "batches/bell, many links a message)")
 
 
 class Shadow(Section):

@@ -21,7 +21,24 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
+from bellshadow_msgs.msg import (
+    BellTest,
+    CoincidenceCounts,
+    CoincidenceCountsBatch,
+    DetectorClicks,
+    DetectorClicksBatch,
+)
+
 from ...core.graph.recording import BAG_DRAIN_S, BAG_SUBSCRIBE_S, drain_over
+
+#: Per-link topics by kind (:func:`.names.per_link_kind`): (message type, ROS type name).
+#: Every one goes to the bag; BellTest also to Rerun.
+PER_LINK_TYPES = {
+    "bell": (BellTest, "bellshadow_msgs/msg/BellTest"),
+    "counts": (CoincidenceCounts, "bellshadow_msgs/msg/CoincidenceCounts"),
+    "clicks": (DetectorClicks, "bellshadow_msgs/msg/DetectorClicks"),
+    "counts_batch": (CoincidenceCountsBatch, "bellshadow_msgs/msg/CoincidenceCountsBatch"),
+    "clicks_batch": (DetectorClicksBatch, "bellshadow_msgs/msg/DetectorClicksBatch")}
 
 BAG_TAKE_BURST = 64   # messages taken from a topic in one hold of the GIL, after the first
 
