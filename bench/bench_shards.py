@@ -2,6 +2,7 @@
 stations, whole and in two shards, on one host and across two hosts (network namespaces).
 
     python bench/bench_shards.py [--wall-s 40] [--time-scale 20] [--modes single,two,netns]
+                                 [--data-planes per_link,batched]
     bellshadow bench shards
 
 The shell is config/walker_100.yaml (53 deg: 100/10/1, 550 km) with 50 stations (20 cities
@@ -16,7 +17,9 @@ The real-time factor is the sim time of the windows every bell_test (shard) has 
 wall second, from the moment every bell_test has its first windows (that warm-up, mostly the
 creation of 5000 links' topics, is printed too); the graph's is its slowest shard's. The
 ephemeris' own rate (sim s of its /clock per wall s) is printed beside it: when the two are
-equal the clock, not the shards, is the cap. Prints numbers; never passes or fails.
+equal the clock, not the shards, is the cap. Each mode runs with each data plane
+(``link_emulator.data_plane``: a topic per link, or one per shard), and prints the graph's
+topics with a publisher beside it. Prints numbers; never passes or fails.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ def stations() -> list:
     return out
 
 
-def bench_config(tmp: str, time_scale: float, wall_s: float) -> str:
+def bench_config(tmp: str, time_scale: float, wall_s: float, data_plane: str) -> str:
     with open(os.path.join(ROOT, "config", "walker_100.yaml"), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
     cfg.pop("ground_stations_file", None)
@@ -62,9 +65,9 @@ def bench_config(tmp: str, time_scale: float, wall_s: float) -> str:
     cfg["time"] = {"start_utc": "2026-06-21T00:00:00Z", "time_scale": time_scale,
                    "clock_rate_hz": 100.0, "duration_s": 0.0}
     cfg["bell"] = {"t_acq_s": 1e-3, "n_runs": 30}
-    cfg["link_emulator"] = {"test_period_s": 10.0}
+    cfg["link_emulator"] = {"test_period_s": 10.0, "data_plane": data_plane}
     cfg["launch"] = {"nodes": ["ephemeris", "link_emulator", "bell_test"]}
-    path = os.path.join(tmp, "walker_shards.yaml")
+    path = os.path.join(tmp, f"walker_shards_{data_plane}.yaml")
     with open(path, "w", encoding="utf-8") as f:
         yaml.safe_dump(cfg, f)
     return path
@@ -103,9 +106,12 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
     t0 = time.monotonic()
     while time.monotonic() - t0 < wall_s:
         rclpy.spin_once(node, timeout_sec=0.1)
+    topics = [t for t, _ in node.get_topic_names_and_types()]
+    published = sum(1 for t in topics if any(i.node_name != "bench_shards_probe"
+                                             for i in node.get_publishers_info_by_topic(t)))
     node.destroy_node()
     rclpy.shutdown()
-    out = {"shards": {}, "clock": None, "warmup_s": t0 - start}
+    out = {"shards": {}, "clock": None, "warmup_s": t0 - start, "topics": published}
     for who, rows in seen.items():
         rows = [r for r in rows if r[0] >= t0]
         kind = base_node_name(who)
@@ -187,6 +193,7 @@ def main() -> int:
                     help="at most this long for every bell_test to report windows")
     ap.add_argument("--time-scale", type=float, default=20.0)
     ap.add_argument("--modes", default="single,two,netns")
+    ap.add_argument("--data-planes", default="per_link,batched")
     ap.add_argument("--measure", nargs=3, type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
     os.environ["ROS_DOMAIN_ID"] = session_domain_id()
@@ -199,12 +206,13 @@ def main() -> int:
           f"{args.time_scale:g}x; {args.wall_s:g} wall s once every bell_test has windows",
           flush=True)
     with tempfile.TemporaryDirectory(prefix="bellshadow-shards-") as tmp:
-        path = bench_config(tmp, args.time_scale, args.wall_s)
-        for mode in args.modes.split(","):
+        for plane, mode in [(p, m) for m in args.modes.split(",")
+                            for p in args.data_planes.split(",")]:
+            path = bench_config(tmp, args.time_scale, args.wall_s, plane)
             try:
                 r = run_mode(mode, path, tmp, args.wall_s, args.warmup_s)
             except Exception as e:  # noqa: BLE001 - a benchmark prints what failed, goes on
-                print(f"  {mode:7s} failed: {type(e).__name__}: {e}", flush=True)
+                print(f"  {mode:7s} {plane:8s} failed: {type(e).__name__}: {e}", flush=True)
                 continue
             shards = r["shards"]
             rtf = min(shards.values()) if shards else float("nan")
@@ -212,9 +220,10 @@ def main() -> int:
             per = ", ".join(f"{k} {v:.1f}x" for k, v in sorted(shards.items()))
             net = (f"; host B's veth received {r['rx_bytes'] / 1e6:.0f} MB"
                    if r["rx_bytes"] else "")
-            print(f"  {mode:7s} real-time factor {rtf:5.1f}x (slowest bell_test; {per}); "
-                  f"ephemeris clock {clock:.1f}x; first windows at every bell_test after "
-                  f"{r.get('warmup_s', float('nan')):.0f} wall s{net}", flush=True)
+            print(f"  {mode:7s} {plane:8s} real-time factor {rtf:5.1f}x (slowest bell_test; "
+                  f"{per}); ephemeris clock {clock:.1f}x; first windows at every bell_test "
+                  f"after {r.get('warmup_s', float('nan')):.0f} wall s; "
+                  f"{r.get('topics', '?')} topics with a publisher{net}", flush=True)
             logs = sorted(f for f in os.listdir(tmp) if f.startswith(mode) and "measure" not in f)
             if not shards:
                 for f in logs:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
 
-from bellshadow_msgs.msg import BellTest, CoincidenceCounts
+from bellshadow_msgs.msg import BellTest, BellTestArray, CoincidenceCounts, LinkCountsBatch
 from bellshadow_ros import api
 from bellshadow_ros.core.config import ConfigError, load_config
 from bellshadow_ros.core.earth.stations import station_from_dict
@@ -145,6 +145,32 @@ def _by_key(inbox, key):
     return {key(m): m for m in inbox.msgs}
 
 
+class _Batched:
+    """The batched data plane's tests and windows of shards 1..n in namespace ``ns``, as
+    :func:`_collect`'s inboxes would hold them per link (``.msgs``)."""
+
+    def __init__(self, probe, ns, n):
+        self.arrays = [Inbox(probe, BellTestArray, f"/{ns}/batches/shard{k}of{n}/bell",
+                             common.VERDICTS) for k in range(1, n + 1)]
+        self.batches = [Inbox(probe, LinkCountsBatch, f"/{ns}/batches/shard{k}of{n}/counts",
+                              common.STREAM) for k in range(1, n + 1)]
+
+    def tests(self, lid) -> list:
+        return [t for i in self.arrays for a in i.msgs for t in a.tests if t.link_id == lid]
+
+    def windows(self, lid) -> dict:
+        """window index -> its counts, of link ``lid``."""
+        out = {}
+        for i in self.batches:
+            for m in i.msgs:
+                for b in m.batches:
+                    if b.link_id == lid:
+                        per = len(b.counts) // len(b.window_index)
+                        for j, k in enumerate(b.window_index):
+                            out[int(k)] = list(b.counts[j * per:(j + 1) * per])
+        return out
+
+
 SHARD_COUNTS = (2, 3)
 
 
@@ -158,13 +184,20 @@ def shard_runs(ros, tmp_path_factory):
     probe = ros
     path = write_graph_config(tmp_path_factory.mktemp("shards"), config())
     inboxes = {ns: _collect(probe, ns) for ns in ["single"] + [f"sharded{n}" for n in SHARD_COUNTS]}
+    # and the batched data plane (link_emulator.data_plane) as two shards
+    batched_path = write_graph_config(tmp_path_factory.mktemp("batched"), config(
+        link_emulator={"test_period_s": 10.0, "data_plane": "batched"}))
+    batched = _Batched(probe, "batched2", 2)
     # shards 2..N first: their nodes wait for the sim clock that comes with shard 1's ephemeris
     others = {n: [LaunchRun(path, "--namespace", f"sharded{n}", "--nodes",
                             "link_emulator,bell_test", "--shard", f"{k}/{n}")
                   for k in range(2, n + 1)] for n in SHARD_COUNTS}
+    others["batched"] = [LaunchRun(batched_path, "--namespace", "batched2", "--nodes",
+                                   "link_emulator,bell_test", "--shard", "2/2")]
     owners = {"single": LaunchRun(path, "--namespace", "single")}
     owners |= {n: LaunchRun(path, "--namespace", f"sharded{n}", "--shard", f"1/{n}")
                for n in SHARD_COUNTS}
+    owners["batched"] = LaunchRun(batched_path, "--namespace", "batched2", "--shard", "1/2")
     try:
         assert spin_until(probe, lambda: all(r.proc.poll() is not None
                                              for r in owners.values()), 300), \
@@ -176,7 +209,8 @@ def shard_runs(ros, tmp_path_factory):
         for r in [*owners.values(), *(r for rs in others.values() for r in rs)]:
             r.finish()
     yield {"single": (owners["single"], inboxes["single"]),
-           **{n: (owners[n], others[n], inboxes[f"sharded{n}"]) for n in SHARD_COUNTS}}
+           **{n: (owners[n], others[n], inboxes[f"sharded{n}"]) for n in SHARD_COUNTS},
+           "batched": (owners["batched"], others["batched"], batched)}
 
 
 @pytest.mark.parametrize("n", SHARD_COUNTS)
@@ -222,6 +256,38 @@ def test_n_shards_on_one_domain_give_the_single_process_run(shard_runs, n):
             assert all(key in b for key in inner), (lid, sorted(set(inner) - set(b))[:3])
     visible = [lid for lid in LINKS if single[0][lid].msgs]
     assert {"ring_00__nyc", "ring_01__antipode"} <= set(visible), visible
+    assert compared_tests >= 20, compared_tests
+    assert compared_windows >= 600, compared_windows
+
+
+def test_two_batched_shards_give_the_single_process_run(shard_runs):
+    """The batched data plane as two shards (each its batches/shard<k>of2/counts and
+    .../bell): the single per-link run's tests and windows, link by link."""
+    single_run, single = shard_runs["single"]
+    owner, others, batched = shard_runs["batched"]
+    assert owner.proc.returncode == 0, owner.text()[-3000:]
+    assert "refused" not in others[0].text(), others[0].text()[-3000:]
+    compared_tests = compared_windows = 0
+    for lid in LINKS:
+        a = _by_key(single[0][lid], lambda m: (m.first_window_index, m.last_window_index))
+        b = {(t.first_window_index, t.last_window_index): t for t in batched.tests(lid)}
+        keys = sorted(set(a) & set(b))
+        for key in keys:
+            ta, tb = a[key], b[key]
+            for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
+                x, y = getattr(ta, f), getattr(tb, f)
+                assert x == y or (math.isnan(x) and math.isnan(y)), (lid, key, f, x, y)
+            assert (ta.passed, ta.n_runs, ta.first_sequence) == \
+                (tb.passed, tb.n_runs, tb.first_sequence), (lid, key)
+            compared_tests += 1
+        if keys:
+            inner = [key for key in a if keys[0] <= key <= keys[-1]]
+            assert all(key in b for key in inner), (lid, sorted(set(inner) - set(b))[:3])
+        wa = _by_key(single[1][lid], lambda m: m.window_index)
+        wb = batched.windows(lid)
+        for k in sorted(set(wa) & set(wb)):
+            assert list(wa[k].counts) == wb[k], (lid, k)
+            compared_windows += 1
     assert compared_tests >= 20, compared_tests
     assert compared_windows >= 600, compared_windows
 
