@@ -1,0 +1,108 @@
+# 100 ground stations around the world for the constellation-scale configs
+# (config/walker_1000.yaml): 40 astronomical observatories and optical ground stations, and
+# 60 cities (capitals and large metropolitan areas on every inhabited continent). Positions
+# are WGS84 geodetic latitude and longitude in degrees (east positive) and height above the
+# ellipsoid in metres, rounded (to about 0.01 deg): sites, not telescope piers.
+ground_stations:
+  # observatories and optical ground stations
+  - {id: mauna_kea, latitude_deg: 19.82, longitude_deg: -155.47, height_m: 4205.0}
+  - {id: paranal, latitude_deg: -24.63, longitude_deg: -70.40, height_m: 2635.0}
+  - {id: la_silla, latitude_deg: -29.26, longitude_deg: -70.73, height_m: 2400.0}
+  - {id: cerro_pachon, latitude_deg: -30.24, longitude_deg: -70.74, height_m: 2715.0}
+  - {id: las_campanas, latitude_deg: -29.01, longitude_deg: -70.69, height_m: 2380.0}
+  - {id: cerro_tololo, latitude_deg: -30.17, longitude_deg: -70.81, height_m: 2207.0}
+  - {id: roque_muchachos, latitude_deg: 28.76, longitude_deg: -17.89, height_m: 2396.0}
+  - {id: teide, latitude_deg: 28.30, longitude_deg: -16.51, height_m: 2390.0}
+  - {id: calar_alto, latitude_deg: 37.22, longitude_deg: -2.55, height_m: 2168.0}
+  - {id: haute_provence, latitude_deg: 43.93, longitude_deg: 5.71, height_m: 650.0}
+  - {id: matera, latitude_deg: 40.65, longitude_deg: 16.70, height_m: 536.0}
+  - {id: wettzell, latitude_deg: 49.14, longitude_deg: 12.88, height_m: 665.0}
+  - {id: oberpfaffenhofen, latitude_deg: 48.08, longitude_deg: 11.28, height_m: 590.0}
+  - {id: graz, latitude_deg: 47.07, longitude_deg: 15.49, height_m: 495.0}
+  - {id: zimmerwald, latitude_deg: 46.88, longitude_deg: 7.47, height_m: 951.0}
+  - {id: herstmonceux, latitude_deg: 50.87, longitude_deg: 0.34, height_m: 75.0}
+  - {id: onsala, latitude_deg: 57.39, longitude_deg: 11.93, height_m: 20.0}
+  - {id: skalnate_pleso, latitude_deg: 49.19, longitude_deg: 20.23, height_m: 1786.0}
+  - {id: terskol, latitude_deg: 43.27, longitude_deg: 42.50, height_m: 3100.0}
+  - {id: maidanak, latitude_deg: 38.67, longitude_deg: 66.90, height_m: 2593.0}
+  - {id: hanle, latitude_deg: 32.78, longitude_deg: 78.96, height_m: 4500.0}
+  - {id: mount_abu, latitude_deg: 24.65, longitude_deg: 72.78, height_m: 1680.0}
+  - {id: xinglong, latitude_deg: 40.40, longitude_deg: 117.58, height_m: 900.0}
+  - {id: delingha, latitude_deg: 37.38, longitude_deg: 97.73, height_m: 3200.0}
+  - {id: ngari, latitude_deg: 32.33, longitude_deg: 80.03, height_m: 5100.0}
+  - {id: lijiang, latitude_deg: 26.69, longitude_deg: 100.03, height_m: 3200.0}
+  - {id: koganei, latitude_deg: 35.71, longitude_deg: 139.49, height_m: 130.0}
+  - {id: okayama, latitude_deg: 34.58, longitude_deg: 133.59, height_m: 370.0}
+  - {id: bohyunsan, latitude_deg: 36.16, longitude_deg: 128.98, height_m: 1124.0}
+  - {id: siding_spring, latitude_deg: -31.27, longitude_deg: 149.07, height_m: 1165.0}
+  - {id: mount_stromlo, latitude_deg: -35.32, longitude_deg: 149.01, height_m: 770.0}
+  - {id: mount_john, latitude_deg: -43.99, longitude_deg: 170.46, height_m: 1029.0}
+  - {id: sutherland, latitude_deg: -32.38, longitude_deg: 20.81, height_m: 1798.0}
+  - {id: gamsberg, latitude_deg: -23.34, longitude_deg: 16.23, height_m: 2347.0}
+  - {id: kitt_peak, latitude_deg: 31.96, longitude_deg: -111.60, height_m: 2096.0}
+  - {id: mount_graham, latitude_deg: 32.70, longitude_deg: -109.89, height_m: 3190.0}
+  - {id: table_mountain, latitude_deg: 34.38, longitude_deg: -117.68, height_m: 2285.0}
+  - {id: mcdonald, latitude_deg: 30.67, longitude_deg: -104.02, height_m: 2075.0}
+  - {id: san_pedro_martir, latitude_deg: 31.04, longitude_deg: -115.46, height_m: 2800.0}
+  - {id: pico_dos_dias, latitude_deg: -22.53, longitude_deg: -45.58, height_m: 1864.0}
+  # cities
+  - {id: new_york, latitude_deg: 40.71, longitude_deg: -74.01}
+  - {id: washington_dc, latitude_deg: 38.91, longitude_deg: -77.04}
+  - {id: boston, latitude_deg: 42.36, longitude_deg: -71.06}
+  - {id: chicago, latitude_deg: 41.88, longitude_deg: -87.63}
+  - {id: toronto, latitude_deg: 43.65, longitude_deg: -79.38}
+  - {id: montreal, latitude_deg: 45.50, longitude_deg: -73.57}
+  - {id: vancouver, latitude_deg: 49.28, longitude_deg: -123.12}
+  - {id: los_angeles, latitude_deg: 34.05, longitude_deg: -118.24}
+  - {id: san_francisco, latitude_deg: 37.77, longitude_deg: -122.42}
+  - {id: houston, latitude_deg: 29.76, longitude_deg: -95.37}
+  - {id: mexico_city, latitude_deg: 19.43, longitude_deg: -99.13, height_m: 2240.0}
+  - {id: havana, latitude_deg: 23.11, longitude_deg: -82.37}
+  - {id: bogota, latitude_deg: 4.71, longitude_deg: -74.07, height_m: 2640.0}
+  - {id: lima, latitude_deg: -12.05, longitude_deg: -77.04}
+  - {id: santiago, latitude_deg: -33.45, longitude_deg: -70.67, height_m: 570.0}
+  - {id: buenos_aires, latitude_deg: -34.60, longitude_deg: -58.38}
+  - {id: sao_paulo, latitude_deg: -23.55, longitude_deg: -46.63, height_m: 760.0}
+  - {id: rio_de_janeiro, latitude_deg: -22.91, longitude_deg: -43.17}
+  - {id: brasilia, latitude_deg: -15.79, longitude_deg: -47.88, height_m: 1170.0}
+  - {id: reykjavik, latitude_deg: 64.15, longitude_deg: -21.94}
+  - {id: london, latitude_deg: 51.51, longitude_deg: -0.13}
+  - {id: paris, latitude_deg: 48.86, longitude_deg: 2.35}
+  - {id: madrid, latitude_deg: 40.42, longitude_deg: -3.70, height_m: 650.0}
+  - {id: lisbon, latitude_deg: 38.72, longitude_deg: -9.14}
+  - {id: rome, latitude_deg: 41.90, longitude_deg: 12.50}
+  - {id: berlin, latitude_deg: 52.52, longitude_deg: 13.40}
+  - {id: vienna, latitude_deg: 48.21, longitude_deg: 16.37}
+  - {id: warsaw, latitude_deg: 52.23, longitude_deg: 21.01}
+  - {id: stockholm, latitude_deg: 59.33, longitude_deg: 18.07}
+  - {id: helsinki, latitude_deg: 60.17, longitude_deg: 24.94}
+  - {id: athens, latitude_deg: 37.98, longitude_deg: 23.73}
+  - {id: istanbul, latitude_deg: 41.01, longitude_deg: 28.98}
+  - {id: moscow, latitude_deg: 55.76, longitude_deg: 37.62}
+  - {id: kyiv, latitude_deg: 50.45, longitude_deg: 30.52}
+  - {id: cairo, latitude_deg: 30.04, longitude_deg: 31.24}
+  - {id: lagos, latitude_deg: 6.52, longitude_deg: 3.38}
+  - {id: accra, latitude_deg: 5.60, longitude_deg: -0.19}
+  - {id: dakar, latitude_deg: 14.72, longitude_deg: -17.47}
+  - {id: nairobi, latitude_deg: -1.29, longitude_deg: 36.82, height_m: 1795.0}
+  - {id: addis_ababa, latitude_deg: 9.03, longitude_deg: 38.74, height_m: 2355.0}
+  - {id: kinshasa, latitude_deg: -4.44, longitude_deg: 15.27}
+  - {id: johannesburg, latitude_deg: -26.20, longitude_deg: 28.05, height_m: 1750.0}
+  - {id: cape_town, latitude_deg: -33.92, longitude_deg: 18.42}
+  - {id: riyadh, latitude_deg: 24.71, longitude_deg: 46.68, height_m: 610.0}
+  - {id: dubai, latitude_deg: 25.20, longitude_deg: 55.27}
+  - {id: tehran, latitude_deg: 35.69, longitude_deg: 51.39, height_m: 1190.0}
+  - {id: karachi, latitude_deg: 24.86, longitude_deg: 67.00}
+  - {id: delhi, latitude_deg: 28.61, longitude_deg: 77.21}
+  - {id: mumbai, latitude_deg: 19.08, longitude_deg: 72.88}
+  - {id: bangalore, latitude_deg: 12.97, longitude_deg: 77.59, height_m: 920.0}
+  - {id: dhaka, latitude_deg: 23.81, longitude_deg: 90.41}
+  - {id: bangkok, latitude_deg: 13.76, longitude_deg: 100.50}
+  - {id: singapore, latitude_deg: 1.35, longitude_deg: 103.82}
+  - {id: jakarta, latitude_deg: -6.21, longitude_deg: 106.85}
+  - {id: manila, latitude_deg: 14.60, longitude_deg: 120.98}
+  - {id: hong_kong, latitude_deg: 22.32, longitude_deg: 114.17}
+  - {id: shanghai, latitude_deg: 31.23, longitude_deg: 121.47}
+  - {id: beijing, latitude_deg: 39.90, longitude_deg: 116.41}
+  - {id: seoul, latitude_deg: 37.57, longitude_deg: 126.98}
+  - {id: tokyo, latitude_deg: 35.68, longitude_deg: 139.69}
