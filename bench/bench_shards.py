@@ -111,8 +111,11 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
                                              for i in node.get_publishers_info_by_topic(t)))
     node.destroy_node()
     rclpy.shutdown()
-    out = {"shards": {}, "clock": None, "warmup_s": t0 - start, "topics": published}
+    out = {"shards": {}, "clock": None, "warmup_s": t0 - start, "topics": published,
+           "not_emulated": 0}
     for who, rows in seen.items():
+        if base_node_name(who) == "link_emulator" and rows:   # the run's, so far
+            out["not_emulated"] += int(rows[-1][1].get("windows_without_geometry", 0))
         rows = [r for r in rows if r[0] >= t0]
         kind = base_node_name(who)
         key = {"bell_test": "last_window_end_s", "ephemeris": "sim_time_s"}.get(kind)
@@ -223,7 +226,10 @@ def main() -> int:
             print(f"  {mode:7s} {plane:8s} real-time factor {rtf:5.1f}x (slowest bell_test; "
                   f"{per}); ephemeris clock {clock:.1f}x; first windows at every bell_test "
                   f"after {r.get('warmup_s', float('nan')):.0f} wall s; "
-                  f"{r.get('topics', '?')} topics with a publisher{net}", flush=True)
+                  f"{r.get('topics', '?')} topics with a publisher; windows not emulated "
+                  f"{r.get('not_emulated', '?')}"
+                  f"{'' if not r.get('not_emulated') else ' (the factor does not count)'}"
+                  f"{net}", flush=True)
             logs = sorted(f for f in os.listdir(tmp) if f.startswith(mode) and "measure" not in f)
             if not shards:
                 for f in logs:

@@ -221,7 +221,7 @@ class LinkEmulatorNode(Node):
                 f"geometry gap: {(stamp - last) / 1e9:g} s between samples (step "
                 f"{self.step_ns / 1e9:g} s); windows in it are not emulated")
         self.stats.add("geometry_samples")
-        sats = sorted({lid.split("__")[0] for lid in samples})
+        sats = samples.satellite_ids
         if sats != self.planner.satellites:
             self.planner.set_satellites(sats)
             self._replan()

@@ -9,7 +9,9 @@ keeps the samples a node has received.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -33,6 +35,53 @@ class LinkSample(NamedTuple):
     elevation_rad: float
     light_time_s: float
     eta_total: float
+
+
+class SampleColumns(Mapping):
+    """``{ground link id: LinkSample}`` of one geometry sample kept as its columns, so that a
+    sample of thousands of links costs a few array copies, not a LinkSample each: one is made
+    only when read. ``index``: link id -> row; ``visible``: bool per row; ``values``: float64
+    rows of range_m, range_rate_mps, elevation_rad, light_time_s, eta_total; ``satellite_ids``:
+    the satellites the links name, sorted. Setting a link replaces its sample."""
+
+    __slots__ = ("stamp_ns", "index", "_visible", "_values", "satellite_ids", "_set")
+
+    def __init__(self, stamp_ns: int, index: dict, visible, values, satellite_ids=None):
+        self.stamp_ns, self.index = int(stamp_ns), index
+        self._visible, self._values = visible, values
+        self.satellite_ids = (sorted({g.split("__")[0] for g in index})
+                              if satellite_ids is None else satellite_ids)
+        self._set = {}
+
+    def __getitem__(self, g: str) -> LinkSample:
+        s = self._set.get(g)
+        if s is not None:
+            return s
+        i = self.index[g]
+        return LinkSample(self.stamp_ns, bool(self._visible[i]), *self._values[i].tolist())
+
+    def __setitem__(self, g: str, sample: LinkSample) -> None:
+        if g not in self.index:
+            raise KeyError(g)
+        self._set[g] = sample
+
+    def __contains__(self, g) -> bool:
+        return g in self.index
+
+    def __iter__(self):
+        return iter(self.index)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def is_visible(self, g: str) -> bool:
+        """``self[g].visible`` without making the sample."""
+        s = self._set.get(g)
+        return bool(s.visible) if s is not None else bool(self._visible[self.index[g]])
+
+
+def _visible(samples, g: str) -> bool:
+    return samples.is_visible(g) if isinstance(samples, SampleColumns) else samples[g].visible
 
 
 def interpolate_sample(s0: LinkSample, s1: LinkSample, t_ns: int) -> LinkSample | None:
@@ -86,9 +135,16 @@ class SunBackgrounds:
         return self._rates
 
 
+@functools.lru_cache(maxsize=65536)
+def _noise_hz(background_rate_hz: float, dark_count_rate_hz: float, receives: bool) -> float:
+    """:func:`..physics.noise.noise_rate_hz` of scalars, Hz: a window of thousands of links
+    asks for the same few stations' rates."""
+    return float(noise.noise_rate_hz(background_rate_hz, dark_count_rate_hz, receives))
+
+
 def _station_noise(st, receives=True, backgrounds=None):
     bg = st.background_rate_hz if backgrounds is None else backgrounds[st.id]
-    return float(noise.noise_rate_hz(bg, st.dark_count_rate_hz, receives))
+    return _noise_hz(float(bg), float(st.dark_count_rate_hz), bool(receives))
 
 
 def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Hardware,
@@ -106,7 +162,7 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
         return None
     bgs = backgrounds
     c = SPEED_OF_LIGHT_M_S
-    sat_dark = float(noise.noise_rate_hz(0.0, hw.sat_dark_count_rate_hz, receives=False))
+    sat_dark = _noise_hz(0.0, float(hw.sat_dark_count_rate_hz), False)
     if spec.scenario == SINGLE_DOWNLINK:
         st, s = stations[spec.stations[0]], ss[0]
         budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark,
@@ -118,8 +174,8 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
                         detector_efficiency=st.detector_efficiency)
         zenith = max(0.0, 0.5 * math.pi - s.elevation_rad)
         eta_up = float(channel.uplink_transmittance(s.range_m, zenith, hw_st))
-        noise_sat = float(noise.noise_rate_hz(sat_background_rate_hz,
-                                              hw.sat_dark_count_rate_hz, True))
+        noise_sat = _noise_hz(float(sat_background_rate_hz), float(hw.sat_dark_count_rate_hz),
+                              True)
         budget = LinkBudget(eta_up, st.detector_efficiency, noise_sat,
                             _station_noise(st, False, bgs))
         return WindowLink(budget, s.light_time_s, 0.0, s.range_rate_mps / c, 0.0)
@@ -196,7 +252,7 @@ class GeometryHistory:
         s0, s1 = self.samples[ij[0]][1], self.samples[ij[1]][1]
         key = (self.samples[ij[0]][0], self.samples[ij[1]][0], plan_version)
         if getattr(self, "_vis_key", None) != key:
-            ok = lambda g: g in s0 and g in s1 and s0[g].visible and s1[g].visible
+            ok = lambda g: g in s0 and g in s1 and _visible(s0, g) and _visible(s1, g)
             self._vis = [lid for lid, v in plan.items() if all(ok(g) for g in v[0].ground_links)]
             self._vis_key = key
         return (s0, s1), self._vis

@@ -19,7 +19,7 @@ from ...core.earth.orbits import ConstellationState
 from ...core.earth.stations import GroundStation, StationError, station_from_dict
 from ...core.graph.ephemeris import satellites_from_config
 from ...core.graph.inputs import link_problem, merge_stations
-from ...core.graph.link_state import LinkSample
+from ...core.graph.link_state import LinkSample, SampleColumns
 from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
 from ...core.units import NS_PER_S
 from .geometry_cdr import F64_FIELDS
@@ -136,30 +136,31 @@ def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
     return msg
 
 
-def samples_from_columns(cols, refuse=None, satellites=None) -> tuple[int, dict]:
+#: The columns of a LinkSample after its stamp and visibility, in its order.
+_SAMPLE_F64 = [_F64[f] for f in ("range_m", "range_rate_mps", "elevation_rad", "light_time_s",
+                                 "eta_total")]
+
+
+def samples_from_columns(cols, refuse=None, satellites=None) -> tuple[int, SampleColumns]:
     """:func:`samples_from_msg` of a LinkGeometryArray read as
-    :class:`~.geometry_cdr.GeometryColumns` (the same samples, refusals and words); the id
-    checks are remembered per layout of the message's strings."""
-    ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
+    :class:`~.geometry_cdr.GeometryColumns` (the same samples, refusals and words, as a
+    :class:`SampleColumns`: a mapping made of the columns); the id checks, the rows kept and
+    their satellites are remembered per layout of the message's strings."""
     memo = cols.layout.memo if cols.layout is not None else {}
-    key = (cols.kind.tobytes(), None if satellites is None else frozenset(satellites))
-    if refuse is None:
-        keep, bad = ground, []
-    elif key in memo:
-        keep, bad = memo[key]
-    else:
-        keep, bad = [], []
-        for i in ground:
+    key = (cols.kind.tobytes(), refuse is None,
+           None if satellites is None else frozenset(satellites))
+    if key not in memo:         # the links kept, their rows and satellites: once per layout
+        ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
+        keep, bad = ([], []) if refuse is not None else (ground, [])
+        for i in (ground if refuse is not None else ()):
             why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
             (bad if why else keep).append(why or i)
-        memo[key] = keep, bad
+        index = {cols.link_ids[i]: row for row, i in enumerate(keep)}
+        memo[key] = keep, bad, index, sorted({g.split("__")[0] for g in index})
+    keep, bad, index, sats = memo[key]
     stamp = cols.stamp_ns
-    rows = cols.values[keep][:, [_F64["range_m"], _F64["range_rate_mps"],
-                                 _F64["elevation_rad"], _F64["light_time_s"],
-                                 _F64["eta_total"]]].tolist()
-    vis = cols.visible[keep].tolist()
-    ids = cols.link_ids
-    out = {ids[i]: LinkSample(stamp, v, *r) for i, v, r in zip(keep, vis, rows)}
+    out = SampleColumns(stamp, index, cols.visible[keep],
+                        cols.values[keep][:, _SAMPLE_F64], sats)
     if bad:
         refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
     return stamp, out
