@@ -51,6 +51,50 @@ finally:
 """
 
 
+def start_client(log, duration_s: float, *extra) -> subprocess.Popen:
+    """The example client as a station team runs it (bellshadow_ros refused: BLOCKED) for
+    STATION until sim ``duration_s``, its output to ``log``."""
+    return subprocess.Popen(
+        [sys.executable, "-c", BLOCKED, os.path.join(REPO, "examples", "ground_station_client.py"),
+         "--id", STATION["id"], "--latitude-deg", str(STATION["latitude_deg"]),
+         "--longitude-deg", str(STATION["longitude_deg"]), "--background-rate-hz", "1e4",
+         "--duration-s", str(duration_s), *extra],
+        stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def run_client(probe, procs, clock, path, log, duration_s: float, clients, *extra) -> str:
+    """With the link nodes ``procs`` up: start the ephemeris and the client (appended to
+    ``clients``), listen until sim ``duration_s``; the client's output once it exited with 0,
+    every node still alive."""
+    for n, p in procs.items():
+        assert p.wait_for_output("t_acq", 30.0), p.output()
+    procs["ephemeris"] = NodeProcess("ephemeris", path)
+    clients.append(start_client(log, duration_s, *extra))
+    end_ns = Library(path).model.start_unix_ns + int(duration_s * 1e9)
+    assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
+                      60.0 + duration_s / 10.0)
+    clients[-1].wait(timeout=30)
+    log.seek(0)
+    out = log.read()
+    assert clients[-1].returncode == 0, out
+    for p in procs.values():
+        assert p.alive(), p.output()[-2000:]
+    return out
+
+
+def tear_down(clients, log, probe, procs) -> None:
+    """Kill each client still running (by its pid), close its log, stop the probe and the
+    nodes."""
+    for client in clients:
+        if client.poll() is None:
+            client.kill()
+            client.wait(timeout=5)
+    log.close()
+    stop_probe(probe)
+    for p in procs.values():
+        p.stop()
+
+
 def test_example_runs_without_bellshadow_ros():
     """The blocker works: the example starts (--help) without bellshadow_ros, and a script
     importing bellshadow_ros fails under it."""
@@ -102,43 +146,17 @@ def test_example_client_registers_publishes_and_gets_correct_verdicts(tmp_path):
     tests = Inbox(probe, BellTest, topic_bell(LINK), STREAM)
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     log = open(tmp_path / "client.log", "w+")
-    client = None
+    clients = []
     try:
-        for n, p in procs.items():
-            assert p.wait_for_output("t_acq", 30.0), p.output()
-        procs["ephemeris"] = NodeProcess("ephemeris", path)
-        client = subprocess.Popen(
-            [sys.executable, "-c", BLOCKED, os.path.join(REPO, "examples",
-                                                         "ground_station_client.py"),
-             "--id", STATION["id"],
-             "--latitude-deg", str(STATION["latitude_deg"]),
-             "--longitude-deg", str(STATION["longitude_deg"]),
-             "--background-rate-hz", "1e4", "--duration-s", str(PASS_END_S),
-             "--per-link-topics"],
-            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        out = run_client(probe, procs, clock, path, log, PASS_END_S, clients, "--per-link-topics")
         lib = Library(path)
-        end_ns = lib.model.start_unix_ns + int(PASS_END_S * 1e9)
-        assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
-                          120.0)
-        client.wait(timeout=30)
-        log.seek(0)
-        out = log.read()
-        assert client.returncode == 0, out
-        for n, p in procs.items():
-            assert p.alive(), p.output()[-2000:]
         assert "registered philly" in out and "left the registry: ok" in out
         assert f"pass: {LINK} up at sim" in out, out
         published = int(out.split("done: ")[1].split(" windows published")[0])
         assert procs["link_emulator"].wait_for_output("ring_00__philly", 1.0), \
             procs["link_emulator"].output()[-3000:]
     finally:
-        if client is not None and client.poll() is None:
-            client.kill()
-            client.wait(timeout=5)
-        log.close()
-        stop_probe(probe)
-        for p in procs.values():
-            p.stop()
+        tear_down(clients, log, probe, procs)
 
     # the client printed the graph's verdicts for its link (the per-link topics it used)
     assert f"link {LINK}: publishing /links/{LINK}/clicks/b" in out, out
@@ -228,39 +246,14 @@ def test_a_station_gets_every_satellites_verdicts_on_its_own_topics(tmp_path):
     counts = {lid: Inbox(probe, CoincidenceCounts, topic_counts(lid), STREAM) for lid in links}
     clock = Inbox(probe, Clock, "/clock", common.CLOCK)
     log = open(tmp_path / "client.log", "w+")
-    client = None
+    clients = []
     try:
-        for n, p in procs.items():
-            assert p.wait_for_output("t_acq", 30.0), p.output()
-        procs["ephemeris"] = NodeProcess("ephemeris", path)
-        client = subprocess.Popen(
-            [sys.executable, "-c", BLOCKED, os.path.join(REPO, "examples",
-                                                         "ground_station_client.py"),
-             "--id", STATION["id"],
-             "--latitude-deg", str(STATION["latitude_deg"]),
-             "--longitude-deg", str(STATION["longitude_deg"]),
-             "--background-rate-hz", "1e4", "--duration-s", str(end_s)],
-            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        end_ns = Library(path).model.start_unix_ns + int(end_s * 1e9)
-        assert spin_until(probe, lambda: clock.msgs and time_ns(clock.msgs[-1].clock) >= end_ns,
-                          240.0)
-        client.wait(timeout=30)
-        log.seek(0)
-        out = log.read()
-        assert client.returncode == 0, out
+        out = run_client(probe, procs, clock, path, log, end_s, clients)
         # both topics get each test from the same publish call: wait (bounded) for both
         spin_until(probe, lambda: len(mine.msgs) == sum(len(i.msgs) for i in per_link.values()),
                    10.0)
-        for n, p in procs.items():
-            assert p.alive(), p.output()[-2000:]
     finally:
-        if client is not None and client.poll() is None:
-            client.kill()
-            client.wait(timeout=5)
-        log.close()
-        stop_probe(probe)
-        for p in procs.values():
-            p.stop()
+        tear_down(clients, log, probe, procs)
 
     def key(t):
         return (t.link_id, t.first_window_index, t.last_window_index,

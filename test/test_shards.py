@@ -171,6 +171,15 @@ class _Batched:
         return out
 
 
+def _same_test(ta, tb, where) -> None:
+    """Two runs' BellTests of one link and windows are the same test."""
+    for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
+        x, y = getattr(ta, f), getattr(tb, f)
+        assert x == y or (math.isnan(x) and math.isnan(y)), (*where, f, x, y)
+    assert (ta.passed, ta.n_runs, ta.first_sequence) == \
+        (tb.passed, tb.n_runs, tb.first_sequence), where
+
+
 SHARD_COUNTS = (2, 3)
 
 
@@ -238,11 +247,7 @@ def test_n_shards_on_one_domain_give_the_single_process_run(shard_runs, n):
         b = _by_key(sharded[0][lid], lambda m: (m.first_window_index, m.last_window_index))
         common_keys = sorted(set(a) & set(b))
         for key in common_keys:
-            ta, tb = a[key], b[key]
-            for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
-                x, y = getattr(ta, f), getattr(tb, f)
-                assert x == y or (math.isnan(x) and math.isnan(y)), (lid, key, f, x, y)
-            assert ta.passed == tb.passed and ta.n_runs == tb.n_runs, (lid, key)
+            _same_test(a[key], b[key], (lid, key))
             compared_tests += 1
         wa = _by_key(single[1][lid], lambda m: m.window_index)
         wb = _by_key(sharded[1][lid], lambda m: m.window_index)
@@ -273,12 +278,7 @@ def test_two_batched_shards_give_the_single_process_run(shard_runs):
         b = {(t.first_window_index, t.last_window_index): t for t in batched.tests(lid)}
         keys = sorted(set(a) & set(b))
         for key in keys:
-            ta, tb = a[key], b[key]
-            for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
-                x, y = getattr(ta, f), getattr(tb, f)
-                assert x == y or (math.isnan(x) and math.isnan(y)), (lid, key, f, x, y)
-            assert (ta.passed, ta.n_runs, ta.first_sequence) == \
-                (tb.passed, tb.n_runs, tb.first_sequence), (lid, key)
+            _same_test(a[key], b[key], (lid, key))
             compared_tests += 1
         if keys:
             inner = [key for key in a if keys[0] <= key <= keys[-1]]
