@@ -40,6 +40,10 @@ def test_shipped_configs_load():
     for name in ("default.yaml", "tle_sample.yaml", "walker_100.yaml"):
         model = EphemerisModel.from_config(load_config(os.path.join(REPO, "config", name)))
         assert len(model.constellation) >= 1 and len(model.registry) == 3
+    cfg = load_config(os.path.join(REPO, "config", "walker_1000.yaml"))
+    model = EphemerisModel.from_config(cfg)
+    assert (len(model.constellation), len(model.registry)) == (1000, 100)
+    assert cfg["link_emulator"]["data_plane"] == "batched"
 
 
 GRAPH = ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"]
@@ -48,17 +52,18 @@ GRAPH = ["ephemeris", "link_emulator", "bell_test", "shadow", "rerun_recorder"]
 def test_every_shipped_config_runs_the_whole_graph_ends_and_records():
     """`make run CONFIG=config/X.yaml` starts every node of the graph, stops after its sim
     duration and saves a recording of its own (test_default_run.py runs the default one)."""
-    rrds = set()
+    rrds, names = set(), []
     for name in sorted(os.listdir(os.path.join(REPO, "config"))):
         path = os.path.join(REPO, "config", name)
         if not name.endswith(".yaml") or name.endswith("_stations.yaml"):
             continue
+        names.append(name)
         cfg = load_config(path)
         assert set(GRAPH) <= set(cfg["launch"]["nodes"]), name
         assert cfg["time"]["duration_s"] > 0 and cfg["time"]["time_scale"] >= 1.0, name
         assert cfg["recorder"]["mode"] in ("auto", "save"), name
         rrds.add(cfg["recorder"]["rrd_path"])
-    assert len(rrds) == 5      # one recording per config, none overwrites another's
+    assert len(names) >= 6 and len(rrds) == len(names)  # a recording each, none shared
 
 
 def test_defaults_fill_every_key(tmp_path):
