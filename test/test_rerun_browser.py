@@ -124,8 +124,11 @@ class Chromium:
             self._recv(min(0.2, max(0.0, deadline - time.monotonic())))
 
     def evaluate(self, expression):
-        return self.call("Runtime.evaluate", {"expression": expression,
-                                              "returnByValue": True})["result"].get("value")
+        # the page's thread draws the viewer in software: on a loaded machine (two CPU hogs
+        # and a graph run beside it) it answered after more than 30 s; bounded as the
+        # screenshot is, it returns as soon as the page does
+        return self.call("Runtime.evaluate", {"expression": expression, "returnByValue": True},
+                         timeout_s=120.0)["result"].get("value")
 
     def screenshot(self, path):
         data = self.call("Page.captureScreenshot", {"format": "png"}, timeout_s=120.0)["data"]
