@@ -172,12 +172,13 @@ class _Batched:
 
 
 def _same_test(ta, tb, where) -> None:
-    """Two runs' BellTests of one link and windows are the same test."""
+    """Two runs' BellTests of one link and windows are the same test (their sequence numbers
+    are not compared: they count from each run's first window, and the launches start at their
+    own moments)."""
     for f in ("s_mean", "s_sigma", "qber", "coincidence_rate_hz"):
         x, y = getattr(ta, f), getattr(tb, f)
         assert x == y or (math.isnan(x) and math.isnan(y)), (*where, f, x, y)
-    assert (ta.passed, ta.n_runs, ta.first_sequence) == \
-        (tb.passed, tb.n_runs, tb.first_sequence), where
+    assert (ta.passed, ta.n_runs) == (tb.passed, tb.n_runs), where
 
 
 SHARD_COUNTS = (2, 3)
