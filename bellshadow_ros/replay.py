@@ -42,13 +42,14 @@ from .nodes.common.bag_read import (
     one_line,
     verdict_of,
 )
+from .nodes.common.names import batch_kind
 
 #: Nodes a replay runs by default; the replay node's name (their streams' source).
 REPLAY_NODES = ("bell_test", "shadow", "rerun_recorder")
 REPLAY_NAME = "replay"
 #: Topics fed back (relative to the namespace; per-link counts by pattern), and what is not.
 INPUTS = ("/clock", "constellation/ephemeris", "links/geometry", "ground_stations")
-_COUNTS = re.compile(r"^(links/[A-Za-z0-9_]+/counts(_batch)?|batches/(shard\d+of\d+/)?counts)$")
+_COUNTS = re.compile(r"^links/[A-Za-z0-9_]+/counts(_batch)?$")
 
 
 #: Wall seconds a topic's first message waits for a reader (its node must have planned it:
@@ -74,7 +75,8 @@ def replayed_topics(topics, namespace: str = "/") -> list[str]:
     out = []
     for t in topics:
         rel = _relative(t, namespace)
-        if t == "/clock" or (rel is not None and (rel in INPUTS or _COUNTS.match(rel))):
+        if t == "/clock" or (rel is not None and (rel in INPUTS or _COUNTS.match(rel)
+                                                  or batch_kind(rel) == "counts")):
             out.append(t)
     return out
 
@@ -105,9 +107,6 @@ def _recorder_rrd(cfg) -> str | None:
     while os.path.exists(f"{stem}.replay{k if k > 1 else ''}.rrd"):
         k += 1
     return f"{stem}.replay{k if k > 1 else ''}.rrd"
-
-
-
 
 
 def _pump(name, stream, out):

@@ -135,6 +135,8 @@ class BellTestNode(Node):
                 lambda m, topic=topic: self._on_link_batches(topic, m), common.STREAM,
                 self.stats.refuse, "counts")
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        if self.batched:
+            self.create_timer(1.0, self._expire_unplanned, clock=wall)
         self.create_timer(1.0, self._publish_array, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.get_logger().info(f"n_runs {self.n_runs}, t_acq {self.schedule.t_acq_s:g} s, "
@@ -236,6 +238,7 @@ class BellTestNode(Node):
         self.unplanned.setdefault(sub.link_id, []).append((now, sub))
         self.unplanned_windows += len(sub.window_index)
 
+    @shutdown_safe
     def _expire_unplanned(self) -> None:
         now = time.monotonic()
         for lid in [lid for lid, v in self.unplanned.items() if now - v[0][0] > UNPLANNED_HOLD_S]:
@@ -358,7 +361,6 @@ class BellTestNode(Node):
 
     @shutdown_safe
     def _publish_array(self):
-        self._expire_unplanned()
         tests = list(self.latest.values())
         if not tests:
             return

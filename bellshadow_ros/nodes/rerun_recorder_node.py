@@ -90,7 +90,7 @@ from .common.run import run
 MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
 
 
-def offered_qos(qos):
+def _offered(qos):
     """The offered QoS of the graph's publisher of a topic read with ``qos`` (the same
     profile), as the bag stores it."""
     return bag_qos(reliable=qos.reliability == ReliabilityPolicy.RELIABLE,
@@ -216,7 +216,7 @@ class RerunRecorderNode(Node):
         summarised from what the bag records, all of it, not from what Rerun got to)."""
         if self.bag is not None:
             self.bag_nodes.record(msg_type, self.resolve_topic_name(topic), qos,
-                                  offered_qos(offered or qos), summarise)
+                                  _offered(offered or qos), summarise)
 
     def _on_tally(self, msg: WindowTally) -> None:
         """An emulator's window tally (the tallies' thread): kept by the bag; a window topic

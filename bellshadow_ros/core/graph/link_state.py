@@ -46,11 +46,10 @@ class SampleColumns(Mapping):
 
     __slots__ = ("stamp_ns", "index", "_visible", "_values", "satellite_ids", "_set")
 
-    def __init__(self, stamp_ns: int, index: dict, visible, values, satellite_ids=None):
+    def __init__(self, stamp_ns: int, index: dict, visible, values, satellite_ids: list):
         self.stamp_ns, self.index = int(stamp_ns), index
         self._visible, self._values = visible, values
-        self.satellite_ids = (sorted({g.split("__")[0] for g in index})
-                              if satellite_ids is None else satellite_ids)
+        self.satellite_ids = satellite_ids
         self._set = {}
 
     def __getitem__(self, g: str) -> LinkSample:

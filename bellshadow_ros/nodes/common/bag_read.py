@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import math
 import os
-import re
 
-_BATCHES = re.compile(r"/batches/(shard\d+of\d+/)?(counts|bell)$")
+from .names import batch_kind
 
 
 def is_counts(topic: str) -> bool:
@@ -30,12 +29,12 @@ def one_line(e: BaseException) -> str:
 def is_bell(topic: str) -> bool:
     """A topic of Bell tests: a link's (BellTest) or the batched data plane's (BellTestArray)."""
     return topic.startswith("/") and topic.rsplit("/", 1)[-1] == "bell" and (
-        "/links/" in topic or _BATCHES.search(topic) is not None)
+        "/links/" in topic or batch_kind(topic) == "bell")
 
 
 def is_batch(topic: str) -> bool:
     """A topic of the batched data plane (many links a message)."""
-    return _BATCHES.search(topic) is not None
+    return batch_kind(topic) is not None
 
 
 def verdict_of(t) -> tuple:

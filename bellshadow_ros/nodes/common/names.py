@@ -12,7 +12,7 @@ import re
 
 from ...core.shard import Shard
 
-__all__ = ["SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
+__all__ = ["batch_kind", "SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TESTS", "TOPIC_CLOCK",
            "TOPIC_DIAGNOSTICS", "TOPIC_EPHEMERIS", "TOPIC_GROUND_STATIONS",
            "TOPIC_LINK_GEOMETRY", "TOPIC_TABLES_TALLY", "TOPIC_WINDOW_TALLY", "geometry_shard",
            "namespace_args", "per_link_bell_id",
@@ -42,6 +42,7 @@ TOPIC_WINDOW_TALLY = "link_emulator/windows_published"
 TOPIC_TABLES_TALLY = "coincidence/windows_published"
 _PER_LINK_BELL = re.compile(r"^links/([A-Za-z0-9_]+)/bell$")
 _GEOMETRY_SHARD = re.compile(r"^links/geometry/shard(\d{1,4})of(\d{1,4})$")
+_BATCHES = re.compile(r"(?:^|/)batches/(?:shard\d{1,4}of\d{1,4}/)?(counts|bell)$")
 _PER_LINK = re.compile(r"^links/[A-Za-z0-9_]+/(bell|counts_batch|counts|clicks_batch|clicks)"
                        r"(/[ab])?$")
 
@@ -76,6 +77,13 @@ def topic_batches(kind: str, shard: Shard) -> str:
     if shard.whole:
         return f"batches/{kind}"
     return f"batches/shard{shard.index}of{shard.count}/{kind}"
+
+
+def batch_kind(topic: str) -> str | None:
+    """``counts`` or ``bell`` for a topic of the batched data plane (:func:`topic_batches`;
+    relative, or fully qualified in any namespace), else None."""
+    m = _BATCHES.search(topic)
+    return m.group(1) if m else None
 
 
 def geometry_shard(topic: str, namespace: str) -> Shard | None:
