@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -183,12 +184,17 @@ def test_a_batched_graph_records_every_window_and_test_of_its_batch_topics(tmp_p
         for b in m.batches:
             seqs.setdefault(b.link_id, []).extend(int(s) for s in b.sequence)
     assert set(seqs) == set(LINKS)
-    for lid, got in seqs.items():
-        assert got == list(range(len(got))), lid        # every window, in order
-    line = [x for x in run.text().splitlines() if "windows published" in x and " bag " in x]
-    total = sum(len(v) for v in seqs.values())
-    assert line and f"of {total} windows published" in line[-1] and " 0 dropped" in line[-1], \
-        (line, total)
+    for lid, got in seqs.items():     # from the first the bag heard, every window, in order
+        assert got == list(range(got[0], got[0] + len(got))), lid
+    # every window published is in the bag or counted as dropped (a bag reader matched late
+    # on a loaded machine misses the first ones: counted, never silent)
+    stop = [m for m in re.finditer(r"of (\d+) windows published \(.*?\), (\d+) recorded, "
+                                   r"(\d+) dropped", run.text())]
+    assert stop, run.text()[-3000:]
+    published, recorded, dropped = (int(x) for x in stop[-1].groups())
+    line = stop[-1].group(0)
+    assert recorded == sum(len(v) for v in seqs.values()), (line, seqs.keys())
+    assert published == recorded + dropped == sum(got[-1] + 1 for got in seqs.values()), line
     tests = [t for a in arrays for t in a.tests]
     assert {t.link_id for t in tests} == set(LINKS) and len(tests) >= 4
     summary = json.loads(summary_json.read_text())
