@@ -73,9 +73,9 @@ def bench_config(tmp: str, time_scale: float, wall_s: float, data_plane: str) ->
     return path
 
 
-def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
+def measure(wall_s: float, max_warmup_s: float, n_shards: int, links: int = LINKS) -> dict:
     """In this process: listen to /diagnostics until ``n_shards`` bell_test nodes have all
-    their links (``LINKS / n_shards``) and windows (at most ``max_warmup_s``), then ``wall_s``
+    their links (``links / n_shards``) and windows (at most ``max_warmup_s``), then ``wall_s``
     more; the real-time factors over those ``wall_s`` and how long the warm-up took
     (planning 5000 links is the slow part: each is a topic, a publisher and a subscription,
     and a node creating them processes no window meanwhile)."""
@@ -100,20 +100,33 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
     def working() -> int:
         return sum(1 for who, rows in seen.items() if base_node_name(who) == "bell_test"
                    and rows[-1][1].get("last_window_end_s", "nan") != "nan"
-                   and int(rows[-1][1].get("links", 0)) >= LINKS // n_shards)
+                   and int(rows[-1][1].get("links", 0)) >= links // n_shards)
     while time.monotonic() - start < max_warmup_s and working() < n_shards:
         rclpy.spin_once(node, timeout_sec=0.1)
-    t0 = time.monotonic()
+    t0, bytes0 = time.monotonic(), interface_bytes()
     while time.monotonic() - t0 < wall_s:
         rclpy.spin_once(node, timeout_sec=0.1)
+    net_bytes = interface_bytes() - bytes0
     topics = [t for t, _ in node.get_topic_names_and_types()]
     published = sum(1 for t in topics if any(i.node_name != "bench_shards_probe"
                                              for i in node.get_publishers_info_by_topic(t)))
+    # DDS endpoints: every publisher and subscription of the graph's nodes, on every topic
+    endpoints = sum(1 for t in topics for i in (*node.get_publishers_info_by_topic(t),
+                                                *node.get_subscriptions_info_by_topic(t))
+                    if i.node_name != "bench_shards_probe")
     node.destroy_node()
     rclpy.shutdown()
     out = {"shards": {}, "clock": None, "warmup_s": t0 - start, "topics": published,
-           "not_emulated": 0}
+           "endpoints": endpoints, "not_emulated": 0, "recorder": None,
+           "net_bytes_per_wall_s": net_bytes / wall_s}
     for who, rows in seen.items():
+        if base_node_name(who) == "rerun_recorder" and rows:
+            lags = [float(v.get("lag_behind_sim_s", "nan")) for t, v in rows if t >= t0]
+            last = rows[-1][1]
+            out["recorder"] = {"lag_max_s": max(lags, default=float("nan")),
+                               **{k: int(last.get(k, 0)) for k in (
+                                   "bag_windows_published", "bag_windows_recorded",
+                                   "bag_windows_dropped", "bag_dropped_messages")}}
         if base_node_name(who) == "link_emulator" and rows:   # the run's, so far
             out["not_emulated"] += int(rows[-1][1].get("windows_without_geometry", 0))
         rows = [r for r in rows if r[0] >= t0]
@@ -131,6 +144,22 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int) -> dict:
     return out
 
 
+def interface_bytes() -> int:
+    """Bytes received and sent by this network namespace's interfaces but loopback (in a
+    namespace of test/netns.py: its veth end, that is, the traffic between the two hosts)."""
+    total = 0
+    for name in os.listdir("/sys/class/net"):
+        if name == "lo":
+            continue
+        for way in ("rx_bytes", "tx_bytes"):
+            try:
+                with open(f"/sys/class/net/{name}/statistics/{way}", encoding="ascii") as f:
+                    total += int(f.read())
+            except (OSError, ValueError):
+                pass
+    return total
+
+
 def _stop(procs) -> None:
     for p in procs:
         if p.poll() is None:
@@ -143,11 +172,13 @@ def _stop(procs) -> None:
             p.wait(timeout=10)
 
 
-def run_mode(mode: str, path: str, tmp: str, wall_s: float, warmup_s: float) -> dict:
+def run_mode(mode: str, path: str, tmp: str, wall_s: float, warmup_s: float,
+             links: int = LINKS) -> dict:
     launch = [sys.executable, "-m", "bellshadow_ros.cli", "launch", path]
     shard2 = ["--nodes", "link_emulator,bell_test", "--shard", "2/2"]
     n = 1 if mode == "single" else 2
-    measure_cmd = [os.path.abspath(__file__), "--measure", str(wall_s), str(warmup_s), str(n)]
+    measure_cmd = [os.path.abspath(__file__), "--measure", str(wall_s), str(warmup_s), str(n),
+                   str(links)]
     procs, logs = [], []
     net = None
     try:
@@ -161,7 +192,7 @@ def run_mode(mode: str, path: str, tmp: str, wall_s: float, warmup_s: float) -> 
             p, log = net.popen("b", measure_cmd, os.path.join(tmp, f"{mode}_measure.log"))
             logs.append(log)
             p.wait(timeout=warmup_s + wall_s + 60)
-            rx = net.rx_bytes("b")
+            rx = net.rx_bytes("a") + net.rx_bytes("b")     # both ways over the veth pair
         else:
             env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
             cmds = [launch] if mode == "single" else [launch + shard2,
@@ -197,12 +228,12 @@ def main() -> int:
     ap.add_argument("--time-scale", type=float, default=20.0)
     ap.add_argument("--modes", default="single,two,netns")
     ap.add_argument("--data-planes", default="per_link,batched")
-    ap.add_argument("--measure", nargs=3, type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--measure", nargs=4, type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
     os.environ["ROS_DOMAIN_ID"] = session_domain_id()
     if args.measure:
-        wall, warm, n = args.measure
-        print(json.dumps(measure(wall, warm, int(n))), flush=True)
+        wall, warm, n, links = args.measure
+        print(json.dumps(measure(wall, warm, int(n), int(links))), flush=True)
         return 0
     print(f"shards: 100-satellite Walker 53 deg 100/10/1 at 550 km, 50 stations (5000 "
           f"links), count mode, a test per link per 10 sim s, ephemeris at "
@@ -221,7 +252,7 @@ def main() -> int:
             rtf = min(shards.values()) if shards else float("nan")
             clock = r["clock"] if r["clock"] is not None else float("nan")
             per = ", ".join(f"{k} {v:.1f}x" for k, v in sorted(shards.items()))
-            net = (f"; host B's veth received {r['rx_bytes'] / 1e6:.0f} MB"
+            net = (f"; the veth pair carried {r['rx_bytes'] / 1e6:.0f} MB"
                    if r["rx_bytes"] else "")
             print(f"  {mode:7s} {plane:8s} real-time factor {rtf:5.1f}x (slowest bell_test; "
                   f"{per}); ephemeris clock {clock:.1f}x; first windows at every bell_test "

@@ -543,3 +543,24 @@ def test_batched_windows_equal_window_by_window(settings, monkeypatch):
     monkeypatch.setattr(click_draws, "math", types.SimpleNamespace(
         sqrt=lambda x: -x / 6.0, log1p=math.log1p, isfinite=math.isfinite))
     check(1e7, 1e-9)
+
+
+def test_bell_tests_stacked_give_each_test_bit_for_bit():
+    """bell_test of tables stacked on a first axis (bell_test's batched data plane tests a
+    LinkCountsBatch's tests at once) and test_at give exactly each test alone."""
+    import dataclasses
+
+    from bellshadow_ros.core.physics.bell import Settings, bell_test, test_at
+    rng = np.random.default_rng(11)
+    for settings in (Settings(), Settings(angles_a_deg=(0.0, 45.0, 22.5),
+                                          angles_b_deg=(-22.5, 22.5, 22.5),
+                                          key_a=(2,), key_b=(2,))):
+        na, nb = len(settings.angles_a_deg), len(settings.angles_b_deg)
+        means = rng.choice([0.0, 0.3, 4.0, 60.0], size=(40, 1, 1, 1, 1, 1))
+        tables = rng.poisson(np.broadcast_to(means, (40, 30, na, nb, 2, 2)))
+        stacked = bell_test(tables, settings, 1.0, 1e-3)
+        for i in range(len(tables)):
+            one, got = bell_test(tables[i], settings, 1.0, 1e-3), test_at(stacked, i)
+            for f in dataclasses.fields(one):
+                np.testing.assert_array_equal(getattr(got, f.name), getattr(one, f.name),
+                                              err_msg=f"{f.name} of test {i}")

@@ -31,7 +31,9 @@ Publishes
   stations/<id>/bell                 bellshadow_msgs/BellTest, every test of the station's
                                       links (whatever satellite), each naming its link
   bell_tests                         bellshadow_msgs/BellTestArray, every link's latest, once a
-                                      wall second
+                                      wall second (batched: of the links tested within the last
+                                      RECENT_PERIODS test periods of sim time, not of every
+                                      link ever tested: 100 000 links' tests a second)
   /diagnostics                        once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
@@ -61,7 +63,7 @@ from bellshadow_msgs.msg import (
 from ..core.graph.assembly import LinkTestAssembly
 from ..core.graph.inputs import future_problem
 from ..core.graph.plan import MODE_COUNT
-from ..core.physics.bell import bell_test
+from ..core.physics.bell import bell_test, test_at
 from ..core.physics.scenarios import BATCHED
 from . import common
 from .common.convert import time_msg, time_ns
@@ -93,6 +95,9 @@ TESTS_ACK_S = 4.0
 #: ephemerides: either may be first).
 UNPLANNED_HOLD_S = 10.0
 UNPLANNED_MAX_WINDOWS = 100_000
+#: Batched: /bell_tests holds the latest test of the links tested within this many test
+#: periods (sim time) of the newest test (the links in sight), not of every link ever tested.
+RECENT_PERIODS = 2
 
 
 class BellTestNode(Node):
@@ -121,9 +126,13 @@ class BellTestNode(Node):
                                               common.DIAGNOSTICS)
         self.batched = cfg["link_emulator"]["data_plane"] == BATCHED
         self.max_batch_windows = cfg["link_emulator"]["max_windows_per_tick"]
+        period_s = max(cfg["link_emulator"]["test_period_s"],
+                       self.n_runs * self.schedule.t_acq_s)
+        self.recent_ns = int(RECENT_PERIODS * period_s * 1e9)
         self.unplanned = {}          # link id -> [(wall s, CoincidenceCountsBatch)] (batched)
         self.unplanned_windows = 0   # the windows held there
         self.tests_made = None       # batched: the tests of the LinkCountsBatch being taken
+        self.tests_due = None        # batched: (link id, runs, settings) to test at once
         self.planner = PlanFollower(self, cfg, self.stats, self._add_link, self._drop_link)
         if self.batched:
             topic = common.topic_batches("counts", cfg["shard"])
@@ -152,7 +161,7 @@ class BellTestNode(Node):
                     BellTest, common.topic_station_bell(sid), common.VERDICTS), set())
             self.station_pubs[sid][1].add(lid)
         if spec.mode == MODE_COUNT and self.batched:
-            self.tests_made = []
+            self.tests_made, self.tests_due = [], []
             for _, sub in self.unplanned.pop(lid, []):
                 self.unplanned_windows -= len(sub.window_index)
                 self._take_batch(lid, sub)      # its windows that came before its plan
@@ -216,7 +225,7 @@ class BellTestNode(Node):
         """A LinkCountsBatch (batched): each link's batch taken as on its counts_batch (held
         while its link is not planned here); its tests go out as one BellTestArray."""
         self.tallies.received(topic, sum(len(b.window_index) for b in m.batches))
-        self.tests_made = []
+        self.tests_made, self.tests_due = [], []
         now = time.monotonic()
         for sub in m.batches:
             spec = self.planner.plan.get(sub.link_id, (None,))[0]
@@ -248,6 +257,20 @@ class BellTestNode(Node):
                                         f"here after {UNPLANNED_HOLD_S:g} s")
 
     def _flush_tests(self) -> None:
+        """The tests due of the batch taken, computed together per settings (one bell_test
+        call of stacked tables, the same results as one by one), then sent as one array."""
+        due, self.tests_due = self.tests_due or [], None
+        groups = {}
+        for i, (_, runs, settings) in enumerate(due):
+            groups.setdefault((settings, len(runs)), []).append(i)
+        results = [None] * len(due)
+        for idx in groups.values():
+            tables = np.stack([np.stack([t for _, t in due[i][1]]) for i in idx])
+            res = bell_test(tables, due[idx[0]][2], self.n_sigma, self.schedule.t_acq_s)
+            for j, i in enumerate(idx):
+                results[i] = test_at(res, j)
+        for (lid, runs, _), res in zip(due, results):
+            self._send_test(lid, runs, res)
         if self.tests_made:
             msg = BellTestArray(tests=self.tests_made)
             msg.header.stamp = self.tests_made[-1].header.stamp
@@ -323,8 +346,14 @@ class BellTestNode(Node):
             self._publish_test(lid, added.ready, settings)
 
     def _publish_test(self, lid, runs, settings):
+        if self.tests_due is not None and lid not in self.bell_pubs:
+            self.tests_due.append((lid, runs, settings))     # tested with the batch's others
+            return
         tables = np.stack([t for _, t in runs])
-        res = bell_test(tables, settings, self.n_sigma, self.schedule.t_acq_s)
+        self._send_test(lid, runs, bell_test(tables, settings, self.n_sigma,
+                                             self.schedule.t_acq_s))
+
+    def _send_test(self, lid, runs, res):
         first, last = runs[0][0], runs[-1][0]
         msg = bell_msg(lid, last.scenario, last.source, res, first, last,
                        self.links[lid].windows_lost, self.schedule.t_acq_s)
@@ -361,6 +390,12 @@ class BellTestNode(Node):
 
     @shutdown_safe
     def _publish_array(self):
+        if self.batched and self.latest:     # the links tested lately, not every one ever
+            newest = max(time_ns(t.header.stamp) for t in self.latest.values())
+            old = [lid for lid, t in self.latest.items()
+                   if newest - time_ns(t.header.stamp) > self.recent_ns]
+            for lid in old:
+                del self.latest[lid]
         tests = list(self.latest.values())
         if not tests:
             return

@@ -2,9 +2,9 @@
 
 On sim time (use_sim_time; /clock from ephemeris). Window k of the schedule
 (:class:`core.graph.schedule.WindowSchedule`) is emulated once sim time has passed its end and a
-geometry sample at or after its start has arrived; its link state is interpolated between the two
-geometry samples around its start, and its generator is derived from (seed, link id, k), so every
-window is reproducible by the library alone.
+geometry sample at or after its start has arrived; its link state is interpolated between the
+two samples around its start, its generator derived from (seed, link id, k): every window is
+reproducible by the library alone.
 
 Subscribes
   links/geometry              bellshadow_msgs/LinkGeometryArray (shard k/N of N > 1:
@@ -25,9 +25,8 @@ Publishes
                                clicks the emulator draws for that end and the graph does not
                                use (a stand-in telescope, examples/ground_station_client.py)
   link_emulator/windows_published  bellshadow_msgs/WindowTally, transient local: the windows
-                               published per window topic so far, once a wall second and,
-                               final, at the stop (held until its readers have it, at most
-                               TALLY_ACK_S), which logs "published N windows on M topics"
+                               published per window topic so far, once a wall second and, final,
+                               at the stop (held for its readers, at most TALLY_ACK_S)
   /diagnostics                 diagnostic_msgs/DiagnosticArray, once a wall second
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
@@ -49,6 +48,7 @@ from bellshadow_msgs.msg import GroundStationArray, LinkGeometryArray, WindowTal
 
 from ..core.config import ConfigError
 from ..core.config.crossref import waiting_stations
+from ..core.graph.count_plane import BracketRows
 from ..core.graph.emulation import (
     READER_WAIT_S,
     ClickBatches,
@@ -95,8 +95,7 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
-TALLY_ACK_S = 8.0    # and then for the readers of the final tally (a loaded reader acks late;
-                     # the launcher's stop gives the emulator EMULATOR_FINISH_S for both)
+TALLY_ACK_S = 8.0    # then for the final tally's (both within the launcher's EMULATOR_FINISH_S)
 #: The geometry a window uses, checked finite: LinkSample's numbers.
 SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
                                                 "light_time_s", "eta_total")]
@@ -155,6 +154,7 @@ class LinkEmulatorNode(Node):
                                if le["data_plane"] == BATCHED else None)
         self._counts_out = CountsOut(self.phys.coincidence_window_s, self.schedule,
                                      self.ledger, self._send, self.stats, self.counts_batches)
+        self.rows = BracketRows()       # the count single downlinks of a bracket, as rows
         self.last_k = None           # last window index processed
         self.visible_links = 0
         self._geometry_heard = time.monotonic()     # the last geometry (or the start), wall s
@@ -311,19 +311,21 @@ class LinkEmulatorNode(Node):
             self.last_k = chunk[-1]
 
     def _emulate(self, ks: list) -> None:
-        """Windows ``ks``, in order: click-mode links window by window (or in batches of
-        consecutive windows, all sent by the end of the call), the count-mode windows of each
-        link drawn together (count_windows) and then published in order."""
+        """Windows ``ks`` in order: count single downlinks as rows (core.graph.count_plane),
+        other count links per link (count_windows), click links window by window or batched."""
         counts = {}                     # link id -> ([window index], [WindowLink])
+        drawn = {}                      # id(CountRows) -> (rows, [k], [their RowWindows])
         for k in ks:
             t0 = self.schedule.start_ns(k)
             br, visible_ids = self.history.visible_links(t0, self.plan, self.planner.version)
             if br is None:              # before the first sample, or across a geometry gap
                 self.stats.add("windows_without_geometry")
                 continue
-            visible = 0
             bgs = None if self.sun is None else self.sun.at(t0, self.planner.stations)
-            for lid in visible_ids:
+            _, rest = self.rows.split(self.history, self.plan, visible_ids, br)
+            visible = self.rows.draw(drawn, self.seed, k, t0, br, self.planner.stations,
+                                     self.hw, self.phys, bgs)
+            for lid in rest:
                 spec, settings = self.plan[lid]
                 samples = self.history.link_samples(spec, t0)
                 wl = window_budget(spec, samples, self.planner.stations, self.hw,
@@ -343,6 +345,8 @@ class LinkEmulatorNode(Node):
             self.stats.add("link_windows_emulated", visible)
         for key, held in self.batches.drain():
             send_click_batch(self._send, self.stats, key, held)
+        for rows, kk, windows in drawn.values():     # the rows' windows, link by link
+            self._counts_out.add_rows(rows, kk, windows)
         for lid, (kk, wls) in counts.items():
             spec, settings = self.plan[lid]
             self._counts_out.add(spec, settings, zip(

@@ -2,9 +2,9 @@
 
 Subscribes
   constellation/ephemeris   bellshadow_msgs/Ephemeris
-  links/geometry            bellshadow_msgs/LinkGeometryArray
+  links/geometry            bellshadow_msgs/LinkGeometryArray (raw, read by common.geometry_cdr)
   ground_stations           bellshadow_msgs/GroundStationArray (transient local)
-  bell_tests                bellshadow_msgs/BellTestArray
+  bell_tests                bellshadow_msgs/BellTestArray (batched: to the bag only)
   links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
   shadows/<scenario>        bellshadow_msgs/BellShadow, for each of config shadow.scenarios
   batches/bell              bellshadow_msgs/BellTestArray (link_emulator.data_plane batched:
@@ -28,10 +28,9 @@ windows and final tallies.
 Publishes
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
 
-Where the recording goes (``recorder.mode``): spawn | connect |
-serve (gRPC + web viewer on 127.0.0.1) | save (.rrd) | auto (spawn with a display, else save +
-serve). The .rrd is flushed and finalised when the node stops (SIGINT). Everything that is drawn
-lives in :mod:`bellshadow_ros.viz`; this node only turns messages into arrays.
+Where the recording goes (``recorder.mode``): spawn | connect | serve (gRPC + web viewer on
+127.0.0.1) | save (.rrd) | auto (spawn with a display, else save + serve); the .rrd is finalised
+at the stop (SIGINT). What is drawn lives in :mod:`bellshadow_ros.viz`.
 
 Names are relative to the node's namespace (``bellshadow launch --namespace``).
 Parameters: every key of the recorder and shadow sections, read-only.
@@ -63,10 +62,8 @@ from bellshadow_msgs.msg import (
 from ..core.config import ConfigError, check_recording
 from ..core.earth.stations import station_from_dict
 from ..core.earth.time import utc_to_unix_ns
-from ..core.graph.plan import MODE_COUNT
 from ..core.graph.recording import (
     BAG_CLOSE_S,
-    BAG_SUBSCRIBE_S,
     PlanFollower,
     RecorderStats,
     bag_stop_line,
@@ -81,13 +78,13 @@ from ..viz.blueprint import default_blueprint
 from ..viz.camera import look_at_deg
 from ..viz.sinks import open_sinks
 from . import common
-from .common.bag_nodes import PER_LINK_TYPES, BagNodes
+from .common.bag_nodes import BagNodes
 from .common.convert import stations_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
+from .common.geometry_cdr import GeometryDecoder
+from .common.link_topics import LinkTopics
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
-
-MAX_LINK_TOPICS = 20000   # per-link topics recorded at most (2 per count-mode link)
 
 
 def _offered(qos):
@@ -98,7 +95,7 @@ def _offered(qos):
                    keep_all=qos.history == HistoryPolicy.KEEP_ALL, depth=qos.depth)
 
 
-class RerunRecorderNode(Node):
+class RerunRecorderNode(LinkTopics, Node):
 
     def __init__(self):
         super().__init__("rerun_recorder")
@@ -115,7 +112,8 @@ class RerunRecorderNode(Node):
         except OSError as e:
             raise ConfigError(f"{cfg['_path']}: {e}") from None
         self.scene = SceneRecorder(self.sinks.rec, track_s=rc["track_s"],
-                                   track_step_s=rc["track_step_s"])
+                                   track_step_s=rc["track_step_s"],
+                                   max_plotted_links=rc["max_plotted_links"])
         self.scene.start(look_at if look_at[0] is not None else None)
         self.summary = RunSummary()        # written next to the recording when the node ends
         self.stats = RecorderStats()       # messages, errors, lags, busy fraction
@@ -141,18 +139,22 @@ class RerunRecorderNode(Node):
         self._plan_stations = dict(self._configured)
         self._tally_topics = collections.deque()     # topics a tally named, from its thread
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
+        self.geometry = GeometryDecoder()      # raw: 100 000 links a message, read by numpy
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
-                        self._on_links)
+                        self._on_links, raw=True)
         self._subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED,
                         self._on_stations, stream=False)
-        self._subscribe(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE,
-                        self._on_bell_tests)
+        self.batched = cfg["link_emulator"]["data_plane"] == BATCHED
+        if self.batched:    # every test comes on batches/bell: /bell_tests to the bag only
+            self._record(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE)
+        else:
+            self._subscribe(BellTestArray, common.TOPIC_BELL_TESTS, common.RELIABLE,
+                            self._on_bell_tests)
         self.scenarios = list(cfg["shadow"]["scenarios"])
         for scenario in self.scenarios:
             self._subscribe(BellShadow, common.topic_shadow(scenario), common.RELIABLE,
                             self._on_shadow)
         # the batched data plane: every shard's count windows (the bag's) and tests
-        self.batched = cfg["link_emulator"]["data_plane"] == BATCHED
         for shard in (cfg["shard"].siblings() if self.batched else ()):
             self._subscribe(BellTestArray, common.topic_batches("bell", shard), common.VERDICTS,
                             self._on_bell_tests)
@@ -192,21 +194,24 @@ class RerunRecorderNode(Node):
             server_memory_limit=rc["server_memory_limit"], optimize=rc["optimize_rrd"])
 
     # ------------------------------------------------------------------ wiring
-    def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True) -> None:
-        """``stream``: a timed data stream (its lag behind /clock is measured), not state."""
+    def _subscribe(self, msg_type, topic, qos, handler, stream: bool = True,
+                   raw: bool = False) -> None:
+        """``stream``: a timed data stream (its lag behind /clock is measured), not state;
+        ``raw``: ``handler`` takes the message's bytes and returns its stamp, ns."""
         def callback(msg, topic=topic, handler=handler):
             t0 = time.perf_counter()
             try:
-                handler(msg)
+                ns = handler(msg)
                 # How far behind /clock the message's data was when handed to Rerun, sim s.
-                now_ns, ns = self.get_clock().now().nanoseconds, time_ns(msg.header.stamp)
+                now_ns, ns = (self.get_clock().now().nanoseconds,
+                              ns if raw else time_ns(msg.header.stamp))
                 self.stats.handled(time.perf_counter() - t0, (now_ns - ns) / 1e9
                                    if stream and now_ns and ns else None, topic)
             except Exception as e:  # a bad message is reported, never stops the recording
                 self.stats.error(f"{topic}: {type(e).__name__}: {e}")
                 self.get_logger().error(f"could not record a message: {self.stats.last_error}")
         self._record(msg_type, topic, qos, summarise=self._summaries.get(msg_type))
-        self.create_subscription(msg_type, topic, callback, qos)
+        self.create_subscription(msg_type, topic, callback, qos, raw=raw)
 
     def _record(self, msg_type, topic, qos, offered=None, summarise=None) -> None:
         """With a bag: a raw subscription of ``topic`` on the bag's node (read with ``qos``;
@@ -217,43 +222,6 @@ class RerunRecorderNode(Node):
         if self.bag is not None:
             self.bag_nodes.record(msg_type, self.resolve_topic_name(topic), qos,
                                   _offered(offered or qos), summarise)
-
-    def _on_tally(self, msg: WindowTally) -> None:
-        """An emulator's window tally (the tallies' thread): kept by the bag; a window topic
-        it names that the recorder lacks is subscribed to (by the scan's timer)."""
-        try:
-            self.bag.tally(msg.node, msg.started_unix_ns, msg.final, list(msg.topics),
-                           list(msg.windows_published))
-        except ValueError as e:
-            self.stats.error(f"{common.TOPIC_WINDOW_TALLY}: {e}")
-            return
-        ns = self.get_namespace()
-        self._tally_topics.extend(t for t in msg.topics if t not in self._link_topics
-                                  and common.per_link_kind(t, ns) not in (None, "bell"))
-
-    def _scan_link_topics(self) -> None:
-        while self._tally_topics:
-            name = self._tally_topics.popleft()
-            if name not in self._link_topics:
-                self._pending_topics.setdefault(name, common.per_link_kind(
-                    name, self.get_namespace()))
-        for name, types in self.get_topic_names_and_types():
-            if name in self._link_topics:
-                continue
-            kind = common.per_link_kind(name, self.get_namespace())
-            if kind is None or PER_LINK_TYPES[kind][1] not in types:
-                continue
-            if kind != "bell" and self.bag is None:
-                continue
-            self._pending_topics.setdefault(name, kind)
-        self._subscribe_pending()
-
-    def _link_topic(self, name: str, kind: str) -> None:
-        self._link_topics.add(name)
-        if kind == "bell":     # bell_test's history: the tests before the topic was found too
-            self._subscribe(BellTest, name, common.VERDICTS, self._on_bell_test)
-        else:
-            self._record(PER_LINK_TYPES[kind][0], name, common.STREAM)
 
     def _seen(self, stamp) -> int:
         """Note a message's sim time (the newest one seen)."""
@@ -270,49 +238,16 @@ class RerunRecorderNode(Node):
             np.array([s.latitude_deg for s in sats], float),
             np.array([s.longitude_deg for s in sats], float))
 
-    def _on_links(self, msg: LinkGeometryArray) -> None:
-        links = msg.links
+    def _on_links(self, data: bytes) -> int:
+        cols = self.geometry.decode(data)    # ValueError: counted and logged by _subscribe
         if self.bag is not None:
-            self._record_links([link.link_id for link in links])
-        self.scene.links(self._seen(msg.header.stamp), [link.link_id for link in links],
-                         [link.end_a for link in links], [link.end_b for link in links],
-                         [bool(link.visible) for link in links])
-
-    def _record_links(self, link_ids) -> None:
-        """With a bag: plan the links as the emulators do (core.graph.plan, from the
-        satellites the geometry names and the stations) and subscribe to each one's test and
-        the window topics its mode uses, so that the bag has their windows and tests from the
-        first (the topic scan and the emulators' tallies find the others)."""
-        specs, error = self.plan.update(link_ids, self._plan_stations.values())
-        if error:
-            self.stats.last_error = error
-        if specs is not None:
-            le = self.cfg["link_emulator"]
-            ns = self.get_namespace()
-            # the window topics first (the bag's), then the tests (Rerun's and the bag's)
-            # (batched: a count link's windows and tests are on the shards' batch topics)
-            specs = [s for s in specs if not (self.batched and s.mode == MODE_COUNT)]
-            rels = [rel for spec in specs for rel in common.window_topics(
-                spec.mode, spec.link_id, le["click_batch_windows"] > 1)]
-            rels += [common.topic_bell(spec.link_id) for spec in specs]
-            for rel in rels:
-                if len(self._link_topics) + len(self._pending_topics) >= MAX_LINK_TOPICS:
-                    break
-                name = self.resolve_topic_name(rel)
-                if name not in self._link_topics:
-                    self._pending_topics.setdefault(name, common.per_link_kind(name, ns))
-        self._subscribe_pending()
-
-    def _subscribe_pending(self) -> None:
-        """Subscribe to the per-link topics waiting for it, for at most BAG_SUBSCRIBE_S wall
-        seconds a call (a geometry of thousands of links would hold this thread, and a stop,
-        for many seconds; the scan timer goes on with the rest)."""
-        until = time.monotonic() + BAG_SUBSCRIBE_S
-        while self._pending_topics and time.monotonic() < until:
-            name, kind = next(iter(self._pending_topics.items()))
-            del self._pending_topics[name]
-            if name not in self._link_topics:
-                self._link_topic(name, kind)
+            self._record_links(cols.link_ids)
+        seen = np.flatnonzero(cols.visible).tolist()     # the links drawn
+        self.newest_ns = max(self.newest_ns, cols.stamp_ns)
+        self.scene.links(cols.stamp_ns, [cols.link_ids[i] for i in seen],
+                         [cols.end_a[i] for i in seen], [cols.end_b[i] for i in seen],
+                         [True] * len(seen))
+        return cols.stamp_ns
 
     def _on_stations(self, msg: GroundStationArray) -> None:
         st = msg.stations

@@ -26,8 +26,9 @@ class SceneRecorder:
     """
 
     def __init__(self, rec: rr.RecordingStream, track_s: float = 5700.0,
-                 track_step_s: float = 30.0):
+                 track_step_s: float = 30.0, max_plotted_links: int | None = None):
         self.rec = rec
+        self.max_plotted_links = max_plotted_links   # None: every link's tests are plotted
         self.track_ns = int(track_s * 1e9)
         self.track_step_ns = max(1, int(track_step_s * 1e9))
         self._tracks: dict[str, collections.deque] = {}
@@ -40,6 +41,7 @@ class SceneRecorder:
         self._reference_ns = None  # sim time of the last reference-line points
         self._tests_seen: dict[str, collections.OrderedDict] = {}
         self._styled: set[str] = set()
+        self._left_out: set[str] = set()     # links with tests beyond max_plotted_links
         self._last_stations = None
         self.counts = collections.Counter()
 
@@ -176,6 +178,10 @@ class SceneRecorder:
             self._last_test_ns[link_id] = ns
             self._verdicts[link_id] = bool(passed)
         if link_id not in self._styled:
+            if self.max_plotted_links is not None and \
+                    len(self._styled) >= self.max_plotted_links:
+                self._not_plotted(link_id)
+                return False
             plots.log_plot_styles(self.rec, link_id, n_sigma)
             self._styled.add(link_id)
         self.set_time(unix_ns)
@@ -188,6 +194,21 @@ class SceneRecorder:
             self._reference_ns = ns
         self.counts["bell_tests"] += 1
         return True
+
+    def _not_plotted(self, link_id: str) -> None:
+        """A test of a link beyond ``max_plotted_links``: counted, its verdict kept, and the
+        viewer told (once per tenfold more links) how many links are not plotted."""
+        self.counts["bell_tests_not_plotted"] += 1
+        left = self._left_out
+        if link_id in left:
+            return
+        left.add(link_id)
+        if len(left) in (1, 10, 100, 1000, 10000, 100000):
+            self.rec.log("/plots/thinned", rr.TextDocument(
+                f"S, QBER and rate are plotted for the first {self.max_plotted_links} links "
+                f"with tests (recorder.max_plotted_links); at least {len(left)} more links' "
+                "tests are not plotted: they are in the run summary and in the bag, and "
+                "their verdicts colour the links."), static=True)
 
     def verdict(self, link_id: str) -> bool | None:
         return self._verdicts.get(link_id)

@@ -25,22 +25,9 @@ from ..earth.orbits import ID_PREFIX_PATTERN, OrbitError, check_id_prefix
 from ..earth.stations import STATION_REQUIRED, Station
 from ..earth.time import TimeError, check_ros_time, utc_to_unix_ns
 from ..fields import Choice, Flag, Key, NodeName, Number, PathText, Section, Text, Whole, echo
+from ..physics import scenarios as sc
 from ..physics.channel import HardwareKeys
 from ..physics.rates import ACCIDENTAL_MODELS
-from ..physics.scenarios import (
-    BACKGROUND_MODELS,
-    CONSTANT_BACKGROUND,
-    CONSTELLATION_READINGS,
-    DATA_PLANES,
-    ENGINES,
-    LINK_SCENARIOS,
-    MONTE_CARLO,
-    PER_LINK,
-    SHADOW_SCENARIOS,
-    SINGLE_DOWNLINK,
-    SUBSATELLITE,
-    SWAP_TEST,
-)
 from ..shard import Shard
 
 #: The graph's nodes, by name (``bellshadow_ros.launcher.NODES``: module ``<name>_node``).
@@ -241,11 +228,12 @@ class Background(Section):
     §3.2): with model sun, each station's (and the shadow grid's) background_rate_hz is its
     night rate."""
 
-    model: Choice(BACKGROUND_MODELS) = Key(
-        CONSTANT_BACKGROUND, "constant: every ground end's background_rate_hz at all times; sun: "
-                             "that rate with the Sun below -18 deg, day_rate_hz with it above "
-                             "the horizon, log-linear in between (Skyfield's Sun at each station "
-                             "and grid cell, at each instant)")
+    model: Choice(sc.BACKGROUND_MODELS) = Key(
+        sc.CONSTANT_BACKGROUND,
+        "constant: every ground end's background_rate_hz at all times; sun: "
+        "that rate with the Sun below -18 deg, day_rate_hz with it above "
+        "the horizon, log-linear in between (Skyfield's Sun at each station "
+        "and grid cell, at each instant)")
     day_rate_hz: Number(0.0, 1e9) = Key(1e5, "background by day, with model sun [Hz]")
 
 
@@ -329,8 +317,8 @@ class LinkEmulator(Section):
 
     satellite_ids: list[Text] = Key([], "this emulator's share; empty: all")
     click_links: list[Text] = Key([], "link ids simulated at click level")
-    scenario: Choice(LINK_SCENARIOS) = Key(SINGLE_DOWNLINK, "scenario of the satellite-station "
-                                                            "links")
+    scenario: Choice(sc.LINK_SCENARIOS) = Key(sc.SINGLE_DOWNLINK,
+                                              "scenario of the satellite-station links")
     double_downlink_pairs: list[Text] = Key([], "station pairs 'a:b' for double downlinks")
     swap_probability: Number(0.0, 1.0) = Key(0.9, "p_sw: success probability of one "
                                                   "entanglement swap")
@@ -345,7 +333,7 @@ class LinkEmulator(Section):
                                                     "tables in one DetectorClicksBatch / "
                                                     "CoincidenceCountsBatch; 1: one message a "
                                                     "window")
-    data_plane: Choice(DATA_PLANES) = Key(PER_LINK, "count-mode windows and tests: per_link "
+    data_plane: Choice(sc.DATA_PLANES) = Key(sc.PER_LINK, "count-mode windows and tests: per_link "
                                                     "(links/<id>/counts, .../bell) or batched "
                                                     "(one topic per shard: batches/counts, "
                                                     "batches/bell, many links a message)")
@@ -357,9 +345,9 @@ class Shadow(Section):
     grid_step_deg: Number(0.05, 10.0) = Key(1.0, "grid cell size [deg]")
     grid_kind: Choice(GRID_KINDS) = Key("latlon", "whole-Earth grid")
     period_s: Number(0.01, 1e6) = Key(10.0, "sim seconds between shadows [s]")
-    scenarios: list[Choice(SHADOW_SCENARIOS)] = Key([SINGLE_DOWNLINK], "shadows computed")
-    reference_station: Text = Key(SUBSATELLITE, "double downlink / swap reference: a station "
-                                                f"id or {SUBSATELLITE}")
+    scenarios: list[Choice(sc.SHADOW_SCENARIOS)] = Key([sc.SINGLE_DOWNLINK], "shadows computed")
+    reference_station: Text = Key(sc.SUBSATELLITE, "double downlink / swap reference: a station "
+                                                f"id or {sc.SUBSATELLITE}")
     swap_probability: Number(0.0, 1.0) = Key(0.9, "p_sw: success probability of one "
                                                   "entanglement swap")
     qber_max: Number(0.0, 0.5) = Key(0.11, "QBER shadow: QBER below this")
@@ -374,13 +362,14 @@ class Shadow(Section):
                                                  "its own generator")
     workers: Whole(1, 256) = Key(1, "processes a snapshot's tasks run in (same shadows for any "
                                     "number)")
-    engine: Choice(ENGINES) = Key(MONTE_CARLO, "monte_carlo: draw and test every cell's tables; "
-                                  "tabulated: draw each cell's verdict from its exact pass "
-                                  "probability (same law, no S per cell, expected shadow area); "
-                                  "asymptotic: the verdict of the expected counts (quick scans, "
-                                  "no finite-statistics law)")
-    constellation_reading: Choice(CONSTELLATION_READINGS) = Key(
-        SWAP_TEST, "constellation shadow: connectivity: a cell passes when it and the "
+    engine: Choice(sc.ENGINES) = Key(sc.MONTE_CARLO,
+                                     "monte_carlo: draw and test every cell's tables; "
+                                     "tabulated: draw each cell's verdict from its exact pass "
+                                     "probability (same law, no S per cell, expected shadow "
+                                     "area); asymptotic: the verdict of the expected counts "
+                                     "(quick scans, no finite-statistics law)")
+    constellation_reading: Choice(sc.CONSTELLATION_READINGS) = Key(
+        sc.SWAP_TEST, "constellation shadow: connectivity: a cell passes when it and the "
                    "reference each pass a single-downlink test with satellites joined by "
                    "space links (the paper's figure); swap_test: a connected cell must also "
                    "pass the end-to-end swap test with p_sw^(hops + 1)")
@@ -400,6 +389,9 @@ class Recorder(Section):
                                          "directory that must not exist: MCAP storage and "
                                          "metadata.yaml, sim time as log time); a restarted "
                                          "recorder writes <bag_path>.1, .2, ...")
+    max_plotted_links: Whole(0, 10**6) = Key(64, "links whose S, QBER and rate are plotted "
+                                                 "(the first with tests); the others' tests "
+                                                 "are counted, summarised and bagged")
     track_s: Number(0.0, 1e6) = Key(5700.0, "sim seconds of past orbit track [s]")
     track_step_s: Number(0.1, 1e5) = Key(30.0, "sim seconds between kept orbit-track points [s]")
     server_memory_limit: MemorySize = Key(

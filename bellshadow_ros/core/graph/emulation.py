@@ -75,6 +75,12 @@ class WindowLedger:
         self.seq[(link_id, end)] = s + 1
         return s
 
+    def next_seqs(self, link_id: str, end: str, n: int) -> int:
+        """The first of the next ``n`` sequence numbers of ``(link_id, end)`` (all spent)."""
+        s = self.seq.get((link_id, end), 0)
+        self.seq[(link_id, end)] = s + int(n)
+        return s
+
     def published(self, topic: str, windows: int) -> None:
         """``windows`` windows published on ``topic``."""
         self.tally[topic] = self.tally.get(topic, 0) + windows

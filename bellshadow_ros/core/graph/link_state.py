@@ -135,15 +135,16 @@ class SunBackgrounds:
 
 
 @functools.lru_cache(maxsize=65536)
-def _noise_hz(background_rate_hz: float, dark_count_rate_hz: float, receives: bool) -> float:
+def noise_hz(background_rate_hz: float, dark_count_rate_hz: float, receives: bool) -> float:
     """:func:`..physics.noise.noise_rate_hz` of scalars, Hz: a window of thousands of links
     asks for the same few stations' rates."""
     return float(noise.noise_rate_hz(background_rate_hz, dark_count_rate_hz, receives))
 
 
-def _station_noise(st, receives=True, backgrounds=None):
+def station_noise_hz(st, receives=True, backgrounds=None) -> float:
+    """A station's noise rate, Hz: its background (or ``backgrounds[st.id]``) and dark counts."""
     bg = st.background_rate_hz if backgrounds is None else backgrounds[st.id]
-    return _noise_hz(float(bg), float(st.dark_count_rate_hz), bool(receives))
+    return noise_hz(float(bg), float(st.dark_count_rate_hz), bool(receives))
 
 
 def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Hardware,
@@ -161,11 +162,11 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
         return None
     bgs = backgrounds
     c = SPEED_OF_LIGHT_M_S
-    sat_dark = _noise_hz(0.0, float(hw.sat_dark_count_rate_hz), False)
+    sat_dark = noise_hz(0.0, float(hw.sat_dark_count_rate_hz), False)
     if spec.scenario == SINGLE_DOWNLINK:
         st, s = stations[spec.stations[0]], ss[0]
         budget = LinkBudget(hw.sat_detector_efficiency, s.eta_total, sat_dark,
-                            _station_noise(st, True, bgs))
+                            station_noise_hz(st, True, bgs))
         return WindowLink(budget, 0.0, s.light_time_s, 0.0, s.range_rate_mps / c)
     if spec.scenario == SINGLE_UPLINK:
         st, s = stations[spec.stations[0]], ss[0]
@@ -173,21 +174,21 @@ def window_budget(spec: LinkSpec, samples: dict, stations: dict, hw: channel.Har
                         detector_efficiency=st.detector_efficiency)
         zenith = max(0.0, 0.5 * math.pi - s.elevation_rad)
         eta_up = float(channel.uplink_transmittance(s.range_m, zenith, hw_st))
-        noise_sat = _noise_hz(float(sat_background_rate_hz), float(hw.sat_dark_count_rate_hz),
+        noise_sat = noise_hz(float(sat_background_rate_hz), float(hw.sat_dark_count_rate_hz),
                               True)
         budget = LinkBudget(eta_up, st.detector_efficiency, noise_sat,
-                            _station_noise(st, False, bgs))
+                            station_noise_hz(st, False, bgs))
         return WindowLink(budget, s.light_time_s, 0.0, s.range_rate_mps / c, 0.0)
     sta, stb = stations[spec.stations[0]], stations[spec.stations[1]]
     if spec.scenario == DOUBLE_DOWNLINK:
-        budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, _station_noise(sta, True, bgs),
-                            _station_noise(stb, True, bgs))
+        budget = LinkBudget(ss[0].eta_total, ss[1].eta_total, station_noise_hz(sta, True, bgs),
+                            station_noise_hz(stb, True, bgs))
         return WindowLink(budget, ss[0].light_time_s, ss[1].light_time_s,
                           ss[0].range_rate_mps / c, ss[1].range_rate_mps / c)
     if spec.scenario == SWAP:
         eff = hw.sat_detector_efficiency
-        a = LinkBudget(eff, ss[0].eta_total, sat_dark, _station_noise(sta, True, bgs))
-        b = LinkBudget(eff, ss[1].eta_total, sat_dark, _station_noise(stb, True, bgs))
+        a = LinkBudget(eff, ss[0].eta_total, sat_dark, station_noise_hz(sta, True, bgs))
+        b = LinkBudget(eff, ss[1].eta_total, sat_dark, station_noise_hz(stb, True, bgs))
         return WindowLink(SwapBudget(a, b, swap_probability), ss[0].light_time_s,
                           ss[1].light_time_s, 0.0, 0.0)
     raise ValueError(f"unknown scenario {spec.scenario!r}")
@@ -209,6 +210,7 @@ class GeometryHistory:
         self.max_span_ns = max_span_ns
         self.samples = []
         self._stamp_list = []        # the samples' stamps, for bisection
+        self.visible_key = None      # (stamps of the bracket, plan version) of visible_links
 
     def add(self, stamp_ns: int, samples: dict) -> bool:
         """Append a sample; False (and nothing stored) unless it is newer than the last one."""
@@ -244,16 +246,17 @@ class GeometryHistory:
         """``(bracket, [link ids of plan visible at both samples])`` for a window at ``t_ns``.
 
         ``plan`` maps link id -> (LinkSpec, ...); cached per bracket and ``plan_version`` (bump
-        it when the plan changes), so a window costs only its visible links."""
+        it when the plan changes; :attr:`visible_key` names the one cached), so a window
+        costs only its visible links."""
         ij = self._stamps(t_ns)
         if ij is None:
             return None, []
         s0, s1 = self.samples[ij[0]][1], self.samples[ij[1]][1]
         key = (self.samples[ij[0]][0], self.samples[ij[1]][0], plan_version)
-        if getattr(self, "_vis_key", None) != key:
+        if self.visible_key != key:
             ok = lambda g: g in s0 and g in s1 and _visible(s0, g) and _visible(s1, g)
             self._vis = [lid for lid, v in plan.items() if all(ok(g) for g in v[0].ground_links)]
-            self._vis_key = key
+            self.visible_key = key
         return (s0, s1), self._vis
 
     def link_samples(self, spec: LinkSpec, t_ns: int):

@@ -405,6 +405,12 @@ def verdict(s_mean, s_sigma, n_undefined, n_sigma=1.0):
     return ok & np.isfinite(s_mean) & np.isfinite(s_sigma) & (np.asarray(n_undefined) == 0)
 
 
+def test_at(result: BellTest, i: int) -> BellTest:
+    """Test ``i`` of the tests of ``bell_test`` of tables ``(n_tests, n_runs, ...)``."""
+    return BellTest(**{f: (v[i] if isinstance(v, np.ndarray) and v.ndim else v)
+                       for f, v in vars(result).items()})
+
+
 def bell_test(tables, settings, n_sigma=1.0, t_acq_s=None, pairs=False):
     """Bell test over the runs axis of ``tables`` (..., n_runs, nA, nB, 2, 2).
 

@@ -6,6 +6,7 @@ re-used, or one LinkCountsBatch of every link's).
 
 from __future__ import annotations
 
+import numpy as np
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
@@ -18,6 +19,7 @@ from bellshadow_msgs.msg import (
 )
 
 from ...core.graph.plan import MODE_COUNT
+from ...core.graph.window import CountWindow
 from .convert import time_msg
 from .diagnostics import LogLimiter
 from .names import (
@@ -86,32 +88,57 @@ class CountsOut:
 
     def add(self, spec, settings, windows) -> None:
         """The count windows ``windows`` ((k, CountWindow) in order) of link ``spec``."""
-        lid = spec.link_id
-        for k, cw in windows:
-            seq = self.ledger.next_seq(lid, "counts")
-            t0, t1 = self.schedule.start_ns(k), self.schedule.end_ns(k)
-            if self.batches_topic:
-                self._rows.setdefault(lid, (spec, settings, []))[2].append(
-                    (t0, t1, k, seq, cw.table, cw.singles_a, cw.singles_b,
-                     cw.accidentals_expected))
-            elif self.send(topic_counts(lid), self.message(spec, settings, t0, t1, k, seq, cw)):
+        windows = list(windows)
+        if windows:
+            ks, cws = zip(*windows)
+            self.add_columns(spec, settings, ks, np.stack([cw.table for cw in cws]),
+                             [cw.singles_a for cw in cws], [cw.singles_b for cw in cws],
+                             [cw.accidentals_expected for cw in cws])
+
+    def add_columns(self, spec, settings, ks, tables, singles_a, singles_b, accidentals) -> None:
+        """Count windows ``ks`` (in order) of link ``spec`` as columns: their tables stacked,
+        singles and accidentals expected (:class:`~...core.graph.count_plane.RowWindows`)."""
+        lid, n = spec.link_id, len(ks)
+        ks = np.asarray(ks, dtype=np.int64)
+        seqs = self.ledger.next_seqs(lid, "counts", n) + np.arange(n, dtype=np.int64)
+        t0 = self.schedule.epoch_ns + ks * self.schedule.t_acq_ns
+        cols = (t0, t0 + self.schedule.t_acq_ns, ks, seqs, tables, singles_a, singles_b,
+                accidentals)
+        if self.batches_topic:
+            self._rows.setdefault(lid, (spec, settings, []))[2].append(cols)
+            return
+        for i in range(n):
+            cw = CountWindow(tables[i], int(singles_a[i]), int(singles_b[i]),
+                             float(accidentals[i]))
+            if self.send(topic_counts(lid), self.message(spec, settings, int(t0[i]),
+                                                         int(cols[1][i]), int(ks[i]),
+                                                         int(seqs[i]), cw)):
                 self.stats.add("counts_published")
+
+    def add_rows(self, rows, ks, windows) -> None:
+        """Windows ``ks`` of the links of ``rows`` (a CountRows), ``windows`` their
+        RowWindows (core.graph.count_plane): each link's windows added as columns."""
+        tables, sa, sb, acc = (np.stack(c, axis=1) for c in zip(*windows))
+        for j, spec in enumerate(rows.specs):
+            self.add_columns(spec, rows.settings[j], ks, tables[j], sa[j], sb[j], acc[j])
 
     def flush(self) -> None:
         """Publish the step's LinkCountsBatch (batched; nothing when no window was added)."""
         if not self._rows:
             return
-        m, n, end_ns = LinkCountsBatch(), 0, 0
-        for lid, (spec, settings, rows) in self._rows.items():
-            start = 0
-            for i in range(1, len(rows) + 1):
-                if i == len(rows) or rows[i][2] != rows[i - 1][2] + 1:
-                    m.batches.append(counts_batch_msg(lid, spec.scenario, "count", settings,
-                                                      rows[start:i], self.coincidence_window_s))
-                    start = i
-            n += len(rows)
-            end_ns = max(end_ns, rows[-1][1])
-        first_k = min(rows[0][2] for _, _, rows in self._rows.values())
+        m, n, end_ns, first_k = LinkCountsBatch(), 0, 0, None
+        for lid, (spec, settings, parts) in self._rows.items():
+            cols = parts[0] if len(parts) == 1 else tuple(
+                np.concatenate([np.asarray(p[i]) for p in parts]) for i in range(8))
+            ks = cols[2]
+            cuts = [0, *(np.flatnonzero(np.diff(ks) != 1) + 1).tolist(), len(ks)]
+            for a, b in zip(cuts[:-1], cuts[1:]):    # each run of consecutive windows
+                m.batches.append(counts_batch_msg(lid, spec.scenario, "count", settings,
+                                                  tuple(c[a:b] for c in cols),
+                                                  self.coincidence_window_s))
+            n += len(ks)
+            end_ns = max(end_ns, int(cols[1][-1]))
+            first_k = int(ks[0]) if first_k is None else min(first_k, int(ks[0]))
         self._rows = {}
         m.header.stamp = time_msg(end_ns)
         if self.send(self.batches_topic, m, first_k=first_k, windows=n):

@@ -15,6 +15,9 @@ from .names import TOPIC_EPHEMERIS, TOPIC_GROUND_STATIONS
 from .qos import LATCHED, RELIABLE
 from .sources import Sources
 
+#: Link ids a plan change names in its log line (the rest are counted).
+LOGGED_LINKS = 20
+
 
 class PlanFollower:
     """Follows the ephemerides and /ground_stations and keeps a :class:`LinkPlanner` of every
@@ -79,13 +82,25 @@ class PlanFollower:
         _, refused = self.planner.update()
         for lid, why in refused:
             self.stats.refuse("link", f"{lid}: {why}")
-        for lid in sorted(self._seen - set(self.planner.plan)):
+        gone = sorted(self._seen - set(self.planner.plan))
+        for lid in gone:
             self._seen.discard(lid)
             if self.on_gone is not None:
                 self.on_gone(lid)
-            self.logger.info(f"link {lid} gone: its state is released")
+        if gone:
+            self.logger.info(f"{len(gone)} link(s) gone, their state released: "
+                             f"{_some(gone)}")
+        new = {}
         for lid, (spec, settings) in self.planner.plan.items():
             if lid not in self._seen:
                 self._seen.add(lid)
                 self.on_link(spec, settings)
-                self.logger.info(f"link {lid} ({spec.scenario}, {spec.mode} mode)")
+                new.setdefault(f"{spec.scenario}, {spec.mode} mode", []).append(lid)
+        for kind, lids in new.items():      # a line per kind, not per link (100 000 links)
+            self.logger.info(f"{len(lids)} new link(s) ({kind}): {_some(lids)}")
+
+
+def _some(ids: list, n: int = LOGGED_LINKS) -> str:
+    """The first ``n`` of ``ids``, and how many more."""
+    more = f" and {len(ids) - n} more" if len(ids) > n else ""
+    return ", ".join(ids[:n]) + more

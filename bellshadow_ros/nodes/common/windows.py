@@ -385,20 +385,22 @@ def clicks_batch_windows(m: DetectorClicksBatch) -> list:
 def counts_batch_msg(link_id, scenario, source, settings, rows,
                      coincidence_window_s) -> CoincidenceCountsBatch:
     """CoincidenceCountsBatch of consecutive windows; ``rows``: per window ``(start_ns, end_ns,
-    window_index, sequence, table, singles_a, singles_b, accidentals_expected)``."""
+    window_index, sequence, table, singles_a, singles_b, accidentals_expected)``, or those
+    eight as columns (arrays of the windows, the tables stacked)."""
     m = CoincidenceCountsBatch()
-    cols = list(zip(*rows))
-    m.header.stamp = time_msg(cols[1][-1])
+    cols = list(zip(*rows)) if isinstance(rows, list) else rows
+    m.header.stamp = time_msg(int(cols[1][-1]))
     m.link_id, m.scenario, m.source = link_id, scenario, source
-    m.window_start_ns = _arr("q", np.asarray(cols[0], dtype=np.int64))
-    m.window_end_ns = _arr("q", np.asarray(cols[1], dtype=np.int64))
-    m.window_index = _arr("Q", np.asarray(cols[2], dtype=np.uint64))
-    m.sequence = _arr("Q", np.asarray(cols[3], dtype=np.uint64))
+    for name, code, dtype, col in (("window_start_ns", "q", np.int64, 0),
+                                   ("window_end_ns", "q", np.int64, 1),
+                                   ("window_index", "Q", np.uint64, 2),
+                                   ("sequence", "Q", np.uint64, 3),
+                                   ("singles_a", "Q", np.uint64, 5),
+                                   ("singles_b", "Q", np.uint64, 6),
+                                   ("accidentals_expected", "d", np.float64, 7)):
+        setattr(m, name, _arr(code, np.asarray(cols[col], dtype=dtype)))
     _set_settings(m, settings)
-    m.counts = _arr("I", np.stack([np.asarray(t, dtype=np.uint32) for t in cols[4]]).ravel())
-    m.singles_a = _arr("Q", np.asarray(cols[5], dtype=np.uint64))
-    m.singles_b = _arr("Q", np.asarray(cols[6], dtype=np.uint64))
-    m.accidentals_expected = _arr("d", np.asarray(cols[7], dtype=np.float64))
+    m.counts = _arr("I", np.asarray(cols[4], dtype=np.uint32).ravel())
     m.coincidence_window_s = float(coincidence_window_s)
     return m
 
