@@ -29,7 +29,7 @@ MEASURED_S = {
     "test_click_batches": 39, "test_markers": 36, "test_shadow_node": 31,
     "test_rerun_recorder": 27, "test_config_refusals": 25, "test_ephemeris_node": 15,
     "test_hostile_inputs": 15, "test_hostile_batches": 15, "test_tabulated_engine": 30,
-    "test_tabulated": 20,
+    "test_tabulated": 20, "test_constellation_bag": 70, "test_constellation_shards": 35,
 }
 
 _NAMESPACES_KEY = "bellshadow_worker_namespaces"
