@@ -77,7 +77,8 @@ def log_links(rec: rr.RecordingStream, link_ids, end_a_ecef_m, end_b_ecef_m, ver
     """
     a = np.asarray(end_a_ecef_m, float).reshape(-1, 3) * style.SCENE_PER_M
     b = np.asarray(end_b_ecef_m, float).reshape(-1, 3) * style.SCENE_PER_M
-    strips = [np.stack([p, q]) for p, q in zip(a, b)]
+    # one (n, 2, 3) array, not n strips: Rerun converts it at once (thousands of links)
+    colors = np.array([style.verdict_color(v) for v in verdicts], np.uint8).reshape(len(a), 4)
     rec.log("/world/links", rr.LineStrips3D(
-        strips, colors=[style.verdict_color(v) for v in verdicts], labels=list(link_ids),
+        np.stack([a, b], axis=1), colors=colors, labels=list(link_ids),
         radii=rr.Radius.ui_points(2.0), show_labels=False))
