@@ -43,6 +43,7 @@ from .client import (
     topic_emulated_clicks,
     topic_station_bell,
     topic_station_clicks,
+    topic_station_passes,
     utc_to_unix_ns,
 )
 
@@ -50,4 +51,5 @@ __all__ = ["LATCHED", "RELIABLE", "SERVICE_REGISTER", "SIM_TIME", "STREAM", "TOP
            "TOPIC_EPHEMERIS", "TOPIC_LINK_GEOMETRY", "VERDICTS", "Station", "StationInfo",
            "WindowSchedule",
            "link_id", "namespace_args", "topic_bell", "topic_clicks", "topic_emulated_clicks",
-           "topic_station_bell", "topic_station_clicks", "utc_to_unix_ns"]
+           "topic_station_bell", "topic_station_clicks", "topic_station_passes",
+           "utc_to_unix_ns"]

@@ -27,6 +27,7 @@ from bellshadow_msgs.msg import (
     Ephemeris,
     GroundStation,
     LinkGeometryArray,
+    StationPasses,
 )
 from bellshadow_msgs.srv import RegisterGroundStation
 
@@ -83,6 +84,12 @@ def topic_station_clicks(station: str) -> str:
     """DetectorClicks a hardware station publishes for all its links, one per window, each
     naming its link and end."""
     return f"stations/{station}/clicks"
+
+
+def topic_station_passes(station: str) -> str:
+    """StationPasses of a station: the satellites passing over it (transient local), at the
+    first sample and at every rise and set."""
+    return f"stations/{station}/passes"
 
 
 def topic_emulated_clicks(link: str, end: str = "b") -> str:
@@ -323,6 +330,15 @@ class Station:
         before the call included; ``m.link_id`` names the link)."""
         sub = self.node.create_subscription(BellTest, topic_station_bell(self.info.id),
                                             callback, VERDICTS)
+        self._subs.append(sub)
+        return sub
+
+    def watch_passes(self, callback):
+        """Call ``callback(StationPasses)`` with this station's passes (``stations/<id>/passes``):
+        the satellites above its mask (rise sim time, elevation) and those that set, at every
+        rise and set, the latest one first (transient local)."""
+        sub = self.node.create_subscription(StationPasses, topic_station_passes(self.info.id),
+                                            callback, LATCHED)
         self._subs.append(sub)
         return sub
 

@@ -22,6 +22,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/BellTestArray.msg"
   "msg/BellShadow.msg"
   "msg/WindowTally.msg"
+  "msg/StationPasses.msg"
   "srv/RegisterGroundStation.srv"
   "srv/ComputeShadow.srv"
   DEPENDENCIES std_msgs builtin_interfaces

@@ -7,6 +7,9 @@ Publishes
   links/geometry/shard<k>of<N>  the same, only the links shard k/N owns, for each such topic
                             that has readers (a link emulator shard's; core/shard.py)
   ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
+  stations/<id>/passes      bellshadow_msgs/StationPasses, transient local: each station's
+                            passes under way and ended, at the first sample and at every rise
+                            or set (core/graph/passes.py)
   run_end                   rosgraph_msgs/Clock, transient local: the sim time the run ended at
                             (time.duration_s reached), once, just before this node exits
   /diagnostics               diagnostic_msgs/DiagnosticArray, once a wall second
@@ -31,19 +34,21 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
+from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray, StationPasses
 from bellshadow_msgs.srv import RegisterGroundStation
 
 from ..core.earth.stations import StationError
 from ..core.graph.clock import CLOCK_STARTED_MARK, Publications, SimClock, StartGate
 from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import MAX_STATIONS
+from ..core.graph.passes import PassTracker
 from ..core.graph.plan import owned_satellites
 from ..core.shard import WHOLE
 from . import common
 from .common.convert import (
     EARTH_FRAME,
     ephemeris_msg,
+    passes_msg,
     station_from_msg,
     stations_msg,
     time_msg,
@@ -92,6 +97,7 @@ class EphemerisNode(Node):
                        "registrations_refused": 0, "skipped_publications": 0}
         self.last_refusal = ""
         self.not_propagated = []        # satellite ids SGP4 failed for at the last state
+        self.passes, self.passes_pubs = PassTracker(), {}   # station id -> its publisher
         self._next_progress_s = 0.0
 
         self.clock_pub = self.create_publisher(Clock, common.TOPIC_CLOCK, common.CLOCK)
@@ -259,6 +265,11 @@ class EphemerisNode(Node):
                 end_a = np.array(links.end_a, dtype=object)
             pub.publish(encoder.encode(links.subset(np.isin(end_a, owned)), unix_ns,
                                        EARTH_FRAME))
+        for sid, p in self.passes.update(unix_ns, links).items():
+            if sid not in self.passes_pubs:
+                self.passes_pubs[sid] = self.create_publisher(
+                    StationPasses, common.topic_station_passes(sid), common.LATCHED)
+            self.passes_pubs[sid].publish(passes_msg(p, EARTH_FRAME))
         self.counts["ephemerides"] += 1
 
     # ------------------------------------------------------------------ stations

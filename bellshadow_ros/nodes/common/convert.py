@@ -12,6 +12,7 @@ from bellshadow_msgs.msg import (
     LinkGeometry,
     LinkGeometryArray,
     SatelliteState,
+    StationPasses,
 )
 from bellshadow_msgs.msg import GroundStation as GroundStationMsg
 
@@ -188,3 +189,18 @@ def samples_from_msg(msg, refuse=None, satellites=None) -> tuple[int, dict]:
     if bad:
         refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
     return stamp, out
+
+
+def passes_msg(p, frame_id: str) -> StationPasses:
+    """StationPasses of a :class:`~...core.graph.passes.StationPasses`."""
+    m = StationPasses(station_id=p.station_id, satellite_ids=list(p.satellite_ids),
+                      rise_ns=[int(x) for x in p.rise_ns],
+                      elevation_rad=[float(x) for x in p.elevation_rad],
+                      max_elevation_rad=[float(x) for x in p.max_elevation_rad],
+                      ended_satellite_ids=[e[0] for e in p.ended],
+                      ended_rise_ns=[int(e[1]) for e in p.ended],
+                      ended_set_ns=[int(e[2]) for e in p.ended],
+                      ended_max_elevation_rad=[float(e[3]) for e in p.ended])
+    m.header.stamp = time_msg(p.stamp_ns)
+    m.header.frame_id = frame_id
+    return m

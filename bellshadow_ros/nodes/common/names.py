@@ -19,7 +19,7 @@ __all__ = ["batch_kind", "SERVICE_COMPUTE", "SERVICE_REGISTER", "TOPIC_BELL_TEST
            "per_link_kind", "topic_bell", "topic_clicks", "topic_clicks_batch", "topic_counts",
            "topic_counts_batch", "topic_emulated_clicks", "topic_link_geometry",
            "topic_batches", "topic_shadow", "topic_station_bell", "topic_station_clicks",
-           "window_topics"]
+           "topic_station_passes", "window_topics"]
 
 TOPIC_CLOCK = "/clock"
 TOPIC_DIAGNOSTICS = "/diagnostics"
@@ -141,6 +141,11 @@ def topic_station_clicks(station_id: str) -> str:
     """DetectorClicks a hardware-in-the-loop station publishes for all of its links, one per
     window, each naming its link and end (``link_id``, ``end``)."""
     return f"stations/{station_id}/clicks"
+
+
+def topic_station_passes(station_id: str) -> str:
+    """StationPasses of a ground station: the satellites passing over it (transient local)."""
+    return f"stations/{station_id}/passes"
 
 
 def topic_shadow(scenario: str) -> str:
