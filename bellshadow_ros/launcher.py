@@ -112,7 +112,8 @@ def node_command(name: str, config_path: str, extra_params: dict | None = None,
     ros_name = name
     if name in SHARDED_NODES and not shard.whole:
         ros_name = shard_node_name(name, shard)
-        extra_params = dict(extra_params or {}, shard=str(shard))
+    if (name in SHARDED_NODES or name == CLOCK_OWNER) and not shard.whole:
+        extra_params = dict(extra_params or {}, shard=str(shard))   # the clock owner: N
     cmd = [sys.executable, "-m", f"bellshadow_ros.nodes.{NODES[name]}", "--ros-args",
            "-r", f"__node:={ros_name}", *namespace_args(namespace),
            "-p", f"config_file:={os.path.abspath(config_path)}"]

@@ -248,6 +248,28 @@ def test_the_start_gate_waits_for_the_nodes_and_matched_readers_then_its_limit()
     assert shadow_only.ready({"/shadow"}, 0, 0)[0]
 
 
+def test_the_start_gate_of_a_sharded_graph_waits_for_every_shard():
+    """--shard k/N: a sharded kind counts as present whole or as all N of its shards, not as
+    its first shard alone (whose windows would start while the others' first are lost)."""
+    from bellshadow_ros.core.graph.clock import StartGate
+    t = [0.0]
+    gate = StartGate({"/ns/link_emulator", "/ns/bell_test", "/ns/rerun_recorder"}, 60.0,
+                     wall=lambda: t[0], shards=2)
+    one = {"/ns/link_emulator_shard1of2", "/ns/bell_test_shard1of2", "/ns/rerun_recorder"}
+    assert gate.missing(one) == ["/ns/bell_test", "/ns/link_emulator"]
+    both = one | {"/ns/link_emulator_shard2of2", "/ns/bell_test_shard2of2"}
+    assert gate.missing(both) == []
+    # a whole node of a sharded kind (bell_test on one host for all shards) is present too
+    assert gate.missing(one | {"/ns/link_emulator_shard2of2", "/ns/bell_test"}) == []
+    assert not gate.ready(one, 1, 1)[0]
+    t[0] = 1.0
+    assert not gate.ready(both, 2, 2)[0]          # every shard there: stable for 0.5 s then
+    t[0] = 1.6
+    assert gate.ready(both, 2, 2)[0]
+    # whole (N = 1): any shard name of a kind counts, as before
+    assert StartGate({"/link_emulator"}, 60.0).missing({"/link_emulator_shard1of2"}) == []
+
+
 @pytest.mark.parametrize("model", ["physical", "paper"])
 def test_count_windows_draws_exactly_what_count_window_draws(model):
     from bellshadow_ros.core.graph.link_state import WindowLink

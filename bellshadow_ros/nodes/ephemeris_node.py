@@ -87,7 +87,8 @@ class EphemerisNode(Node):
         self.clock = None            # SimClock once the start gate opens
         ns = self.get_namespace().rstrip("/")
         expected = {f"{ns}/{n}" for n in cfg["launch"]["nodes"] if n != "ephemeris"}
-        self.gate = StartGate(expected, cfg["time"]["start_wait_s"])
+        # with shards (--shard k/N), every shard of a sharded node kind (or the whole node)
+        self.gate = StartGate(expected, cfg["time"]["start_wait_s"], shards=cfg["shard"].count)
         if cfg["time"]["start_wait_s"] <= 0:
             self.clock = SimClock(self.model.start_unix_ns, cfg["time"]["time_scale"])
         self.publications = Publications(self.model.start_unix_ns,

@@ -40,7 +40,7 @@ NODE_SECTIONS = {
     "markers": ("sources",),
 }
 #: Top-level keys a node declares too.
-NODE_TOP_KEYS = {"ephemeris": (), "link_emulator": ("seed", "shard"),
+NODE_TOP_KEYS = {"ephemeris": ("shard",), "link_emulator": ("seed", "shard"),
                  "coincidence": ("seed", "shard"), "bell_test": ("shard",),
                  "shadow": ("seed", "shard"), "rerun_recorder": (),
                  "markers": ()}

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from ..shard import base_node_name
+from ..shard import SHARDED_NODES, base_node_name
 from ..units import NS_PER_S
 
 #: How the clock owner's start line gives :attr:`SimClock.started_unix_s` (read by the launcher).
@@ -87,8 +87,9 @@ class StartGate:
     :meth:`ready` is asked with what the graph shows now."""
 
     def __init__(self, expected, limit_s: float, short_limit_s: float = 2.0,
-                 stable_s: float = 0.5, wall=time.monotonic):
+                 stable_s: float = 0.5, wall=time.monotonic, shards: int = 1):
         self.expected = set(expected)
+        self.shards = int(shards)
         self.limit_s = float(limit_s if self.expected else min(limit_s, short_limit_s))
         self.stable_s = float(stable_s)
         self._wall = wall
@@ -99,12 +100,29 @@ class StartGate:
     def waited_s(self) -> float:
         return self._wall() - self.t0
 
+    def missing(self, present) -> list:
+        """The expected nodes not ``present``, sorted. With ``shards`` N > 1 a sharded kind
+        (:data:`..shard.SHARDED_NODES`) is present whole or as all of its N shards
+        (``<kind>_shard<k>of<N>``: a shard that starts late would lose the first sim seconds
+        of its links); another node as itself or as any shard of it."""
+        exact = set(present)
+        kinds = exact | {base_node_name(n) for n in exact}
+        out = []
+        for name in self.expected:
+            if self.shards > 1 and name.rsplit("/", 1)[-1] in SHARDED_NODES:
+                ok = name in exact or all(f"{name}_shard{k}of{self.shards}" in exact
+                                          for k in range(1, self.shards + 1))
+            else:
+                ok = name in kinds
+            if not ok:
+                out.append(name)
+        return sorted(out)
+
     def ready(self, present, readers: int, matched: int) -> tuple[bool, str]:
         """``(ready, what it waited for)`` given the node names ``present`` in the graph and
         the geometry publisher's ``readers`` (as the graph shows them) and ``matched``."""
         now = self._wall()
-        present = set(present) | {base_node_name(n) for n in present}   # a shard is its kind
-        missing = sorted(self.expected - present)
+        missing = self.missing(present)
         state = (tuple(missing), readers, matched)
         if state != self._last:
             self._last, self._since = state, now

@@ -15,8 +15,10 @@ from .names import TOPIC_EPHEMERIS, TOPIC_GROUND_STATIONS
 from .qos import LATCHED, RELIABLE
 from .sources import Sources
 
-#: Link ids a plan change names in its log line (the rest are counted).
-LOGGED_LINKS = 20
+#: A plan change of at most this many links logs a line a link; a larger one a line for them
+#: all, naming the first SOME_LINKS (the rest counted).
+LOGGED_LINKS = 100
+SOME_LINKS = 20
 
 
 class PlanFollower:
@@ -87,20 +89,26 @@ class PlanFollower:
             self._seen.discard(lid)
             if self.on_gone is not None:
                 self.on_gone(lid)
-        if gone:
-            self.logger.info(f"{len(gone)} link(s) gone, their state released: "
-                             f"{_some(gone)}")
+        if len(gone) > LOGGED_LINKS:        # a line for them all, not one a link (100 000)
+            self.logger.info(f"{len(gone)} links gone, their state released: {_some(gone)}")
+        for lid in (gone if len(gone) <= LOGGED_LINKS else ()):
+            self.logger.info(f"link {lid} gone: its state is released")
         new = {}
         for lid, (spec, settings) in self.planner.plan.items():
             if lid not in self._seen:
                 self._seen.add(lid)
                 self.on_link(spec, settings)
                 new.setdefault(f"{spec.scenario}, {spec.mode} mode", []).append(lid)
-        for kind, lids in new.items():      # a line per kind, not per link (100 000 links)
-            self.logger.info(f"{len(lids)} new link(s) ({kind}): {_some(lids)}")
+        many = sum(len(lids) for lids in new.values()) > LOGGED_LINKS
+        for kind, lids in new.items():
+            if many:
+                self.logger.info(f"{len(lids)} new links ({kind}): {_some(lids)}")
+                continue
+            for lid in lids:
+                self.logger.info(f"link {lid} ({kind})")
 
 
-def _some(ids: list, n: int = LOGGED_LINKS) -> str:
+def _some(ids: list, n: int = SOME_LINKS) -> str:
     """The first ``n`` of ``ids``, and how many more."""
     more = f" and {len(ids) - n} more" if len(ids) > n else ""
     return ", ".join(ids[:n]) + more
