@@ -120,6 +120,18 @@ def run_side_by_side(cases: dict, timeout_s: float = 400.0) -> dict:
                                                f"{timeout_s:g} s")) for key in cases}
 
 
+def stop_group(proc, timeout_s: float = 30.0) -> None:
+    """SIGINT to the process group of ``proc`` (started with start_new_session), then, if it
+    has not ended within ``timeout_s``, SIGKILL."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
 def spin_until(node, predicate, timeout_s: float) -> bool:
     """Spin an rclpy node until ``predicate()`` is true or ``timeout_s`` has passed."""
     import rclpy

@@ -21,7 +21,7 @@ import sys
 import pytest
 import yaml
 from netns import NetnsError, TwoHosts
-from rosproc import LaunchRun, write_graph_config
+from rosproc import LaunchRun, stop_group, write_graph_config
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DURATION_S, TIME_SCALE = 150.0, 10.0
@@ -78,16 +78,6 @@ def _tests(path) -> dict:
     return out
 
 
-def _stop(proc, timeout_s=30) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-
-
 def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
     try:
         net = TwoHosts()
@@ -136,7 +126,7 @@ def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
             c.wait(timeout=30)
     finally:
         for p in procs:
-            _stop(p)
+            stop_group(p)
         for r in runs.values():
             if r.proc.poll() is None:
                 r.proc.send_signal(signal.SIGINT)

@@ -10,14 +10,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
-import subprocess
 import time
 
 import pytest
 from netns import NetnsError, TwoHosts
-from rosproc import Inbox, LaunchRun, spin_until, write_graph_config
+from rosproc import Inbox, LaunchRun, spin_until, stop_group, write_graph_config
 from test_shards import LINKS, config
 
 from bellshadow_msgs.msg import BellTest
@@ -58,16 +55,6 @@ def two_hosts():
         hosts.delete()
 
 
-def _stop(proc, timeout_s=30):
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-
-
 def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, probe, two_hosts):
     net = two_hosts
     nodes = ["ephemeris", "link_emulator", "bell_test", "rerun_recorder"]
@@ -100,7 +87,7 @@ def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, prob
         rx = net.rx_bytes("b")
     finally:
         for p in procs:
-            _stop(p)
+            stop_group(p)
         for log in logs:
             log.close()
         ref.finish()
