@@ -58,7 +58,7 @@ from .core.graph.supervision import (
     resume_config,
 )
 from .core.procs import die_with_parent, hold_stop_signals, stop_processes
-from .core.shard import SHARDED_NODES, WHOLE, Shard, shard_node_name
+from .core.shard import SHARDED_NODES, SPLIT_AWARE_NODES, WHOLE, Shard, shard_node_name
 from .nodes.common.names import RUN_END_MARK, namespace_args
 
 #: Nodes the launcher knows, by name (the config schema's NODE_NAMES): module under
@@ -106,14 +106,13 @@ def check_namespace(namespace: str) -> str:
 def node_command(name: str, config_path: str, extra_params: dict | None = None,
                  namespace: str = "/", shard: Shard = WHOLE) -> list[str]:
     """The command line that starts node ``name`` on ``config_path`` in ``namespace``; a node
-    of :data:`SHARDED_NODES` runs as ``shard`` of its kind (``<name>_shard<k>of<N>``)."""
+    of :data:`SHARDED_NODES` runs as ``shard`` of its kind (``<name>_shard<k>of<N>``), one of
+    :data:`SPLIT_AWARE_NODES` under its own name, both told ``shard``."""
     if name not in NODES:
         raise ValueError(f"unknown node {name!r} (known: {', '.join(NODES)})")
-    ros_name = name
-    if name in SHARDED_NODES and not shard.whole:
-        ros_name = shard_node_name(name, shard)
-    if (name in SHARDED_NODES or name == CLOCK_OWNER) and not shard.whole:
-        extra_params = dict(extra_params or {}, shard=str(shard))   # the clock owner: N
+    ros_name = shard_node_name(name, shard) if name in SHARDED_NODES else name
+    if (name in SHARDED_NODES or name in SPLIT_AWARE_NODES) and not shard.whole:
+        extra_params = dict(extra_params or {}, shard=str(shard))
     cmd = [sys.executable, "-m", f"bellshadow_ros.nodes.{NODES[name]}", "--ros-args",
            "-r", f"__node:={ros_name}", *namespace_args(namespace),
            "-p", f"config_file:={os.path.abspath(config_path)}"]

@@ -89,7 +89,8 @@ def line(size: str, layout: str, scale: float, r: dict) -> str:
         out += (f", recorder lag {rec['lag_max_s']:.1f} sim s at most, bag windows "
                 f"{rec['bag_windows_recorded']} recorded of {rec['bag_windows_published']} "
                 f"published, {rec['bag_windows_dropped']} dropped "
-                f"({rec['bag_dropped_messages']} messages)")
+                f"({rec['bag_dropped_messages']} messages), "
+                f"{rec.get('bag_windows_unheard', 0)} not heard yet")
     if layout == "netns" and clock == clock and clock > 0:
         out += (f", {r['net_bytes_per_wall_s'] / clock / 1e3:.0f} kB per sim s between "
                 f"the namespaces")

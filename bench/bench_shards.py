@@ -126,7 +126,8 @@ def measure(wall_s: float, max_warmup_s: float, n_shards: int, links: int = LINK
             out["recorder"] = {"lag_max_s": max(lags, default=float("nan")),
                                **{k: int(last.get(k, 0)) for k in (
                                    "bag_windows_published", "bag_windows_recorded",
-                                   "bag_windows_dropped", "bag_dropped_messages")}}
+                                   "bag_windows_dropped", "bag_windows_unheard",
+                                   "bag_dropped_messages")}}
         if base_node_name(who) == "link_emulator" and rows:   # the run's, so far
             out["not_emulated"] += int(rows[-1][1].get("windows_without_geometry", 0))
         rows = [r for r in rows if r[0] >= t0]

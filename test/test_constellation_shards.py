@@ -7,13 +7,16 @@ test by test: which windows form a test is the schedule's, and where a link is e
 tested changes nothing.
 
 Each run's tests are taken from its batches/.../bell topics by a collector process (on host B
-for the two hosts), written as JSON lines. The test machine runs as root; if the namespaces
+for the two hosts), written as JSON lines. The two shards' run is recorded too (shard 1's
+rerun_recorder, with a bag): the bag holds both shards' windows, every window published is
+recorded or counted as dropped. The test machine runs as root; if the namespaces
 cannot be made the test fails with the reason."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -55,7 +58,8 @@ out.close()
 """
 
 
-def walker_100(tmp_path) -> str:
+def walker_100(tmp_path, bag=None) -> str:
+    """The config; with ``bag``, its recorder records the graph there (a folder of its own)."""
     with open(os.path.join(REPO, "config", "walker_100.yaml"), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
     cfg["ground_stations_file"] = os.path.join(REPO, "config", cfg["ground_stations_file"])
@@ -65,6 +69,12 @@ def walker_100(tmp_path) -> str:
     cfg["launch"] = {"nodes": ["ephemeris", "link_emulator", "bell_test"]}
     for section in ("shadow", "recorder"):
         cfg.pop(section, None)
+    if bag is not None:
+        cfg["recorder"] = {"mode": "save", "rrd_path": str(tmp_path / "two.rrd"),
+                           "bag_path": str(bag)}
+        cfg["launch"]["nodes"].append("rerun_recorder")
+        (tmp_path / "with_bag").mkdir()
+        return write_graph_config(tmp_path / "with_bag", cfg)
     return write_graph_config(tmp_path, cfg)
 
 
@@ -84,6 +94,8 @@ def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
     except NetnsError as e:
         pytest.fail(f"cannot set up the test network: {e}")
     path = walker_100(tmp_path)
+    bag = tmp_path / "two_bag"      # the two shards' run is recorded by shard 1's recorder
+    with_bag = walker_100(tmp_path, bag)
     procs, logs, runs = [], [], {}
     out = {k: tmp_path / f"{k}.jsonl" for k in ("whole", "two", "hosts")}
 
@@ -104,7 +116,7 @@ def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
                       collect("hosts", [f"/{t}" for t in shards], host="b")]
         # the second shards first: their nodes wait for the clock that comes with shard 1's
         # ephemeris, which starts it once it has seen every node of the graph
-        runs["two_2"] = LaunchRun(path, "--namespace", "two", "--nodes",
+        runs["two_2"] = LaunchRun(with_bag, "--namespace", "two", "--nodes",
                                   "link_emulator,bell_test", "--shard", "2/2")
         py = ["-m", "bellshadow_ros.cli", "launch", path]
         b, log = net.popen("b", py + ["--nodes", "link_emulator,bell_test", "--shard", "2/2"],
@@ -113,7 +125,7 @@ def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
         procs += [b, a]
         logs += [log, log_a]
         runs["whole"] = LaunchRun(path, "--namespace", "whole")
-        runs["two_1"] = LaunchRun(path, "--namespace", "two", "--shard", "1/2")
+        runs["two_1"] = LaunchRun(with_bag, "--namespace", "two", "--shard", "1/2")
         # the clock owners end with their sim duration, the second shards with the run
         bound_s = 60.0 + 3 * DURATION_S / TIME_SCALE
         codes = {k: r.finish(timeout_s=bound_s) for k, r in runs.items() if k != "two_2"}
@@ -152,3 +164,21 @@ def test_whole_two_shards_and_two_hosts_give_the_same_tests(tmp_path):
                                         "only here:", sorted(set(got) - set(whole))[:5])
         for key, t in whole.items():
             assert got[key] == t, (name, key, t, got[key])
+    # the recorder of a sharded graph records every shard's windows: published = recorded +
+    # dropped, the bag's windows those of both shards' topics
+    from rosbags.rosbag2 import Reader
+
+    from bellshadow_ros.viz.bag import bag_typestore
+    store, per_topic = bag_typestore(), {}
+    with Reader(str(bag)) as reader:
+        for conn, _, raw in reader.messages():
+            if conn.topic.endswith("/counts") and "/batches/" in conn.topic:
+                m = store.deserialize_cdr(raw, conn.msgtype)
+                per_topic[conn.topic] = per_topic.get(conn.topic, 0) + sum(
+                    len(b.window_index) for b in m.batches)
+    assert set(per_topic) == {f"/two/batches/shard{k}of2/counts" for k in (1, 2)}, per_topic
+    stop = re.findall(r"of (\d+) windows published \(.*?\), (\d+) recorded, (\d+) dropped",
+                      text["two_1"])
+    published, recorded, dropped = (int(x) for x in stop[-1])
+    assert recorded == sum(per_topic.values()) and published == recorded + dropped, \
+        (stop[-1], per_topic)

@@ -20,6 +20,9 @@ _TEXT = re.compile(r"^\s*(\d{1,4})\s*/\s*(\d{1,4})\s*$")
 _SUFFIX = re.compile(r"_shard(\d{1,4})of(\d{1,4})$")
 #: The node kinds that run as shards (the rest are one per graph).
 SHARDED_NODES = ("link_emulator", "coincidence", "bell_test", "shadow")
+#: Nodes that run once for the whole graph but are told its split (``shard: k/N``): the clock
+#: owner waits for every shard, the recorder reads every shard's batch topics.
+SPLIT_AWARE_NODES = ("ephemeris", "rerun_recorder")
 
 
 def stable_hash(text: str) -> int:

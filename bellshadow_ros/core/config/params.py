@@ -42,7 +42,7 @@ NODE_SECTIONS = {
 #: Top-level keys a node declares too.
 NODE_TOP_KEYS = {"ephemeris": ("shard",), "link_emulator": ("seed", "shard"),
                  "coincidence": ("seed", "shard"), "bell_test": ("shard",),
-                 "shadow": ("seed", "shard"), "rerun_recorder": (),
+                 "shadow": ("seed", "shard"), "rerun_recorder": ("shard",),
                  "markers": ()}
 #: Parameters a node applies while it runs; every other one is read-only (set at start).
 #: ``ephemeris.rate_hz`` is not among them: the link nodes' window span follows it.
