@@ -5,7 +5,7 @@ periods: about 400 000 windows). Read back with `rosbags` (a reader this project
 write): every window the emulator published is in the bag, or counted as dropped by the
 recorder's stop line and summary (published = recorded + dropped, exactly), each link's
 windows consecutive from the first the bag heard, and every message logged at its header stamp
-(the sim time it carries)."""
+(the sim time it carries; one stamped 0, at the newest stamp before it)."""
 
 from __future__ import annotations
 
@@ -18,6 +18,8 @@ import sys
 
 import yaml
 from rosproc import LaunchRun, write_graph_config
+
+from bellshadow_ros.core.earth.time import utc_to_unix_ns
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DURATION_S = 21.0
@@ -43,13 +45,16 @@ def test_a_1000_satellite_bag_beside_a_hog_holds_every_window_or_counts_it(tmp_p
     summary_json = tmp_path / "summary.json"
     hog = subprocess.Popen([sys.executable, "-c", HOG])
     try:
-        run = LaunchRun(walker_1000(tmp_path), "--summary-json", str(summary_json))
+        path = walker_1000(tmp_path)
+        run = LaunchRun(path, "--summary-json", str(summary_json))
         code = run.finish(timeout_s=420)
     finally:
         hog.kill()
         hog.wait(timeout=10)
     assert code == 0, run.text()[-4000:]
     store = bag_typestore()
+    start_ns = utc_to_unix_ns(yaml.safe_load(open(path, encoding="utf-8"))["time"]["start_utc"])
+    end_ns = start_ns + int((DURATION_S + 5) * 1e9)
     seqs, stamps_off, topics = {}, [], set()
     with Reader(str(tmp_path / "bag")) as reader:
         for conn, log_ns, raw in reader.messages():
@@ -57,7 +62,10 @@ def test_a_1000_satellite_bag_beside_a_hog_holds_every_window_or_counts_it(tmp_p
             # every message of the graph starts with its stamp (a header's, or /clock's):
             # CDR encapsulation, then int32 sec and uint32 nanosec
             sec, nanosec = struct.unpack_from("<iI", raw, 4)
-            if log_ns != sec * 10**9 + nanosec:
+            stamp_ns = sec * 10**9 + nanosec
+            # stamped 0 (a node's diagnostics before sim time began): logged at the newest
+            # stamp before it (viz/bag.py), within the run
+            if (log_ns != stamp_ns if stamp_ns else not start_ns <= log_ns <= end_ns):
                 stamps_off.append((conn.topic, log_ns, sec, nanosec))
             if conn.topic == "/batches/counts":
                 for b in store.deserialize_cdr(raw, conn.msgtype).batches:
