@@ -16,7 +16,7 @@ from ..physics.rates import cell_means, coincidence_rates
 from ..physics.scenarios import SINGLE_DOWNLINK
 from .link_state import SampleColumns, noise_hz, station_noise_hz
 from .plan import MODE_COUNT
-from .schedule import STREAM_EMIT, stable_hash
+from .schedule import STREAM_EMIT, stable_hash, window_rng
 from .window import PhysicsParams
 
 #: The column of eta_total in SampleColumns' values.
@@ -96,7 +96,6 @@ def draw_rows(rows: CountRows, seed: int, k: int, t_ns: int, s0, s1, stations: d
     t_acq, tau = p.t_acq_s, p.coincidence_window_s
     n_rows = len(rows)
     tables, singles = None, np.empty((n_rows, 2), dtype=np.int64)
-    seed, k = int(seed), int(k)
     for js in rows.groups:
         n = len(js)
         r = coincidence_rates(np.full(n, hw.sat_detector_efficiency), eta[js],
@@ -113,7 +112,7 @@ def draw_rows(rows: CountRows, seed: int, k: int, t_ns: int, s0, s1, stations: d
                               (np.broadcast_to(r.singles_b_hz, n) * t_acq)[:, None]], axis=1)
         cells = lam.shape[1] - 2
         for m, j in enumerate(js.tolist()):
-            z = np.random.default_rng([seed, rows.hashes[j], k, STREAM_EMIT]).poisson(lam[m])
+            z = window_rng(seed, rows.link_ids[j], k, STREAM_EMIT, rows.hashes[j]).poisson(lam[m])
             tables[j] = z[:cells].reshape(means.shape[1:])
             singles[j] = z[cells:]
     sa, sb = singles[:, 0], singles[:, 1]

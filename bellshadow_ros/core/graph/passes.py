@@ -37,8 +37,7 @@ class PassTracker:
     (:meth:`update`)."""
 
     def __init__(self):
-        self.up = {}            # (station id, satellite id) -> [rise ns, elevation, largest]
-        self.stations = set()   # the stations of the last sample
+        self.up = {}            # station id -> {satellite id: [rise ns, elevation, largest]}
         self.started = False
 
     def update(self, stamp_ns: int, links) -> dict:
@@ -47,26 +46,33 @@ class PassTracker:
         ground = np.flatnonzero(np.asarray(links.kind) == KIND_SPACE_GROUND)
         rows = ground[np.asarray(links.visible, bool)[ground]].tolist()
         elevation = np.asarray(links.elevation_rad, float)
-        now = {(links.end_b[i], links.end_a[i]): float(elevation[i]) for i in rows}
-        stations = {links.end_b[i] for i in ground.tolist()}
-        changed = set() if self.started else stations | set(self.stations)
+        now = {}                                  # station id -> {satellite id: elevation}
+        for i in rows:
+            now.setdefault(links.end_b[i], {})[links.end_a[i]] = float(elevation[i])
+        # every station once, at the first sample (its list of every link: start-up work)
+        changed = set() if self.started else {links.end_b[i] for i in ground.tolist()}
         ended = {}
-        for key in [key for key in self.up if key not in now]:
-            rise, _, best = self.up.pop(key)
-            ended.setdefault(key[0], []).append((key[1], rise, int(stamp_ns), best))
-            changed.add(key[0])
-        for key, el in now.items():
-            held = self.up.get(key)
-            if held is None:
-                self.up[key] = [int(stamp_ns), el, el]
-                changed.add(key[0])
-            else:
-                held[1], held[2] = el, max(held[2], el)
-        self.started, self.stations = True, stations
+        for sid in list(self.up):
+            up, seen = self.up[sid], now.get(sid, {})
+            for sat in [sat for sat in up if sat not in seen]:
+                rise, _, best = up.pop(sat)
+                ended.setdefault(sid, []).append((sat, rise, int(stamp_ns), best))
+                changed.add(sid)
+            if not up:
+                del self.up[sid]
+        for sid, seen in now.items():
+            up = self.up.setdefault(sid, {})
+            for sat, el in seen.items():
+                held = up.get(sat)
+                if held is None:
+                    up[sat] = [int(stamp_ns), el, el]
+                    changed.add(sid)
+                else:
+                    held[1], held[2] = el, max(held[2], el)
+        self.started = True
         out = {}
         for sid in sorted(changed):
-            under = sorted((v[0], sat, v[1], v[2]) for (s, sat), v in self.up.items()
-                           if s == sid)
+            under = sorted((v[0], sat, v[1], v[2]) for sat, v in self.up.get(sid, {}).items())
             out[sid] = StationPasses(sid, int(stamp_ns), [u[1] for u in under],
                                      [u[0] for u in under], [u[2] for u in under],
                                      [u[3] for u in under], sorted(ended.get(sid, []),

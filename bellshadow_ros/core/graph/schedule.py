@@ -25,12 +25,15 @@ STREAM_EMIT = 0
 STREAM_COINCIDE = 1
 
 
-def window_rng(seed: int, link_id: str, window_index: int, stream: int = STREAM_EMIT):
+def window_rng(seed: int, link_id: str, window_index: int, stream: int = STREAM_EMIT,
+               link_hash: int | None = None):
     """The generator of one window of one link:
-    ``default_rng([seed, hash(link_id), k, stream])``."""
+    ``default_rng([seed, hash(link_id), k, stream])``; ``link_hash``: ``stable_hash(link_id)``
+    when the caller has it (many windows of one link)."""
     if window_index < 0:
         raise ValueError(f"window_index must be >= 0, got {window_index}")
-    return np.random.default_rng([int(seed), stable_hash(link_id), int(window_index), int(stream)])
+    h = stable_hash(link_id) if link_hash is None else int(link_hash)
+    return np.random.default_rng([int(seed), h, int(window_index), int(stream)])
 
 
 # ----------------------------------------------------------------------------- schedule
