@@ -39,6 +39,8 @@ TOPIC_EPHEMERIS = "constellation/ephemeris"
 TOPIC_LINK_GEOMETRY = "links/geometry"
 TOPIC_BELL_TESTS = "bell_tests"
 SERVICE_REGISTER = "ground_stations/register"
+#: Wall seconds before a question a service left unanswered is asked again (``Station._asked``).
+ASK_AGAIN_S = 5.0
 
 #: Ephemerides, geometry, test summaries: reliable, volatile.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
@@ -241,6 +243,21 @@ class Station:
             raise RuntimeError(f"{what}: no answer after {timeout_s:g} s")
         return future.result()
 
+    def _asked(self, ask, timeout_s: float, what: str):
+        """The answer to ``ask()`` (a call returning a future), asked again every
+        :data:`ASK_AGAIN_S` until ``timeout_s``: a service drops its answer when the caller's
+        reply reader is not matched yet (Fast DDS waits 100 ms for it), which a loaded machine
+        or a new node's discovery can exceed. Only for questions asked twice harmlessly."""
+        deadline = time.monotonic() + timeout_s
+        futures = []
+        while time.monotonic() < deadline:
+            futures.append(ask())
+            if self._spin_until(lambda: any(f.done() for f in futures),
+                                min(ASK_AGAIN_S, deadline - time.monotonic())):
+                return next(f for f in futures if f.done()).result()
+        raise RuntimeError(f"{what}: no answer after {timeout_s:g} s "
+                           f"(asked {len(futures)} times)")
+
     def wait_for_graph(self, timeout_s: float = 10.0) -> bool:
         """Wait until the graph's bell_test node is seen (its ``bell_tests`` topic): it has then
         had the time to discover this node's verdict readers. False after ``timeout_s``."""
@@ -260,7 +277,8 @@ class Station:
             if not self._spin_until(lambda: client.services_are_ready(), timeout_s):
                 raise RuntimeError(f"parameters of {name}: service not available after "
                                    f"{timeout_s:g} s")
-            got = self._result(client.get_parameters(keys), timeout_s, f"parameters of {name}")
+            got = self._asked(lambda: client.get_parameters(keys), timeout_s,
+                              f"parameters of {name}")
             for key, v in zip(keys, got.values):
                 values[key] = parameter_value_to_python(v)
         self.schedule = WindowSchedule.from_values(

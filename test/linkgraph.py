@@ -93,6 +93,7 @@ def run_pass(probe, path, nodes, end_s=470.0, during=None):
             warnings = [x for x in p.output().splitlines() if "WARN" in x or "ERROR" in x]
             print(f"--- {n}: {len(warnings)} warnings", *warnings[:10], sep="\n")
             out = p.output()
+            print(f"--- {n}: its last lines", *out.splitlines()[-12:], sep="\n")
             if "Error occurred" in out:
                 i = out.index("Error occurred")
                 print(out[max(0, i - 500): i + 2500])
