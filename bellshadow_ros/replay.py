@@ -257,6 +257,15 @@ def _consumer_reads(node, topic: str) -> bool:
     return any(i.node_name in ("bell_test", UNKNOWN) for i in infos)
 
 
+def _expects_reader(node, topic: str, started) -> bool:
+    """Whether a node of this replay (``started``) reads ``topic``: its first message then waits
+    for that reader; a topic none of them reads (links/geometry without the recorder) does not."""
+    if is_counts(topic):
+        return "bell_test" in started
+    rel = _relative(topic, node.get_namespace())
+    return rel not in STATE_READERS or bool(set(STATE_READERS[rel]) & set(started))
+
+
 def _qos_of(topic: str, common):
     if is_counts(topic):
         return common.STREAM
@@ -276,6 +285,8 @@ def _state_readers_ready(node, pubs, started) -> bool:
             continue
         rel = _relative(topic, ns)
         want = set(STATE_READERS.get(rel, ())) & set(started)
+        if not want:            # no node of this replay reads it (links/geometry: the recorder)
+            continue
         infos = node.get_subscriptions_info_by_topic(topic)
         names = {i.node_name for i in infos}
         if not infos or not want <= names or pub.get_subscription_count() < len(infos):
@@ -326,7 +337,8 @@ def _publish(node, reader, conns, scale, common, out, stopped, procs, started=()
         pub = pubs[conn.topic]
         if conn.topic not in waited:         # its first message: wait for its consumer
             waited.add(conn.topic)
-            until = time.monotonic() + READER_WAIT_S
+            until = time.monotonic() + (READER_WAIT_S if _expects_reader(
+                node, conn.topic, started) else 0.0)
             while time.monotonic() < until and not (
                     _consumer_reads(node, conn.topic) and pub.get_subscription_count()
                     >= len(node.get_subscriptions_info_by_topic(conn.topic))):

@@ -172,10 +172,12 @@ def built(clone):
               # the downstream package's executable, as `ros2 run station_demo describe`
               "install/station_demo/lib/station_demo/describe && "
               # a node from the install, as `ros2 run bellshadow_ros ephemeris` starts it
-              # (it ends by itself after 1 s of sim time; the timeout only bounds the wait)
+              # (it ends by itself after 1 s of sim time; the timeout only bounds the wait;
+              # alone, it starts the clock at once instead of waiting time.start_wait_s for
+              # the config's other nodes)
               "timeout -s INT 300 install/bellshadow_ros/lib/bellshadow_ros/ephemeris "
               "--ros-args -p config_file:=$PWD/src/bellshadow/config/link_graph.yaml "
-              "-p time.duration_s:=1.0; echo ephemeris exited $?")
+              "-p time.duration_s:=1.0 -p time.start_wait_s:=0.0; echo ephemeris exited $?")
     out = subprocess.run(["bash", "-c", script], env=UNDERLAY, capture_output=True, text=True,
                          timeout=1800)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-4000:]

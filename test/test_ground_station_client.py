@@ -234,8 +234,9 @@ def test_a_station_gets_every_satellites_verdicts_on_its_own_topics(tmp_path):
     satellites, and the graph's tables of those links are made of the station's clicks."""
     ring = {"kind": "polar_ring", "n_satellites": 12, "altitude_m": 500e3, "raan_deg": 197.0,
             "phase_deg": 12.2, "epoch_utc": "2026-06-21T00:00:00Z"}
-    end_s = 1500.0
-    path = write_config(tmp_path, time={"start_utc": "2026-06-21T00:01:00Z", "time_scale": 20.0},
+    # from 00:04 UTC: ring_00 is above 20 deg from 80 to 370 s, ring_11 from 550 to 840 s
+    end_s = 900.0
+    path = write_config(tmp_path, time={"start_utc": "2026-06-21T00:04:00Z", "time_scale": 20.0},
                         constellation={"synthetic": [ring]})
     sats = [f"ring_{i:02d}" for i in range(12)]
     links = [kit.link_id(s, STATION["id"]) for s in sats]

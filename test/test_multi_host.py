@@ -62,10 +62,12 @@ def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, prob
                  recorder={"mode": "save", "rrd_path": str(tmp_path / "b.rrd")})
     path = write_graph_config(tmp_path, cfg)
 
-    # the single-host run, on this host's loopback (the test session's domain)
+    # the single-host run, on this host's loopback (the test session's domain): its own
+    # launch.nodes, or its ephemeris would wait (time.start_wait_s) for a recorder never started
     single = {lid: Inbox(probe, BellTest, f"/single/{common.topic_bell(lid)}", common.STREAM)
               for lid in LINKS}
-    ref = LaunchRun(path, "--namespace", "single", "--nodes", "ephemeris,link_emulator,bell_test")
+    (tmp_path / "single").mkdir()
+    ref = LaunchRun(write_graph_config(tmp_path / "single", config()), "--namespace", "single")
 
     py = ["-m", "bellshadow_ros.cli", "launch", path]
     procs, logs = [], []
@@ -96,6 +98,7 @@ def test_two_hosts_over_a_veth_pair_give_the_single_host_verdicts(tmp_path, prob
     assert "sim start" in text["a"] and "[ephemeris]" in text["a"], text["a"][-3000:]
     # host A's ephemeris saw host B's nodes before it started the clock
     assert "bell_test" in text["a"] and "without them" not in text["a"], text["a"][-3000:]
+    assert "sim start" in ref.text() and "without them" not in ref.text(), ref.text()[-3000:]
     assert "Recording" in text["b_whole"] or (tmp_path / "b.rrd").exists(), text["b_whole"][-2000:]
 
     # the graph's traffic went over the veth pair: A's clock, geometry and shard 1's windows
