@@ -337,7 +337,10 @@ class Station:
     # --------------------------------------------------------------- inputs
     def watch_verdicts(self, link: str, callback):
         """Call ``callback(BellTest)`` for every verdict of ``link``, the last 1000 before
-        the call included (:data:`VERDICTS`: bell_test holds them for a late reader)."""
+        the call included (:data:`VERDICTS`: bell_test holds them for a late reader). The
+        link's own ``links/<link>/bell``: a click-mode link's (a hardware station's), or a
+        count-mode link's with ``link_emulator.data_plane: per_link`` only; the station topic
+        (:meth:`watch_station_verdicts`) has every link's."""
         sub = self.node.create_subscription(BellTest, topic_bell(link), callback, VERDICTS)
         self._subs.append(sub)
         return sub

@@ -99,6 +99,8 @@ def run_graph(probe, path, links, namespace, batches=False) -> tuple:
     for array in (tests["batches"].msgs if batches else []):
         for t in array.tests:
             got[t.link_id].append(t)
+    for lid in got:          # in window order (a batch's arrays hold several links' tests)
+        got[lid].sort(key=lambda t: t.first_window_index)
     return got, warnings, most[0]
 
 

@@ -31,7 +31,9 @@ PASS_CONFIG = {
     "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
     "ephemeris": {"rate_hz": 1.0},
     "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
-    "link_emulator": {"test_period_s": 10.0},
+    # each link's own topics (links/<id>/counts, .../bell), the compatibility contract these
+    # tests read: test_data_plane shows the batched default gives the same tests
+    "link_emulator": {"test_period_s": 10.0, "data_plane": "per_link"},
     # the graph these tests start (run_pass names its own): the ephemeris's start gate holds
     # sim time until they listen, and waits for no other (time.start_wait_s)
     "launch": {"nodes": ["ephemeris", "link_emulator", "coincidence", "bell_test"]},

@@ -57,8 +57,11 @@ def shadow_grid():
 
 
 def make_config(tmp, **recorder):
+    # the scene's tests come per link and on /bell_tests (the per-link contract): the batched
+    # recorder takes them from batches/bell instead
     cfg = {"recorder": dict({"mode": "save", "rrd_path": str(tmp / "run.rrd")}, **recorder),
-           "shadow": {"scenarios": ["single_downlink"]}}
+           "shadow": {"scenarios": ["single_downlink"]},
+           "link_emulator": {"data_plane": "per_link"}}
     path = tmp / "config.yaml"
     path.write_text(yaml.safe_dump(cfg))
     return str(path)

@@ -189,6 +189,9 @@ def load_config(tmp_path, bag: str, time_scale: float) -> dict:
                                              "altitude_m": 550000.0, "inclination_deg": 53.0}]},
             "ground_stations_file": os.path.join(ROOT, "config", "us_east_stations.yaml"),
             "links": {"space_links": False},
+            # each link's own counts topic, accounted per topic (the batched plane's bag under
+            # a hog: test_constellation_bag)
+            "link_emulator": {"data_plane": "per_link"},
             "recorder": {"mode": "save", "rrd_path": str(tmp_path / "out" / "load.rrd"),
                          "bag_path": bag},
             "launch": {"nodes": ["ephemeris", "link_emulator", "bell_test", "rerun_recorder"]}}

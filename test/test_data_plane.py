@@ -29,9 +29,10 @@ def count_links(path) -> set:
 def test_the_batched_data_plane_gives_the_per_link_tests(probe, tmp_path):
     (tmp_path / "per_link").mkdir()
     (tmp_path / "batched").mkdir()
-    per_link_path = shortened_link_graph(tmp_path / "per_link")
-    batched_path = shortened_link_graph(tmp_path / "batched",
-                                        link_emulator={"data_plane": "batched"})
+    per_link_path = shortened_link_graph(tmp_path / "per_link",
+                                         link_emulator={"data_plane": "per_link"})
+    batched_path = shortened_link_graph(tmp_path / "batched")     # the default data plane
+    assert load_config(batched_path)["link_emulator"]["data_plane"] == "batched"
     links = link_ids(per_link_path)
     counted = count_links(per_link_path)
     assert len(counted) >= 3 and len(links) > len(counted), (links, counted)
@@ -42,8 +43,7 @@ def test_the_batched_data_plane_gives_the_per_link_tests(probe, tmp_path):
     assert sum(len(t) for t in per_link.values()) >= 4 * 15, \
         {k: len(v) for k, v in per_link.items()}
     for lid in links:
-        np.testing.assert_equal(verdicts(sorted(batched[lid], key=lambda t: t.first_window_index)),
-                                verdicts(per_link[lid]),
+        np.testing.assert_equal(verdicts(batched[lid]), verdicts(per_link[lid]),
                                 err_msg=f"{lid}: warnings {batched_warnings[:20]}")
     assert all(t.windows_lost == 0 for tests in batched.values() for t in tests)
     print(f"topics under links/ with a publisher: per-link {per_link_topics}, batched "

@@ -52,7 +52,10 @@ CONFIG = {
     "station_defaults": {"setting_angles_deg": ANGLES},
     "ground_stations": [{"id": "nyc", "latitude_deg": 40.7, "longitude_deg": -74.0}],
     "bell": {"t_acq_s": 1e-3, "n_runs": 3, "max_clicks_per_window": 1_000_000},
-    "link_emulator": {"click_links": ["ring_00__nyc", "ring_00__boston"]},
+    # the count-mode link (dc) on its own links/<id>/counts: the per-link inputs these tests
+    # forge (batches: test_hostile_batches)
+    "link_emulator": {"click_links": ["ring_00__nyc", "ring_00__boston"],
+                      "data_plane": "per_link"},
 }
 STATIONS = [("nyc", 40.7, -74.0), ("boston", 42.4, -71.1), ("dc", 38.9, -77.0)]
 NYC, BOS, DC = "ring_00__nyc", "ring_00__boston", "ring_00__dc"

@@ -15,10 +15,10 @@ def test_the_same_seed_gives_the_same_tests_on_a_quiet_and_on_a_loaded_machine(p
     path = shortened_link_graph(tmp_path)
     links = link_ids(path)
     assert len(links) >= 4, links
-    quiet, quiet_warnings, _ = run_graph(probe, path, links, "quiet")
+    quiet, quiet_warnings, _ = run_graph(probe, path, links, "quiet", batches=True)
     busy = hogs()
     try:
-        loaded, loaded_warnings, _ = run_graph(probe, path, links, "loaded")
+        loaded, loaded_warnings, _ = run_graph(probe, path, links, "loaded", batches=True)
     finally:
         for p in busy:
             p.kill()

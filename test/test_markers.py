@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 
 import numpy as np
 from conftest import REPO
@@ -83,7 +84,7 @@ def test_markers_and_fixes_show_satellites_stations_and_visible_links(tmp_path, 
 #: default graph publishes it from.
 LAYOUT_TOPICS = [(r"/markers", "visualization_msgs/msg/MarkerArray", "markers"),
                  (r"/ground_stations/\w+/fix", "sensor_msgs/msg/NavSatFix", "markers"),
-                 (r"/links/\w+/bell", "bellshadow_msgs/msg/BellTest", "bell_test"),
+                 (r"/stations/\w+/bell", "bellshadow_msgs/msg/BellTest", "bell_test"),
                  (r"/bell_tests", "bellshadow_msgs/msg/BellTestArray", "bell_test"),
                  (r"/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "markers")]
 
@@ -129,7 +130,7 @@ def layout_topics(layout) -> set:
         elif kind == "map":
             out |= set(panel["topicColors"])
         elif kind == "Plot":
-            out |= {p["value"].split(".", 1)[0] for p in panel["paths"]}
+            out |= {re.split(r"[.{]", p["value"], maxsplit=1)[0] for p in panel["paths"]}
         elif kind == "RawMessages":
             out.add(panel["topicPath"].split(".", 1)[0])
         elif kind == "DiagnosticSummary":
@@ -157,8 +158,10 @@ def test_the_foxglove_s_plot_has_one_series_per_link_of_the_default_config():
     assert len(links) == 5
     assert sorted(p["label"] for p in plot["paths"]) == sorted(links)
     for p in plot["paths"]:
-        # every test of the link once (the per-link topic), stamped with its sim time
-        assert p["value"] == f"/links/{p['label']}/bell.s_mean", p
+        # every test of the link once (its first station's topic, filtered to the link: the
+        # batched data plane has no topic per link), stamped with its sim time
+        station = p["label"].split("__")[1]
+        assert p["value"] == f'/stations/{station}/bell{{link_id=="{p["label"]}"}}.s_mean', p
         assert p["enabled"] and p["timestampMethod"] == "headerStamp", p
 
 
@@ -170,7 +173,6 @@ def test_the_default_run_publishes_every_topic_of_the_foxglove_layout(tmp_path):
     frame. The layout names no frame to follow (``followTf``), so it needs no /tf or /tf_static
     (tf2_msgs has no PyPI wheel): Foxglove's 3D panel makes a frame of every frame_id it sees,
     and every marker is in the one frame `earth`, which it then displays."""
-    import re
     import shutil
     import signal
     import subprocess

@@ -34,6 +34,8 @@ def config(tmp_path, bag: str, nodes) -> dict:
                                              "raan_deg": 197.0, "phase_deg": 12.2,
                                              "epoch_utc": "2026-06-21T00:00:00Z"}]},
             "ground_stations": STATIONS,
+            # each link's own topics in the bag (batched: the test that sets it)
+            "link_emulator": {"data_plane": "per_link"},
             "shadow": {"grid_step_deg": 10.0, "period_s": 60.0},
             "recorder": {"mode": "save", "rrd_path": str(tmp_path / "out" / "graph.rrd"),
                          "bag_path": bag},

@@ -42,7 +42,8 @@ def config(**extra) -> dict:
                                             "epoch_utc": "2026-06-21T00:00:00Z"}]},
            "ground_stations": STATIONS,
            "bell": {"t_acq_s": 1e-3, "n_runs": 30, "n_sigma": 1.0},
-           "link_emulator": {"test_period_s": 10.0},
+           # each link's own topics (the compatibility contract; batched: the runs below)
+           "link_emulator": {"test_period_s": 10.0, "data_plane": "per_link"},
            "launch": {"nodes": ["ephemeris", "link_emulator", "bell_test"]}}
     cfg.update(copy.deepcopy(extra))
     return cfg

@@ -18,18 +18,20 @@ SHARED_GROUPS = {m: "reproduction" for m in (
     "test_default_run", "test_readme", "test_repro_networks", "test_repro_series",
     "test_repro_shadows", "test_sun_background")}
 
-# Wall seconds per group on a quiet 2-core machine, one at a time (pytest --durations): only
+# Wall seconds per group on a 2-core machine, in a `make test` run (the three workers side by
+# side: per-test wall times summed per group): only
 # the order the groups are handed out in; a group not listed goes last.
 MEASURED_S = {
-    "reproduction": 330, "test_faults": 200, "test_rerun_browser": 180, "test_shards": 180,
-    "test_link_graph": 160, "test_colcon_workspace": 110, "test_rosbag": 180,
-    "test_bag_recording": 95, "test_ground_station_client": 140, "test_multi_host": 65,
-    "test_launcher": 60, "test_passlaw": 58, "test_link_inputs": 54, "test_namespaces": 52,
-    "test_load_independence": 45, "test_config_fuzz": 41, "test_parameters": 39,
-    "test_click_batches": 39, "test_markers": 36, "test_shadow_node": 31,
-    "test_rerun_recorder": 27, "test_config_refusals": 25, "test_ephemeris_node": 15,
-    "test_hostile_inputs": 15, "test_hostile_batches": 15, "test_tabulated_engine": 30,
-    "test_tabulated": 20, "test_constellation_bag": 70, "test_constellation_shards": 35,
+    "reproduction": 260, "test_faults": 190, "test_colcon_workspace": 160,
+    "test_rerun_browser": 140, "test_ground_station_client": 110, "test_link_graph": 105,
+    "test_shards": 100, "test_rosbag": 96, "test_bag_recording": 86,
+    "test_load_independence": 60, "test_constellation_bag": 58,
+    "test_constellation_shards": 52, "test_multi_host": 51, "test_namespaces": 44,
+    "test_link_inputs": 40, "test_click_batches": 40, "test_data_plane": 38,
+    "test_config_fuzz": 34, "test_tabulated_engine": 33, "test_hostile_inputs": 30,
+    "test_hostile_count_batches": 24, "test_shadow_node": 22, "test_rerun_recorder": 21,
+    "test_passes": 21, "test_parameters": 21, "test_launcher": 21, "test_markers": 17,
+    "test_config_refusals": 17, "test_hostile_batches": 11, "test_passlaw": 9,
 }
 
 _NAMESPACES_KEY = "bellshadow_worker_namespaces"

@@ -333,10 +333,11 @@ class LinkEmulator(Section):
                                                     "tables in one DetectorClicksBatch / "
                                                     "CoincidenceCountsBatch; 1: one message a "
                                                     "window")
-    data_plane: Choice(sc.DATA_PLANES) = Key(sc.PER_LINK, "count-mode windows and tests: per_link "
-                                                    "(links/<id>/counts, .../bell) or batched "
+    data_plane: Choice(sc.DATA_PLANES) = Key(sc.BATCHED, "count-mode windows and tests: batched "
                                                     "(one topic per shard: batches/counts, "
-                                                    "batches/bell, many links a message)")
+                                                    "batches/bell, many links a message) or "
+                                                    "per_link, the older contract kept for "
+                                                    "compatibility (links/<id>/counts, .../bell)")
 
 
 class Shadow(Section):
