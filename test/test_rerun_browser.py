@@ -225,19 +225,24 @@ def test_web_viewer_loads_connects_and_renders(first_look_run, chromium, ros, tm
             browser.pump(1.0)
         assert any("Wasm loaded" in line for line in browser.console), browser.console[-20:]
         assert grpc_clients(proc.pid, grpc_port), "the web viewer never connected to gRPC"
-        browser.pump(10.0)  # let it receive the recording and draw a few frames
         page = browser.evaluate("JSON.stringify({title: document.title, "
                                 "canvases: document.querySelectorAll('canvas').length})")
         page = json.loads(page)
         assert page["title"] == "Rerun Viewer" and page["canvases"] >= 1, page
+        # A rendered viewer (globe, labels, plots) has many colours; the loading screen has few:
+        # look until it has received the recording and drawn it, within a bound
         shot = tmp_path / "rerun_web_viewer.png"
-        browser.screenshot(str(shot))
+        deadline = time.monotonic() + 90.0      # software WebGL on a loaded machine is slow
+        while True:
+            browser.pump(2.0)
+            browser.screenshot(str(shot))
+            img = Image.open(shot).convert("RGB")
+            colours = img.getcolors(maxcolors=1 << 20)
+            if colours is None or len(colours) > 200 or time.monotonic() > deadline:
+                break
         os.makedirs(os.path.dirname(SCREENSHOT_COPY), exist_ok=True)
         shutil.copy(shot, SCREENSHOT_COPY)
-        img = Image.open(shot).convert("RGB")
         assert img.size == (1280, 800)
-        # A rendered viewer (globe, labels, plots) has many colours; the loading screen has few.
-        colours = img.getcolors(maxcolors=1 << 20)
         assert colours is None or len(colours) > 200, len(colours)
         renderer = [x for x in browser.console if "Renderer:" in x or "adapter" in x.lower()]
         print(f"screenshot: {SCREENSHOT_COPY}; {renderer[:2]}")
