@@ -9,6 +9,7 @@ refuses raises :class:`RuntimeError` with the registry's reason (naming the fiel
 from __future__ import annotations
 
 import array
+import secrets
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -238,13 +239,8 @@ class Station:
             self.executor.spin_once(timeout_sec=0.05)
         return bool(done())
 
-    def _result(self, future, timeout_s: float, what: str):
-        if not self._spin_until(future.done, timeout_s):
-            raise RuntimeError(f"{what}: no answer after {timeout_s:g} s")
-        return future.result()
-
     def _asked(self, ask, timeout_s: float, what: str):
-        """The answer to ``ask()`` (a call returning a future), asked again every
+        """``(answer, times asked)`` to ``ask()`` (a call returning a future), asked again every
         :data:`ASK_AGAIN_S` until ``timeout_s``: a service drops its answer when the caller's
         reply reader is not matched yet (Fast DDS waits 100 ms for it), which a loaded machine
         or a new node's discovery can exceed. Only for questions asked twice harmlessly."""
@@ -254,7 +250,7 @@ class Station:
             futures.append(ask())
             if self._spin_until(lambda: any(f.done() for f in futures),
                                 min(ASK_AGAIN_S, deadline - time.monotonic())):
-                return next(f for f in futures if f.done()).result()
+                return next(f for f in futures if f.done()).result(), len(futures)
         raise RuntimeError(f"{what}: no answer after {timeout_s:g} s "
                            f"(asked {len(futures)} times)")
 
@@ -277,8 +273,8 @@ class Station:
             if not self._spin_until(lambda: client.services_are_ready(), timeout_s):
                 raise RuntimeError(f"parameters of {name}: service not available after "
                                    f"{timeout_s:g} s")
-            got = self._asked(lambda: client.get_parameters(keys), timeout_s,
-                              f"parameters of {name}")
+            got, _ = self._asked(lambda: client.get_parameters(keys), timeout_s,
+                                 f"parameters of {name}")
             for key, v in zip(keys, got.values):
                 values[key] = parameter_value_to_python(v)
         self.schedule = WindowSchedule.from_values(
@@ -307,19 +303,24 @@ class Station:
 
     # --------------------------------------------------------------- registry
     def _call(self, action, timeout_s: float):
+        """The registry's answer to ``action`` with this node's station and :attr:`token`,
+        asked again while unanswered (a JOIN's token is this station's own: the registry
+        accepts its repeat); and the times asked."""
         if not self._register.wait_for_service(timeout_sec=timeout_s):
             raise RuntimeError(f"service {self.node.resolve_service_name(SERVICE_REGISTER)} not "
                                f"available after {timeout_s:g} s")
         req = RegisterGroundStation.Request(
             action=action, station=self.info.to_msg(self.node.get_fully_qualified_name()),
             token=self.token)
-        return self._result(self._register.call_async(req), timeout_s, "registration")
+        return self._asked(lambda: self._register.call_async(req), timeout_s, "registration")
 
     def join(self, timeout_s: float = 30.0) -> str:
         """Register (JOIN) as hardware in the loop; the graph stops emulating this station's
-        end and takes its clicks from this node. Returns the token (kept for :meth:`leave`);
-        RuntimeError with the registry's reason if refused."""
-        r = self._call(RegisterGroundStation.Request.JOIN, timeout_s)
+        end and takes its clicks from this node. Returns the token (a secret drawn here, kept
+        for :meth:`leave`); RuntimeError with the registry's reason if refused."""
+        if not self.registered:
+            self.token = secrets.token_hex(16)
+        r, _ = self._call(RegisterGroundStation.Request.JOIN, timeout_s)
         if not r.accepted:
             raise RuntimeError(f"registration refused: {r.reason}")
         self.registered, self.token = True, r.token
@@ -327,12 +328,14 @@ class Station:
 
     def leave(self, timeout_s: float = 30.0) -> str:
         """Leave the registry (LEAVE with the JOIN's token): "" when accepted, else the
-        reason."""
+        reason. A LEAVE asked again because its answer was lost finds the station gone:
+        that is its own doing, and counts as accepted."""
         if not self.registered:
             return "not registered"
-        r = self._call(RegisterGroundStation.Request.LEAVE, timeout_s)
-        self.registered = not r.accepted
-        return "" if r.accepted else r.reason
+        r, asked = self._call(RegisterGroundStation.Request.LEAVE, timeout_s)
+        gone = asked > 1 and not r.accepted and "is not registered" in r.reason
+        self.registered = not (r.accepted or gone)
+        return "" if r.accepted or gone else r.reason
 
     # --------------------------------------------------------------- inputs
     def watch_verdicts(self, link: str, callback):

@@ -138,3 +138,39 @@ def test_a_shard_topic_with_a_reader_gets_only_that_shards_links(graph):
     assert b.links[0] == next(g for g in a.links if g.link_id == "ring_01__nyc")
     assert "shard 2/2's 1 satellites" in proc.output()
     assert proc.alive()
+
+
+def test_a_join_asked_again_with_its_own_token_is_accepted_once(graph):
+    """A registrant that brings its own token (its JOIN's answer may be lost: a service drops a
+    reply whose reader has not matched yet) may ask again: the repeat is accepted with the same
+    token, the station joins once; another token for the same id is refused."""
+    proc, node, _ = graph
+    stations = Inbox(node, GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED)
+    client = node.create_client(RegisterGroundStation, common.SERVICE_REGISTER)
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def call(action, token):
+        req = RegisterGroundStation.Request(action=action, token=token, station=GroundStation(
+            id="lagos", latitude_deg=6.52, longitude_deg=3.38, telescope_radius_m=0.5,
+            detector_efficiency=0.5, background_rate_hz=1e3, dark_count_rate_hz=100.0,
+            setting_angles_deg=[-22.5, 22.5]))
+        future = client.call_async(req)
+        assert spin_until(node, future.done, 10.0)
+        return future.result()
+
+    mine = "5" * 32
+    first, again = (call(RegisterGroundStation.Request.JOIN, mine) for _ in range(2))
+    assert first.accepted and again.accepted and first.token == again.token == mine, \
+        (first.reason, again.reason)
+    other = call(RegisterGroundStation.Request.JOIN, "6" * 32)
+    assert not other.accepted and "already registered" in other.reason
+    bad = call(RegisterGroundStation.Request.JOIN, "not hex")
+    assert not bad.accepted and "hex digits" in bad.reason
+    assert spin_until(node, lambda: stations.msgs and "lagos" in
+                      [s.id for s in stations.msgs[-1].stations], 10.0)
+    out = proc.output()
+    assert out.count("station 'lagos' joined") == 1 and \
+        "station 'lagos': its JOIN again, with its token: accepted, nothing changed" in out, \
+        out[-2000:]
+    assert call(RegisterGroundStation.Request.LEAVE, mine).accepted
+    assert proc.alive()

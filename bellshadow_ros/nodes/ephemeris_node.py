@@ -24,8 +24,6 @@ running: ``time.time_scale``, ``time.clock_rate_hz``, ``time.duration_s``; the r
 
 from __future__ import annotations
 
-import hmac
-import secrets
 import time
 
 import numpy as np
@@ -43,6 +41,7 @@ from ..core.graph.ephemeris import EphemerisModel
 from ..core.graph.inputs import MAX_STATIONS
 from ..core.graph.passes import PassTracker
 from ..core.graph.plan import owned_satellites
+from ..core.graph.registration import Registrations
 from ..core.shard import WHOLE
 from . import common
 from .common.convert import (
@@ -80,8 +79,9 @@ class EphemerisNode(Node):
         cfg = self.cfg = self.params.cfg
 
         self.model = EphemerisModel.from_config(cfg)
-        self.configured = set(self.model.registry.ids)   # cannot be removed from outside
-        self.tokens = {}             # registered station id -> the token its JOIN returned
+        # JOIN and LEAVE; the config's stations cannot be removed from outside
+        self.registrations = Registrations(self.model.registry, self.model.registry.ids,
+                                           MAX_STATIONS)
         self.done = False
         self.exit_code = 0
         self.clock = None            # SimClock once the start gate opens
@@ -278,26 +278,14 @@ class EphemerisNode(Node):
         self.stations_pub.publish(stations_msg(self.model.registry, self.sim_now_ns()))
 
     def _on_register(self, request, response):
+        changed = False
         try:
             if request.action == RegisterGroundStation.Request.JOIN:
-                if len(self.model.registry) >= MAX_STATIONS:
-                    raise StationError("id", f"the registry is full ({MAX_STATIONS} stations)")
-                self.model.registry.join(station_from_msg(request.station))
-                response.token = self.tokens[request.station.id] = secrets.token_hex(16)
+                response.token, changed = self.registrations.join(
+                    station_from_msg(request.station), request.token)
             elif request.action == RegisterGroundStation.Request.LEAVE:
-                sid = request.station.id
-                if sid in self.configured:
-                    raise StationError("id", f"station {clip(sid, 64)!r} is "
-                                             "configured: a registration cannot remove it")
-                if sid not in self.tokens:
-                    raise StationError("id", f"station {clip(sid, 64)!r} is not registered")
-                if not hmac.compare_digest(request.token.encode("utf-8", "replace"),
-                                           self.tokens[sid].encode()):
-                    raise StationError("token", f"does not match the token of station "
-                                                f"{clip(sid, 64)!r}'s JOIN: only its registrant "
-                                                "can remove it")
-                self.model.registry.leave(sid)
-                del self.tokens[sid]
+                self.registrations.leave(request.station.id, request.token)
+                response.token, changed = "", True
             else:
                 raise StationError("action", f"{request.action} is neither JOIN (0) nor LEAVE (1)")
         except StationError as e:
@@ -311,9 +299,14 @@ class EphemerisNode(Node):
             return response
         response.accepted = True
         response.reason = ""
+        sid = request.station.id
+        if not changed:          # its answer was lost, and it asked again with its token
+            self.get_logger().info(f"station {sid!r}: its JOIN again, with its token: "
+                                   "accepted, nothing changed")
+            return response
         self.counts["registrations_accepted"] += 1
         verb = "joined" if request.action == RegisterGroundStation.Request.JOIN else "left"
-        self.get_logger().info(f"station {request.station.id!r} {verb}")
+        self.get_logger().info(f"station {sid!r} {verb}")
         self._publish_stations()
         return response
 
