@@ -25,12 +25,15 @@ DURATION_S, TIME_SCALE = 300.0, 30.0
 HOG = "import os, sys\nos.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True:\n    pass\n"
 
 
-def shortened_link_graph(tmp_path, **sections) -> str:
-    """config/link_graph.yaml, DURATION_S sim s at TIME_SCALE, the four link nodes only;
-    ``sections``: keys to set, per section (``link_emulator={"data_plane": "batched"}``)."""
-    with open(os.path.join(REPO, "config", "link_graph.yaml"), encoding="utf-8") as f:
+def shortened_link_graph(tmp_path, config="link_graph.yaml", start_utc=None, **sections) -> str:
+    """``config/<config>`` (config/link_graph.yaml), DURATION_S sim s at TIME_SCALE (from
+    ``start_utc`` if given), the four link nodes only, no recorder; ``sections``: keys to set,
+    per section (``link_emulator={"data_plane": "per_link"}``)."""
+    with open(os.path.join(REPO, "config", config), encoding="utf-8") as f:
         cfg = yaml.safe_load(f)
     cfg["time"].update(duration_s=DURATION_S, time_scale=TIME_SCALE)
+    if start_utc:
+        cfg["time"]["start_utc"] = start_utc
     for name, keys in sections.items():
         cfg.setdefault(name, {}).update(keys)
     cfg["ground_stations_file"] = os.path.join(REPO, "config", cfg["ground_stations_file"])
