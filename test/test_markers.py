@@ -89,8 +89,8 @@ LAYOUT_TOPICS = [(r"/markers", "visualization_msgs/msg/MarkerArray", "markers"),
                  (r"/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "markers")]
 
 #: A probe node in its own process: waits (bounded) until every topic of argv[1] has a
-#: publisher and a marker array was heard; prints each topic's publishers (node, type) and the
-#: frames of the markers heard, as JSON.
+#: publisher whose node the ROS graph names and a marker array was heard; prints each topic's
+#: publishers (node, type) and the frames of the markers heard, as JSON.
 PROBE = """
 import json, sys, time
 import rclpy
@@ -107,8 +107,11 @@ node.create_subscription(MarkerArray, "/markers", on_markers, 10)
 def publishers():
     return {t: sorted({(i.node_name, i.topic_type) for i in node.get_publishers_info_by_topic(t)})
             for t in topics}
+def named(pubs):   # a publisher's node is named once its discovery is complete
+    return all(pubs.values()) and not any(n == "_NODE_NAME_UNKNOWN_" for v in pubs.values()
+                                          for n, _ in v)
 deadline = time.monotonic() + timeout_s
-while time.monotonic() < deadline and not (heard and all(publishers().values())):
+while time.monotonic() < deadline and not (heard and named(publishers())):
     rclpy.spin_once(node, timeout_sec=0.1)
 print("PROBE " + json.dumps({"publishers": publishers(), "frames": sorted(frames),
                              "marker_arrays": len(heard)}), flush=True)
