@@ -263,7 +263,12 @@ def _expects_reader(node, topic: str, started) -> bool:
     if is_counts(topic):
         return "bell_test" in started
     rel = _relative(topic, node.get_namespace())
-    return rel not in STATE_READERS or bool(set(STATE_READERS[rel]) & set(started))
+    return rel not in STATE_READERS or bool(_state_readers_of(rel, started))
+
+
+def _state_readers_of(rel: str, started) -> set:
+    """The nodes of this replay (``started``) that read state topic ``rel``."""
+    return set(STATE_READERS.get(rel, ())) & set(started)
 
 
 def _qos_of(topic: str, common):
@@ -284,7 +289,7 @@ def _state_readers_ready(node, pubs, started) -> bool:
         if topic == "/clock" or is_counts(topic):
             continue
         rel = _relative(topic, ns)
-        want = set(STATE_READERS.get(rel, ())) & set(started)
+        want = _state_readers_of(rel, started)
         if not want:            # no node of this replay reads it (links/geometry: the recorder)
             continue
         infos = node.get_subscriptions_info_by_topic(topic)

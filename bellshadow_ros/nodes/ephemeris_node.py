@@ -278,7 +278,6 @@ class EphemerisNode(Node):
         self.stations_pub.publish(stations_msg(self.model.registry, self.sim_now_ns()))
 
     def _on_register(self, request, response):
-        changed = False
         try:
             if request.action == RegisterGroundStation.Request.JOIN:
                 response.token, changed = self.registrations.join(

@@ -200,6 +200,10 @@ class StationRegistry:
     def __contains__(self, station_id):
         return station_id in self._stations
 
+    def get(self, station_id: str) -> GroundStation | None:
+        """The registered station of ``station_id``, or None."""
+        return self._stations.get(station_id)
+
     @property
     def ids(self) -> list[str]:
         return list(self._stations)

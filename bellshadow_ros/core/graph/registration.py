@@ -35,7 +35,6 @@ class Registrations:
         self.max_stations = int(max_stations)
         self._new_token = new_token
         self._tokens: dict[str, str] = {}     # registered id -> the token of its JOIN
-        self._stations: dict[str, GroundStation] = {}
 
     def join(self, station: GroundStation, token: str = "") -> tuple[str, bool]:
         """``(token, changed)``: the token a LEAVE of ``station`` must carry, and whether the
@@ -45,7 +44,7 @@ class Registrations:
         sid = station.id
         known = self._tokens.get(sid)
         if known is not None and token and _same(token, known):
-            if self._stations[sid] != station:
+            if self.registry.get(sid) != station:
                 raise StationError("id", f"station {sid!r} is registered with this token and "
                                          "other values: LEAVE it first to change them")
             return known, False
@@ -53,7 +52,6 @@ class Registrations:
             raise StationError("id", f"the registry is full ({self.max_stations} stations)")
         self.registry.join(station)              # StationError if the id is taken
         self._tokens[sid] = token or self._new_token()
-        self._stations[sid] = station
         return self._tokens[sid], True
 
     def leave(self, station_id: str, token: str) -> None:
@@ -69,4 +67,3 @@ class Registrations:
                                         "can remove it")
         self.registry.leave(station_id)
         del self._tokens[station_id]
-        del self._stations[station_id]
