@@ -38,6 +38,7 @@ from .client import (
     WindowSchedule,
     link_id,
     namespace_args,
+    station_rows,
     topic_bell,
     topic_clicks,
     topic_emulated_clicks,
@@ -50,6 +51,7 @@ from .client import (
 __all__ = ["LATCHED", "RELIABLE", "SERVICE_REGISTER", "SIM_TIME", "STREAM", "TOPIC_BELL_TESTS",
            "TOPIC_EPHEMERIS", "TOPIC_LINK_GEOMETRY", "VERDICTS", "Station", "StationInfo",
            "WindowSchedule",
-           "link_id", "namespace_args", "topic_bell", "topic_clicks", "topic_emulated_clicks",
+           "link_id", "namespace_args", "station_rows", "topic_bell", "topic_clicks",
+           "topic_emulated_clicks",
            "topic_station_bell", "topic_station_clicks", "topic_station_passes",
            "utc_to_unix_ns"]

@@ -26,6 +26,7 @@ from bellshadow_msgs.msg import (
     DetectorClicks,
     Ephemeris,
     GroundStation,
+    LinkGeometry,
     LinkGeometryArray,
     StationPasses,
 )
@@ -116,6 +117,24 @@ def utc_to_unix_ns(text: str) -> int:
     if dt.tzinfo is None:
         dt = dt.replace(tzinfo=timezone.utc)
     return int(round(dt.timestamp())) * NS_PER_S
+
+
+# ----------------------------------------------------------------------------- geometry
+#: The columns of a LinkGeometryArray (row i of each is link i), as LinkGeometry names them.
+GEOMETRY_COLUMNS = ("link_id", "end_a", "end_b", "kind", "range_m", "range_rate_mps",
+                    "elevation_rad", "azimuth_rad", "visible", "light_time_s",
+                    "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
+
+
+def station_rows(msg: LinkGeometryArray, station_id: str) -> dict:
+    """``{link id: LinkGeometry}`` of the links of ``msg`` whose end_b is ``station_id`` ({}
+    when the columns are not all of one length)."""
+    n = len(msg.link_id)
+    if any(len(getattr(msg, name)) != n for name in GEOMETRY_COLUMNS):
+        return {}
+    rows = np.flatnonzero(np.array(msg.end_b, dtype=object) == station_id).tolist()
+    return {msg.link_id[i]: LinkGeometry(**{name: getattr(msg, name)[i]
+                                            for name in GEOMETRY_COLUMNS}) for i in rows}
 
 
 # ----------------------------------------------------------------------------- schedule
@@ -365,11 +384,11 @@ class Station:
 
     def watch_geometry(self, callback):
         """Call ``callback(stamp_ns, {link id: LinkGeometry})`` with this station's links of
-        every ``links/geometry`` sample (range_m, elevation_rad, visible, light_time_s, ...)."""
-        suffix = f"__{self.info.id}"
-
+        every ``links/geometry`` sample (range_m, elevation_rad, visible, light_time_s, ...):
+        the rows of the columns whose end_b is this station (a message whose columns differ
+        in length is skipped)."""
         def on_geometry(msg):
-            mine = {g.link_id: g for g in msg.links if g.link_id.endswith(suffix)}
+            mine = station_rows(msg, self.info.id)
             if mine:
                 st = msg.header.stamp
                 callback(int(st.sec) * NS_PER_S + int(st.nanosec), mine)

@@ -4,7 +4,8 @@
 
 Prints the rate of the core (SGP4 over all satellites, ECEF rotation, geometry, visibility
 and transmittance of every satellite-station pair) and, when bellshadow_msgs is built, of
-building the LinkGeometryArray message the node publishes.
+building, serialising and reading the LinkGeometryArray message the node publishes (one
+column per field).
 """
 
 import os
@@ -62,29 +63,30 @@ def main():
     dt = time.perf_counter() - t0
     print(f"LinkGeometryArray message building: {20 * n_pairs / dt:,.0f} links/s "
           f"({dt / 20 * 1e3:.1f} ms per message of {n_pairs} links)")
-    from rclpy.serialization import serialize_message
+    from rclpy.serialization import deserialize_message, serialize_message
 
-    from bellshadow_ros.nodes.common.geometry_cdr import GeometryDecoder, GeometryEncoder
+    from bellshadow_msgs.msg import LinkGeometryArray
+    from bellshadow_ros.nodes.common.convert import GeometryReader
     msg = links_msg(links, 0)
     t0 = time.perf_counter()
     for _ in range(20):
         data = serialize_message(msg)
     dt = time.perf_counter() - t0
-    print(f"  and serialising it (rclpy): {dt / 20 * 1e3:.1f} ms per message")
-    encoder, decoder = GeometryEncoder(), GeometryDecoder()
-    encoder.encode(links, 0, "earth")
+    print(f"  and serialising it (rclpy, as the node's publish does): {dt / 20 * 1e3:.2f} ms "
+          f"per message ({len(data):,} bytes)")
     t0 = time.perf_counter()
     for _ in range(20):
-        data = encoder.encode(links, 0, "earth")
+        deserialize_message(data, LinkGeometryArray)
     dt = time.perf_counter() - t0
-    print(f"serialised LinkGeometryArray as the ephemeris node publishes it (geometry_cdr): "
+    print(f"  deserialising it (rclpy): {dt / 20 * 1e3:.2f} ms per message")
+    reader, sats = GeometryReader(), set(links.end_a)
+    reader.read(data, print, sats)
+    t0 = time.perf_counter()
+    for _ in range(20):
+        reader.read(data, print, sats)
+    dt = time.perf_counter() - t0
+    print(f"  and read as the link emulator does (deserialise, columns, link samples): "
           f"{dt / 20 * 1e3:.2f} ms per message")
-    decoder.decode(data)
-    t0 = time.perf_counter()
-    for _ in range(20):
-        decoder.decode(data)
-    dt = time.perf_counter() - t0
-    print(f"  and read back as the link emulator does: {dt / 20 * 1e3:.2f} ms per message")
     del state
 
 

@@ -24,7 +24,7 @@ from bellshadow_msgs.msg import (
     SatelliteState,
 )
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_msg
+from bellshadow_ros.nodes.common.convert import links_msg_of_rows, time_msg
 
 T0_NS = 1_782_000_000_000_000_000  # 2026-06-21T00:00:00Z (1782000000 s)
 STEP_NS = 1_000_000_000
@@ -115,11 +115,9 @@ def publish_everything(node, proc):
         eph.header.stamp = time_msg(t)
         pubs["eph"].publish(eph)
         sent["eph"].append(eph)
-        la = LinkGeometryArray(links=[LinkGeometry(link_id=lid, end_a=lid.split("__")[0],
-                                                   end_b=lid.split("__")[1], visible=True)
-                                      for lid in LINKS])
-        la.header.stamp = time_msg(t)
-        pubs["links"].publish(la)
+        pubs["links"].publish(links_msg_of_rows([LinkGeometry(
+            link_id=lid, end_a=lid.split("__")[0], end_b=lid.split("__")[1], visible=True)
+            for lid in LINKS], t))
         # Link 0 passes, link 1 fails, link 2 has no test.
         tests = []
         for j, lid in enumerate(LINKS[:2]):
@@ -175,11 +173,9 @@ def publish_everything(node, proc):
                       30.0), (recorder_values(diags), proc.output())
     # Topics are not ordered among themselves: one more geometry, published after every
     # Bell test is known to be recorded, is drawn with the verdicts.
-    la = LinkGeometryArray(links=[LinkGeometry(link_id=lid, end_a=lid.split("__")[0],
-                                               end_b=lid.split("__")[1], visible=True)
-                                  for lid in LINKS])
-    la.header.stamp = time_msg(T0_NS + N_STEPS * STEP_NS)
-    pubs["links"].publish(la)
+    pubs["links"].publish(links_msg_of_rows([LinkGeometry(
+        link_id=lid, end_a=lid.split("__")[0], end_b=lid.split("__")[1], visible=True)
+        for lid in LINKS], T0_NS + N_STEPS * STEP_NS))
     assert spin_until(node, lambda: int(recorder_values(diags).get("messages", -1))
                       >= expected + 1, 30.0), (recorder_values(diags), proc.output())
     assert recorder_values(diags)["errors"] == "0"

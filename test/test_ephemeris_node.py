@@ -14,7 +14,7 @@ from bellshadow_msgs.srv import RegisterGroundStation
 from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.graph.ephemeris import EphemerisModel
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_ns
+from bellshadow_ros.nodes.common.convert import GEOMETRY_COLUMNS, links_msg, time_ns
 
 CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 20.0},
@@ -57,19 +57,23 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert msg.header.frame_id == "earth" and [s.id for s in msg.satellites] == ["ring_00",
                                                                                   "ring_01"]
     model = EphemerisModel.from_config(load_config(path))
-    state, ref_links = model.at_unix_ns(time_ns(msg.header.stamp))
+    state, _ = model.at_unix_ns(time_ns(msg.header.stamp))
     np.testing.assert_allclose([s.position_ecef_m for s in msg.satellites],
                                state.position_ecef_m, atol=1e-6)
     np.testing.assert_allclose([s.velocity_ecef_mps for s in msg.satellites],
                                state.velocity_ecef_mps, atol=1e-9)
     assert msg.satellites[0].altitude_m == pytest.approx(500e3, abs=30e3)
     lmsg = links.msgs[-1]
-    assert [g.link_id for g in lmsg.links] == ["ring_00__nyc", "ring_01__nyc"]
-    for link in lmsg.links:
-        assert link.eta_total == pytest.approx(
-            link.eta_diffraction * link.eta_atmosphere * link.eta_detector)
-        assert link.light_time_s == pytest.approx(link.range_m / 299792458.0)
-        assert link.visible == (link.elevation_rad >= 0.0)
+    assert lmsg.link_id == ["ring_00__nyc", "ring_01__nyc"]
+    # the columns are the library's link set at that stamp, bit for bit
+    assert lmsg == links_msg(model.at_unix_ns(time_ns(lmsg.header.stamp))[1],
+                             time_ns(lmsg.header.stamp))
+    eta = np.frombuffer(lmsg.eta_total, np.float64)
+    np.testing.assert_allclose(eta, np.multiply.reduce([np.frombuffer(
+        getattr(lmsg, f"eta_{k}"), np.float64) for k in ("diffraction", "atmosphere",
+                                                          "detector")]), rtol=1e-15)
+    np.testing.assert_allclose(lmsg.light_time_s, np.asarray(lmsg.range_m) / 299792458.0)
+    assert lmsg.visible == [el >= 0.0 for el in lmsg.elevation_rad]
 
     assert client.wait_for_service(timeout_sec=10.0)
 
@@ -87,7 +91,7 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert r.accepted and r.reason == "" and r.token
     token = r.token
     assert spin_until(node, lambda: any(
-        "ring_00__tokyo" in [g.link_id for g in m.links] for m in links.msgs[-3:]), 20.0)
+        "ring_00__tokyo" in m.link_id for m in links.msgs[-3:]), 20.0)
     assert spin_until(node, lambda: "tokyo" in [s.id for s in stations.msgs[-1].stations], 10.0)
 
     bad = dict(good, id="paris", latitude_deg=math.nan)
@@ -114,7 +118,7 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert r.accepted
     n_before = len(links.msgs)
     assert spin_until(node, lambda: len(links.msgs) > n_before + 1, 20.0)
-    assert "ring_00__tokyo" not in [g.link_id for g in links.msgs[-1].links]
+    assert "ring_00__tokyo" not in links.msgs[-1].link_id
     assert proc.alive()
 
 
@@ -133,8 +137,10 @@ def test_a_shard_topic_with_a_reader_gets_only_that_shards_links(graph):
     a = next(m for m in whole.msgs if time_ns(m.header.stamp) == stamp)
     b = next(m for m in shard.msgs if time_ns(m.header.stamp) == stamp)
     assert b.header.frame_id == "earth"
-    assert [g.link_id for g in b.links] == [g.link_id for g in a.links
-                                           if g.end_a == "ring_01"] == ["ring_01__nyc"]
-    assert b.links[0] == next(g for g in a.links if g.link_id == "ring_01__nyc")
+    assert b.link_id == [lid for lid, e in zip(a.link_id, a.end_a)
+                         if e == "ring_01"] == ["ring_01__nyc"]
+    row = a.link_id.index("ring_01__nyc")     # every column of the shard's row is the whole's
+    for name in GEOMETRY_COLUMNS:
+        assert list(getattr(b, name)) == [getattr(a, name)[row]], name
     assert "shard 2/2's 1 satellites" in proc.output()
     assert proc.alive()

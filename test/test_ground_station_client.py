@@ -25,7 +25,7 @@ from bellshadow_ros.core.graph.schedule import schedule_from_config
 from bellshadow_ros.core.physics.bell import bell_test
 from bellshadow_ros.nodes import common
 from bellshadow_ros.nodes.common import STREAM, topic_bell, topic_counts
-from bellshadow_ros.nodes.common.convert import time_ns
+from bellshadow_ros.nodes.common.convert import GEOMETRY_COLUMNS, time_ns
 from bellshadow_ros.nodes.common.windows import counts_table
 
 STATION = dict(id="philly", latitude_deg=39.9526, longitude_deg=-75.1652)
@@ -123,6 +123,7 @@ def test_kit_names_qos_and_schedule_are_the_graph():
         assert kit.namespace_args(ns) == common.namespace_args(ns)
     assert (kit.STREAM, kit.RELIABLE, kit.LATCHED, kit.VERDICTS) == (
         common.STREAM, common.RELIABLE, common.LATCHED, common.VERDICTS)
+    assert kit.client.GEOMETRY_COLUMNS == GEOMETRY_COLUMNS
     for name in ("link_graph.yaml", "default.yaml"):
         cfg = load_config(os.path.join(REPO, "config", name))
         want = schedule_from_config(cfg)

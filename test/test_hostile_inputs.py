@@ -14,6 +14,7 @@ content check).
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -21,6 +22,7 @@ import pytest
 from builtin_interfaces.msg import Time as TimeMsg
 from linkgraph import write_config
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from rosproc import Inbox, NodeProcess, spin_until, start_probe, stop_probe
 
@@ -40,7 +42,7 @@ from bellshadow_ros.core.config import load_config
 from bellshadow_ros.core.graph.schedule import schedule_from_config
 from bellshadow_ros.core.physics.bell import Settings, bell_test
 from bellshadow_ros.nodes import common
-from bellshadow_ros.nodes.common.convert import time_msg, time_ns
+from bellshadow_ros.nodes.common.convert import links_msg_of_rows, time_msg, time_ns
 from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg
 
 NYC, BOS = "ring_00__nyc", "ring_00__boston"
@@ -134,10 +136,9 @@ def test_a_satellite_id_that_is_no_topic_token_is_refused(graph):
     and coincidence plan their links from)."""
     g = graph
     pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
-    msg = LinkGeometryArray(links=[LinkGeometry(link_id="bad sat__nyc", end_a="bad sat",
-                                                end_b="nyc", kind=0, visible=True,
-                                                range_m=6e5, eta_total=0.01)])
-    msg.header.stamp = time_msg(g.now_ns())
+    msg = links_msg_of_rows([LinkGeometry(link_id="bad sat__nyc", end_a="bad sat", end_b="nyc",
+                                          kind=0, visible=True, range_m=6e5, eta_total=0.01)],
+                            g.now_ns())
     g.expect_refusal("link_emulator", lambda: pub.publish(msg), "end_a 'bad sat' is not an id")
     pub = g.pub(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
     msg = Ephemeris(satellites=[SatelliteState(id="ring_00"), SatelliteState(id="bad sat")])
@@ -151,10 +152,9 @@ def test_a_satellite_id_that_is_no_topic_token_is_refused(graph):
 def test_satellites_outside_the_configured_constellation_are_refused(graph):
     g = graph
     pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
-    msg = LinkGeometryArray(links=[
+    msg = links_msg_of_rows([
         LinkGeometry(link_id=f"fake_{i:03d}__nyc", end_a=f"fake_{i:03d}", end_b="nyc", kind=0,
-                     visible=True, range_m=6e5, eta_total=0.01) for i in range(300)])
-    msg.header.stamp = time_msg(g.now_ns())
+                     visible=True, range_m=6e5, eta_total=0.01) for i in range(300)], g.now_ns())
     g.expect_refusal("link_emulator", lambda: pub.publish(msg), "300 link(s) left out")
     # an ephemeris of other satellites only: refused whole, the links stay planned
     pub = g.pub(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE)
@@ -170,11 +170,25 @@ def test_satellites_outside_the_configured_constellation_are_refused(graph):
 def test_a_geometry_stamp_a_year_ahead_is_refused_and_links_go_on(graph):
     g = graph
     pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
-    msg = LinkGeometryArray(links=[LinkGeometry(link_id=NYC, end_a="ring_00", end_b="nyc",
-                                                kind=0, visible=True, range_m=6e5,
-                                                eta_total=0.01)])
-    msg.header.stamp = time_msg(g.now_ns() + 365 * 86400 * 10**9)
+    msg = links_msg_of_rows([LinkGeometry(link_id=NYC, end_a="ring_00", end_b="nyc", kind=0,
+                                          visible=True, range_m=6e5, eta_total=0.01)],
+                            g.now_ns() + 365 * 86400 * 10**9)
     g.expect_refusal("link_emulator", lambda: pub.publish(msg), "geometry stamp")
+    g.verdicts_continue(NYC)
+    g.verdicts_continue(BOS)
+
+
+def test_geometry_of_uneven_columns_or_bad_bytes_is_refused_and_links_go_on(graph):
+    g = graph
+    pub = g.pub(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE)
+    msg = links_msg_of_rows([LinkGeometry(link_id=NYC, end_a="ring_00", end_b="nyc", kind=0,
+                                          visible=True, range_m=6e5, eta_total=0.01)],
+                            g.now_ns())
+    msg.eta_total = array.array("d", [0.01, 0.5])
+    g.expect_refusal("link_emulator", lambda: pub.publish(msg),
+                     "eta_total has 2 entries, link_id has 1")
+    data = serialize_message(msg)
+    g.expect_refusal("link_emulator", lambda: pub.publish(data[:40]), "not a LinkGeometryArray")
     g.verdicts_continue(NYC)
     g.verdicts_continue(BOS)
 

@@ -41,7 +41,7 @@ from bellshadow_ros.nodes.common import (
     topic_counts,
     topic_station_clicks,
 )
-from bellshadow_ros.nodes.common.convert import time_msg
+from bellshadow_ros.nodes.common.convert import links_msg_of_rows
 from bellshadow_ros.nodes.common.windows import clicks_msg, counts_msg, counts_table
 
 ANGLES = [0.0, 45.0, -22.5, 22.5]
@@ -137,15 +137,15 @@ class Graph:
         assert spin_until(self.node, lambda: all(p.get_subscription_count() >= 1
                                                  for p in self.pubs.values()), 20.0)
 
-    def publish_geometry(self, nan_link=None, stamp_ns=None):
-        msg = LinkGeometryArray()
-        msg.header.stamp = time_msg(stamp_ns or self.schedule.epoch_ns)
-        for sid in self.stations:
-            lid = f"ring_00__{sid}"
-            bad = lid == nan_link
-            msg.links.append(LinkGeometry(link_id=lid, end_a="ring_00", end_b=sid, kind=0,
-                                          range_m=math.nan if bad else 6e5, visible=False,
-                                          light_time_s=2e-3, eta_total=0.01))
+    def publish_geometry(self, nan_link=None, stamp_ns=None, short=None):
+        """One geometry sample (every link not visible); ``short``: a column cut by one."""
+        msg = links_msg_of_rows([LinkGeometry(
+            link_id=f"ring_00__{sid}", end_a="ring_00", end_b=sid, kind=0,
+            range_m=math.nan if f"ring_00__{sid}" == nan_link else 6e5, visible=False,
+            light_time_s=2e-3, eta_total=0.01) for sid in self.stations],
+            stamp_ns or self.schedule.epoch_ns)
+        if short:
+            setattr(msg, short, getattr(msg, short)[:-1])
         self.geometry_pub.publish(msg)
         # as the ephemeris does with every geometry: bell_test and coincidence plan from it
         eph = Ephemeris(satellites=[SatelliteState(id="ring_00")])
@@ -334,7 +334,10 @@ def test_bad_geometry_is_refused_by_the_emulator(graph):
         nan_link=DC, stamp_ns=g.schedule.epoch_ns + 10**9), "ring_00__dc: non-finite")
     g.expect_refusal("link_emulator", lambda: g.publish_geometry(
         stamp_ns=g.schedule.epoch_ns), "is not after the last")
-    assert spin_until(g.node, lambda: g.refused("link_emulator") >= 2, 10.0), g.diags
+    g.expect_refusal("link_emulator", lambda: g.publish_geometry(
+        stamp_ns=g.schedule.epoch_ns + 2 * 10**9, short="range_m"),
+        "range_m has 2 entries, link_id has 3")
+    assert spin_until(g.node, lambda: g.refused("link_emulator") >= 3, 10.0), g.diags
     assert all(p.alive() for p in g.procs.values())
 
 

@@ -48,13 +48,13 @@ from . import common
 from .common.convert import (
     EARTH_FRAME,
     ephemeris_msg,
+    links_msg,
     passes_msg,
     station_from_msg,
     stations_msg,
     time_msg,
 )
 from .common.diagnostics import ERROR, OK, WARN, clip, diagnostic_status, publish_diagnostics
-from .common.geometry_cdr import GeometryEncoder
 from .common.names import TOPIC_RUN_END, geometry_shard, topic_link_geometry
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
@@ -107,10 +107,9 @@ class EphemerisNode(Node):
                                                    common.RELIABLE)
         self.links_pub = self.create_publisher(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY,
                                                common.RELIABLE)
-        # shard -> (publisher, its satellite ids, its GeometryEncoder); the whole topic, and
-        # each shard topic found with readers (_follow_shard_readers). The messages are
-        # published serialised (geometry_cdr): rclpy's per-link conversion capped the graph.
-        self.geometry_pubs = {WHOLE: (self.links_pub, None, GeometryEncoder())}
+        # shard -> (publisher, its satellite ids): the whole topic, and each shard topic
+        # found with readers (_follow_shard_readers)
+        self.geometry_pubs = {WHOLE: (self.links_pub, None)}
         self._shards_looked_s = 0.0
         self.stations_pub = self.create_publisher(GroundStationArray,
                                                   common.TOPIC_GROUND_STATIONS, common.LATCHED)
@@ -174,8 +173,7 @@ class EphemerisNode(Node):
             pub = self.create_publisher(LinkGeometryArray, topic_link_geometry(shard),
                                         common.RELIABLE)
             owned = owned_satellites(self.cfg, shard)
-            self.geometry_pubs[shard] = (pub, np.array(sorted(owned), dtype=object),
-                                         GeometryEncoder())
+            self.geometry_pubs[shard] = (pub, np.array(sorted(owned), dtype=object))
             self.get_logger().info(f"{self.resolve_topic_name(topic_link_geometry(shard))}: "
                                    f"geometry of shard {shard}'s {len(owned)} satellites")
 
@@ -256,16 +254,15 @@ class EphemerisNode(Node):
         self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
                                                  unix_ns))
         end_a = None
-        for shard, (pub, owned, encoder) in self.geometry_pubs.items():
+        for pub, owned in self.geometry_pubs.values():
             if pub.get_subscription_count() == 0:      # nobody reads it: nothing to convert
                 continue
             if owned is None:
-                pub.publish(encoder.encode(links, unix_ns, EARTH_FRAME))
+                pub.publish(links_msg(links, unix_ns))
                 continue
             if end_a is None:
                 end_a = np.array(links.end_a, dtype=object)
-            pub.publish(encoder.encode(links.subset(np.isin(end_a, owned)), unix_ns,
-                                       EARTH_FRAME))
+            pub.publish(links_msg(links.subset(np.isin(end_a, owned)), unix_ns))
         for sid, p in self.passes.update(unix_ns, links).items():
             if sid not in self.passes_pubs:
                 self.passes_pubs[sid] = self.create_publisher(

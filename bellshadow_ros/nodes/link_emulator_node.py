@@ -66,7 +66,7 @@ from ..core.physics.channel import hardware_from_config
 from ..core.physics.scenarios import BATCHED
 from ..core.shard import is_shard_of
 from . import common
-from .common.convert import configured_inputs, samples_from_columns, stations_from_msg
+from .common.convert import GeometryReader, configured_inputs, stations_from_msg
 from .common.diagnostics import (
     OK,
     WARN,
@@ -83,7 +83,6 @@ from .common.emulated import (
     send_click_batch,
     tally_msg,
 )
-from .common.geometry_cdr import F64_FIELDS, GeometryDecoder
 from .common.held import consumer_reads
 from .common.names import topic_link_geometry
 from .common.params import load_link_config
@@ -96,9 +95,6 @@ STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
 TALLY_ACK_S = 8.0    # then for the final tally's (both within the launcher's EMULATOR_FINISH_S)
-#: The geometry a window uses, checked finite: LinkSample's numbers.
-SAMPLE_COLUMNS = [F64_FIELDS.index(f) for f in ("range_m", "range_rate_mps", "elevation_rad",
-                                                "light_time_s", "eta_total")]
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
 CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
@@ -163,8 +159,8 @@ class LinkEmulatorNode(Node):
         # both from the ephemeris only (common.sources)
         self.sources = Sources(self, cfg["sources"])
         self.geometry_topic = topic_link_geometry(cfg["shard"])
-        # raw: the bytes are read with numpy (geometry_cdr), not one Python object per link
-        self.geometry = GeometryDecoder()
+        # raw: deserialised in the callback, so that bytes rclpy cannot read are refused
+        self.geometry = GeometryReader()
         self.sources.subscribe(LinkGeometryArray, self.geometry_topic, "ephemeris",
                                self._on_geometry, common.STREAM, self.stats.refuse, "geometry",
                                raw=True)
@@ -197,18 +193,16 @@ class LinkEmulatorNode(Node):
     @shutdown_safe
     def _on_geometry(self, data: bytes) -> None:
         self._geometry_heard = time.monotonic()
-        try:
-            cols = self.geometry.decode(data)
-        except ValueError as e:
-            self.stats.refuse("geometry", f"not a LinkGeometryArray: {e}")
+        read = self.geometry.read(data, self.stats.refuse, self.satellites)
+        if read is None:
             return
-        stamp, samples = samples_from_columns(cols, self.stats.refuse, self.satellites)
+        cols, samples = read
+        stamp = samples.stamp_ns
         why = future_problem(stamp, self._sim_now_ns(), "geometry stamp")
         if why:
             self.stats.refuse("geometry", why)
             return
-        for lid in unusable_links(cols.values[:, SAMPLE_COLUMNS], cols.column("eta_total"),
-                                  cols.link_ids, samples):
+        for lid in unusable_links(cols.values, cols.eta_total, cols.link_ids, samples):
             self.stats.refuse("geometry", f"link {lid}: non-finite value or eta_total outside 0..1")
             samples[lid] = samples[lid]._replace(visible=False, eta_total=0.0)
         last = self.history.latest_ns

@@ -37,7 +37,7 @@ from bellshadow_msgs.msg import Ephemeris, GroundStationArray, LinkGeometryArray
 
 from ..core.earth.geometry import geodetic_to_ecef
 from . import common
-from .common.convert import samples_from_msg, stations_from_msg
+from .common.convert import GeometryReader, stations_from_msg
 from .common.diagnostics import WARN, Stats, diagnostic_status, publish_diagnostics, staleness
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run, shutdown_safe
@@ -77,8 +77,10 @@ class MarkersNode(Node):
         self.sources.subscribe(Ephemeris, common.TOPIC_EPHEMERIS, "ephemeris",
                                self._on_ephemeris, common.RELIABLE, self.stats.refuse,
                                "ephemeris")
+        self.geometry = GeometryReader()    # raw: bytes rclpy cannot read are refused
         self.sources.subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, "ephemeris",
-                               self._on_geometry, common.RELIABLE, self.stats.refuse, "geometry")
+                               self._on_geometry, common.RELIABLE, self.stats.refuse, "geometry",
+                               raw=True)
         self.sources.subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, "ephemeris",
                                self._on_stations, common.LATCHED, self.stats.refuse, "stations")
         self.create_timer(1.0, self._publish_diagnostics,
@@ -111,10 +113,14 @@ class MarkersNode(Node):
         self.stats.add("station_updates")
 
     @shutdown_safe
-    def _on_geometry(self, msg) -> None:
-        _, samples = samples_from_msg(msg, self.stats.refuse)
-        self.visible = [tuple(lid.split("__", 1)) for lid, s in samples.items()
-                        if s.visible and lid.count("__") == 1]
+    def _on_geometry(self, data: bytes) -> None:
+        read = self.geometry.read(data, self.stats.refuse)
+        if read is None:
+            return
+        cols, samples = read          # the visible rows only, not a LinkSample per link
+        seen = (cols.link_ids[i] for i in np.flatnonzero(cols.visible))
+        self.visible = [tuple(lid.split("__", 1)) for lid in seen
+                        if lid in samples and lid.count("__") == 1]
 
     @shutdown_safe
     def _on_ephemeris(self, msg) -> None:

@@ -2,7 +2,7 @@
 
 Subscribes
   constellation/ephemeris   bellshadow_msgs/Ephemeris
-  links/geometry            bellshadow_msgs/LinkGeometryArray (raw, read by common.geometry_cdr)
+  links/geometry            bellshadow_msgs/LinkGeometryArray (raw: deserialised in the callback)
   ground_stations           bellshadow_msgs/GroundStationArray (transient local)
   bell_tests                bellshadow_msgs/BellTestArray (batched: to the bag only)
   links/<id>/bell           bellshadow_msgs/BellTest (found by a topic scan every 2 wall s)
@@ -46,6 +46,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as Clock_
 
 from bellshadow_msgs.msg import (
@@ -79,9 +80,8 @@ from ..viz.camera import look_at_deg
 from ..viz.sinks import open_sinks
 from . import common
 from .common.bag_nodes import BagNodes
-from .common.convert import stations_from_msg, time_ns
+from .common.convert import geometry_columns, stations_from_msg, time_ns
 from .common.diagnostics import OK, WARN, diagnostic_status, publish_diagnostics
-from .common.geometry_cdr import GeometryDecoder
 from .common.link_topics import LinkTopics
 from .common.params import ConfigParameters, load_node_config
 from .common.run import run
@@ -139,7 +139,7 @@ class RerunRecorderNode(LinkTopics, Node):
         self._plan_stations = dict(self._configured)
         self._tally_topics = collections.deque()     # topics a tally named, from its thread
         self._subscribe(Ephemeris, common.TOPIC_EPHEMERIS, common.RELIABLE, self._on_ephemeris)
-        self.geometry = GeometryDecoder()      # raw: 100 000 links a message, read by numpy
+        # raw: bytes rclpy cannot read fail in _on_links (counted and logged), not in the take
         self._subscribe(LinkGeometryArray, common.TOPIC_LINK_GEOMETRY, common.RELIABLE,
                         self._on_links, raw=True)
         self._subscribe(GroundStationArray, common.TOPIC_GROUND_STATIONS, common.LATCHED,
@@ -239,7 +239,8 @@ class RerunRecorderNode(LinkTopics, Node):
             np.array([s.longitude_deg for s in sats], float))
 
     def _on_links(self, data: bytes) -> int:
-        cols = self.geometry.decode(data)    # ValueError: counted and logged by _subscribe
+        # bad bytes or columns of different lengths raise: counted and logged by _subscribe
+        cols = geometry_columns(deserialize_message(data, LinkGeometryArray))
         if self.bag is not None:
             self._record_links(cols.link_ids)
         seen = np.flatnonzero(cols.visible).tolist()     # the links drawn

@@ -1,4 +1,5 @@
-# Geometry and transmittance of one link at header.stamp of the parent array.
+# Geometry and transmittance of one link at a stamp: one row of a LinkGeometryArray
+# (the station kit's watch_geometry hands these out).  The graph publishes only the array.
 
 # Link id "<end_a>__<end_b>", e.g. "ring_00__nyc".
 string link_id

@@ -30,7 +30,7 @@ def valid_id(text) -> bool:
 
 
 def link_problem(link_id: str, end_a: str, end_b: str, satellites=None) -> str:
-    """Why a space-ground link of a LinkGeometryArray cannot be used ("" when it can):
+    """Why a space-ground link (a row) of a LinkGeometryArray cannot be used ("" when it can):
     both ends must be valid ids, ``link_id`` must be ``<end_a>__<end_b>``, and the satellite
     one of ``satellites`` (the configured constellation) when given."""
     short = all(isinstance(x, str) and len(x) <= 128 for x in (link_id, end_a, end_b))
@@ -55,6 +55,18 @@ def _ids_problem(link_id, end_a, end_b) -> str:
 #: :func:`_ids_problem` remembered for short ids (bounded in count and size): a geometry
 #: message repeats the same few thousand ids at every step.
 _known_ids_problem = functools.lru_cache(maxsize=1 << 14)(_ids_problem)
+
+
+def column_lengths_problem(lengths) -> str:
+    """Why the columns of a columnar message cannot be read as rows ("" when they can): each
+    must have as many entries as the first.  ``lengths``: ``(name, entries)`` pairs in
+    message order, e.g. ``[("link_id", 4), ("range_m", 3)]`` -> "range_m has 3 entries,
+    link_id has 4"."""
+    (first, n), *rest = lengths
+    for name, m in rest:
+        if m != n:
+            return f"{name} has {m} entries, {first} has {n}"
+    return ""
 
 
 def future_problem(stamp_ns: int, now_ns: int, what: str = "stamp") -> str:

@@ -27,7 +27,7 @@ from .plan import LinkSpec
 
 # ----------------------------------------------------------------------------- geometry
 class LinkSample(NamedTuple):
-    """One ground link's geometry at ``stamp_ns`` (a LinkGeometry message's fields, SI)."""
+    """One ground link's geometry at ``stamp_ns`` (a row of a LinkGeometryArray's columns, SI)."""
     stamp_ns: int
     visible: bool
     range_m: float

@@ -1,8 +1,7 @@
 """What every bellshadow node shares, in one home: QoS profiles (:mod:`.qos`), topic and service
 names (:mod:`.names`), parameter descriptors and config loading (:mod:`.params`), diagnostics
 (:mod:`.diagnostics`), start-up and spin (:mod:`.run`), message conversions and checks
-(:mod:`.convert`, :mod:`.windows`, :mod:`.shadows`; the link geometry serialised with numpy:
-:mod:`.geometry_cdr`), the link plan's wiring (:mod:`.planner`)
+(:mod:`.convert`, :mod:`.windows`, :mod:`.shadows`), the link plan's wiring (:mod:`.planner`)
 and who may publish each input stream (:mod:`.sources`).
 
 The QoS profiles and names are re-exported here (``common.RELIABLE``, ``common.TOPIC_EPHEMERIS``).

@@ -3,13 +3,16 @@ link geometry (no physics here)."""
 
 from __future__ import annotations
 
+import array
+from typing import NamedTuple
+
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
+from rclpy.serialization import deserialize_message
 
 from bellshadow_msgs.msg import (
     Ephemeris,
     GroundStationArray,
-    LinkGeometry,
     LinkGeometryArray,
     SatelliteState,
     StationPasses,
@@ -19,13 +22,10 @@ from bellshadow_msgs.msg import GroundStation as GroundStationMsg
 from ...core.earth.orbits import ConstellationState
 from ...core.earth.stations import GroundStation, StationError, station_from_dict
 from ...core.graph.ephemeris import satellites_from_config
-from ...core.graph.inputs import link_problem, merge_stations
-from ...core.graph.link_state import LinkSample, SampleColumns
+from ...core.graph.inputs import column_lengths_problem, link_problem, merge_stations
+from ...core.graph.link_state import SampleColumns
 from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
 from ...core.units import NS_PER_S
-from .geometry_cdr import F64_FIELDS
-
-_F64 = {name: i for i, name in enumerate(F64_FIELDS)}
 
 #: REP-105 name of the Earth-fixed frame (ECEF).
 EARTH_FRAME = "earth"
@@ -120,75 +120,140 @@ def ephemeris_msg(state: ConstellationState, satellites, unix_ns: int) -> Epheme
     return msg
 
 
+#: The float64 columns of a LinkGeometryArray, in message order (SI units, radians).
+F64_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "azimuth_rad", "light_time_s",
+              "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
+#: Every column of a LinkGeometryArray, in message order: row i of each is link i.
+GEOMETRY_COLUMNS = ("link_id", "end_a", "end_b", "kind", "range_m", "range_rate_mps",
+                    "elevation_rad", "azimuth_rad", "visible", "light_time_s",
+                    "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
+#: The float64 columns a LinkSample holds after its stamp and visibility, in its order.
+SAMPLE_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "light_time_s", "eta_total")
+#: Kinds of link sets a GeometryReader remembers for one set of strings (more: forgotten).
+MEMO_MAX = 8
+
+
+def _f64(values) -> array.array:
+    """float64 ``array.array`` of an array of numbers, copied as bytes (no Python float per
+    entry)."""
+    out = array.array("d")
+    out.frombytes(np.asarray(values, np.float64).tobytes())
+    return out
+
+
 def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
-    msg = LinkGeometryArray()
+    """LinkGeometryArray of :class:`LinkSet` ``links`` stamped ``unix_ns`` (ns since the Unix
+    epoch): one column per field, the numbers copied from the arrays as bytes (no Python
+    object per link but its id strings)."""
+    msg = LinkGeometryArray(link_id=list(links.link_ids), end_a=list(links.end_a),
+                            end_b=list(links.end_b),
+                            visible=np.asarray(links.visible, bool).tolist())
     msg.header.stamp = time_msg(unix_ns)
     msg.header.frame_id = EARTH_FRAME
-    cols = [a.tolist() for a in (links.kind, links.range_m, links.range_rate_mps,
-                                 links.elevation_rad, links.azimuth_rad, links.visible,
-                                 links.light_time_s, links.eta_diffraction,
-                                 links.eta_atmosphere, links.eta_detector, links.eta_total)]
-    msg.links = [
-        LinkGeometry(link_id=lid, end_a=a, end_b=b, kind=kind, range_m=r, range_rate_mps=rr,
-                     elevation_rad=el, azimuth_rad=az, visible=vis, light_time_s=lt,
-                     eta_diffraction=fs, eta_atmosphere=atm, eta_detector=det, eta_total=tot)
-        for lid, a, b, kind, r, rr, el, az, vis, lt, fs, atm, det, tot
-        in zip(links.link_ids, links.end_a, links.end_b, *cols)]
+    kind = array.array("B")
+    kind.frombytes(np.asarray(links.kind, np.uint8).tobytes())
+    msg.kind = kind
+    for name in F64_FIELDS:
+        setattr(msg, name, _f64(getattr(links, name)))
     return msg
 
 
-#: The columns of a LinkSample after its stamp and visibility, in its order.
-_SAMPLE_F64 = [_F64[f] for f in ("range_m", "range_rate_mps", "elevation_rad", "light_time_s",
-                                 "eta_total")]
+def links_msg_of_rows(rows, unix_ns: int) -> LinkGeometryArray:
+    """LinkGeometryArray of a few LinkGeometry rows stamped ``unix_ns`` (tests, tools; a
+    Python step per row: :func:`links_msg` is the ephemeris')."""
+    msg = LinkGeometryArray()
+    msg.header.stamp = time_msg(unix_ns)
+    msg.header.frame_id = EARTH_FRAME
+    for name in GEOMETRY_COLUMNS:
+        column = [getattr(g, name) for g in rows]
+        setattr(msg, name, column)
+    return msg
 
 
-def samples_from_columns(cols, refuse=None, satellites=None) -> tuple[int, SampleColumns]:
-    """:func:`samples_from_msg` of a LinkGeometryArray read as
-    :class:`~.geometry_cdr.GeometryColumns` (the same samples, refusals and words, as a
-    :class:`SampleColumns`: a mapping made of the columns); the id checks, the rows kept and
-    their satellites are remembered per layout of the message's strings."""
-    memo = cols.layout.memo if cols.layout is not None else {}
-    key = (cols.kind.tobytes(), refuse is None,
-           None if satellites is None else frozenset(satellites))
-    if key not in memo:         # the links kept, their rows and satellites: once per layout
-        ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
-        keep, bad = ([], []) if refuse is not None else (ground, [])
-        for i in (ground if refuse is not None else ()):
-            why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
-            (bad if why else keep).append(why or i)
-        index = {cols.link_ids[i]: row for row, i in enumerate(keep)}
-        memo[key] = keep, bad, index, sorted({g.split("__")[0] for g in index})
-    keep, bad, index, sats = memo[key]
-    stamp = cols.stamp_ns
-    out = SampleColumns(stamp, index, cols.visible[keep],
-                        cols.values[keep][:, _SAMPLE_F64], sats)
-    if bad:
-        refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
-    return stamp, out
+class GeometryColumns(NamedTuple):
+    """The columns of one LinkGeometryArray that the graph uses (n links, row i = link i):
+    the ids (lists of str), ``kind`` (uint8), ``visible`` (bool) and ``values`` (n, 5)
+    float64, the :data:`SAMPLE_FIELDS` (m, m/s, rad, s, 0..1)."""
+    stamp_ns: int
+    link_ids: list
+    end_a: list
+    end_b: list
+    kind: np.ndarray
+    visible: np.ndarray
+    values: np.ndarray
+
+    @property
+    def eta_total(self) -> np.ndarray:
+        """The ``eta_total`` column (0..1 in a good message)."""
+        return self.values[:, SAMPLE_FIELDS.index("eta_total")]
 
 
-def samples_from_msg(msg, refuse=None, satellites=None) -> tuple[int, dict]:
-    """``(stamp_ns, {link_id: LinkSample})`` of a LinkGeometryArray (space-ground links only).
+def geometry_columns(msg: LinkGeometryArray) -> GeometryColumns:
+    """:class:`GeometryColumns` of ``msg``; ValueError naming the column when the columns
+    are not all of one length (:func:`~...core.graph.inputs.column_lengths_problem`)."""
+    why = column_lengths_problem([(name, len(getattr(msg, name))) for name in GEOMETRY_COLUMNS])
+    if why:
+        raise ValueError(why)
+    n = len(msg.link_id)
+    values = np.empty((n, len(SAMPLE_FIELDS)))
+    for j, name in enumerate(SAMPLE_FIELDS):
+        values[:, j] = np.frombuffer(getattr(msg, name), np.float64)
+    return GeometryColumns(time_ns(msg.header.stamp), msg.link_id, msg.end_a, msg.end_b,
+                           np.frombuffer(msg.kind, np.uint8),
+                           np.array(msg.visible, bool).reshape(n), values)
 
-    With ``refuse``, links whose ids cannot be used (:func:`~...core.graph.inputs.link_problem`,
-    against the configured ``satellites`` when given) are refused, one line per message, and
-    left out."""
-    stamp = time_ns(msg.header.stamp)
-    out = {}
-    bad = []
-    for g in msg.links:
-        if g.kind != KIND_SPACE_GROUND:
-            continue
-        if refuse is not None:
-            why = link_problem(g.link_id, g.end_a, g.end_b, satellites)
-            if why:
-                bad.append(why)
-                continue
-        out[g.link_id] = LinkSample(stamp, bool(g.visible), g.range_m, g.range_rate_mps,
-                                    g.elevation_rad, g.light_time_s, g.eta_total)
-    if bad:
-        refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
-    return stamp, out
+
+class GeometryReader:
+    """The link samples of one topic's LinkGeometryArray messages.  The id checks, the rows
+    kept and their satellites are remembered until the message's strings change (a topic
+    repeats the same ids at every sample)."""
+
+    def __init__(self):
+        self._strings = None          # (link ids, end a, end b) the memo is of
+        self._memo = {}
+
+    def read(self, msg, refuse, satellites=None):
+        """``(columns, samples)`` of ``msg`` (a LinkGeometryArray or its serialised bytes):
+        :class:`GeometryColumns` and the space-ground links as a :class:`SampleColumns`
+        (``{link id: LinkSample}``), links whose ids cannot be used
+        (:func:`~...core.graph.inputs.link_problem`, against the configured ``satellites``
+        when given) refused, one line per message, and left out.  None when the message is
+        refused whole (``refuse("geometry", reason)``): bytes that are no LinkGeometryArray,
+        columns of different lengths."""
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            try:
+                msg = deserialize_message(bytes(msg), LinkGeometryArray)
+            except Exception as e:      # rclpy raises its own types on malformed bytes
+                refuse("geometry", f"not a LinkGeometryArray: {e}")
+                return None
+        try:
+            cols = geometry_columns(msg)
+        except ValueError as e:
+            refuse("geometry", f"columns of different lengths: {e}")
+            return None
+        return cols, self.samples(cols, refuse, satellites)
+
+    def samples(self, cols: GeometryColumns, refuse=None, satellites=None) -> SampleColumns:
+        """The space-ground links of ``cols`` as a :class:`SampleColumns` (see :meth:`read`;
+        without ``refuse`` no id is checked)."""
+        strings = (cols.link_ids, cols.end_a, cols.end_b)
+        if self._strings is None or self._strings != strings or len(self._memo) >= MEMO_MAX:
+            self._strings, self._memo = strings, {}
+        key = (cols.kind.tobytes(), refuse is None,
+               None if satellites is None else frozenset(satellites))
+        if key not in self._memo:     # the links kept, their rows and satellites: once
+            ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
+            keep, bad = ([], []) if refuse is not None else (ground, [])
+            for i in (ground if refuse is not None else ()):
+                why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
+                (bad if why else keep).append(why or i)
+            index = {cols.link_ids[i]: row for row, i in enumerate(keep)}
+            self._memo[key] = (np.array(keep, np.intp), bad, index,
+                               sorted({g.split("__")[0] for g in index}))
+        keep, bad, index, sats = self._memo[key]
+        if bad:
+            refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
+        return SampleColumns(cols.stamp_ns, index, cols.visible[keep], cols.values[keep], sats)
 
 
 def passes_msg(p, frame_id: str) -> StationPasses:

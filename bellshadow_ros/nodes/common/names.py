@@ -61,7 +61,7 @@ def window_topics(mode: str, link_id: str, batch: bool) -> list[str]:
 
 def topic_link_geometry(shard: Shard) -> str:
     """LinkGeometryArray of every link (``links/geometry``, the whole), or of the links shard
-    ``k/N`` owns (``links/geometry/shard<k>of<N>``): a link emulator shard converts only its
+    ``k/N`` owns (``links/geometry/shard<k>of<N>``): a link emulator shard deserialises only its
     own share of a large constellation's links. The ephemeris publishes a shard's topic while
     it has readers (:func:`geometry_shard`)."""
     if shard.whole:
