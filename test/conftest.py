@@ -44,6 +44,24 @@ def pytest_collection_modifyitems(config, items):
     order_groups(items)
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed test's report carries the digest of every `bellshadow launch` it ran (the
+    launcher's lines, each node's warnings and last lines): an assertion message shows only
+    the end of a run's output."""
+    import sys
+    outcome = yield
+    rosproc = sys.modules.get("rosproc")
+    if rosproc is None:
+        return
+    report = outcome.get_result()
+    if report.failed and call.when in ("setup", "call"):
+        for i, run in enumerate(rosproc.LAUNCH_RUNS):
+            report.sections.append((f"bellshadow launch {i + 1}: digest", run.digest()))
+    if call.when == "teardown":     # the runs that ended are this test's (or its module's)
+        rosproc.LAUNCH_RUNS[:] = [r for r in rosproc.LAUNCH_RUNS if r.proc.poll() is None]
+
+
 @pytest.fixture
 def repo():
     return REPO

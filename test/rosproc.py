@@ -169,12 +169,18 @@ def ended_with_the_run(text: str) -> bool:
     return RUN_ENDED.search(text) is not None
 
 
+#: The launcher runs started in this process: a failed test's report gets their digests
+#: (conftest.py pytest_runtest_makereport).
+LAUNCH_RUNS: list = []
+
+
 class LaunchRun:
     """`bellshadow launch CONFIG [args]` in a subprocess (cwd: the config's folder); a thread
     collects its output lines."""
 
     def __init__(self, config_path: str, *args):
         import threading
+        LAUNCH_RUNS.append(self)
         self.proc = subprocess.Popen([sys.executable, "-m", "bellshadow_ros.cli", "launch",
                                       config_path, *args], stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True,
@@ -227,3 +233,18 @@ class LaunchRun:
 
     def text(self) -> str:
         return "\n".join(self.lines)
+
+    def digest(self, last: int = 15, warnings: int = 15) -> str:
+        """What a failed test needs of the run's output: the launcher's own lines, and each
+        node's first ``warnings`` warnings and errors and its ``last`` lines."""
+        lines = list(self.lines)
+        out = [x for x in lines if x.startswith("[launch]")]
+        nodes = sorted({m.group(1) for x in lines if (m := re.match(r"\[(\w+)\] ", x))
+                        and m.group(1) != "launch"})
+        for name in nodes:
+            own = [x for x in lines if x.startswith(f"[{name}] ")]
+            bad = [x for x in own if "[WARN]" in x or "[ERROR]" in x or "Traceback" in x]
+            out += [f"--- {name}: {len(bad)} warning(s) and error(s)", *bad[:warnings],
+                    f"--- {name}: its last {min(last, len(own))} of {len(own)} lines",
+                    *own[-last:]]
+        return "\n".join(out)

@@ -299,6 +299,10 @@ OUTAGE_SEEN = {
 #: kills take a few wall seconds however slow the machine is, and whatever the restarted
 #: nodes take to start is checked after them, in a run that goes on from the resumed sim time.
 KILL_ORDER = ["link_emulator", "bell_test", "rerun_recorder", "shadow", "ephemeris"]
+#: Wall seconds a node may take to log its start-up line: five nodes starting at once import
+#: rclpy, numpy and skyfield together, which on a loaded machine (two hogs beside the suite's
+#: three workers) took the ephemeris over 60 s. The wait ends at the line.
+START_BOUND_S = 180.0
 
 
 def rrd_store(path):
@@ -318,7 +322,7 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
                                                           "time_scale": 5.0,
                                                           "duration_s": 450.0}))
     for name in GRAPH:
-        i, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)
+        i, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", START_BOUND_S)
         assert i is not None, run.text()
     assert "[launch] ROS discovery range LOCALHOST (ROS_AUTOMATIC_DISCOVERY_RANGE is set)" \
         in run.text()
@@ -337,7 +341,7 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
         assert int(m.group(1)) != before[name]
         restarted[name] = i
         if name == "link_emulator":     # the first bell_test counts its outage: windows lost
-            j, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)
+            j, _ = run.wait_line(rf"^\[{name}\] .*{READY[name]}", START_BOUND_S, after=i)
             assert j is not None, run.text()
             assert run.wait_line(OUTAGE_SEEN[name], 60, after=i)[0] is not None, run.text()
         now = run.pids()
@@ -347,7 +351,8 @@ def test_every_node_killed_mid_pass_is_restarted_and_the_pass_finishes(tmp_path,
         assert alive(now[name]), run.text()
     for name in KILL_ORDER:              # every restarted node came up ...
         i = restarted[name]
-        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60, after=i)[0] is not None, \
+        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", START_BOUND_S,
+                             after=i)[0] is not None, \
             (name, run.text())
     # ... and the restarted bell_test heard windows and counted those it had missed
     assert run.wait_line(OUTAGE_SEEN["bell_test"], 60, after=restarted["bell_test"])[0] \
@@ -406,7 +411,8 @@ def _sigterm_case(tmp_path, launched):
                        link_emulator={"click_links": ["ring_00__nyc"], "test_period_s": 0.0})
     run = launched(tmp_path, cfg, "--namespace", "sigterm")
     for name in GRAPH:
-        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)[0] is not None, run.text()
+        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", START_BOUND_S)[0] is not None, \
+            run.text()
     assert run.wait_line(r"^\[link_emulator\] .*links planned", 30)[0] is not None, run.text()
     assert run.wait_line(r"^\[ephemeris\] .*sim time \+(4|5|6)\d s", 30)[0] is not None
     pids = run.pids()
@@ -489,7 +495,8 @@ def _killed_recorder_case(tmp_path, launched):
                                          "rerun_recorder"]})
     run = launched(tmp_path, cfg, "--namespace", "killed_recorder")
     for name in cfg["launch"]["nodes"]:
-        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", 60)[0] is not None, run.text()
+        assert run.wait_line(rf"^\[{name}\] .*{READY[name]}", START_BOUND_S)[0] is not None, \
+            run.text()
     assert run.wait_line(r"^\[ephemeris\] .*sim time \+60 s", 60)[0] is not None, run.text()
     mark = len(run.lines)
     os.kill(run.pids()["rerun_recorder"], signal.SIGKILL)
