@@ -234,7 +234,7 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
             time.sleep(0.2)
         assert grown, run.text()[-5000:]
         os.kill(run.proc.pid, signal.SIGINT)
-        assert run.finish(timeout_s=60) == 0, run.text()[-5000:]
+        assert run.finish(timeout_s=120) == 0, run.text()[-5000:]
     finally:
         for p in busy:
             p.kill()

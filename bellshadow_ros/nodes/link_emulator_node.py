@@ -94,7 +94,11 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
-TALLY_ACK_S = 8.0    # then for the final tally's (both within the launcher's EMULATOR_FINISH_S)
+#: then for the final tally's (both within the launcher's EMULATOR_FINISH_S). The wait ends as
+#: soon as every reader has it; a recorder flooded with windows (its participant's one receive
+#: thread behind a socket of them) took longer than 8 s beside two hogs, and the tally it then
+#: lacked left its bag's accounting on the periodic tally.
+TALLY_ACK_S = 20.0
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
 CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
@@ -128,6 +132,7 @@ class LinkEmulatorNode(Node):
         self.share = share_of(cfg, le["satellite_ids"] or None)   # with the config's shard
         self.planner = LinkPlanner(le, cfg["bell"]["key_settings"], share=self.share)
         self.satellites, self.configured = configured_inputs(cfg)
+        self.planner.set_stations(self.configured)    # /ground_stations keeps them all
         waiting = waiting_stations(cfg)
         if waiting:
             self.get_logger().info(f"config names stations not configured here: {waiting}; "

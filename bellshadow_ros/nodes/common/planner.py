@@ -39,6 +39,9 @@ class PlanFollower:
         self.planner = LinkPlanner(dict(cfg["link_emulator"], satellite_ids=[]),
                                    cfg["bell"]["key_settings"], share=share_of(cfg))
         self.satellites, self.configured = configured_inputs(cfg)
+        # the configured stations from the start (/ground_stations keeps every one of them;
+        # its latched message adds the registered ones)
+        self.planner.set_stations(self.configured)
         self._seen = set()
         self._heard = time.monotonic()       # wall time of the last ephemeris (or the start)
         # the ephemeris (100 satellites: ~15 kB) and not the link geometry (5000 links: ~700 kB

@@ -21,6 +21,11 @@ refused message would never come again: once such a stream's refusal clears (its
 publishes there, say when a killed participant's lease has run out), the subscription is made
 anew, and DDS delivers the source's latched message(s) to it.
 
+A latched stream's late-joining reader does not always get the message its source published
+before it matched (Fast DDS, eProsima/Fast-DDS#3822: a few percent of the time): a latched
+stream that has heard nothing :data:`LATCHED_AGAIN_S` after its source's writer matched is
+subscribed anew, until its first message comes (each new reader is another late joiner).
+
 Why the whole topic and not only the intruder's messages: rclpy's EventsExecutor (which the
 link nodes spin for speed) fails on callbacks that take a MessageInfo, so the publisher of a
 single message (``publisher_gid``) is not known here. This is no authentication: without DDS
@@ -46,6 +51,9 @@ RECHECK_S = 0.1
 #: Messages held per topic while a publisher's node is unknown, and for how long at most, s.
 HOLD_MESSAGES = 1024
 HOLD_S = 5.0
+#: A latched stream that has heard nothing this many wall seconds after its publisher matched
+#: is subscribed anew (a late joiner that missed the latched message), s.
+LATCHED_AGAIN_S = 2.0
 
 
 def qualified(namespace: str, name: str) -> str:
@@ -55,7 +63,8 @@ def qualified(namespace: str, name: str) -> str:
 
 class _Stream:
     __slots__ = ("topic", "source", "sub", "matched", "want", "problem", "checked_s", "unknown",
-                 "held", "held_since_s", "deliver", "refuse", "make", "latched", "resend")
+                 "held", "held_since_s", "deliver", "refuse", "make", "latched", "resend",
+                 "heard", "matched_since_s", "again")
 
     def __init__(self, topic, source, deliver, refuse, latched):
         self.topic, self.source = topic, source
@@ -63,6 +72,9 @@ class _Stream:
         self.make = None           # () -> a new subscription of the stream
         self.latched = latched     # transient local: refused messages are not sent again
         self.resend = False        # a latched message was refused: subscribe anew once clear
+        self.heard = False         # a message came (latched: its late-joiner delivery worked)
+        self.matched_since_s = None   # latched, nothing heard: since when a publisher matched
+        self.again = 0             # latched: times subscribed anew for a missed latched message
         self.unknown = False       # the problem is a publisher not yet known (hold, not refuse)
         self.held = collections.deque()
         self.held_since_s = 0.0
@@ -101,6 +113,7 @@ class Sources:
         self.streams[topic] = st
 
         def take(msg):
+            st.heard = True
             why = self.problem(st)
             if st.held or (why and st.unknown):
                 self._hold(st, msg)
@@ -147,6 +160,27 @@ class Sources:
                 self._flush(st)
             if st.resend and not st.held and not self.problem(st):
                 self._resubscribe(st)
+            elif st.latched and not st.heard:
+                self._latched_again(st)
+
+    def _latched_again(self, st: _Stream) -> None:
+        """Subscribe to latched ``st`` anew once its publisher has matched LATCHED_AGAIN_S ago
+        and nothing came (the late joiner's delivery was lost)."""
+        if st.sub.get_publisher_count() == 0:
+            st.matched_since_s = None
+            return
+        now = time.monotonic()
+        if st.matched_since_s is None:
+            st.matched_since_s = now
+        elif now - st.matched_since_s >= LATCHED_AGAIN_S:
+            self._node.destroy_subscription(st.sub)
+            st.sub, st.matched, st.matched_since_s = st.make(), -1, None
+            st.again += 1
+            if st.again == 1:         # logged once: a publisher may have nothing latched yet
+                self._node.get_logger().info(
+                    f"{self._node.resolve_topic_name(st.topic)}: its latched message had not "
+                    f"come {LATCHED_AGAIN_S:g} s after its publisher matched; subscribed anew "
+                    "(until it comes)")
 
     def _resubscribe(self, st: _Stream) -> None:
         """Subscribe to latched ``st`` anew: DDS sends the new reader the source's latched
