@@ -3,7 +3,8 @@ geometry bracket as rows of its two samples' columns (:class:`CountRows`), so th
 interpolation, link budgets, rates and cell means are a few numpy calls for all of them
 (:func:`draw_rows`), element by element the arithmetic of :func:`.link_state.window_budget`
 and :func:`.window.count_window`, and each window's draws from its own generator
-(:func:`.schedule.window_rng`'s): the same tables as link by link, bit for bit.
+(:func:`.schedule.window_rng`'s, seeded for all rows at once: :mod:`.seeds`): the same
+tables as link by link, bit for bit.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ from ..physics.rates import cell_means, coincidence_rates
 from ..physics.scenarios import SINGLE_DOWNLINK
 from .link_state import SampleColumns, noise_hz, station_noise_hz
 from .plan import MODE_COUNT
-from .schedule import STREAM_EMIT, stable_hash, window_rng
+from .schedule import STREAM_EMIT, stable_hash
+from .seeds import WindowGenerators, pcg64_seeds
 from .window import PhysicsParams
 
 #: The column of eta_total in SampleColumns' values.
@@ -35,7 +37,8 @@ class CountRows:
         self.i1 = np.asarray(i1, dtype=np.intp)
         self.station_ids = station_ids
         self.station_index = np.asarray(station_index, dtype=np.intp)
-        self.hashes = [stable_hash(lid) for lid in link_ids]     # window_rng's link words
+        # window_rng's link words
+        self.hashes = np.array([stable_hash(lid) for lid in link_ids], dtype=np.uint64)
         by = {}
         for j, s in enumerate(settings):
             by.setdefault(s, []).append(j)          # equal settings: one group
@@ -96,6 +99,7 @@ def draw_rows(rows: CountRows, seed: int, k: int, t_ns: int, s0, s1, stations: d
     t_acq, tau = p.t_acq_s, p.coincidence_window_s
     n_rows = len(rows)
     tables, singles = None, np.empty((n_rows, 2), dtype=np.int64)
+    gens = WindowGenerators()       # set to each window's state in turn
     for js in rows.groups:
         n = len(js)
         r = coincidence_rates(np.full(n, hw.sat_detector_efficiency), eta[js],
@@ -111,8 +115,11 @@ def draw_rows(rows: CountRows, seed: int, k: int, t_ns: int, s0, s1, stations: d
                               (np.broadcast_to(r.singles_a_hz, n) * t_acq)[:, None],
                               (np.broadcast_to(r.singles_b_hz, n) * t_acq)[:, None]], axis=1)
         cells = lam.shape[1] - 2
+        if int(k) < 0:
+            raise ValueError(f"window_index must be >= 0, got {k}")
+        states = pcg64_seeds(seed, rows.hashes[js], int(k), STREAM_EMIT)
         for m, j in enumerate(js.tolist()):
-            z = window_rng(seed, rows.link_ids[j], k, STREAM_EMIT, rows.hashes[j]).poisson(lam[m])
+            z = gens.at(states[m]).poisson(lam[m])
             tables[j] = z[:cells].reshape(means.shape[1:])
             singles[j] = z[cells:]
     sa, sb = singles[:, 0], singles[:, 1]

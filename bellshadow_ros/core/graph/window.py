@@ -24,8 +24,10 @@ from .schedule import (
     STREAM_EMIT,
     WindowSchedule,
     schedule_from_config,
+    stable_hash,
     window_rng,
 )
+from .seeds import WindowGenerators, pcg64_seeds
 
 
 # ----------------------------------------------------------------------------- one window
@@ -122,8 +124,12 @@ def count_windows(seed, link_id, ks, wls, settings: Settings, p: PhysicsParams) 
                        np.array([float(x) * p.t_acq_s for x in acc_hz]), settings, vis.pop())
     singles_a = np.broadcast_to(r.singles_a_hz, len(b))
     singles_b = np.broadcast_to(r.singles_b_hz, len(b))
+    if min(ks) < 0:
+        raise ValueError(f"window_index must be >= 0, got {min(ks)}")
+    states = pcg64_seeds(seed, stable_hash(link_id), [int(ks[i]) for i in single], STREAM_EMIT)
+    gens = WindowGenerators()           # window_rng's generators, seeded at once (.seeds)
     for j, i in enumerate(single):
-        rng = window_rng(seed, link_id, ks[i], STREAM_EMIT)
+        rng = gens.at(states[j])
         table = rng.poisson(means[j]).astype(np.int64)
         n_a = int(rng.poisson(float(singles_a[j]) * p.t_acq_s))
         n_b = int(rng.poisson(float(singles_b[j]) * p.t_acq_s))
