@@ -72,10 +72,10 @@ PRODUCERS = ("ephemeris", "link_emulator", "coincidence")
 #: write the summary, close and compact the .rrd) before SIGTERM: on a loaded machine that
 #: takes longer than a node's 5 s.
 RECORDER_FINISH_S = 30.0
-#: Wall seconds the link emulator has after SIGINT: its readers acknowledge the windows sent
-#: and then the final window tally (link_emulator_node.WINDOWS_ACK_S + TALLY_ACK_S, each
-#: returning as soon as every reader has them).
-EMULATOR_FINISH_S = 28.0
+#: Wall seconds the link emulator has after SIGINT: its readers acknowledge the final window
+#: tally and the windows sent (link_emulator_node.TALLY_ACK_S, WINDOWS_ACK_S, from the same
+#: moment; each wait ends as soon as every reader has them).
+EMULATOR_FINISH_S = 24.0
 #: Wall seconds the producers have at the run's end to finish its windows and exit; bell_test
 #: has after SIGINT to take what they sent (DRAIN_S) and have its tests acknowledged.
 PRODUCERS_FINISH_S, CONSUMER_FINISH_S = FINISH_S + EMULATOR_FINISH_S, DRAIN_S + 6.0

@@ -94,9 +94,9 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
-#: then for the final tally's (both within the launcher's EMULATOR_FINISH_S). The wait ends as
-#: soon as every reader has it; a recorder flooded with windows (its participant's one receive
-#: thread behind a socket of them) took longer than 8 s beside two hogs, and the tally it then
+#: and for the final tally's, from its publication at the stop (both within the launcher's
+#: EMULATOR_FINISH_S). The wait ends as soon as every reader has it; a recorder flooded with
+#: windows took longer than 4 + 8 s beside the suite's other workers, and the tally it then
 #: lacked left its bag's accounting on the periodic tally.
 TALLY_ACK_S = 20.0
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
@@ -391,18 +391,20 @@ class LinkEmulatorNode(Node):
         self.tally_pub.publish(tally_msg(self, self.ledger, self._started_unix_ns, final))
 
     def destroy_node(self):
-        """At the stop: wait (at most WINDOWS_ACK_S) until the readers have every window sent,
-        publish the final tally and wait (at most TALLY_ACK_S) until its readers have it, log
+        """At the stop: publish the final tally (the windows sent are known: it need not wait
+        for them), wait (at most WINDOWS_ACK_S) until the readers have every window sent and
+        (at most TALLY_ACK_S from its publication) until the tally's readers have it; log
         "published N windows on M topics"."""
         try:
-            deadline = time.monotonic() + WINDOWS_ACK_S
+            self._publish_tally(final=True)
+            t0 = time.monotonic()
             unacked = 0
             for pub in list(self.pubs.values()):
-                left = deadline - time.monotonic()
+                left = t0 + WINDOWS_ACK_S - time.monotonic()
                 if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
                     unacked += 1
-            self._publish_tally(final=True)
-            acked = self.tally_pub.wait_for_all_acked(Duration(seconds=TALLY_ACK_S))
+            left = max(0.0, t0 + TALLY_ACK_S - time.monotonic())
+            acked = self.tally_pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
             self.get_logger().info(self.ledger.stop_line(acked, unacked, WINDOWS_ACK_S,
                                                          TALLY_ACK_S))
         except Exception as e:  # noqa: BLE001 - the context went away: the stop goes on
