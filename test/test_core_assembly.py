@@ -119,3 +119,64 @@ def test_any_pattern_of_losses_restarts_and_late_starts_keeps_the_grid(seed):
         used = {k for t in got for k in t}
         pending = sum(not h.used[0] for h in asm.runs)   # its test not due yet
         assert len(heard) == len(used) + asm.windows_unused + pending
+
+
+def hostile_stream(rng, schedule, n, rate=0.004):
+    """An emulator's windows with what happens to them, each at ``rate`` a window: gaps
+    (lost), restarts (sequence back), skipped active windows (out of sight), settings changes,
+    windows from the past."""
+    out, key = [], 0
+    k, seq = schedule.next_active(int(rng.integers(0, 30)) - 1), int(rng.integers(0, 3))
+    for _ in range(n):
+        out.append((k, seq, ("s", key)))
+        r, seq = rng.random() / rate, seq + 1
+        if r < 1:
+            for _ in range(int(rng.integers(1, 4))):     # lost windows
+                k, seq = schedule.next_active(k), seq + 1
+        elif r < 2:
+            seq = int(rng.integers(0, 3))                 # restart
+        elif r < 3:
+            k = schedule.next_active(k)                    # out of sight: not published
+        elif r < 4:
+            key += 1
+        elif r < 5:
+            out.append(out[-1])                            # again: from the past, refused
+        k = schedule.next_active(k)
+    return out
+
+
+@pytest.mark.parametrize("case", range(40))
+def test_windows_added_at_once_make_what_one_by_one_makes(case):
+    """add_consecutive of random runs of a hostile stream (falling back to add when it
+    declines) gives the tests, the counts of lost and unused windows and the state that add
+    one by one gives."""
+    rng = np.random.default_rng(case)
+    period = int(rng.integers(5, 20))
+    schedule = WindowSchedule(0, 1_000_000, n_runs=5, period_windows=period)
+    windows = hostile_stream(rng, schedule, 400)
+    one, bulk = LinkTestAssembly(5, None, schedule), LinkTestAssembly(5, None, schedule)
+    want = []
+    for k, s, key in windows:
+        r = one.add(k, s, key, k)
+        want += [r.ready] if r.ready else []
+    got, i, took = [], 0, 0
+    while i < len(windows):
+        j = min(len(windows), i + int(rng.integers(1, 40)))
+        run = windows[i:j]
+        keys = {key for _, _, key in run}
+        res = bulk.add_consecutive([k for k, _, _ in run], [s for _, s, _ in run],
+                                   run[0][2], [k for k, _, _ in run]) \
+            if len(keys) == 1 else None
+        if res is None:
+            for k, s, key in run:
+                r = bulk.add(k, s, key, k)
+                got += [r.ready] if r.ready else []
+        else:
+            got += res[0]
+            took += len(run)
+        i = j
+    assert got == want and took > 100
+    assert (bulk.windows_lost, bulk.windows_unused, bulk.last_seq, bulk.last_index) == \
+        (one.windows_lost, one.windows_unused, one.last_seq, one.last_index)
+    assert [(h.index, h.pos, h.run, h.used) for h in bulk.runs] == \
+        [(h.index, h.pos, h.run, h.used) for h in one.runs]

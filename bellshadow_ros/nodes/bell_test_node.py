@@ -60,7 +60,7 @@ from bellshadow_msgs.msg import (
     LinkCountsBatch,
 )
 
-from ..core.graph.assembly import LinkTestAssembly
+from ..core.graph.assembly import LinkTestAssembly, settings_key
 from ..core.graph.inputs import future_problem
 from ..core.graph.plan import MODE_COUNT
 from ..core.physics.bell import bell_test, test_at
@@ -292,8 +292,21 @@ class BellTestNode(Node):
             self.stats.refuse("counts", f"{lid} (batch): {why}")
             return
         self.stats.add("counts_batches_received")
-        for w, table in counts_batch_windows(m):
-            self._add_window(lid, w, table, settings)
+        runs = counts_batch_windows(m)
+        bulk = self.links[lid].add_consecutive(
+            [w.window_index for w, _ in runs], [w.sequence for w, _ in runs],
+            settings_key(settings), runs)
+        if bulk is None:        # a gap, a restart, a first window...: window by window
+            for w, table in runs:
+                self._add_window(lid, w, table, settings)
+            return
+        ready, unused = bulk    # the batch continues the link's stream: taken at once
+        if unused:
+            self.stats.add("windows_in_no_test", unused)
+        self.stats.add("windows_received", len(runs))
+        self.last_end_ns = runs[-1][0].window_end_ns
+        for test_runs in ready:
+            self._publish_test(lid, test_runs, settings)
 
     def _settings(self, lid, m):
         """``(Settings, "")`` the message declares, or ``(None, why)``; the settings of a
@@ -312,9 +325,8 @@ class BellTestNode(Node):
 
     def _add_window(self, lid, m, table, settings):
         """One checked window (a CoincidenceCounts or a batch's :class:`CountsWindow`)."""
-        key = (settings.angles_a_deg, settings.angles_b_deg, settings.chsh_a, settings.chsh_b,
-               settings.key_a, settings.key_b)
-        added = self.links[lid].add(int(m.window_index), int(m.sequence), key, (m, table))
+        added = self.links[lid].add(int(m.window_index), int(m.sequence), settings_key(settings),
+                                    (m, table))
         if added.refused:
             self.stats.refuse("counts", f"{lid}: {added.refused}")
             return

@@ -26,6 +26,15 @@ from __future__ import annotations
 import collections
 from typing import NamedTuple
 
+import numpy as np
+
+
+def settings_key(settings) -> tuple:
+    """What a link's windows must share to be in one test: their analyser settings (a
+    :class:`..physics.bell.Settings`), as a key of :meth:`LinkTestAssembly.add`."""
+    return (settings.angles_a_deg, settings.angles_b_deg, settings.chsh_a, settings.chsh_b,
+            settings.key_a, settings.key_b)
+
 
 class Added(NamedTuple):
     """What one window did to a link's tests."""
@@ -144,3 +153,57 @@ class LinkTestAssembly:
         self.windows_unused += unused
         return Added(restarted=restarted, lost=lost, ready=ready, before_start=before,
                      unused=unused, unpublished=unpublished)
+
+    def add_consecutive(self, ks, seqs, settings_key, runs):
+        """:meth:`add` of windows ``ks`` (sequence numbers ``seqs``, payloads ``runs``) at once,
+        when they continue the link's stream with nothing between them: a test period's
+        schedule, the next sequence numbers, the next active windows, the same settings.
+        ``(ready, unused)``: the runs of each test completed, oldest first, and the windows
+        left in no test -- what :meth:`add` one by one gives (its Added then carry nothing
+        else); None when the windows do not continue the stream so (add them one by one)."""
+        n = len(ks)
+        if not n or not self.period or self.last_index is None or \
+                settings_key != self.settings_key:
+            return None
+        ks = np.asarray(ks, dtype=np.int64)
+        seqs = np.asarray(seqs, dtype=np.int64)
+        if seqs[0] != self.last_seq + 1 or bool(np.any(np.diff(seqs) != 1)):
+            return None
+        prev = np.concatenate([np.array([self.last_index], np.int64), ks[:-1]])
+        blocks, pos = np.divmod(ks, self.period)
+        if bool(np.any(ks <= prev)) or bool(np.any(pos >= self.n_runs)):
+            return None
+
+        def active_before(k):       # WindowSchedule.active_before, on arrays (k >= 0)
+            full, part = np.divmod(k, self.period)
+            return full * self.n_runs + np.minimum(part, self.n_runs)
+        if bool(np.any(active_before(ks) != active_before(prev + 1))):
+            return None             # active windows between them were not published
+        ready, unused = [], 0
+        held = list(self.runs)      # the current block's windows (consecutive positions)
+        held_block = self.grid(held[-1].index)[0] if held else None
+        cuts = (np.flatnonzero(np.diff(blocks)) + 1).tolist()
+        bounds = [0, *cuts, n]
+        for g, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+            if held and held_block != int(blocks[a]):
+                unused += sum(self._drop(h) for h in held)      # a new block: _restart
+                held = []
+            held_block = int(blocks[a])
+            first_pos = held[0].pos if held else int(pos[a])
+            complete = int(pos[b - 1]) == self.n_runs - 1 and first_pos == 0 and \
+                len(held) + b - a == self.n_runs
+            if complete:
+                ready.append(tuple(h.run for h in held) + tuple(runs[a:b]))
+                for h in held:
+                    h.used[0] = True
+            if g < len(bounds) - 2:  # the next block follows: these leave now
+                if not complete:
+                    unused += sum(self._drop(h) for h in held) + (b - a)
+                held = []
+            else:
+                held += [_Held(int(ks[i]), int(pos[i]), runs[i], [complete])
+                         for i in range(a, b)]
+        self.runs = collections.deque(held)
+        self.last_seq, self.last_index = int(seqs[-1]), int(ks[-1])
+        self.windows_unused += unused
+        return ready, unused
