@@ -128,13 +128,18 @@ class PlanFollower:
         self.le = le
         self.satellites: list = []
         self._key = None
+        self._link_ids = None       # the last geometry's link ids (most samples repeat them)
 
     def update(self, link_ids, stations) -> tuple:
         """``(specs, error)``: the plan's LinkSpecs when the satellites or stations changed
         (None when not; ``[]`` and the reason when the plan refuses them, as the emulators
         do at start-up), and "" or that reason."""
         stations = list(stations)
-        self.satellites = sorted({lid.split("__")[0] for lid in link_ids if _LINK_ID.match(lid)})
+        link_ids = list(link_ids)
+        if link_ids != self._link_ids:   # 100 000 ids: compared in 2 ms, parsed in 120 ms
+            self._link_ids = link_ids
+            self.satellites = sorted({lid.split("__")[0] for lid in link_ids
+                                      if _LINK_ID.match(lid)})
         key = (tuple(self.satellites), tuple(sorted(
             (s.id, s.hardware_in_the_loop) for s in stations)))
         if key == self._key:
