@@ -21,9 +21,12 @@ from bellshadow_ros.nodes.common.convert import stations_msg
 from bellshadow_ros.nodes.common.sources import LATCHED_AGAIN_S
 
 
-@pytest.fixture
-def bell_test_alone(tmp_path):
-    path = write_config(tmp_path, launch={"nodes": ["ephemeris", "bell_test"]})
+@pytest.fixture(scope="module")
+def bell_test_alone(tmp_path_factory):
+    """bell_test in its own process, and this process's node named as the ephemeris. The
+    tests share it, in order: the first publishes no /ground_stations at all."""
+    path = write_config(tmp_path_factory.mktemp("planning"),
+                        launch={"nodes": ["ephemeris", "bell_test"]})
     proc = NodeProcess("bell_test", path)
     probe = start_probe("planning_inputs_probe")
     ephemeris = Node("ephemeris")      # the inputs' source's name, in this process

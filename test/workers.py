@@ -29,7 +29,7 @@ MEASURED_S = {
     "test_constellation_shards": 52, "test_multi_host": 51, "test_namespaces": 44,
     "test_link_inputs": 40, "test_click_batches": 40, "test_data_plane": 75,
     "test_config_fuzz": 34, "test_tabulated_engine": 33, "test_hostile_inputs": 30,
-    "test_hostile_count_batches": 24, "test_planning_inputs": 70, "test_shadow_node": 22,
+    "test_hostile_count_batches": 24, "test_planning_inputs": 10, "test_shadow_node": 22,
     "test_rerun_recorder": 21,
     "test_passes": 21, "test_parameters": 21, "test_launcher": 21, "test_markers": 17,
     "test_config_refusals": 17, "test_hostile_batches": 11, "test_passlaw": 9,
