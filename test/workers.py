@@ -33,6 +33,7 @@ MEASURED_S = {
     "test_rerun_recorder": 21,
     "test_passes": 21, "test_parameters": 21, "test_launcher": 21, "test_markers": 17,
     "test_config_refusals": 17, "test_hostile_batches": 11, "test_passlaw": 9,
+    "test_teardown_watchdog": 3,
 }
 
 _NAMESPACES_KEY = "bellshadow_worker_namespaces"

@@ -96,6 +96,7 @@ def _angles_problem(settings, end: str, angles_deg) -> str | None:
 
 
 class CoincidenceNode(Node):
+    stop_work_s = TABLES_ACK_S + TALLY_ACK_S    # destroy_node's waits (run.TeardownWatchdog)
 
     def __init__(self):
         super().__init__("coincidence")

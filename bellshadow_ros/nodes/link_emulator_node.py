@@ -94,15 +94,15 @@ HISTORY = 600  # geometry samples kept (the emulator may lag this many samples b
 STEP_BUDGET_S = 0.05  # wall time one processing step may take before it yields
 CHUNK_WINDOWS = 30   # windows emulated together (a count-mode link's draws at once)
 WINDOWS_ACK_S = 4.0  # wall time the stop waits (at most) for the readers of the windows sent
-#: and for the final tally's, from its publication at the stop (within the launcher's
-#: EMULATOR_FINISH_S; the wait ends once every reader has it): a recorder flooded with windows
-#: took over 4 + 8 s, and without the tally its bag counted on the periodic one.
+#: and for the final tally's, from its publication at the stop (within EMULATOR_FINISH_S; it
+#: ends once every reader has it): a recorder flooded with windows took over 4 + 8 s.
 TALLY_ACK_S = 20.0
 #: The node that consumes a link's windows (the launcher's names), by topic kind.
 CONSUMERS = {"counts": "bell_test", "clicks": "coincidence"}
 
 
 class LinkEmulatorNode(Node):
+    stop_work_s = TALLY_ACK_S    # what destroy_node may wait (common.run.TeardownWatchdog)
 
     def __init__(self):
         super().__init__("link_emulator")

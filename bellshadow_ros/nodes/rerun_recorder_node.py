@@ -96,6 +96,9 @@ def _offered(qos):
 
 
 class RerunRecorderNode(LinkTopics, Node):
+    #: destroy_node's work (bag, summary, .rrd and its compaction), for
+    #: common.run.TeardownWatchdog: well past the launcher's RECORDER_FINISH_S
+    stop_work_s = 120.0
 
     def __init__(self):
         super().__init__("rerun_recorder")

@@ -7,6 +7,7 @@ import functools
 import os
 import signal
 import sys
+import threading
 import time
 import traceback
 
@@ -52,6 +53,13 @@ BUG_REPEATS = 20
 BUG_PERIOD_S = 10.0
 #: Exit code of a node ended by a repeating bug (on-failure restarts it).
 BUG_EXIT_CODE = 1
+#: Wall seconds a node's teardown (``destroy_node``, ``rclpy.shutdown``) may take beyond its own
+#: stop work (the node's ``stop_work_s``, default :data:`STOP_WORK_S`) before the process ends
+#: anyway (:class:`TeardownWatchdog`): DDS teardown under rclpy can hang on a futex
+#: (ros2/rclpy#456), and a link emulator that had logged its stop line hung so for minutes,
+#: until the launcher killed it.
+TEARDOWN_S = 10.0
+STOP_WORK_S = 5.0
 #: The project's own refusals of bad input: raised out of a callback they are counted, not bugs.
 REFUSALS = (ConfigError, StationError, OrbitError, TimeError)
 
@@ -264,6 +272,36 @@ class _StopSignal:
         raise KeyboardInterrupt
 
 
+class TeardownWatchdog:
+    """Ends the process with ``code`` if its teardown has not finished within ``bound_s``
+    wall seconds: a thread that logs why and calls ``os._exit`` (when the GIL is free), and
+    SIGALRM a few seconds later for a teardown stuck in C with the GIL held (the kernel ends
+    the process: the launcher sees signal 14). :meth:`cancel` when the teardown is done."""
+
+    def __init__(self, bound_s: float, code: int, name: str):
+        self._done = threading.Event()
+        self.bound_s, self.code, self.name = bound_s, code, name
+        self._thread = threading.Thread(target=self._watch, name="teardown-watchdog",
+                                        daemon=True)
+        self._thread.start()
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(int(bound_s) + 5)
+
+    def _watch(self) -> None:
+        if self._done.wait(self.bound_s):
+            return
+        print(f"[{self.name}] teardown still running after {self.bound_s:g} s (DDS teardown "
+              f"hung): the process ends with exit code {self.code}", file=sys.stderr,
+              flush=True)
+        sys.stdout.flush()
+        os._exit(self.code)
+
+    def cancel(self) -> None:
+        """The teardown is done; the interpreter's own exit still gets TEARDOWN_S (SIGALRM)."""
+        self._done.set()
+        signal.alarm(int(TEARDOWN_S))
+
+
 def run(node_class, args=None, executor: str = "single") -> int:
     """Start rclpy, build the node, spin one executor until shutdown or the node is done.
 
@@ -332,8 +370,12 @@ def run(node_class, args=None, executor: str = "single") -> int:
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut the cleanup
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        watchdog = TeardownWatchdog(
+            getattr(node, "stop_work_s", STOP_WORK_S) + TEARDOWN_S, code,
+            node.get_name() if node is not None else node_class.__name__)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        watchdog.cancel()
     return code
