@@ -297,9 +297,10 @@ class TeardownWatchdog:
         os._exit(self.code)
 
     def cancel(self) -> None:
-        """The teardown is done; the interpreter's own exit still gets TEARDOWN_S (SIGALRM)."""
+        """The teardown is done; the interpreter's own exit (atexit handlers, a sink's last
+        flush) gets as long again, bounded by SIGALRM."""
         self._done.set()
-        signal.alarm(int(TEARDOWN_S))
+        signal.alarm(int(self.bound_s) + 5)
 
 
 def run(node_class, args=None, executor: str = "single") -> int:
