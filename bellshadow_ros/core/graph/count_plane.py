@@ -115,8 +115,6 @@ def draw_rows(rows: CountRows, seed: int, k: int, t_ns: int, s0, s1, stations: d
                               (np.broadcast_to(r.singles_a_hz, n) * t_acq)[:, None],
                               (np.broadcast_to(r.singles_b_hz, n) * t_acq)[:, None]], axis=1)
         cells = lam.shape[1] - 2
-        if int(k) < 0:
-            raise ValueError(f"window_index must be >= 0, got {k}")
         states = pcg64_seeds(seed, rows.hashes[js], int(k), STREAM_EMIT)
         for m, j in enumerate(js.tolist()):
             z = gens.at(states[m]).poisson(lam[m])

@@ -79,7 +79,12 @@ def _pool_state(entropy: np.ndarray) -> np.ndarray:
 
 def pcg64_seeds(seed: int, link_hashes, window_indices, stream: int) -> list:
     """``[(state, inc)]``: the PCG64 state of ``default_rng([seed, h, k, stream])`` for each
-    pair of ``link_hashes`` and ``window_indices`` (non-negative integers below 2**64)."""
+    pair of ``link_hashes`` and ``window_indices`` (non-negative integers below 2**64;
+    ValueError for a negative one, which numpy's cast would wrap)."""
+    for name, values in (("link hash", link_hashes), ("window_index", window_indices)):
+        raw = np.asarray(values)
+        if raw.dtype.kind in "iO" and raw.size and bool((raw < 0).any()):
+            raise ValueError(f"{name} must be >= 0, got {raw.min()}")
     h = np.asarray(link_hashes, dtype=np.uint64).reshape(-1)
     k = np.asarray(window_indices, dtype=np.uint64).reshape(-1)
     h, k = np.broadcast_arrays(h, k)

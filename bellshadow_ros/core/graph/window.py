@@ -124,8 +124,6 @@ def count_windows(seed, link_id, ks, wls, settings: Settings, p: PhysicsParams) 
                        np.array([float(x) * p.t_acq_s for x in acc_hz]), settings, vis.pop())
     singles_a = np.broadcast_to(r.singles_a_hz, len(b))
     singles_b = np.broadcast_to(r.singles_b_hz, len(b))
-    if min(ks) < 0:
-        raise ValueError(f"window_index must be >= 0, got {min(ks)}")
     states = pcg64_seeds(seed, stable_hash(link_id), [int(ks[i]) for i in single], STREAM_EMIT)
     gens = WindowGenerators()           # window_rng's generators, seeded at once (.seeds)
     for j, i in enumerate(single):
