@@ -121,10 +121,10 @@ def utc_to_unix_ns(text: str) -> int:
 
 
 # ----------------------------------------------------------------------------- geometry
-#: The columns of a LinkGeometryArray (row i of each is link i), as LinkGeometry names them.
-GEOMETRY_COLUMNS = ("link_id", "end_a", "end_b", "kind", "range_m", "range_rate_mps",
-                    "elevation_rad", "azimuth_rad", "visible", "light_time_s",
-                    "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
+#: The columns of a LinkGeometryArray (row i of each is link i; its fields but the header),
+#: as LinkGeometry names them.
+GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types()
+                         if f != "header")
 
 
 def station_rows(msg: LinkGeometryArray, station_id: str) -> dict:

@@ -123,10 +123,10 @@ def ephemeris_msg(state: ConstellationState, satellites, unix_ns: int) -> Epheme
 #: The float64 columns of a LinkGeometryArray, in message order (SI units, radians).
 F64_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "azimuth_rad", "light_time_s",
               "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
-#: Every column of a LinkGeometryArray, in message order: row i of each is link i.
-GEOMETRY_COLUMNS = ("link_id", "end_a", "end_b", "kind", "range_m", "range_rate_mps",
-                    "elevation_rad", "azimuth_rad", "visible", "light_time_s",
-                    "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
+#: Every column of a LinkGeometryArray, in message order (its .msg's fields but the header):
+#: row i of each is link i.
+GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types()
+                         if f != "header")
 #: The float64 columns a LinkSample holds after its stamp and visibility, in its order.
 SAMPLE_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "light_time_s", "eta_total")
 #: Kinds of link sets a GeometryReader remembers for one set of strings (more: forgotten).
