@@ -121,10 +121,10 @@ def utc_to_unix_ns(text: str) -> int:
 
 
 # ----------------------------------------------------------------------------- geometry
-#: The columns of a LinkGeometryArray (row i of each is link i; its fields but the header),
-#: as LinkGeometry names them.
+#: The columns of a LinkGeometryArray (row i of each is link i; its fields but the header
+#: and the satellites covered), as LinkGeometry names them.
 GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types()
-                         if f != "header")
+                         if f not in ("header", "satellite_ids"))
 
 
 def station_rows(msg: LinkGeometryArray, station_id: str) -> dict:
@@ -388,13 +388,16 @@ class Station:
     def watch_geometry(self, callback):
         """Call ``callback(stamp_ns, {link id: LinkGeometry})`` with this station's links of
         every ``links/geometry`` sample (range_m, elevation_rad, visible, light_time_s, ...):
-        the rows of the columns whose end_b is this station (a message whose columns differ
-        in length is skipped)."""
+        the rows of the columns whose end_b is this station.  The graph's samples hold only
+        the visible links by default (``ephemeris.geometry_rows``), so a link of this
+        station missing from a sample is below its mask then, and a sample with none of them
+        gives ``{}``.  A message whose columns differ in length is skipped."""
         def on_geometry(msg):
-            mine = station_rows(msg, self.info.id)
-            if mine:
-                st = msg.header.stamp
-                callback(int(st.sec) * NS_PER_S + int(st.nanosec), mine)
+            n = len(msg.link_id)
+            if any(len(getattr(msg, name)) != n for name in GEOMETRY_COLUMNS):
+                return
+            st = msg.header.stamp
+            callback(int(st.sec) * NS_PER_S + int(st.nanosec), station_rows(msg, self.info.id))
         sub = self.node.create_subscription(LinkGeometryArray, TOPIC_LINK_GEOMETRY, on_geometry,
                                             RELIABLE)
         self._subs.append(sub)

@@ -90,7 +90,10 @@ class Passes:
         self.up = {}              # link id -> highest elevation so far (deg) while visible
 
     def on_geometry(self, stamp_ns: int, links: dict) -> None:
+        """``links``: the station's links of one sample; one missing is not visible then."""
         t = (stamp_ns - self.epoch_ns) / 1e9
+        for lid in [lid for lid in self.up if lid not in links]:
+            self.log(f"pass: {lid} down at sim {t:.0f} s (highest {self.up.pop(lid):.1f} deg)")
         for lid, g in links.items():
             el = math.degrees(g.elevation_rad)
             if g.visible and lid not in self.up:

@@ -55,7 +55,7 @@ def test_a_1000_satellite_bag_beside_a_hog_holds_every_window_or_counts_it(tmp_p
     store = bag_typestore()
     start_ns = utc_to_unix_ns(yaml.safe_load(open(path, encoding="utf-8"))["time"]["start_utc"])
     end_ns = start_ns + int((DURATION_S + 5) * 1e9)
-    seqs, stamps_off, topics = {}, [], set()
+    seqs, stamps_off, topics, geometry = {}, [], set(), []
     with Reader(str(tmp_path / "bag")) as reader:
         for conn, log_ns, raw in reader.messages():
             topics.add(conn.topic)
@@ -67,10 +67,17 @@ def test_a_1000_satellite_bag_beside_a_hog_holds_every_window_or_counts_it(tmp_p
             # stamp before it (viz/bag.py), within the run
             if (log_ns != stamp_ns if stamp_ns else not start_ns <= log_ns <= end_ns):
                 stamps_off.append((conn.topic, log_ns, sec, nanosec))
+            if conn.topic == "/links/geometry":     # the default: only the visible rows
+                g = store.deserialize_cdr(raw, conn.msgtype)
+                geometry.append((len(g.satellite_ids), len(g.link_id), all(g.visible)))
             if conn.topic == "/batches/counts":
                 for b in store.deserialize_cdr(raw, conn.msgtype).batches:
                     seqs.setdefault(b.link_id, []).extend(int(s) for s in b.sequence)
     assert not stamps_off, stamps_off[:5]
+    # every sample covers the 1000 satellites; its rows are the few thousand visible links of
+    # 100 000 (so the plan stays that of every satellite: the sequences below run unbroken)
+    assert geometry and all(n == 1000 and 0 < rows < 20_000 and vis
+                            for n, rows, vis in geometry), geometry[:5]
     assert {"/batches/counts", "/batches/bell", "/clock", "/links/geometry"} <= topics, topics
     assert not [t for t in topics if t.startswith("/links/") and t != "/links/geometry"]
     for lid, got in seqs.items():     # from the first the bag heard, every window, in order

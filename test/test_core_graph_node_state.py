@@ -278,6 +278,10 @@ def test_the_recorder_follows_the_plan_only_when_satellites_or_stations_change()
     hil = [st[0], GroundStation("b", 10.0, 20.0, hardware_in_the_loop=True)]
     specs, _ = pf.update(["s1__b", "s2__a"], hil)
     assert {s.link_id: s.mode for s in specs}["s1__b"] == "click"
+    # a sample of the visible links only: the satellites it covers stay in the plan
+    assert pf.update(["s1__b"], hil, ["s1", "s2"]) == (None, "")
+    specs, _ = pf.update([], hil, ["s1", "s2", "s3", "bad id!"])
+    assert pf.satellites == ["s1", "s2", "s3"] and len(specs) == 6
 
 
 def test_a_plan_the_emulators_would_refuse_is_empty_with_its_reason():

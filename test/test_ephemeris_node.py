@@ -20,7 +20,9 @@ CONFIG = {
     "time": {"start_utc": "2026-06-21T00:00:00Z", "time_scale": 20.0},
     "constellation": {"synthetic": [{"kind": "polar_ring", "n_satellites": 2}]},
     "ground_stations": [{"id": "nyc", "latitude_deg": 40.7128, "longitude_deg": -74.006}],
-    "ephemeris": {"rate_hz": 1.0},
+    # every link a row, visible or not, so that each sample has rows to compare (the default,
+    # only the visible rows, is the 1000-satellite bag's: test_constellation_bag.py)
+    "ephemeris": {"rate_hz": 1.0, "geometry_rows": "all"},
     "launch": {"nodes": ["ephemeris"]},       # the graph is the ephemeris and the probes
 }
 
@@ -65,9 +67,10 @@ def test_publishes_ephemeris_links_clock_and_serves_registration(graph):
     assert msg.satellites[0].altitude_m == pytest.approx(500e3, abs=30e3)
     lmsg = links.msgs[-1]
     assert lmsg.link_id == ["ring_00__nyc", "ring_01__nyc"]
+    assert lmsg.satellite_ids == ["ring_00", "ring_01"]
     # the columns are the library's link set at that stamp, bit for bit
     assert lmsg == links_msg(model.at_unix_ns(time_ns(lmsg.header.stamp))[1],
-                             time_ns(lmsg.header.stamp))
+                             time_ns(lmsg.header.stamp), ["ring_00", "ring_01"])
     eta = np.frombuffer(lmsg.eta_total, np.float64)
     np.testing.assert_allclose(eta, np.multiply.reduce([np.frombuffer(
         getattr(lmsg, f"eta_{k}"), np.float64) for k in ("diffraction", "atmosphere",
@@ -136,7 +139,7 @@ def test_a_shard_topic_with_a_reader_gets_only_that_shards_links(graph):
     stamp = common_stamps()[-1]
     a = next(m for m in whole.msgs if time_ns(m.header.stamp) == stamp)
     b = next(m for m in shard.msgs if time_ns(m.header.stamp) == stamp)
-    assert b.header.frame_id == "earth"
+    assert b.header.frame_id == "earth" and b.satellite_ids == ["ring_01"]
     assert b.link_id == [lid for lid, e in zip(a.link_id, a.end_a)
                          if e == "ring_01"] == ["ring_01__nyc"]
     row = a.link_id.index("ring_01__nyc")     # every column of the shard's row is the whole's

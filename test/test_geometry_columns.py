@@ -46,7 +46,7 @@ def test_the_columns_are_the_link_set_bit_for_bit_through_the_wire():
     links = link_set()
     assert set(links.kind) == {0, 1} and links.visible.any() and not links.visible.all()
     assert set(GEOMETRY_COLUMNS) == set(LinkGeometryArray.get_fields_and_field_types()) - {
-        "header"} == set(LinkGeometry.get_fields_and_field_types())
+        "header", "satellite_ids"} == set(LinkGeometry.get_fields_and_field_types())
     for t in (T0, T0 + 1, T0 + 10**9 + 7):
         msg = deserialize_message(serialize_message(links_msg(links, t)), LinkGeometryArray)
         assert msg == links_msg(links, t)
@@ -83,6 +83,27 @@ def test_the_samples_are_the_ground_links_rows():
         np.testing.assert_array_equal(cols.eta_total, links.eta_total)
     other = link_set(2, ("nyc",), t_ns=T0 + 5 * 10**9, space_links=False)   # other strings
     assert list(reader.read(links_msg(other, T0), print, sats)[1]) == other.link_ids
+
+
+def test_a_sample_of_the_visible_rows_covers_its_listed_satellites():
+    """The ephemeris' default sample (ephemeris.geometry_rows "visible"): only the visible
+    rows, and the satellites covered listed, so that a satellite with no link up stays in
+    the plan; a listed id that is no id or not configured is left out with its reason."""
+    links = link_set(4, ("nyc",), space_links=False)
+    assert links.visible.any() and not links.visible.all()
+    listed = sorted(set(links.end_a))
+    msg = links_msg(links.subset(links.visible), T0, listed + ["not an id", "ring_77"])
+    reader = GeometryReader()
+    for _ in range(2):
+        got, refuse = refusals()
+        _, samples = reader.read(serialize_message(msg), refuse, set(listed))
+        assert list(samples) == [g for g, v in zip(links.link_ids, links.visible) if v]
+        assert samples.satellite_ids == listed and len(listed) > len(samples)
+        assert got == [("geometry", "2 satellite(s) left out, e.g. satellite_ids: 'not an id' "
+                                    "is not an id (letters, digits and _, starting with a "
+                                    "letter)")]
+    # a sample that lists no satellite covers those its rows name (a hand-made message)
+    assert reader.samples(reader.read(links_msg(links, T0), print)[0]).satellite_ids == listed
 
 
 def test_bad_ids_are_left_out_with_a_reason_each_message():
@@ -123,7 +144,8 @@ def test_bytes_that_are_no_message_are_refused(cut):
     data = serialize_message(links_msg(link_set(), T0))
     reader = GeometryReader()
     broken = [data[:cut]]
-    for at, value in ((12, 10**6), (24, 10**8)):     # the frame id's length, link_id's count
+    # the frame id's length, satellite_ids' count, link_id's count
+    for at, value in ((12, 10**6), (24, 10**8), (28, 10**8)):
         b = bytearray(data)
         b[at:at + 4] = value.to_bytes(4, "little")
         broken.append(bytes(b))
@@ -132,7 +154,7 @@ def test_bytes_that_are_no_message_are_refused(cut):
         assert reader.read(b, refuse) is None
         assert len(got) == 1 and got[0][1].startswith("not a LinkGeometryArray: "), got
     b = bytearray(data)
-    b[32] = 0xFF          # the first link id, not UTF-8: read with U+FFFD, that link left out
+    b[36] = 0xFF          # the first link id, not UTF-8: read with U+FFFD, that link left out
     got, refuse = refusals()
     assert "ring_00__nyc" not in reader.read(bytes(b), refuse)[1]
     assert got == [("geometry", "1 link(s) left out, e.g. link_id '\ufffding_00__nyc' is not "

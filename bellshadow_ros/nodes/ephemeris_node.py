@@ -3,7 +3,8 @@
 Publishes
   /clock                     rosgraph_msgs/Clock, sim time (time_scale sim seconds per wall second)
   constellation/ephemeris   bellshadow_msgs/Ephemeris, every 1/rate_hz sim seconds
-  links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris (every link)
+  links/geometry            bellshadow_msgs/LinkGeometryArray, with every ephemeris: the
+                            visible links (ephemeris.geometry_rows), the satellites covered
   links/geometry/shard<k>of<N>  the same, only the links shard k/N owns, for each such topic
                             that has readers (a link emulator shard's; core/shard.py)
   ground_stations           bellshadow_msgs/GroundStationArray, transient local, on change
@@ -253,16 +254,20 @@ class EphemerisNode(Node):
             self.not_propagated = lost
         self.ephemeris_pub.publish(ephemeris_msg(state, self.model.constellation.satellites,
                                                  unix_ns))
+        rows = links if self.cfg["ephemeris"]["geometry_rows"] == "all" else \
+            links.subset(links.visible)
+        covered = [sid for sid, ok in zip(state.ids, state.ok) if ok]
         end_a = None
         for pub, owned in self.geometry_pubs.values():
             if pub.get_subscription_count() == 0:      # nobody reads it: nothing to convert
                 continue
             if owned is None:
-                pub.publish(links_msg(links, unix_ns))
+                pub.publish(links_msg(rows, unix_ns, covered))
                 continue
             if end_a is None:
-                end_a = np.array(links.end_a, dtype=object)
-            pub.publish(links_msg(links.subset(np.isin(end_a, owned)), unix_ns))
+                end_a = np.array(rows.end_a, dtype=object)
+            pub.publish(links_msg(rows.subset(np.isin(end_a, owned)), unix_ns,
+                                  sorted(set(covered).intersection(owned.tolist()))))
         for sid, p in self.passes.update(unix_ns, links).items():
             if sid not in self.passes_pubs:
                 self.passes_pubs[sid] = self.create_publisher(

@@ -245,7 +245,7 @@ class RerunRecorderNode(LinkTopics, Node):
         # bad bytes or columns of different lengths raise: counted and logged by _subscribe
         cols = geometry_columns(deserialize_message(data, LinkGeometryArray))
         if self.bag is not None:
-            self._record_links(cols.link_ids)
+            self._record_links(cols.link_ids, cols.satellite_ids)
         seen = np.flatnonzero(cols.visible).tolist()     # the links drawn
         self.newest_ns = max(self.newest_ns, cols.stamp_ns)
         self.scene.links(cols.stamp_ns, [cols.link_ids[i] for i in seen],

@@ -1,7 +1,13 @@
-# Every satellite-station link (and satellite-satellite link when enabled) at one instant, as
+# The satellite-station links (and satellite-satellite links when enabled) at one instant, as
 # columns: row i of every array below is link i, and every array has the same length.
+# By default only the visible links are rows (ephemeris.geometry_rows "visible"): a link of
+# these satellites that is not a row is not visible at this instant. With "all", every link.
 # header.stamp: sim time; header.frame_id: "earth".
 std_msgs/Header header
+
+# The satellites this sample covers (every one propagated, of the topic's shard), whether or
+# not a link of theirs is a row. Not a column: its length is the number of satellites.
+string[] satellite_ids
 
 # Link id "<end_a>__<end_b>", e.g. "ring_00__nyc".
 string[] link_id

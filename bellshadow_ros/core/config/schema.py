@@ -247,6 +247,10 @@ class Ephemeris(Section):
                                         "gaps) and keep sim time at time_scale; false: every "
                                         "sample is published, in order, and sim time runs "
                                         "slower than time_scale instead")
+    geometry_rows: Choice(("visible", "all")) = Key(
+        "visible", "the links a links/geometry sample holds as rows: visible, only those "
+                   "usable at that instant (a link of the satellites covered that is not a "
+                   "row is not visible); all, every link, visible or not")
 
 
 class Launch(Section):

@@ -42,6 +42,22 @@ def link_problem(link_id: str, end_a: str, end_b: str, satellites=None) -> str:
     return ""
 
 
+def covered_satellites(satellite_ids, row_satellites, satellites=None) -> tuple:
+    """``(sorted satellite ids, [why refused])`` a geometry sample covers: its listed
+    ``satellite_ids`` that are ids (and of the configured ``satellites`` when given), with the
+    satellites of its usable rows ``row_satellites`` (a sample that lists none covers those)."""
+    covered, bad = set(row_satellites), []
+    for x in satellite_ids:
+        if not (isinstance(x, str) and len(x) <= 128 and valid_id(x)):
+            bad.append(f"satellite_ids: {x!r} is not an id (letters, digits and _, starting "
+                       "with a letter)")
+        elif satellites is not None and x not in satellites:
+            bad.append(f"satellite_ids: {x!r} is not in the configured constellation")
+        else:
+            covered.add(x)
+    return sorted(covered), bad
+
+
 def _ids_problem(link_id, end_a, end_b) -> str:
     """The id part of :func:`link_problem`."""
     for what, x in (("end_a", end_a), ("end_b", end_b)):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import re
 import time
 
+from .inputs import covered_satellites
 from .plan import plan_links
 
 #: At stop, the bag's subscriptions are still taken until every emulator's final tally is in
@@ -130,16 +131,17 @@ class PlanFollower:
         self._key = None
         self._link_ids = None       # the last geometry's link ids (most samples repeat them)
 
-    def update(self, link_ids, stations) -> tuple:
-        """``(specs, error)``: the plan's LinkSpecs when the satellites or stations changed
+    def update(self, link_ids, stations, satellite_ids=()) -> tuple:
+        """``(specs, error)``: the plan's LinkSpecs when the satellites (those the geometry
+        covers, ``satellite_ids``, and those its ``link_ids`` name) or the stations changed
         (None when not; ``[]`` and the reason when the plan refuses them, as the emulators
         do at start-up), and "" or that reason."""
         stations = list(stations)
-        link_ids = list(link_ids)
-        if link_ids != self._link_ids:   # 100 000 ids: compared in 2 ms, parsed in 120 ms
-            self._link_ids = link_ids
-            self.satellites = sorted({lid.split("__")[0] for lid in link_ids
-                                      if _LINK_ID.match(lid)})
+        ids = (list(link_ids), list(satellite_ids))
+        if ids != self._link_ids:   # 100 000 ids: compared in 2 ms, parsed in 120 ms
+            self._link_ids = ids
+            self.satellites, _ = covered_satellites(
+                ids[1], {lid.split("__")[0] for lid in ids[0] if _LINK_ID.match(lid)})
         key = (tuple(self.satellites), tuple(sorted(
             (s.id, s.hardware_in_the_loop) for s in stations)))
         if key == self._key:

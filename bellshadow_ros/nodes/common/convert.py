@@ -22,7 +22,12 @@ from bellshadow_msgs.msg import GroundStation as GroundStationMsg
 from ...core.earth.orbits import ConstellationState
 from ...core.earth.stations import GroundStation, StationError, station_from_dict
 from ...core.graph.ephemeris import satellites_from_config
-from ...core.graph.inputs import column_lengths_problem, link_problem, merge_stations
+from ...core.graph.inputs import (
+    column_lengths_problem,
+    covered_satellites,
+    link_problem,
+    merge_stations,
+)
 from ...core.graph.link_state import SampleColumns
 from ...core.graph.links import KIND_SPACE_GROUND, LinkSet
 from ...core.units import NS_PER_S
@@ -123,10 +128,10 @@ def ephemeris_msg(state: ConstellationState, satellites, unix_ns: int) -> Epheme
 #: The float64 columns of a LinkGeometryArray, in message order (SI units, radians).
 F64_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "azimuth_rad", "light_time_s",
               "eta_diffraction", "eta_atmosphere", "eta_detector", "eta_total")
-#: Every column of a LinkGeometryArray, in message order (its .msg's fields but the header):
-#: row i of each is link i.
+#: Every column of a LinkGeometryArray, in message order (its .msg's fields but the header
+#: and the satellites covered): row i of each is link i.
 GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types()
-                         if f != "header")
+                         if f not in ("header", "satellite_ids"))
 #: The float64 columns a LinkSample holds after its stamp and visibility, in its order.
 SAMPLE_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "light_time_s", "eta_total")
 #: Kinds of link sets a GeometryReader remembers for one set of strings (more: forgotten).
@@ -141,11 +146,12 @@ def _f64(values) -> array.array:
     return out
 
 
-def links_msg(links: LinkSet, unix_ns: int) -> LinkGeometryArray:
+def links_msg(links: LinkSet, unix_ns: int, satellite_ids=()) -> LinkGeometryArray:
     """LinkGeometryArray of :class:`LinkSet` ``links`` stamped ``unix_ns`` (ns since the Unix
-    epoch): one column per field, the numbers copied from the arrays as bytes (no Python
-    object per link but its id strings)."""
-    msg = LinkGeometryArray(link_id=list(links.link_ids), end_a=list(links.end_a),
+    epoch), covering ``satellite_ids``: one column per field, the numbers copied from the
+    arrays as bytes (no Python object per link but its id strings)."""
+    msg = LinkGeometryArray(satellite_ids=list(satellite_ids),
+                            link_id=list(links.link_ids), end_a=list(links.end_a),
                             end_b=list(links.end_b),
                             visible=np.asarray(links.visible, bool).tolist())
     msg.header.stamp = time_msg(unix_ns)
@@ -173,8 +179,10 @@ def links_msg_of_rows(rows, unix_ns: int) -> LinkGeometryArray:
 class GeometryColumns(NamedTuple):
     """The columns of one LinkGeometryArray that the graph uses (n links, row i = link i):
     the ids (lists of str), ``kind`` (uint8), ``visible`` (bool) and ``values`` (n, 5)
-    float64, the :data:`SAMPLE_FIELDS` (m, m/s, rad, s, 0..1)."""
+    float64, the :data:`SAMPLE_FIELDS` (m, m/s, rad, s, 0..1); ``satellite_ids``: the
+    satellites the sample covers as listed (unchecked; rows or not)."""
     stamp_ns: int
+    satellite_ids: list
     link_ids: list
     end_a: list
     end_b: list
@@ -198,7 +206,8 @@ def geometry_columns(msg: LinkGeometryArray) -> GeometryColumns:
     values = np.empty((n, len(SAMPLE_FIELDS)))
     for j, name in enumerate(SAMPLE_FIELDS):
         values[:, j] = np.frombuffer(getattr(msg, name), np.float64)
-    return GeometryColumns(time_ns(msg.header.stamp), msg.link_id, msg.end_a, msg.end_b,
+    return GeometryColumns(time_ns(msg.header.stamp), msg.satellite_ids, msg.link_id,
+                           msg.end_a, msg.end_b,
                            np.frombuffer(msg.kind, np.uint8),
                            np.array(msg.visible, bool).reshape(n), values)
 
@@ -236,7 +245,7 @@ class GeometryReader:
     def samples(self, cols: GeometryColumns, refuse=None, satellites=None) -> SampleColumns:
         """The space-ground links of ``cols`` as a :class:`SampleColumns` (see :meth:`read`;
         without ``refuse`` no id is checked)."""
-        strings = (cols.link_ids, cols.end_a, cols.end_b)
+        strings = (cols.link_ids, cols.end_a, cols.end_b, cols.satellite_ids)
         if self._strings is None or self._strings != strings or len(self._memo) >= MEMO_MAX:
             self._strings, self._memo = strings, {}
         key = (cols.kind.tobytes(), refuse is None,
@@ -248,11 +257,15 @@ class GeometryReader:
                 why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
                 (bad if why else keep).append(why or i)
             index = {cols.link_ids[i]: row for row, i in enumerate(keep)}
-            self._memo[key] = (np.array(keep, np.intp), bad, index,
-                               sorted({g.split("__")[0] for g in index}))
-        keep, bad, index, sats = self._memo[key]
+            sats, bad_sats = covered_satellites(
+                cols.satellite_ids, {g.split("__")[0] for g in index},
+                satellites if refuse is not None else None)
+            self._memo[key] = (np.array(keep, np.intp), bad, index, sats, bad_sats)
+        keep, bad, index, sats, bad_sats = self._memo[key]
         if bad:
             refuse("geometry", f"{len(bad)} link(s) left out, e.g. {bad[0]}")
+        if bad_sats and refuse is not None:
+            refuse("geometry", f"{len(bad_sats)} satellite(s) left out, e.g. {bad_sats[0]}")
         return SampleColumns(cols.stamp_ns, index, cols.visible[keep], cols.values[keep], sats)
 
 

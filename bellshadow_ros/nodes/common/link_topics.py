@@ -58,12 +58,12 @@ class LinkTopics:
         else:
             self._record(PER_LINK_TYPES[kind][0], name, common.STREAM)
 
-    def _record_links(self, link_ids) -> None:
+    def _record_links(self, link_ids, satellite_ids=()) -> None:
         """With a bag: plan the links as the emulators do (core.graph.plan, from the
-        satellites the geometry names and the stations) and subscribe to each one's test and
+        satellites the geometry covers and the stations) and subscribe to each one's test and
         the window topics its mode uses, so that the bag has their windows and tests from the
         first (the topic scan and the emulators' tallies find the others)."""
-        specs, error = self.plan.update(link_ids, self._plan_stations.values())
+        specs, error = self.plan.update(link_ids, self._plan_stations.values(), satellite_ids)
         if error:
             self.stats.last_error = error
         if specs is not None:
