@@ -102,9 +102,10 @@ class SceneRecorder:
             scene.log_orbit_tracks(
                 self.rec, [np.array([p for _, p, _, _ in t]) for t in live],
                 [np.array([[la, lo] for _, _, la, lo in t]) for t in live])
-        scene.log_orbit_heads(
-            self.rec, [np.stack([t[-1][1], pos[k]]) for k, t in enumerate(live)],
-            [np.array([[t[-1][2], t[-1][3]], [lat[k], lon[k]]]) for k, t in enumerate(live)])
+        last_pos = np.array([t[-1][1] for t in live], float).reshape(-1, 3)
+        last_lat_lon = np.array([(t[-1][2], t[-1][3]) for t in live], float).reshape(-1, 2)
+        scene.log_orbit_heads(self.rec, np.stack([last_pos, pos], axis=1),
+                              np.stack([last_lat_lon, np.column_stack([lat, lon])], axis=1))
         snapshot = dict(zip(ids, pos))
         self._sat_at[int(unix_ns)] = snapshot
         while len(self._sat_at) > 16:

@@ -48,11 +48,16 @@ def log_orbit_tracks(rec: rr.RecordingStream, tracks_ecef_m, tracks_lat_lon_deg)
 
 def log_orbit_heads(rec: rr.RecordingStream, heads_ecef_m, heads_lat_lon_deg) -> None:
     """The newest piece of each track: from its last kept point to the satellite now, one
-    two-point strip per satellite (ECEF m in, km drawn; [lat, lon] degrees on the map)."""
-    strips = [np.asarray(h, float) * style.SCENE_PER_M for h in heads_ecef_m]
+    two-point strip per satellite: ``heads_ecef_m`` (n, 2, 3) ECEF m in, km drawn;
+    ``heads_lat_lon_deg`` (n, 2, 2) [lat, lon] degrees on the map, where a head that jumps
+    across +-180 deg longitude is left out.  One array each, so that Rerun converts a
+    thousand strips at once (a list of them costs 40 times as much)."""
+    heads = np.asarray(heads_ecef_m, float).reshape(-1, 2, 3)
     rec.log("/world/orbits/heads", rr.LineStrips3D(
-        strips, colors=style.SATELLITE[:3] + (150,), radii=rr.Radius.ui_points(1.0)))
-    ground = [seg for h in heads_lat_lon_deg for seg in split_at_antimeridian(h) if len(seg) > 1]
+        heads * style.SCENE_PER_M, colors=style.SATELLITE[:3] + (150,),
+        radii=rr.Radius.ui_points(1.0)))
+    lat_lon = np.asarray(heads_lat_lon_deg, float).reshape(-1, 2, 2)
+    ground = lat_lon[np.abs(lat_lon[:, 1, 1] - lat_lon[:, 0, 1]) <= 180.0]
     rec.log("/map/ground_tracks/heads", rr.GeoLineStrings(
         lat_lon=ground, colors=style.SATELLITE[:3] + (170,), radii=rr.Radius.ui_points(1.5)))
 

@@ -75,6 +75,7 @@ class LinkModel:
         self.hardware = hardware
         self.space_links = space_links
         self.atmosphere_margin_m = atmosphere_margin_m
+        self._ids_key, self._ids_memo = None, None    # the link ids of the last ends (_ids)
 
     def compute(self, state: ConstellationState, registry: StationRegistry) -> LinkSet:
         n_sat, n_gs = len(state.ids), len(registry)
@@ -88,8 +89,6 @@ class LinkModel:
         eta_atm = np.where(visible, channel.eta_atm(zenith, self.hardware.eta_zenith,
                                                     self.hardware.air_mass), 0.0)
         eta_det = np.broadcast_to(gs["detector_efficiency"][None, :], (n_sat, n_gs))
-        ends_a = [s for s in state.ids for _ in registry.ids]
-        ends_b = [s for _ in state.ids for s in registry.ids]
         parts = {
             "kind": np.full(n_sat * n_gs, KIND_SPACE_GROUND, np.uint8),
             "range_m": g.range_m.ravel(), "range_rate_mps": g.range_rate_mps.ravel(),
@@ -115,6 +114,20 @@ class LinkModel:
                 "eta_detector": np.full(len(i), self.hardware.sat_detector_efficiency),
             }
             parts = {k: np.concatenate([parts[k], extra[k]]) for k in parts}
-            ends_a += [state.ids[k] for k in i]
-            ends_b += [state.ids[k] for k in j]
-        return LinkSet([link_id(a, b) for a, b in zip(ends_a, ends_b)], ends_a, ends_b, **parts)
+        return LinkSet(*self._ids(list(state.ids), list(registry.ids)), **parts)
+
+    def _ids(self, sat_ids: list, station_ids: list) -> tuple:
+        """``(link ids, ends a, ends b)`` in :meth:`compute`'s order, made once for a set of
+        satellites and stations (100 000 links: 60 ms a sample) and shared by the LinkSets
+        of every sample after (read them, do not change them)."""
+        key = (sat_ids, station_ids, self.space_links)
+        if self._ids_key != key:
+            ends_a = [s for s in sat_ids for _ in station_ids]
+            ends_b = [s for _ in sat_ids for s in station_ids]
+            if self.space_links and len(sat_ids) > 1:
+                i, j = np.triu_indices(len(sat_ids), k=1)
+                ends_a += [sat_ids[k] for k in i]
+                ends_b += [sat_ids[k] for k in j]
+            self._ids_key = key
+            self._ids_memo = ([link_id(a, b) for a, b in zip(ends_a, ends_b)], ends_a, ends_b)
+        return self._ids_memo
