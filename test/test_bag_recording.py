@@ -224,13 +224,14 @@ def test_sigint_under_load_leaves_a_finished_bag_with_every_window_accounted_for
     try:
         run = LaunchRun(write_graph_config(tmp_path, load_config(tmp_path, bag, 50.0)),
                         "--summary-json", str(summary_json))
-        # under way: the bag's MCAP has grown past 48 MB (windows of many links; bounded wait)
+        # under way: the bag's MCAP has grown past 12 MB (mostly the ephemerides, about 15 kB
+        # a sim second, and the windows of many links; about 800 sim s; bounded wait)
         deadline = time.monotonic() + 300.0
         grown = False
         while time.monotonic() < deadline and run.proc.poll() is None and not grown:
             mcaps = [os.path.join(bag, f) for f in os.listdir(bag) if f.endswith(".mcap")] \
                 if os.path.isdir(bag) else []
-            grown = any(os.path.getsize(f) > 48 * 2**20 for f in mcaps)
+            grown = any(os.path.getsize(f) > 12 * 2**20 for f in mcaps)
             time.sleep(0.2)
         assert grown, run.text()[-5000:]
         os.kill(run.proc.pid, signal.SIGINT)
