@@ -8,7 +8,8 @@ Prints
     emission through coincidence tables, as a real-time factor on one core: window by
     window with one generator (streams.stream_windows + coincidence.window_coincidences),
     and batched with one generator per window as the graph has them
-    (clicks.simulate_windows + coincidence.windows_coincidences, generators included);
+    (clicks.simulate_windows + coincidence.windows_coincidences, generators included), and
+    the floor of the same link in plain numpy (every click drawn, paired by searchsorted);
 (b) count level in cell-runs per second (one cell-run = one grid point's
     one-run table and its S), for a whole-Earth 1 deg snapshot and for
     all-visible batches at fixed coincidences per run (tables.sample_budget_tables +
@@ -104,6 +105,57 @@ def bench_click(seconds, t_acq_s, repeats=3):
     return seconds / dt, seconds / dt_b
 
 
+def bench_click_floor(seconds, t_acq_s, factor_batched, repeats=3):
+    """The click level's floor: plain numpy on one core for the link of :func:`bench_click`,
+    every click's time tag, setting and outcome bit drawn at both ends (pairs thinned by each
+    end's efficiency, noise clicks added), and the ends paired by ``searchsorted`` within the
+    coincidence window; as many windows a call as the batched core. No physics of the
+    correlations: what drawing and pairing the clicks costs, and nothing else."""
+    hw = Hardware()
+    el = np.radians(45.0)
+    b = scenarios.single_downlink(slant_range_m(el), np.pi / 2 - el, hw)
+    lt = float(light_time_s(slant_range_m(el)))
+    eta_a, eta_b = float(b.eta_a), float(b.eta_b)
+    noise_a, noise_b, rate = float(b.noise_a_hz), float(b.noise_b_hz), hw.source_rate_hz
+    per_call = max(1, int(2e5 // ((rate * (eta_a + eta_b) + noise_a + noise_b) * t_acq_s)))
+    span_s = per_call * t_acq_s
+    n_calls = max(1, int(round(seconds / span_s)))
+
+    rate_a = rate * eta_a + noise_a                  # every click at a
+    both = rate * eta_a * eta_b / rate_a             # the share of a's clicks that b sees too
+    rate_b_alone = rate * eta_b * (1.0 - eta_a) + noise_b
+
+    dt, n_clicks = np.inf, 0
+    for _ in range(repeats):
+        rng = np.random.default_rng(3)
+        t0 = time.perf_counter()
+        n_clicks = n_pairs = 0
+        for _ in range(n_calls):
+            # a's clicks, a Poisson process drawn in order (exponential gaps summed: no sort)
+            ta = np.cumsum(rng.exponential(1.0 / rate_a, int(rate_a * span_s * 1.01) + 64))
+            ta = ta[ta < span_s]
+            paired = ta[rng.random(ta.size) < both] + lt
+            alone = np.sort(rng.random(rng.poisson(rate_b_alone * span_s)) * span_s)
+            tb = np.sort(np.concatenate([paired, alone]), kind="stable")   # two runs merged
+            sa, oa = (rng.integers(0, 2, ta.size, np.uint8) for _ in range(2))
+            sb, ob = (rng.integers(0, 2, tb.size, np.uint8) for _ in range(2))
+            i = np.clip(np.searchsorted(ta, tb - lt - TAU_C_S / 2), 0, max(ta.size - 1, 0))
+            near = np.abs(ta[i] - (tb - lt)) <= TAU_C_S / 2 if ta.size else np.zeros(0, bool)
+            np.add.at(np.zeros((2, 2, 2, 2), np.int64), (sa[i[near]], sb[near], oa[i[near]],
+                                                        ob[near]), 1)
+            n_clicks += ta.size + tb.size
+            n_pairs += int(near.sum())
+        dt = min(dt, time.perf_counter() - t0)
+    sim_s = n_calls * span_s
+    floor = sim_s / dt
+    print(f"(a) click level floor, t_acq = {t_acq_s * 1e3:g} ms, plain numpy on one core "
+          f"(time tags, settings and outcome bits at both ends, paired by searchsorted; "
+          f"{per_call} windows a call): real-time factor {floor:.1f}x  "
+          f"({n_clicks / sim_s / 1e6:.2f} M clicks/s, {n_pairs / sim_s:.3g} pairs/s); the "
+          f"batched core is {factor_batched / floor:.2f} of it (target >= 0.8 on one core)")
+    return floor
+
+
 def bench_counts(repeats=3):
     rng = np.random.default_rng(2)
     st = bell.Settings.chsh()
@@ -191,7 +243,8 @@ def main():
                          "pass takes ~1 min; 1e7 works, ~10x longer)")
     args = ap.parse_args()
     bench_click(0.5 if args.quick else 2.0, 10e-3)
-    bench_click(0.2 if args.quick else 0.5, 1e-3)
+    _, batched = bench_click(0.2 if args.quick else 0.5, 1e-3)
+    bench_click_floor(0.2 if args.quick else 0.5, 1e-3, batched)
     bench_counts()
     bench_memory((0.1, 1.0) if args.quick else (1.0, 10.0), 10e-3, args.pass_rate_hz)
 
