@@ -136,6 +136,9 @@ GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types
 SAMPLE_FIELDS = ("range_m", "range_rate_mps", "elevation_rad", "light_time_s", "eta_total")
 #: Kinds of link sets a GeometryReader remembers for one set of strings (more: forgotten).
 MEMO_MAX = 8
+#: Rows whose id checks a GeometryReader remembers (a 1000 x 100 constellation's links; more
+#: are checked each time).
+CHECKED_MAX = 1 << 17
 
 
 def _f64(values) -> array.array:
@@ -220,6 +223,16 @@ class GeometryReader:
     def __init__(self):
         self._strings = None          # (link ids, end a, end b) the memo is of
         self._memo = {}
+        # (link id, end a, end b) -> link_problem, for one set of configured satellites: a
+        # sample of the visible links only names other rows at every step, the same links
+        self._checked, self._checked_sats = {}, None
+
+    def _checked_for(self, satellites) -> dict:
+        """The rows' checks remembered for ``satellites`` (forgotten when they change)."""
+        key = None if satellites is None else frozenset(satellites)
+        if key != self._checked_sats:
+            self._checked, self._checked_sats = {}, key
+        return self._checked
 
     def read(self, msg, refuse, satellites=None):
         """``(columns, samples)`` of ``msg`` (a LinkGeometryArray or its serialised bytes):
@@ -253,12 +266,18 @@ class GeometryReader:
         if key not in self._memo:     # the links kept, their rows and satellites: once
             ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
             keep, bad = ([], []) if refuse is not None else (ground, [])
+            checked = self._checked_for(satellites)
             for i in (ground if refuse is not None else ()):
-                why = link_problem(cols.link_ids[i], cols.end_a[i], cols.end_b[i], satellites)
+                ids = (cols.link_ids[i], cols.end_a[i], cols.end_b[i])
+                why = checked.get(ids)
+                if why is None:
+                    why = link_problem(*ids, satellites)
+                    if len(checked) < CHECKED_MAX:
+                        checked[ids] = why
                 (bad if why else keep).append(why or i)
             index = {cols.link_ids[i]: row for row, i in enumerate(keep)}
             sats, bad_sats = covered_satellites(
-                cols.satellite_ids, {g.split("__")[0] for g in index},
+                cols.satellite_ids, {cols.end_a[i] for i in keep},
                 satellites if refuse is not None else None)
             self._memo[key] = (np.array(keep, np.intp), bad, index, sats, bad_sats)
         keep, bad, index, sats, bad_sats = self._memo[key]
