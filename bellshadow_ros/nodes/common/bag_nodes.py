@@ -15,11 +15,13 @@ import threading
 import time
 
 import rclpy
+from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 from bellshadow_msgs.msg import (
     BellTest,
@@ -48,11 +50,21 @@ def type_name(msg_type) -> str:
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
-def _side_node(node: Node, name: str) -> Node:
+def _side_node(node: Node, name: str, context: Context | None = None) -> Node:
     """A node beside ``node``, in its namespace (no global arguments: the ``__node``
-    remapping is ``node``'s)."""
+    remapping is ``node``'s), in ``context`` (default: ``node``'s process-wide one)."""
     return Node(name, namespace=node.get_namespace(), use_global_arguments=False,
-                start_parameter_services=False, enable_rosout=False)
+                start_parameter_services=False, enable_rosout=False, context=context)
+
+
+def _own_context() -> Context:
+    """A context of its own, so a DDS participant of its own: the tallies' reader does not
+    share the receive queue that the bag's streams fill when the recorder falls behind (the
+    per-link plane's hundreds of reliable streams, resent while unacknowledged, can keep it
+    full for longer than an emulator holds its final tally)."""
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    return ctx
 
 
 class BagNodes:
@@ -106,11 +118,12 @@ class BagNodes:
     def tallies(self, msg_type, fq: str, qos, on_tally) -> None:
         """Subscribe ``on_tally`` to the emulators' tallies on topic ``fq``, on the tallies'
         node (``qos`` with a deep queue: every shard's latched tally is taken)."""
-        self._tally_node = _side_node(self.node, "rerun_recorder_tally")
+        self._tally_context = _own_context()
+        self._tally_node = _side_node(self.node, "rerun_recorder_tally", self._tally_context)
         self._tally_node.create_subscription(
             msg_type, fq, on_tally, QoSProfile(depth=100, reliability=qos.reliability,
                                                durability=qos.durability))
-        self._tally_executor = SingleThreadedExecutor()
+        self._tally_executor = SingleThreadedExecutor(context=self._tally_context)
         self._tally_executor.add_node(self._tally_node)
         self._tally_stop = threading.Event()
         self._tally_thread = threading.Thread(target=self._spin_tally, name="bag-tallies",
@@ -123,7 +136,7 @@ class BagNodes:
                 self._tally_executor.spin_once(timeout_sec=0.05)
             except Exception as e:  # noqa: BLE001 - the context went away, or one bad message
                 self._error(f"tallies: {type(e).__name__}: {e}")
-                if not rclpy.ok():
+                if not rclpy.ok(context=self._tally_context):
                     return
 
     def _spin_bag(self) -> None:
@@ -157,6 +170,7 @@ class BagNodes:
         self._tally_thread.join(timeout=1.0)
         if not self._tally_thread.is_alive():
             self._end_side_node(self._tally_executor, self._tally_node, "tally")
+            self._tally_context.try_shutdown()
 
     def destroy(self) -> None:
         """Shut the bag's node down once its thread has ended."""
