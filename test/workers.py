@@ -22,9 +22,9 @@ SHARED_GROUPS = {m: "reproduction" for m in (
 # side: per-test wall times summed per group): only
 # the order the groups are handed out in; a group not listed goes last.
 MEASURED_S = {
-    "reproduction": 260, "test_faults": 190, "test_colcon_workspace": 160,
+    "test_colcon_workspace": 420, "reproduction": 260, "test_faults": 200,
     "test_rerun_browser": 140, "test_ground_station_client": 110, "test_link_graph": 105,
-    "test_shards": 100, "test_rosbag": 96, "test_bag_recording": 86,
+    "test_shards": 100, "test_rosbag": 96, "test_bag_recording": 70,
     "test_load_independence": 60, "test_constellation_bag": 58,
     "test_constellation_shards": 52, "test_multi_host": 51, "test_namespaces": 44,
     "test_link_inputs": 40, "test_click_batches": 40, "test_data_plane": 75,
