@@ -127,11 +127,14 @@ GEOMETRY_COLUMNS = tuple(f for f in LinkGeometryArray.get_fields_and_field_types
                          if f not in ("header", "satellite_ids"))
 
 
-def station_rows(msg: LinkGeometryArray, station_id: str) -> dict:
+def _columns_agree(msg: LinkGeometryArray) -> bool:
+    return all(len(getattr(msg, name)) == len(msg.link_id) for name in GEOMETRY_COLUMNS)
+
+
+def station_rows(msg: LinkGeometryArray, station_id: str, checked: bool = False) -> dict:
     """``{link id: LinkGeometry}`` of the links of ``msg`` whose end_b is ``station_id`` ({}
-    when the columns are not all of one length)."""
-    n = len(msg.link_id)
-    if any(len(getattr(msg, name)) != n for name in GEOMETRY_COLUMNS):
+    when the columns are not all of one length; ``checked``: known to be)."""
+    if not (checked or _columns_agree(msg)):
         return {}
     rows = np.flatnonzero(np.array(msg.end_b, dtype=object) == station_id).tolist()
     return {msg.link_id[i]: LinkGeometry(**{name: getattr(msg, name)[i]
@@ -393,11 +396,11 @@ class Station:
         station missing from a sample is below its mask then, and a sample with none of them
         gives ``{}``.  A message whose columns differ in length is skipped."""
         def on_geometry(msg):
-            n = len(msg.link_id)
-            if any(len(getattr(msg, name)) != n for name in GEOMETRY_COLUMNS):
+            if not _columns_agree(msg):
                 return
             st = msg.header.stamp
-            callback(int(st.sec) * NS_PER_S + int(st.nanosec), station_rows(msg, self.info.id))
+            callback(int(st.sec) * NS_PER_S + int(st.nanosec),
+                     station_rows(msg, self.info.id, checked=True))
         sub = self.node.create_subscription(LinkGeometryArray, TOPIC_LINK_GEOMETRY, on_geometry,
                                             RELIABLE)
         self._subs.append(sub)

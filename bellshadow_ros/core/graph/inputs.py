@@ -29,6 +29,11 @@ def valid_id(text) -> bool:
     return isinstance(text, str) and ID_RE.match(text) is not None
 
 
+def _not_an_id(what: str, x) -> str:
+    """The refusal of ``x`` (named ``what``) that is no id."""
+    return f"{what} {x!r} is not an id (letters, digits and _, starting with a letter)"
+
+
 def link_problem(link_id: str, end_a: str, end_b: str, satellites=None) -> str:
     """Why a space-ground link (a row) of a LinkGeometryArray cannot be used ("" when it can):
     both ends must be valid ids, ``link_id`` must be ``<end_a>__<end_b>``, and the satellite
@@ -48,9 +53,8 @@ def covered_satellites(satellite_ids, row_satellites, satellites=None) -> tuple:
     satellites of its usable rows ``row_satellites`` (a sample that lists none covers those)."""
     covered, bad = set(row_satellites), []
     for x in satellite_ids:
-        if not (isinstance(x, str) and len(x) <= 128 and valid_id(x)):
-            bad.append(f"satellite_ids: {x!r} is not an id (letters, digits and _, starting "
-                       "with a letter)")
+        if not valid_id(x):
+            bad.append(_not_an_id("satellite_ids:", x))
         elif satellites is not None and x not in satellites:
             bad.append(f"satellite_ids: {x!r} is not in the configured constellation")
         else:
@@ -62,7 +66,7 @@ def _ids_problem(link_id, end_a, end_b) -> str:
     """The id part of :func:`link_problem`."""
     for what, x in (("end_a", end_a), ("end_b", end_b)):
         if not valid_id(x):
-            return f"{what} {x!r} is not an id (letters, digits and _, starting with a letter)"
+            return _not_an_id(what, x)
     if link_id != f"{end_a}__{end_b}":
         return f"link_id {link_id!r} is not {end_a}__{end_b}"
     return ""

@@ -227,9 +227,9 @@ class GeometryReader:
         # sample of the visible links only names other rows at every step, the same links
         self._checked, self._checked_sats = {}, None
 
-    def _checked_for(self, satellites) -> dict:
-        """The rows' checks remembered for ``satellites`` (forgotten when they change)."""
-        key = None if satellites is None else frozenset(satellites)
+    def _checked_for(self, key) -> dict:
+        """The rows' checks remembered for the configured satellites ``key`` (a frozenset,
+        or None), forgotten when they change."""
         if key != self._checked_sats:
             self._checked, self._checked_sats = {}, key
         return self._checked
@@ -261,12 +261,12 @@ class GeometryReader:
         strings = (cols.link_ids, cols.end_a, cols.end_b, cols.satellite_ids)
         if self._strings is None or self._strings != strings or len(self._memo) >= MEMO_MAX:
             self._strings, self._memo = strings, {}
-        key = (cols.kind.tobytes(), refuse is None,
-               None if satellites is None else frozenset(satellites))
+        sats_key = None if satellites is None else frozenset(satellites)
+        key = (cols.kind.tobytes(), refuse is None, sats_key)
         if key not in self._memo:     # the links kept, their rows and satellites: once
             ground = np.flatnonzero(cols.kind == KIND_SPACE_GROUND).tolist()
             keep, bad = ([], []) if refuse is not None else (ground, [])
-            checked = self._checked_for(satellites)
+            checked = self._checked_for(sats_key)
             for i in (ground if refuse is not None else ()):
                 ids = (cols.link_ids[i], cols.end_a[i], cols.end_b[i])
                 why = checked.get(ids)
